@@ -1,0 +1,25 @@
+"""Typed exceptions of sqs-cosim.
+
+Each subclasses the built-in that fits, so callers may catch either. The CLI turns every
+`SqsCosimError` into one line on stderr and a non-zero exit; anything else is a bug.
+"""
+
+
+class SqsCosimError(Exception):
+    """Base of every error that is the user's to fix (bad file, bad input, bad FMU)."""
+
+
+class ConfigError(SqsCosimError, ValueError):
+    """A configuration or parameter file is invalid; the message names the key."""
+
+
+class FmuError(SqsCosimError, RuntimeError):
+    """An FMU call failed; the message carries the FMU's own log line where there is one."""
+
+
+class FmuBuildError(SqsCosimError, RuntimeError):
+    """Building the plant FMU from its C sources failed."""
+
+
+class SingularityError(SqsCosimError, ArithmeticError):
+    """Euler-angle kinematics at (or too near) pitch = +-90 degrees."""

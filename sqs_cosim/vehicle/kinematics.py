@@ -1,0 +1,136 @@
+"""Kinematics in Fossen's notation (Fossen 2011, Ch. 2): 3-2-1 (zyx) Euler angles, NED/FRD.
+
+eta = [x, y, z, phi, theta, psi], nu = [u, v, w, p, q, r]; eta_dot = J(eta) nu (Eq. 2.40).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import SingularityError
+
+# |theta| within this of 90 degrees is treated as the Euler singularity (cos(theta) < ~1.7e-3).
+PITCH_SINGULARITY_MARGIN_RAD = math.radians(0.1)
+
+
+def skew(a: np.ndarray) -> np.ndarray:
+    """S(a) with S(a) b = a x b (Fossen Eq. 2.9)."""
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def check_pitch(theta: float) -> None:
+    if abs(math.cos(theta)) < math.sin(PITCH_SINGULARITY_MARGIN_RAD):
+        raise SingularityError(
+            f"pitch theta = {math.degrees(theta):.3f} deg is within "
+            f"{math.degrees(PITCH_SINGULARITY_MARGIN_RAD)} deg of +-90 deg, where 3-2-1 Euler "
+            "angles are singular; keep |theta| below 90 deg"
+        )
+
+
+def rotation_body_to_ned(phi: float, theta: float, psi: float) -> np.ndarray:
+    """R_b^n(Theta) (Fossen Eq. 2.18)."""
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    cpsi, spsi = math.cos(psi), math.sin(psi)
+    return np.array(
+        [
+            [cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth],
+            [spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi],
+            [-sth, cth * sphi, cth * cphi],
+        ]
+    )
+
+
+def euler_rate_matrix(phi: float, theta: float) -> np.ndarray:
+    """T_Theta(Theta), Theta_dot = T omega (Fossen Eq. 2.28); singular at theta = +-90 deg."""
+    check_pitch(theta)
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, tth = math.cos(theta), math.tan(theta)
+    return np.array(
+        [
+            [1.0, sphi * tth, cphi * tth],
+            [0.0, cphi, -sphi],
+            [0.0, sphi / cth, cphi / cth],
+        ]
+    )
+
+
+def euler_rate_matrix_inverse(phi: float, theta: float) -> np.ndarray:
+    """T_Theta^-1 (Fossen Eq. 2.29): omega = T^-1 Theta_dot; defined everywhere."""
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    return np.array([[1.0, 0.0, -sth], [0.0, cphi, cth * sphi], [0.0, -sphi, cth * cphi]])
+
+
+def jacobian(eta: np.ndarray) -> np.ndarray:
+    """J(eta) = diag(R(Theta), T(Theta)) (Fossen Eq. 2.40)."""
+    J = np.zeros((6, 6))
+    J[:3, :3] = rotation_body_to_ned(eta[3], eta[4], eta[5])
+    J[3:, 3:] = euler_rate_matrix(eta[3], eta[4])
+    return J
+
+
+def jacobian_inverse(eta: np.ndarray) -> np.ndarray:
+    """J(eta)^-1 = diag(R^T, T^-1), in closed form (no numerical inversion)."""
+    check_pitch(eta[4])
+    Jinv = np.zeros((6, 6))
+    Jinv[:3, :3] = rotation_body_to_ned(eta[3], eta[4], eta[5]).T
+    Jinv[3:, 3:] = euler_rate_matrix_inverse(eta[3], eta[4])
+    return Jinv
+
+
+def jacobian_derivative(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """dJ/dt along eta_dot = J(eta) nu: diag(R S(omega), dT/dt)."""
+    phi, theta = eta[3], eta[4]
+    R = rotation_body_to_ned(phi, theta, eta[5])
+    omega = nu[3:]
+    phi_dot, theta_dot, _ = euler_rate_matrix(phi, theta) @ omega
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    sec2 = 1.0 / cth**2
+    # Derivatives of the entries of T (Eq. 2.28) by the chain rule in phi and theta.
+    dT = np.array(
+        [
+            [0.0, cphi * phi_dot * sth / cth + sphi * sec2 * theta_dot,
+             -sphi * phi_dot * sth / cth + cphi * sec2 * theta_dot],
+            [0.0, -sphi * phi_dot, -cphi * phi_dot],
+            [0.0, cphi * phi_dot / cth + sphi * sth * sec2 * theta_dot,
+             -sphi * phi_dot / cth + cphi * sth * sec2 * theta_dot],
+        ]
+    )
+    Jdot = np.zeros((6, 6))
+    Jdot[:3, :3] = R @ skew(omega)
+    Jdot[3:, 3:] = dT
+    return Jdot
+
+
+def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
+    """Smallest signed angle, in [-pi, pi) (Fossen's ssa)."""
+    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def euler_to_quaternion(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Unit quaternion [w, x, y, z] of R_b^n(Theta) (Fossen Eq. 2.41 ff.), w >= 0."""
+    c1, s1 = math.cos(psi / 2), math.sin(psi / 2)
+    c2, s2 = math.cos(theta / 2), math.sin(theta / 2)
+    c3, s3 = math.cos(phi / 2), math.sin(phi / 2)
+    q = np.array(
+        [
+            c1 * c2 * c3 + s1 * s2 * s3,
+            c1 * c2 * s3 - s1 * s2 * c3,
+            c1 * s2 * c3 + s1 * c2 * s3,
+            s1 * c2 * c3 - c1 * s2 * s3,
+        ]
+    )
+    return q if q[0] >= 0.0 else -q
+
+
+def quaternion_to_euler(q: np.ndarray) -> np.ndarray:
+    """[phi, theta, psi] of a unit quaternion [w, x, y, z]; psi in (-pi, pi]."""
+    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    theta = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - x * z))))
+    psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return np.array([phi, theta, psi])

@@ -1,0 +1,268 @@
+"""Vehicle parameters: a frozen dataclass loaded from a TOML file.
+
+The default file (`sqs_cosim/data/vehicles/bluerov2_heavy.toml`) holds the BlueROV2 Heavy
+values of C.-J. Wu (2018); another vehicle is another TOML file with the same keys.
+Hydrodynamic derivatives keep Fossen's signs (negative), so M_A = -diag(added_mass) and
+D_lin = -diag(linear_damping) are positive definite.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+
+DEFAULT_VEHICLE = "bluerov2_heavy"
+
+ADDED_MASS_KEYS = ("X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot")
+LINEAR_DAMPING_KEYS = ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")
+QUADRATIC_DAMPING_KEYS = ("X_uu", "Y_vv", "Z_ww", "K_pp", "M_qq", "N_rr")
+N_THRUSTER_SLOTS = 8
+
+_SCHEMA: dict[str, tuple[str, ...]] = {
+    "vehicle": ("name", "source"),
+    "rigid_body": ("mass_kg", "weight_n", "buoyancy_n", "r_g_m", "r_b_m", "inertia_kg_m2"),
+    "added_mass": ADDED_MASS_KEYS,
+    "linear_damping": LINEAR_DAMPING_KEYS,
+    "quadratic_damping": QUADRATIC_DAMPING_KEYS,
+    "thrusters": ("omega_max_rad_s", "c_th_n_s2", "configuration", "layouts"),
+}
+
+
+def _frozen(values: Any, shape: tuple[int, ...]) -> np.ndarray:
+    array = np.array(values, dtype=float)
+    array.setflags(write=False)
+    assert array.shape == shape
+    return array
+
+
+@dataclasses.dataclass(frozen=True)
+class VehicleParams:
+    """Physical parameters of one vehicle (SI units, body FRD about the CO).
+
+    Attributes:
+        name, source: what the vehicle is and where its numbers come from.
+        mass_kg: rigid-body mass m.
+        weight_n, buoyancy_n: W and B; kept as given (not recomputed from m g).
+        r_g_m, r_b_m: centres of gravity and buoyancy from the CO.
+        inertia_kg_m2: principal moments of inertia [I_x, I_y, I_z] about the CO.
+        added_mass: [X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot] (negative).
+        linear_damping: [X_u, Y_v, Z_w, K_p, M_q, N_r] (negative).
+        quadratic_damping: [X_u|u|, Y_v|v|, Z_w|w|, K_p|p|, M_q|q|, N_r|r|] (negative).
+        omega_max_rad_s, c_th_n_s2: thrust curve F = c_th Omega|Omega|, Omega = cmd omega_max.
+        configuration: 6 x 8 thruster configuration matrix (rows X, Y, Z, K, M, N).
+        layouts: named sets of installed thrusters (1-based numbers).
+    """
+
+    name: str
+    source: str
+    mass_kg: float
+    weight_n: float
+    buoyancy_n: float
+    r_g_m: np.ndarray
+    r_b_m: np.ndarray
+    inertia_kg_m2: np.ndarray
+    added_mass: np.ndarray
+    linear_damping: np.ndarray
+    quadratic_damping: np.ndarray
+    omega_max_rad_s: float
+    c_th_n_s2: float
+    configuration: np.ndarray
+    layouts: dict[str, tuple[int, ...]]
+
+    @property
+    def max_thrust_n(self) -> float:
+        """Thrust of one thruster at full command, c_th omega_max^2."""
+        return self.c_th_n_s2 * self.omega_max_rad_s**2
+
+    def scaled(self, added_mass_factor: float, damping_factor: float) -> "VehicleParams":
+        """The same vehicle with added mass and damping scaled (a controller's nominal model)."""
+        return dataclasses.replace(
+            self,
+            added_mass=_frozen(self.added_mass * added_mass_factor, (6,)),
+            linear_damping=_frozen(self.linear_damping * damping_factor, (6,)),
+            quadratic_damping=_frozen(self.quadratic_damping * damping_factor, (6,)),
+        )
+
+
+def default_vehicle_path() -> Path:
+    return Path(str(resources.files("sqs_cosim.data") / "vehicles" / f"{DEFAULT_VEHICLE}.toml"))
+
+
+def load_vehicle(path: str | Path | None = None) -> VehicleParams:
+    """Load and validate a vehicle TOML file (the BlueROV2 Heavy when `path` is None)."""
+    file = Path(path) if path is not None else default_vehicle_path()
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read vehicle file {file}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"vehicle file {file} is not valid TOML: {exc}") from None
+    return vehicle_from_dict(data, origin=str(file))
+
+
+def _check_keys(data: dict, origin: str) -> None:
+    for table in data:
+        if table not in _SCHEMA:
+            raise ConfigError(
+                f"{origin}: unknown table [{table}]; expected one of {', '.join(_SCHEMA)}"
+            )
+    for table, keys in _SCHEMA.items():
+        section = data.get(table)
+        if not isinstance(section, dict):
+            raise ConfigError(f"{origin}: missing table [{table}]")
+        for key in section:
+            if key not in keys:
+                raise ConfigError(
+                    f"{origin}: unknown key '{table}.{key}'; expected one of {', '.join(keys)}"
+                )
+        for key in keys:
+            if key not in section:
+                raise ConfigError(f"{origin}: missing key '{table}.{key}'")
+
+
+def _number(data: dict, table: str, key: str, origin: str) -> float:
+    value = data[table][key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(
+            f"{origin}: '{table}.{key}' must be a number, got {type(value).__name__} {value!r}"
+        )
+    if not math.isfinite(value):
+        raise ConfigError(f"{origin}: '{table}.{key}' must be finite, got {value!r}")
+    return float(value)
+
+
+def _vector(data: dict, table: str, key: str, length: int, origin: str) -> list[float]:
+    value = data[table][key]
+    if not isinstance(value, list) or len(value) != length:
+        raise ConfigError(f"{origin}: '{table}.{key}' must be a list of {length} numbers")
+    for item in value:
+        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+            raise ConfigError(
+                f"{origin}: '{table}.{key}' must hold finite numbers, got {item!r}"
+            )
+    return [float(v) for v in value]
+
+
+def _positive(value: float, name: str, origin: str) -> None:
+    if not value > 0.0:
+        raise ConfigError(f"{origin}: '{name}' must be positive, got {value!r}")
+
+
+def vehicle_from_dict(data: dict, origin: str = "vehicle") -> VehicleParams:
+    """Validate a parsed vehicle table; every error names the offending key."""
+    _check_keys(data, origin)
+    for key in ("name", "source"):
+        if not isinstance(data["vehicle"][key], str):
+            raise ConfigError(f"{origin}: 'vehicle.{key}' must be a string")
+
+    mass = _number(data, "rigid_body", "mass_kg", origin)
+    _positive(mass, "rigid_body.mass_kg", origin)
+    weight = _number(data, "rigid_body", "weight_n", origin)
+    _positive(weight, "rigid_body.weight_n", origin)
+    buoyancy = _number(data, "rigid_body", "buoyancy_n", origin)
+    _positive(buoyancy, "rigid_body.buoyancy_n", origin)
+    inertia = _vector(data, "rigid_body", "inertia_kg_m2", 3, origin)
+    for axis, value in zip("xyz", inertia):
+        _positive(value, f"rigid_body.inertia_kg_m2[{axis}]", origin)
+
+    def hydro(table: str, keys: tuple[str, ...]) -> list[float]:
+        return [_number(data, table, key, origin) for key in keys]
+
+    added = hydro("added_mass", ADDED_MASS_KEYS)
+    lin = hydro("linear_damping", LINEAR_DAMPING_KEYS)
+    quad = hydro("quadratic_damping", QUADRATIC_DAMPING_KEYS)
+    for keys, values, table in (
+        (LINEAR_DAMPING_KEYS, lin, "linear_damping"),
+        (QUADRATIC_DAMPING_KEYS, quad, "quadratic_damping"),
+    ):
+        for key, value in zip(keys, values):
+            if value > 0.0:
+                raise ConfigError(
+                    f"{origin}: '{table}.{key}' = {value} would add energy; damping "
+                    "derivatives must be <= 0 (Fossen's sign convention)"
+                )
+
+    omega_max = _number(data, "thrusters", "omega_max_rad_s", origin)
+    _positive(omega_max, "thrusters.omega_max_rad_s", origin)
+    c_th = _number(data, "thrusters", "c_th_n_s2", origin)
+    _positive(c_th, "thrusters.c_th_n_s2", origin)
+    rows = data["thrusters"]["configuration"]
+    if not isinstance(rows, list) or len(rows) != 6:
+        raise ConfigError(f"{origin}: 'thrusters.configuration' must be 6 rows (X, Y, Z, K, M, N)")
+    matrix = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != N_THRUSTER_SLOTS:
+            raise ConfigError(
+                f"{origin}: 'thrusters.configuration' row {i + 1} must hold "
+                f"{N_THRUSTER_SLOTS} numbers (one per thruster)"
+            )
+        for item in row:
+            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+                raise ConfigError(
+                    f"{origin}: 'thrusters.configuration' row {i + 1} holds {item!r}; numbers only"
+                )
+        matrix.append([float(v) for v in row])
+
+    layouts_raw = data["thrusters"]["layouts"]
+    if not isinstance(layouts_raw, dict) or not layouts_raw:
+        raise ConfigError(f"{origin}: 'thrusters.layouts' must be a table of named thruster lists")
+    layouts: dict[str, tuple[int, ...]] = {}
+    for layout, numbers in layouts_raw.items():
+        if (
+            not isinstance(numbers, list)
+            or not numbers
+            or any(isinstance(n, bool) or not isinstance(n, int) for n in numbers)
+            or any(not 1 <= n <= N_THRUSTER_SLOTS for n in numbers)
+            or len(set(numbers)) != len(numbers)
+        ):
+            raise ConfigError(
+                f"{origin}: 'thrusters.layouts.{layout}' must list distinct thruster "
+                f"numbers 1..{N_THRUSTER_SLOTS}"
+            )
+        layouts[layout] = tuple(sorted(numbers))
+
+    params = VehicleParams(
+        name=data["vehicle"]["name"],
+        source=data["vehicle"]["source"],
+        mass_kg=mass,
+        weight_n=weight,
+        buoyancy_n=buoyancy,
+        r_g_m=_frozen(_vector(data, "rigid_body", "r_g_m", 3, origin), (3,)),
+        r_b_m=_frozen(_vector(data, "rigid_body", "r_b_m", 3, origin), (3,)),
+        inertia_kg_m2=_frozen(inertia, (3,)),
+        added_mass=_frozen(added, (6,)),
+        linear_damping=_frozen(lin, (6,)),
+        quadratic_damping=_frozen(quad, (6,)),
+        omega_max_rad_s=omega_max,
+        c_th_n_s2=c_th,
+        configuration=_frozen(matrix, (6, N_THRUSTER_SLOTS)),
+        layouts=layouts,
+    )
+    # Deferred import: dynamics depends on this module's dataclass.
+    from .dynamics import mass_matrix
+
+    eigenvalues = np.linalg.eigvalsh(mass_matrix(params))
+    if eigenvalues.min() <= 0.0:
+        raise ConfigError(
+            f"{origin}: mass matrix M = M_RB + M_A is not positive definite (smallest "
+            f"eigenvalue {eigenvalues.min():.4g}); check 'added_mass' signs (Fossen: negative) "
+            "and 'rigid_body.r_g_m' against the inertia"
+        )
+    for layout, numbers in layouts.items():
+        columns = params.configuration[:, [n - 1 for n in numbers]]
+        if np.linalg.matrix_rank(columns) < 6:
+            raise ConfigError(
+                f"{origin}: 'thrusters.layouts.{layout}' cannot produce every wrench "
+                "(its configuration columns have rank < 6)"
+            )
+    return params
