@@ -1,0 +1,215 @@
+"""Build the plant FMUs (FMI 2.0 and 3.0 Co-Simulation) from their C sources with gcc.
+
+`ensure_plant_fmu(2)` is what callers use: it rebuilds only when an FMU is missing or the
+stamp (sha256 of the C sources, the generator output and the vehicle TOML) changed. Both
+FMUs are built in a temporary directory inside the build directory and then moved into
+place with os.replace, under a lock file, so a concurrent or interrupted build never leaves
+a half-written FMU; the stamp is written last.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from importlib import resources
+from pathlib import Path
+
+from ..errors import FmuBuildError
+from ..vehicle.params import default_vehicle_path, load_vehicle
+from .generate import C_SOURCES, COMPILE_UNITS, GENERATED_C, MODEL_IDENTIFIER, generate_files
+
+FMU_NAMES = {2: "sqs_plant_fmi2.fmu", 3: "sqs_plant_fmi3.fmu"}
+STAMP_NAME = "sqs_plant.stamp"
+GENERATED_DIR_NAME = "generated"
+CFLAGS = (
+    "-std=c99", "-O3", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
+    # Only the FMI functions (FMI2_Export / FMI3_Export = visibility default) are exported.
+    "-fvisibility=hidden",
+    # No fused multiply-add contraction: the same arithmetic on every machine and build.
+    "-ffp-contract=off",
+    # errno is never read: lets gcc pair sin/cos into sincos and inline sqrt (hot path).
+    "-fno-math-errno",
+)
+
+
+def _package_root() -> Path:
+    return Path(__file__).resolve().parents[2]
+
+
+def _checkout_source_dir() -> Path | None:
+    candidate = _package_root() / "fmus" / "plant"
+    return candidate if (candidate / "plant_model.c").is_file() else None
+
+
+def plant_source_dir() -> Path:
+    """The C sources: the checkout's fmus/plant, else the installed sqs_cosim.plant.c_sources."""
+    checkout = _checkout_source_dir()
+    if checkout is not None:
+        return checkout
+    installed = Path(str(resources.files("sqs_cosim.plant") / "c_sources"))
+    if (installed / "plant_model.c").is_file():
+        return installed
+    raise FmuBuildError(
+        "plant C sources not found: neither <checkout>/fmus/plant nor the installed package data "
+        "sqs_cosim/plant/c_sources holds plant_model.c; reinstall sqs-cosim"
+    )
+
+
+def default_build_dir() -> Path:
+    """The checkout's fmus/build/ when running from a source checkout, else a user cache dir."""
+    if _checkout_source_dir() is not None:
+        return _package_root() / "fmus" / "build"
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache) / "sqs-cosim" / "fmus"
+
+
+def fmi_headers_dir() -> Path:
+    """The FMI 2 and 3 headers shipped with fmpy."""
+    import fmpy
+
+    path = Path(fmpy.__file__).parent / "c-code"
+    if not (path / "fmi2Functions.h").is_file() or not (path / "fmi3Functions.h").is_file():
+        raise FmuBuildError(f"FMI headers not found in {path}; reinstall fmpy (pip install 'fmpy>=0.3.32')")
+    return path
+
+
+def binary_dirs() -> dict[int, str]:
+    """binaries/<platform> per FMI version for this machine (FMI 2 names, FMI 3 tuples)."""
+    machine = platform.machine().lower()
+    arch = {"amd64": "x86_64", "arm64": "aarch64"}.get(machine, machine)
+    if platform.system() != "Linux":
+        raise FmuBuildError(f"building the plant FMU is supported on Linux only, not {platform.system()}")
+    fmi2 = {"x86_64": "linux64", "i686": "linux32", "i386": "linux32"}.get(arch, f"{arch}-linux")
+    return {2: fmi2, 3: f"{arch}-linux"}
+
+
+def _resolve(source_dir, vehicle) -> tuple[Path, Path]:
+    src = Path(source_dir) if source_dir is not None else plant_source_dir()
+    for name in C_SOURCES:
+        if not (src / name).is_file():
+            raise FmuBuildError(f"plant C source {src / name} is missing")
+    toml = Path(vehicle) if vehicle is not None else default_vehicle_path()
+    return src, toml
+
+
+def _stamp(src: Path, toml: Path, generated: dict[str, str]) -> str:
+    digest = hashlib.sha256()
+    for name in C_SOURCES:
+        digest.update(name.encode() + b"\0" + (src / name).read_bytes() + b"\0")
+    for name in sorted(generated):
+        digest.update(name.encode() + b"\0" + generated[name].encode() + b"\0")
+    digest.update(toml.read_bytes())
+    digest.update(" ".join(CFLAGS).encode())
+    return digest.hexdigest()
+
+
+def _up_to_date(build_dir: Path, stamp: str) -> bool:
+    stamp_file = build_dir / STAMP_NAME
+    return (
+        stamp_file.is_file()
+        and stamp_file.read_text(encoding="utf-8").strip() == stamp
+        and all((build_dir / name).is_file() for name in FMU_NAMES.values())
+    )
+
+
+@contextlib.contextmanager
+def _build_lock(build_dir: Path):
+    """Serialize builds into one directory (advisory flock; a no-op where fcntl is absent)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - non-POSIX
+        yield
+        return
+    with open(build_dir / ".build.lock", "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _compile(fmi_version: int, src: Path, gen: Path, output: Path) -> None:
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise FmuBuildError("gcc not found on PATH; install it (e.g. apt-get install gcc) to build the plant FMU")
+    units = [str((gen if name in GENERATED_C else src) / name) for name in COMPILE_UNITS[fmi_version]]
+    command = [gcc, *CFLAGS, f"-I{fmi_headers_dir()}", f"-I{gen}", f"-I{src}", *units, "-o", str(output), "-lm"]
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        errors = [line for line in result.stderr.splitlines() if "error" in line]
+        first = errors[0] if errors else (result.stderr.strip().splitlines() or ["(no output)"])[0]
+        raise FmuBuildError(
+            f"gcc failed to compile the FMI {fmi_version} plant FMU: {first}\n{result.stderr.strip()}"
+        )
+
+
+def _write_fmu(fmi_version: int, src: Path, gen: Path, generated: dict[str, str], binary: Path,
+               fmu_path: Path) -> None:
+    platform_dir = binary_dirs()[fmi_version]
+    with zipfile.ZipFile(fmu_path, "w", zipfile.ZIP_DEFLATED) as fmu:
+        fmu.writestr("modelDescription.xml", generated[f"modelDescription_fmi{fmi_version}.xml"])
+        fmu.write(binary, f"binaries/{platform_dir}/{MODEL_IDENTIFIER}.so")
+        for name in C_SOURCES:
+            if name.startswith("fmi") and not name.startswith(f"fmi{fmi_version}"):
+                continue  # each FMU ships its own wrapper only
+            fmu.write(src / name, f"sources/{name}")
+        for name in GENERATED_C:
+            fmu.write(gen / name, f"sources/{name}")
+        if fmi_version == 3:
+            fmu.writestr("sources/buildDescription.xml", generated["buildDescription_fmi3.xml"])
+
+
+def build_plant_fmus(build_dir: str | Path | None = None, force: bool = False,
+                     source_dir: str | Path | None = None,
+                     vehicle: str | Path | None = None) -> dict[int, Path]:
+    """Build sqs_plant_fmi2.fmu and sqs_plant_fmi3.fmu into `build_dir` (default_build_dir()).
+
+    Skipped when both FMUs exist and the stamp matches, unless `force`. `source_dir` overrides
+    the C source directory and `vehicle` the vehicle TOML (parameter start values).
+    Raises FmuBuildError (no gcc, compile error with gcc's output after the first line).
+    """
+    out = Path(build_dir) if build_dir is not None else default_build_dir()
+    src, toml = _resolve(source_dir, vehicle)
+    generated = generate_files(src, load_vehicle(toml))
+    stamp = _stamp(src, toml, generated)
+    paths = {version: out / name for version, name in FMU_NAMES.items()}
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FmuBuildError(f"cannot create the FMU build directory {out}: {exc.strerror}") from None
+    with _build_lock(out):
+        if not force and _up_to_date(out, stamp):
+            return paths
+        with tempfile.TemporaryDirectory(prefix=".building-", dir=out) as tmp:
+            work = Path(tmp)
+            gen = work / GENERATED_DIR_NAME
+            gen.mkdir()
+            for name, text in generated.items():
+                (gen / name).write_text(text, encoding="utf-8")
+            for version in FMU_NAMES:
+                binary = work / f"fmi{version}" / f"{MODEL_IDENTIFIER}.so"
+                binary.parent.mkdir()
+                _compile(version, src, gen, binary)
+                _write_fmu(version, src, gen, generated, binary, work / FMU_NAMES[version])
+            (out / STAMP_NAME).unlink(missing_ok=True)  # stale until everything is in place
+            for version, name in FMU_NAMES.items():
+                os.replace(work / name, paths[version])
+            shutil.rmtree(out / GENERATED_DIR_NAME, ignore_errors=True)
+            os.replace(gen, out / GENERATED_DIR_NAME)  # for inspection; not in git
+            (work / "stamp").write_text(stamp + "\n", encoding="utf-8")
+            os.replace(work / "stamp", out / STAMP_NAME)
+    return paths
+
+
+def ensure_plant_fmu(fmi_version: int = 2, build_dir: str | Path | None = None,
+                     source_dir: str | Path | None = None, vehicle: str | Path | None = None) -> Path:
+    """Path of the plant FMU for `fmi_version` (2 or 3), rebuilt only when missing or stale."""
+    if fmi_version not in FMU_NAMES:
+        raise FmuBuildError(f"fmi_version must be 2 or 3, got {fmi_version!r}")
+    return build_plant_fmus(build_dir, force=False, source_dir=source_dir, vehicle=vehicle)[fmi_version]

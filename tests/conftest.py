@@ -1,0 +1,144 @@
+"""Shared fixtures: the plant FMUs built once per session, and a driver over fmpy's slaves."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    defaultCallbacks,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.fmi3 import FMU3Slave
+
+from sqs_cosim.plant.build import build_plant_fmus
+
+
+@pytest.fixture(scope="session")
+def plant_fmus(tmp_path_factory) -> dict[int, Path]:
+    """{2: FMI 2 FMU, 3: FMI 3 FMU}, built from the checkout's sources into a temp dir."""
+    return build_plant_fmus(tmp_path_factory.mktemp("plant_fmus"), force=True)
+
+
+class PlantDriver:
+    """One instance of the plant FMU through fmpy's FMU2Slave / FMU3Slave, by variable name.
+
+    Every log message of the FMU is kept in `messages` as (status, category, text).
+    """
+
+    def __init__(self, fmu_path: Path, version: int, unzip_dir: Path, guid: str | None = None):
+        self.version = version
+        self.md = read_model_description(str(fmu_path))
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str, str]] = []
+        unzip = extract(str(fmu_path), unzipdir=str(unzip_dir))
+        cls = FMU2Slave if version == 2 else FMU3Slave
+        self.fmu = cls(guid=guid if guid is not None else self.md.guid, unzipDirectory=unzip,
+                       modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="plant")
+        self._closed = False
+        self.t = 0.0
+
+    # logging
+    def _log2(self, env, instance_name, status, category, message):
+        self.messages.append((status, category.decode(), message.decode()))
+
+    def _log3(self, env, status, category, message):
+        self.messages.append((status, category.decode(), message.decode()))
+
+    def log_text(self) -> str:
+        return "\n".join(text for _, _, text in self.messages)
+
+    def instantiate(self) -> "PlantDriver":
+        if self.version == 2:
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = fmi2CallbackLoggerTYPE(self._log2)
+            callbacks.allocateMemory = defaultCallbacks.allocateMemory
+            callbacks.freeMemory = defaultCallbacks.freeMemory
+            self._callbacks = callbacks  # keep alive
+            self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
+        else:
+            self.fmu.instantiate(loggingOn=True, logMessage=self._log3)
+        return self
+
+    # values by name
+    def set(self, **values) -> None:
+        for name, value in values.items():
+            var = self.variables[name]
+            vr = [var.valueReference]
+            if var.type in ("Real", "Float64"):
+                (self.fmu.setReal if self.version == 2 else self.fmu.setFloat64)(vr, [float(value)])
+            elif var.type == "Boolean":
+                self.fmu.setBoolean(vr, [bool(value)])
+            else:
+                (self.fmu.setInteger if self.version == 2 else self.fmu.setInt32)(vr, [int(value)])
+
+    def get(self, *names):
+        out = []
+        for name in names:
+            var = self.variables[name]
+            vr = [var.valueReference]
+            if var.type in ("Real", "Float64"):
+                out += (self.fmu.getReal if self.version == 2 else self.fmu.getFloat64)(vr)
+            elif var.type == "Boolean":
+                out += self.fmu.getBoolean(vr)
+            else:
+                out += (self.fmu.getInteger if self.version == 2 else self.fmu.getInt32)(vr)
+        return out
+
+    def outputs(self) -> list:
+        """Every output (plus time), in table order."""
+        names = ["time"] + [v.name for v in self.md.modelVariables if v.causality == "output"]
+        return self.get(*names)
+
+    # life cycle
+    def enter_init(self, start: float = 0.0) -> None:
+        if self.version == 2:
+            self.fmu.setupExperiment(startTime=start)
+            self.fmu.enterInitializationMode()
+        else:
+            self.fmu.enterInitializationMode(startTime=start)
+        self.t = start
+
+    def init(self, start: float = 0.0, **params) -> "PlantDriver":
+        self.enter_init(start)
+        self.set(**params)
+        self.fmu.exitInitializationMode()
+        return self
+
+    def step(self, dt: float, t: float | None = None):
+        result = self.fmu.doStep(self.t if t is None else t, dt)
+        self.t += dt
+        return result
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.fmu.freeInstance()
+
+
+@pytest.fixture
+def open_plant(plant_fmus, tmp_path):
+    """open_plant(version, guid=None, instantiate=True) -> PlantDriver; freed at teardown."""
+    drivers: list[PlantDriver] = []
+
+    def factory(version: int, guid: str | None = None, instantiate: bool = True) -> PlantDriver:
+        driver = PlantDriver(plant_fmus[version], version, tmp_path / f"unzip{len(drivers)}", guid=guid)
+        drivers.append(driver)
+        if instantiate:
+            driver.instantiate()
+        return driver
+
+    yield factory
+    for driver in drivers:
+        driver.close()
+
+
+def scripted_inputs(k: int) -> dict[str, float]:
+    """Deterministic, varied inputs for step k (some out of [-1, 1] to exercise clamping)."""
+    values = {f"thruster_cmd_{j}": 1.3 * math.sin(0.05 * k + j) for j in range(1, 9)}
+    values.update(current_n=0.2, current_e=-0.1 * math.cos(0.01 * k), current_d=0.05)
+    return values
