@@ -1,0 +1,44 @@
+"""The `sqs-cosim` command: one entry point, one subcommand module per area.
+
+User mistakes (`SqsCosimError`) end as one line on stderr and exit status 2; nothing here
+calls sys.exit, the console-script wrapper turns `main`'s return value into the status.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import __version__
+from .commands import fmu as fmu_commands
+from .errors import SqsCosimError
+
+EXIT_USER_ERROR = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sqs-cosim",
+        description="Co-simulation and MAVLink HIL of the SQS-adaptive AUV tracking controller.",
+    )
+    parser.add_argument("--version", action="version", version=f"sqs-cosim {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    fmu_commands.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except SqsCosimError as exc:
+        print(f"sqs-cosim: error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print("sqs-cosim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the `sqs-cosim` CLI, one module per area."""
