@@ -1,0 +1,14 @@
+"""The SQS-adaptive tracking controller of Kumar, Dasgupta & Kumar, "A New Tracking Controller
+Design for Underwater Vehicles Using Quadratic Stabilization", ASME JDSMC 130 (2008) 024502.
+
+One job per module:
+
+- `model`: the controller's state-space form xi_dot = A(xi) + B tau_breve (nominal model).
+- `linearize`: A21, A22 = d A2 / d xi at a nominal point (analytic, and central differences).
+- `sqs_design`: simultaneous quadratic stabilization (Eqs. 4, 6-9): W and gamma_i.
+- `design`: the offline design along a trajectory (`Design`, save/load).
+- `regressor`: Phi, linear in the 18 hydrodynamic parameter errors Theta.
+- `law`: the online law (Eqs. 20, 24, 32, 40, 42, 44), one pure step.
+- `controller`: `SqsAdaptiveController`, the stateful object around the law.
+- `config`: `ControllerConfig`, validated settings loadable from TOML.
+"""

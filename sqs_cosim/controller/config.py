@@ -1,0 +1,124 @@
+"""Controller settings: a frozen, validated dataclass, loadable from a TOML table.
+
+Keys of the table (all optional; defaults in brackets):
+
+    adaptation_gain       Gamma: a scalar (times I18) or 18 values, >= 0          [2000.0]
+    dt_s                  controller period, s                                     [0.01]
+    nominal_added_mass_factor, nominal_damping_factor
+                          nominal model = true added mass / damping times these    [0.5, 0.5]
+    spacing_s             spacing of the nominal points t_i, s                     [5.0]
+    gamma_margin          gamma = margin * max_i gamma_i, > 1                      [1.1]
+    layout                thruster layout of the vehicle file                      ["heavy8"]
+    acceleration_source   "reference" or "measured" (see `law`)                    ["reference"]
+    F, Q0, R              SQS choices (scalar times I6 or 6x6): Hurwitz, negative
+                          definite, positive definite                              [-1, -2, 1]
+
+Every error is a ConfigError naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from .law import ACCELERATION_SOURCES
+from .regressor import N_THETA
+from .sqs_design import SqsChoices
+
+
+def _number(value: Any, key: str, origin: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{origin}: '{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+    """Validated controller settings (see the module docstring for meanings and defaults)."""
+
+    adaptation_gain: float | tuple[float, ...] = 2000.0
+    dt_s: float = 0.01
+    nominal_added_mass_factor: float = 0.5
+    nominal_damping_factor: float = 0.5
+    spacing_s: float = 5.0
+    gamma_margin: float = 1.1
+    layout: str = "heavy8"
+    acceleration_source: str = "reference"
+    F: Any = -1.0
+    Q0: Any = -2.0
+    R: Any = 1.0
+    origin: str = dataclasses.field(default="controller", compare=False)
+
+    def __post_init__(self) -> None:
+        o = self.origin
+        gain = self.adaptation_gain
+        if isinstance(gain, (list, tuple, np.ndarray)):
+            if len(gain) != N_THETA:
+                raise ConfigError(f"{o}: 'adaptation_gain' must be a scalar or {N_THETA} values")
+            values = tuple(_number(g, f"adaptation_gain[{k}]", o) for k, g in enumerate(gain))
+            object.__setattr__(self, "adaptation_gain", values)
+        else:
+            values = (_number(gain, "adaptation_gain", o),)
+            object.__setattr__(self, "adaptation_gain", values[0])
+        if min(values) < 0.0:
+            raise ConfigError(f"{o}: 'adaptation_gain' (Gamma) must be >= 0, got {gain!r}")
+        for key in ("dt_s", "spacing_s", "nominal_added_mass_factor", "nominal_damping_factor"):
+            value = _number(getattr(self, key), key, o)
+            if value <= 0.0:
+                raise ConfigError(f"{o}: '{key}' must be positive, got {value!r}")
+            object.__setattr__(self, key, value)
+        margin = _number(self.gamma_margin, "gamma_margin", o)
+        if margin <= 1.0:
+            raise ConfigError(f"{o}: 'gamma_margin' must be > 1, got {margin!r}")
+        object.__setattr__(self, "gamma_margin", margin)
+        if not isinstance(self.layout, str) or not self.layout:
+            raise ConfigError(f"{o}: 'layout' must be a layout name, got {self.layout!r}")
+        if self.acceleration_source not in ACCELERATION_SOURCES:
+            raise ConfigError(
+                f"{o}: 'acceleration_source' must be one of {', '.join(ACCELERATION_SOURCES)}, "
+                f"got {self.acceleration_source!r}"
+            )
+        try:
+            self.choices()
+        except ConfigError as exc:
+            raise ConfigError(f"{o}: {exc}") from None
+        except (TypeError, ValueError):
+            raise ConfigError(f"{o}: 'F', 'Q0' and 'R' must be numbers or 6x6 lists") from None
+
+    def gamma_vector(self) -> np.ndarray:
+        """diag(Gamma) as 18 values."""
+        return np.broadcast_to(np.asarray(self.adaptation_gain, dtype=float), (N_THETA,)).copy()
+
+    def choices(self) -> SqsChoices:
+        return SqsChoices(F=self.F, Q0=self.Q0, R=self.R)
+
+
+_KEYS = tuple(f.name for f in dataclasses.fields(ControllerConfig) if f.name != "origin")
+
+
+def controller_config_from_dict(table: dict[str, Any], origin: str = "controller") -> ControllerConfig:
+    """Validate a parsed table (e.g. the [controller] table of an experiment file)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{origin}: must be a table")
+    for key in table:
+        if key not in _KEYS:
+            raise ConfigError(f"{origin}: unknown key '{key}'; expected one of {', '.join(_KEYS)}")
+    return ControllerConfig(**table, origin=origin)
+
+
+def load_controller_config(path: str | Path, table: str = "controller") -> ControllerConfig:
+    """Load the `table` table of a TOML file (an absent table gives the defaults)."""
+    file = Path(path)
+    try:
+        data = tomllib.loads(file.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"cannot read {file}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{file} is not valid TOML: {exc}") from None
+    return controller_config_from_dict(data.get(table, {}), origin=f"{file} [{table}]")

@@ -1,0 +1,269 @@
+"""Closed loop: the SQS-adaptive controller against the Python reference model.
+
+The plant is Fossen's model of `sqs_cosim.vehicle.dynamics.state_derivative`, integrated with
+RK4 at 1 ms inside each 10 ms controller period, the thruster commands held (zero-order hold)
+and turned into a wrench through `thrust_from_command` and the configuration matrix: what the
+plant FMU does. For speed the derivative is re-written here in plain floats with M^-1
+precomputed (`_fast_plant`); `test_fast_plant_is_the_reference_model` proves it equal to
+`state_derivative` to rounding. State and reference are compared at the same instant.
+
+Our choices (the paper's values are not in the text we have): helix r = 5 m, a = 0.05 rad/s,
+b = 0.05 m/s; nominal points every 5 s; six thrusters {2,3,4,6,7,8}; nominal model = true
+added mass and damping x 0.5; durations below (the adaptive cases run 90 s rather than the
+prototype's 150 s to keep this file fast: the 3x criterion holds with margin at 90 s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from sqs_cosim.controller.controller import SqsAdaptiveController
+from sqs_cosim.controller.design import design_controller
+from sqs_cosim.trajectory import Helix
+from sqs_cosim.vehicle.dynamics import mass_matrix, state_derivative
+from sqs_cosim.vehicle.kinematics import jacobian_inverse, wrap_angle
+from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.thrusters import configuration_matrix, installed_mask, thrust_from_command
+
+CONTROL_DT_S = 0.01
+PLANT_DT_S = 0.001
+SUBSTEPS = 10
+LAYOUT = "six"
+SPACING_S = 5.0
+HELIX = dict(radius_m=5.0, omega_rad_s=0.05, climb_m_s=0.05)
+INITIAL_ERROR = np.array([0.5, 0.5, 0.5, 0.1, 0.15, 0.2])  # m, m, m, rad, rad, rad
+
+
+def _fast_plant(params):
+    """(derivative, rk4) of M nu_dot + C(nu) nu + D(nu) nu + g(eta) = tau, eta_dot = J nu.
+
+    C(nu) nu = [omega x a; v x a + omega x b] with [a; b] = M nu (Fossen Eq. 3.46 for the
+    whole M = M_RB + M_A: C is linear in M), D diagonal, g of Fossen Eq. 4.6. No current.
+    """
+    M = mass_matrix(params)
+    (m00, m01, m02, m03, m04, m05), (m10, m11, m12, m13, m14, m15), \
+        (m20, m21, m22, m23, m24, m25), (m30, m31, m32, m33, m34, m35), \
+        (m40, m41, m42, m43, m44, m45), (m50, m51, m52, m53, m54, m55) = M.tolist()
+    (i00, i01, i02, i03, i04, i05), (i10, i11, i12, i13, i14, i15), \
+        (i20, i21, i22, i23, i24, i25), (i30, i31, i32, i33, i34, i35), \
+        (i40, i41, i42, i43, i44, i45), (i50, i51, i52, i53, i54, i55) = np.linalg.inv(M).tolist()
+    l0, l1, l2, l3, l4, l5 = (-params.linear_damping).tolist()
+    q0, q1, q2, q3, q4, q5 = (-params.quadratic_damping).tolist()
+    W, B = params.weight_n, params.buoyancy_n
+    D = W - B
+    X = float(params.r_g_m[0] * W - params.r_b_m[0] * B)
+    Y = float(params.r_g_m[1] * W - params.r_b_m[1] * B)
+    Z = float(params.r_g_m[2] * W - params.r_b_m[2] * B)
+    cos, sin, fabs = math.cos, math.sin, math.fabs
+
+    def deriv(phi, th, psi, u, v, w, p, q, r, t0, t1, t2, t3, t4, t5):
+        cf, sf, ct, st, cp, sp = cos(phi), sin(phi), cos(th), sin(th), cos(psi), sin(psi)
+        a0 = m00 * u + m01 * v + m02 * w + m03 * p + m04 * q + m05 * r
+        a1 = m10 * u + m11 * v + m12 * w + m13 * p + m14 * q + m15 * r
+        a2 = m20 * u + m21 * v + m22 * w + m23 * p + m24 * q + m25 * r
+        b0 = m30 * u + m31 * v + m32 * w + m33 * p + m34 * q + m35 * r
+        b1 = m40 * u + m41 * v + m42 * w + m43 * p + m44 * q + m45 * r
+        b2 = m50 * u + m51 * v + m52 * w + m53 * p + m54 * q + m55 * r
+        ctcf, ctsf = ct * cf, ct * sf
+        f0 = t0 - (q * a2 - r * a1 + (l0 + q0 * fabs(u)) * u + D * st)
+        f1 = t1 - (r * a0 - p * a2 + (l1 + q1 * fabs(v)) * v - D * ctsf)
+        f2 = t2 - (p * a1 - q * a0 + (l2 + q2 * fabs(w)) * w - D * ctcf)
+        f3 = t3 - (v * a2 - w * a1 + q * b2 - r * b1 + (l3 + q3 * fabs(p)) * p - Y * ctcf + Z * ctsf)
+        f4 = t4 - (w * a0 - u * a2 + r * b0 - p * b2 + (l4 + q4 * fabs(q)) * q + Z * st + X * ctcf)
+        f5 = t5 - (u * a1 - v * a0 + p * b1 - q * b0 + (l5 + q5 * fabs(r)) * r - X * ctsf - Y * st)
+        return (
+            cp * ct * u + (-sp * cf + cp * st * sf) * v + (sp * sf + cp * cf * st) * w,
+            sp * ct * u + (cp * cf + sf * st * sp) * v + (-cp * sf + st * sp * cf) * w,
+            -st * u + ctsf * v + ctcf * w,
+            p + (sf * q + cf * r) * st / ct,
+            cf * q - sf * r,
+            (sf * q + cf * r) / ct,
+            i00 * f0 + i01 * f1 + i02 * f2 + i03 * f3 + i04 * f4 + i05 * f5,
+            i10 * f0 + i11 * f1 + i12 * f2 + i13 * f3 + i14 * f4 + i15 * f5,
+            i20 * f0 + i21 * f1 + i22 * f2 + i23 * f3 + i24 * f4 + i25 * f5,
+            i30 * f0 + i31 * f1 + i32 * f2 + i33 * f3 + i34 * f4 + i35 * f5,
+            i40 * f0 + i41 * f1 + i42 * f2 + i43 * f3 + i44 * f4 + i45 * f5,
+            i50 * f0 + i51 * f1 + i52 * f2 + i53 * f3 + i54 * f4 + i55 * f5,
+        )
+
+    def rk4(state, tau, h, n_steps):
+        """n_steps classical RK4 steps of h with tau held; a new 12-tuple."""
+        s = list(state)
+        h2, h6 = 0.5 * h, h / 6.0
+        for _ in range(n_steps):
+            k1 = deriv(*s[3:], *tau)
+            k2 = deriv(*[s[j] + h2 * k1[j] for j in range(3, 12)], *tau)
+            k3 = deriv(*[s[j] + h2 * k2[j] for j in range(3, 12)], *tau)
+            k4 = deriv(*[s[j] + h * k3[j] for j in range(3, 12)], *tau)
+            s = [s[j] + h6 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j]) for j in range(12)]
+        return tuple(s)
+
+    return deriv, rk4
+
+
+def test_fast_plant_is_the_reference_model():
+    params = load_vehicle()
+    deriv, rk4 = _fast_plant(params)
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        x = np.concatenate([rng.normal(size=3), rng.uniform(-1.0, 1.0, 3), rng.normal(size=6)])
+        tau = rng.normal(scale=20.0, size=6)
+        np.testing.assert_allclose(deriv(*x[3:], *tau), state_derivative(params, x, tau), atol=1e-12)
+    # One RK4 step against RK4 written directly on state_derivative.
+    h = PLANT_DT_S
+    k1 = state_derivative(params, x, tau)
+    k2 = state_derivative(params, x + 0.5 * h * k1, tau)
+    k3 = state_derivative(params, x + 0.5 * h * k2, tau)
+    k4 = state_derivative(params, x + h * k3, tau)
+    np.testing.assert_allclose(rk4(tuple(x), tuple(tau), h, 1), x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4),
+                               atol=1e-13)
+
+
+@dataclasses.dataclass
+class Run:
+    gamma: float
+    gamma_i: np.ndarray
+    t_s: np.ndarray
+    pos_err_m: np.ndarray  # (n, 3), reference minus state at the same instant
+    ang_err_rad: np.ndarray  # (n, 3), wrapped
+    n_saturated_steps: int
+    theta_hat: np.ndarray
+
+    def rms_final_third_m(self) -> float:
+        k = int(math.ceil(2 * len(self.t_s) / 3))
+        return float(np.sqrt(np.mean(np.sum(self.pos_err_m[k:] ** 2, axis=1))))
+
+    def pos_norm_m(self) -> np.ndarray:
+        return np.linalg.norm(self.pos_err_m, axis=1)
+
+
+def simulate(factor, adaptation_gain, duration_s, initial_error=None, **controller_kw) -> Run:
+    """Helix tracking: controller at 10 ms, RK4 plant at 1 ms, commands held in between."""
+    true = load_vehicle()
+    nominal = true.scaled(factor, factor)
+    helix = Helix(**HELIX)
+    design = design_controller(helix, nominal, duration_s, SPACING_S)
+    ctrl = SqsAdaptiveController(design, nominal, layout=LAYOUT, adaptation_gain=adaptation_gain,
+                                 dt_s=CONTROL_DT_S, **controller_kw)
+    _, rk4 = _fast_plant(true)
+    T = configuration_matrix(true, LAYOUT)
+    mask = installed_mask(true, LAYOUT)
+    eta0, eta_dot0, _ = helix.evaluate(0.0)
+    nu0 = jacobian_inverse(eta0) @ eta_dot0
+    if initial_error is not None:
+        eta0 = eta0 - initial_error  # error = reference - state = initial_error
+    state = tuple(np.concatenate([eta0, nu0]).tolist())
+    n = int(round(duration_s / CONTROL_DT_S))
+    t = np.arange(n + 1) * CONTROL_DT_S
+    pos_err = np.empty((n + 1, 3))
+    ang_err = np.empty((n + 1, 3))
+    saturated = 0
+    for k in range(n + 1):
+        x = np.array(state)
+        eta_r = helix.eta(t[k])
+        pos_err[k] = eta_r[:3] - x[:3]
+        ang_err[k] = wrap_angle(eta_r[3:] - x[3:6])
+        if k == n:
+            break
+        eta = x[:6].copy()
+        eta[3:] = wrap_angle(eta[3:])  # as a real vehicle reports its attitude
+        out = ctrl.step(t[k], eta, x[6:])
+        saturated += out.saturated
+        tau = T @ thrust_from_command(true, out.commands[mask])
+        state = rk4(state, tuple(tau.tolist()), PLANT_DT_S, SUBSTEPS)
+    return Run(design.gamma, design.gamma_i.copy(), t, pos_err, ang_err, saturated, ctrl.theta_hat)
+
+
+def test_exact_model_without_adaptation_tracks_to_sub_millimetre():
+    run = simulate(1.0, 0.0, 30.0)
+    print(f"\nexact, Gamma=0: gamma={run.gamma:.2f}, max |e|={run.pos_norm_m().max() * 1e3:.4f} mm, "
+          f"rms final third={run.rms_final_third_m() * 1e3:.4f} mm")
+    assert 56.0 < run.gamma_i.min() <= run.gamma_i.max() < 58.0
+    assert run.pos_norm_m().max() < 1e-3
+    assert np.abs(run.ang_err_rad).max() < 1e-3
+    assert run.n_saturated_steps == 0
+
+
+def test_exact_model_recovers_from_an_initial_error():
+    run = simulate(1.0, 0.0, 30.0, initial_error=INITIAL_ERROR)
+    e0 = np.linalg.norm(INITIAL_ERROR[:3])
+    final = run.pos_norm_m()[-100:].max()
+    print(f"\nexact, Gamma=0, e0={e0:.3f} m: final |e|={final * 1e3:.4f} mm, "
+          f"saturated steps={run.n_saturated_steps}")
+    assert run.pos_norm_m()[0] == pytest.approx(e0)
+    assert final < 0.01 * e0
+    assert np.abs(run.ang_err_rad[-100:]).max() < 0.01 * np.abs(INITIAL_ERROR[3:]).max()
+
+
+ADAPTIVE_DURATION_S = 90.0
+
+
+@pytest.fixture(scope="module")
+def half_model_runs():
+    return {gain: simulate(0.5, gain, ADAPTIVE_DURATION_S) for gain in (0.0, 2e3, 5e3)}
+
+
+def test_half_model_without_adaptation_has_a_bounded_steady_error(half_model_runs):
+    run = half_model_runs[0.0]
+    rms = run.rms_final_third_m()
+    k = 2 * len(run.t_s) // 3
+    final = run.pos_norm_m()[k:]
+    print(f"\n50 %, Gamma=0: gamma={run.gamma:.2f}, rms final third={rms * 1e3:.3f} mm")
+    assert 58.0 < run.gamma_i.min() <= run.gamma_i.max() < 61.0
+    assert 0.5e-3 < rms < 10e-3  # a steady error of millimetres (prototype: 2.5 mm)
+    assert final.max() - final.min() < 0.2 * rms  # steady, not growing
+    np.testing.assert_array_equal(run.theta_hat, np.zeros(18))
+
+
+def test_adaptation_cuts_the_steady_error(half_model_runs):
+    base = half_model_runs[0.0].rms_final_third_m()
+    run = half_model_runs[2e3]
+    rms = run.rms_final_third_m()
+    print(f"\n50 %, Gamma=2e3: rms final third={rms * 1e3:.3f} mm ({base / rms:.1f}x less than Gamma=0)")
+    assert rms * 3.0 <= base
+    assert run.n_saturated_steps == 0
+
+
+def test_large_adaptation_gain_stays_stable(half_model_runs):
+    base = half_model_runs[0.0].rms_final_third_m()
+    run = half_model_runs[5e3]
+    rms = run.rms_final_third_m()
+    n = len(run.t_s)
+    print(f"\n50 %, Gamma=5e3: rms final third={rms * 1e3:.3f} mm ({base / rms:.1f}x less than Gamma=0)")
+    assert rms * 3.0 <= base
+    assert np.all(np.isfinite(run.theta_hat)) and np.abs(run.theta_hat).max() < 100.0
+    # Not growing: the last sixth is no worse than the sixth before it.
+    sixth = n // 6
+    assert run.pos_norm_m()[-sixth:].max() <= 1.1 * run.pos_norm_m()[-2 * sixth:-sixth].max()
+    assert run.n_saturated_steps == 0
+
+
+def test_adaptation_from_an_initial_error_needs_the_saturation_freeze():
+    """Vehicle displaced by +INITIAL_ERROR (error = -INITIAL_ERROR): the thrusters saturate
+    for ~0.25 s; with Theta_hat frozen meanwhile the loop converges, without it Theta_hat
+    winds up and the loop diverges (see `SqsAdaptiveController`)."""
+    e0 = np.linalg.norm(INITIAL_ERROR[:3])
+    frozen = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR)
+    final = frozen.pos_norm_m()[-100:].max()
+    print(f"\n50 %, Gamma=2e3, e0={e0:.3f} m, freeze on saturation: final |e|={final * 1e3:.3f} mm, "
+          f"saturated steps={frozen.n_saturated_steps}")
+    assert frozen.n_saturated_steps > 0
+    assert final < 0.01 * e0
+    free = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR,
+                    freeze_adaptation_on_saturation=False)
+    assert free.pos_norm_m()[-100:].max() > 0.5 * e0
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known limitation: from error = +INITIAL_ERROR with 40 N thrusters, Theta_hat of the yaw "
+    "damping winds up to ~60 in the unsaturated moments of the transient and the loop settles "
+    "in saturation with a 64 mm / 0.7 rad error; freezing on saturation is not enough here. "
+    "Needs parameter projection or an adaptation dead zone (not in the paper)."))
+def test_adaptation_from_the_opposite_initial_error():
+    e0 = np.linalg.norm(INITIAL_ERROR[:3])
+    run = simulate(0.5, 2e3, 30.0, initial_error=INITIAL_ERROR)
+    assert run.pos_norm_m()[-100:].max() < 0.01 * e0
