@@ -6,6 +6,7 @@ import argparse
 import importlib
 
 BENCHMARKS = {
+    "controller": "bench.controller",
     "fmu": "bench.fmu",
 }
 

@@ -11,6 +11,8 @@ import sys
 
 from . import __version__
 from .commands import fmu as fmu_commands
+from .commands import paper as paper_commands
+from .commands import run as run_commands
 from .errors import SqsCosimError
 
 EXIT_USER_ERROR = 2
@@ -24,6 +26,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"sqs-cosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     fmu_commands.register(sub)
+    run_commands.register(sub)
+    paper_commands.register(sub)
     return parser
 
 

@@ -132,6 +132,9 @@ class Run:
     ang_err_rad: np.ndarray  # (n, 3), wrapped
     n_saturated_steps: int
     theta_hat: np.ndarray
+    theta_lowest: np.ndarray  # (18,) smallest Theta_hat used over the run, per component
+    theta_highest: np.ndarray
+    box: tuple[np.ndarray, np.ndarray] | None  # the controller's projection box
 
     def rms_final_third_m(self) -> float:
         k = int(math.ceil(2 * len(self.t_s) / 3))
@@ -162,6 +165,7 @@ def simulate(factor, adaptation_gain, duration_s, initial_error=None, **controll
     pos_err = np.empty((n + 1, 3))
     ang_err = np.empty((n + 1, 3))
     saturated = 0
+    lowest = highest = ctrl.theta_hat
     for k in range(n + 1):
         x = np.array(state)
         eta_r = helix.eta(t[k])
@@ -173,9 +177,13 @@ def simulate(factor, adaptation_gain, duration_s, initial_error=None, **controll
         eta[3:] = wrap_angle(eta[3:])  # as a real vehicle reports its attitude
         out = ctrl.step(t[k], eta, x[6:])
         saturated += out.saturated
+        lowest, highest = np.minimum(lowest, out.theta_hat), np.maximum(highest, out.theta_hat)
         tau = T @ thrust_from_command(true, out.commands[mask])
         state = rk4(state, tuple(tau.tolist()), PLANT_DT_S, SUBSTEPS)
-    return Run(design.gamma, design.gamma_i.copy(), t, pos_err, ang_err, saturated, ctrl.theta_hat)
+    theta = ctrl.theta_hat
+    lowest, highest = np.minimum(lowest, theta), np.maximum(highest, theta)
+    return Run(design.gamma, design.gamma_i.copy(), t, pos_err, ang_err, saturated, theta,
+               lowest, highest, ctrl.theta_box)
 
 
 def test_exact_model_without_adaptation_tracks_to_sub_millimetre():
@@ -242,28 +250,73 @@ def test_large_adaptation_gain_stays_stable(half_model_runs):
     assert run.n_saturated_steps == 0
 
 
-def test_adaptation_from_an_initial_error_needs_the_saturation_freeze():
-    """Vehicle displaced by +INITIAL_ERROR (error = -INITIAL_ERROR): the thrusters saturate
-    for ~0.25 s; with Theta_hat frozen meanwhile the loop converges, without it Theta_hat
-    winds up and the loop diverges (see `SqsAdaptiveController`)."""
+def test_without_projection_adaptation_from_an_initial_error_needs_the_saturation_freeze():
+    """The paper's law (no projection), vehicle displaced by +INITIAL_ERROR (error =
+    -INITIAL_ERROR): the thrusters saturate for ~0.25 s; with Theta_hat frozen meanwhile the
+    loop converges, without it Theta_hat winds up and the loop diverges."""
     e0 = np.linalg.norm(INITIAL_ERROR[:3])
-    frozen = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR)
+    frozen = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR, theta_bound_factor=None)
     final = frozen.pos_norm_m()[-100:].max()
-    print(f"\n50 %, Gamma=2e3, e0={e0:.3f} m, freeze on saturation: final |e|={final * 1e3:.3f} mm, "
-          f"saturated steps={frozen.n_saturated_steps}")
+    print(f"\n50 %, Gamma=2e3, e0={e0:.3f} m, no projection, freeze on saturation: "
+          f"final |e|={final * 1e3:.3f} mm, saturated steps={frozen.n_saturated_steps}")
     assert frozen.n_saturated_steps > 0
     assert final < 0.01 * e0
-    free = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR,
+    free = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR, theta_bound_factor=None,
                     freeze_adaptation_on_saturation=False)
     assert free.pos_norm_m()[-100:].max() > 0.5 * e0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known limitation: from error = +INITIAL_ERROR with 40 N thrusters, Theta_hat of the yaw "
-    "damping winds up to ~60 in the unsaturated moments of the transient and the loop settles "
-    "in saturation with a 64 mm / 0.7 rad error; freezing on saturation is not enough here. "
-    "Needs parameter projection or an adaptation dead zone (not in the paper)."))
 def test_adaptation_from_the_opposite_initial_error():
+    """Error = +INITIAL_ERROR: without projection (freeze on), Theta_hat of the yaw damping
+    winds up to ~60 in the unsaturated moments of the transient and the loop settles in
+    saturation (64 mm / 0.74 rad); the projection (default theta_bound_factor = 3) keeps
+    Theta_hat in its box and the loop converges."""
     e0 = np.linalg.norm(INITIAL_ERROR[:3])
     run = simulate(0.5, 2e3, 30.0, initial_error=INITIAL_ERROR)
-    assert run.pos_norm_m()[-100:].max() < 0.01 * e0
+    final = run.pos_norm_m()[-100:].max()
+    print(f"\n50 %, Gamma=2e3, e0=+{e0:.3f} m, projection: final |e|={final * 1e3:.3f} mm, "
+          f"saturated steps={run.n_saturated_steps}")
+    assert final < 0.01 * e0
+    assert np.abs(run.ang_err_rad[-100:]).max() < 0.01 * np.abs(INITIAL_ERROR[3:]).max()
+
+
+PROJECTED_DURATION_S = 60.0
+
+
+@pytest.fixture(scope="module")
+def projected_runs():
+    """Projection on (default box, freeze on), both signs of the initial error, two gains."""
+    return {(sign, gain): simulate(0.5, gain, PROJECTED_DURATION_S, initial_error=sign * INITIAL_ERROR)
+            for sign in (1.0, -1.0) for gain in (2e3, 5e3)}
+
+
+def _check_converged_in_box(run, label):
+    n = run.pos_norm_m()
+    after = run.t_s >= 20.0
+    lower, upper = run.box
+    print(f"\n{label}: rms final third={run.rms_final_third_m() * 1e3:.3f} mm, max |e| after 20 s="
+          f"{n[after].max() * 1e3:.3f} mm, final |e|={n[-1] * 1e3:.3f} mm, final angle error="
+          f"{np.abs(run.ang_err_rad[-1]).max():.2e} rad, Theta_hat in "
+          f"[{run.theta_lowest.min():.3f}, {run.theta_highest.max():.3f}], "
+          f"saturated steps={run.n_saturated_steps}")
+    assert np.all(np.isfinite(n))
+    assert n[-100:].max() < 0.01  # < 1 cm over the last second
+    assert np.abs(run.ang_err_rad[-100:]).max() < 0.01
+    assert n[after].max() < 0.01  # no divergence after the transient
+    assert np.all(run.theta_lowest >= lower) and np.all(run.theta_highest <= upper)
+
+
+@pytest.mark.parametrize("gain", [2e3, 5e3])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_projection_converges_from_either_sign_of_initial_error(projected_runs, sign, gain):
+    run = projected_runs[(sign, gain)]
+    assert run.n_saturated_steps > 0  # the transient does saturate the thrusters
+    _check_converged_in_box(run, f"50 %, Gamma={gain:.0f}, error={'+' if sign > 0 else '-'}E0, "
+                                 "projection + freeze")
+
+
+def test_projection_alone_is_enough():
+    """Without the saturation freeze the projection alone keeps the loop stable."""
+    run = simulate(0.5, 2e3, PROJECTED_DURATION_S, initial_error=INITIAL_ERROR,
+                   freeze_adaptation_on_saturation=False)
+    _check_converged_in_box(run, "50 %, Gamma=2000, error=+E0, projection, no freeze")

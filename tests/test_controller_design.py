@@ -279,6 +279,10 @@ def test_config_defaults_and_table():
     c = ControllerConfig()
     assert c.adaptation_gain == 2000.0 and c.dt_s == 0.01 and c.gamma_margin == 1.1
     assert c.nominal_added_mass_factor == 0.5 and c.nominal_damping_factor == 0.5
+    assert c.theta_bound_factor == 3.0 and c.freeze_adaptation_on_saturation is True
+    assert controller_config_from_dict({"theta_bound_factor": 2}).theta_bound_factor == 2.0
+    assert controller_config_from_dict({"theta_bound_factor": float("inf")}).theta_bound_factor \
+        == float("inf")
     np.testing.assert_array_equal(c.gamma_vector(), np.full(18, 2000.0))
     c2 = controller_config_from_dict({"adaptation_gain": list(range(18)), "layout": "six"})
     np.testing.assert_array_equal(c2.gamma_vector(), np.arange(18.0))
@@ -298,6 +302,11 @@ def test_config_defaults_and_table():
         ({"spacing_s": "5"}, "'spacing_s'"),
         ({"acceleration_source": "guess"}, "'acceleration_source'"),
         ({"gamma": 3.0}, "unknown key 'gamma'"),
+        ({"theta_bound_factor": 0.9}, "'theta_bound_factor'"),
+        ({"theta_bound_factor": "3"}, "'theta_bound_factor'"),
+        ({"theta_bound_factor": float("nan")}, "'theta_bound_factor'"),
+        ({"theta_bound_factor": True}, "'theta_bound_factor'"),
+        ({"freeze_adaptation_on_saturation": 1}, "'freeze_adaptation_on_saturation'"),
     ],
 )
 def test_config_errors_name_the_key(table, message):
@@ -314,6 +323,12 @@ def test_config_from_toml(tmp_path):
     c = load_controller_config(path)
     assert c.adaptation_gain == 5000.0 and c.spacing_s == 2.5 and c.layout == "six"
     assert c.choices().R[5, 5] == 2.0
+    path.write_text("[controller]\ntheta_bound_factor = inf\nfreeze_adaptation_on_saturation = false\n")
+    c = load_controller_config(path)
+    assert c.theta_bound_factor == float("inf") and c.freeze_adaptation_on_saturation is False
+    path.write_text("[controller]\ntheta_bound_factor = 0.5\n")
+    with pytest.raises(ConfigError, match=r"exp.toml \[controller\].*'theta_bound_factor'"):
+        load_controller_config(path)
     path.write_text("[controller]\nR = 0.0\n")
     with pytest.raises(ConfigError, match=r"exp.toml \[controller\].*'R'"):
         load_controller_config(path)

@@ -9,7 +9,11 @@ import numpy as np
 import pytest
 
 from sqs_cosim.controller.config import ControllerConfig
-from sqs_cosim.controller.controller import SqsAdaptiveController, build_controller
+from sqs_cosim.controller.controller import (
+    SqsAdaptiveController,
+    build_controller,
+    controller_from_config,
+)
 from sqs_cosim.controller.design import design_controller
 from sqs_cosim.controller.law import (
     LawSettings,
@@ -18,11 +22,12 @@ from sqs_cosim.controller.law import (
     adaptation_update,
     law_step,
     nominal_and_feedforward,
+    project_theta,
     tracking_errors,
 )
 from sqs_cosim.controller.model import NominalModel, unforced_acceleration
-from sqs_cosim.controller.regressor import regressor, theta_error
-from sqs_cosim.errors import ConfigError
+from sqs_cosim.controller.regressor import regressor, theta_box, theta_error
+from sqs_cosim.errors import ConfigError, SingularityError
 from sqs_cosim.trajectory import Helix
 from sqs_cosim.vehicle import dynamics
 from sqs_cosim.vehicle.kinematics import jacobian, jacobian_derivative, jacobian_inverse, wrap_angle
@@ -254,3 +259,183 @@ def test_build_controller_from_config(vehicle, helix):
     eta, nu = on_reference(helix, 0.0)
     out = ctrl.step(0.0, eta, nu)
     assert out.interval == 0 and not out.saturated
+    lower, upper = ctrl.theta_box
+    nominal = vehicle.scaled(0.5, 0.5)
+    p0 = np.concatenate([nominal.added_mass, nominal.linear_damping, nominal.quadratic_damping])
+    np.testing.assert_array_equal(upper, -p0)  # theta_bound_factor 3: [2 p0, -p0]
+    np.testing.assert_array_equal(lower, 2.0 * p0)
+    assert ctrl.freeze_adaptation_on_saturation
+    other = build_controller(
+        ControllerConfig(layout="six", spacing_s=10.0, theta_bound_factor=float("inf"),
+                         freeze_adaptation_on_saturation=False), vehicle, helix, duration_s=40.0)
+    assert other.theta_box is None and not other.freeze_adaptation_on_saturation
+    again = controller_from_config(ControllerConfig(layout="six", theta_bound_factor=2.0),
+                                   ctrl.design, ctrl.nominal, helix)
+    np.testing.assert_array_equal(again.theta_box[0], p0)
+    assert again.settings.adaptation_gain[0] == 2000.0 and again.layout == "six"
+
+
+# --- parameter projection ------------------------------------------------------------------
+
+def test_theta_box_is_the_physical_prior(vehicle, nominal):
+    """True derivative between 0 and c x nominal (same sign, at most c times the magnitude):
+    Theta = true - nominal in [-p0, (c - 1) p0] for the negative p0 of Fossen's signs."""
+    lower, upper = theta_box(nominal, 3.0)
+    p0 = np.concatenate([nominal.added_mass, nominal.linear_damping, nominal.quadratic_damping])
+    assert np.all(p0 < 0.0)
+    np.testing.assert_allclose(lower, 2.0 * p0)
+    np.testing.assert_allclose(upper, -p0)
+    assert lower[11] == pytest.approx(-0.07) and upper[11] == pytest.approx(0.035)  # N_r
+    theta = theta_error(vehicle, nominal)  # the 50 % model: true = 2 x nominal, inside
+    assert np.all(lower <= theta) and np.all(theta <= upper)
+    assert np.all(lower <= 0.0) and np.all(0.0 <= upper)  # the nominal model is inside
+    lower1, upper1 = theta_box(nominal, 1.0)  # c = 1: |true| <= |nominal|
+    np.testing.assert_array_equal(lower1, 0.0)
+    np.testing.assert_allclose(upper1, -p0)
+    # A zero nominal derivative pins its Theta to 0; a positive one flips the box.
+    other = dataclasses.replace(nominal, added_mass=np.array([0.0, 1.0, -1.0, -1.0, -1.0, -1.0]))
+    lo, hi = theta_box(other, 3.0)
+    assert (lo[0], hi[0]) == (0.0, 0.0) and (lo[1], hi[1]) == (-1.0, 2.0)
+    for bad in (0.5, float("nan"), float("inf")):
+        with pytest.raises(ValueError):
+            theta_box(nominal, bad)
+
+
+def test_projection_clips_a_component_beyond_its_bound_and_leaves_the_others():
+    lower = np.full(18, -1.0)
+    upper = np.full(18, 2.0)
+    theta = np.linspace(-0.9, 1.9, 18)  # all inside
+    theta[3], theta[7], theta[12] = 5.0, -3.0, 2.0  # above, below, on the bound
+    projected = project_theta(theta, lower, upper)
+    assert projected[3] == 2.0 and projected[7] == -1.0 and projected[12] == 2.0
+    inside = np.ones(18, dtype=bool)
+    inside[[3, 7]] = False
+    np.testing.assert_array_equal(projected[inside], theta[inside])  # bit for bit
+    np.testing.assert_array_equal(project_theta(theta, None, None), theta)  # no box
+    assert project_theta(theta, None, None) is not theta
+
+
+def test_law_step_projects_the_update(helix, nominal, design):
+    """A big error pushes Theta_hat out of the box: the law clips exactly those components."""
+    model = NominalModel.from_params(nominal)
+    lower, upper = theta_box(nominal, 3.0)
+    free = LawSettings(gamma=design.gamma, adaptation_gain=2e5, dt_s=DT_S)
+    boxed = LawSettings(gamma=design.gamma, adaptation_gain=2e5, dt_s=DT_S,
+                        theta_lower=lower, theta_upper=upper)
+    t = 7.0
+    eta, nu = on_reference(helix, t)
+    eta = eta + np.array([0.3, -0.2, 0.3, 0.05, -0.05, 0.1])
+    nu = nu + np.array([0.2, -0.1, 0.1, 0.2, -0.2, 0.3])
+    _, unprojected = law_step(t, eta, nu, LawState.initial(), design, model, helix, free)
+    terms, projected = law_step(t, eta, nu, LawState.initial(), design, model, helix, boxed)
+    out = (unprojected.theta_hat < lower) | (unprojected.theta_hat > upper)
+    assert out.any() and not out.all()
+    np.testing.assert_array_equal(projected.theta_hat,
+                                  np.clip(unprojected.theta_hat, lower, upper))
+    np.testing.assert_array_equal(projected.theta_hat[~out], unprojected.theta_hat[~out])
+    with pytest.raises(ConfigError, match="box"):
+        LawSettings(gamma=1.0, adaptation_gain=0.0, dt_s=DT_S, theta_lower=upper, theta_upper=lower)
+    with pytest.raises(ConfigError, match="both"):
+        LawSettings(gamma=1.0, adaptation_gain=0.0, dt_s=DT_S, theta_lower=lower)
+
+
+def test_controller_projection_options(helix, nominal, design):
+    far = np.array([3.0, 3.0, 3.0, 0.3, 0.3, 0.3])
+    eta, nu = on_reference(helix, 1.0)
+    nu = nu + 0.5
+    boxed = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e6,
+                                  freeze_adaptation_on_saturation=False)
+    free = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e6,
+                                 freeze_adaptation_on_saturation=False, theta_bound_factor=None)
+    assert free.theta_box is None
+    lower, upper = boxed.theta_box
+    np.testing.assert_array_equal(lower, theta_box(nominal, 3.0)[0])
+    for _ in range(3):
+        boxed.step(1.0, eta + far, nu)
+        free.step(1.0, eta + far, nu)
+    assert np.any(free.theta_hat < lower) or np.any(free.theta_hat > upper)
+    assert np.all(lower <= boxed.theta_hat) and np.all(boxed.theta_hat <= upper)
+    same = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e6,
+                                 freeze_adaptation_on_saturation=False, theta_bound_factor=math.inf)
+    assert same.theta_box is None
+    with pytest.raises(ConfigError, match="theta_bound_factor"):
+        SqsAdaptiveController(design, nominal, theta_bound_factor=0.5)
+    with pytest.raises(ConfigError, match="theta_hat0"):
+        SqsAdaptiveController(design, nominal, theta_hat0=np.full(18, 100.0))
+
+
+# --- the fast step ---------------------------------------------------------------------------
+
+def _assert_outputs_close(fast, ref, rtol=1e-12):
+    for field in dataclasses.fields(fast):
+        a, b = getattr(fast, field.name), getattr(ref, field.name)
+        if field.name in ("interval", "n_saturated", "t_s"):
+            assert a == b, field.name
+            continue
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        assert a.shape == b.shape, field.name
+        if field.name == "commands":
+            # command = sign(F) sqrt(|F| / F_max) is ill-conditioned near F = 0: compare the
+            # thrusts they stand for, F / F_max = command |command|, instead.
+            a, b = a * np.abs(a), b * np.abs(b)
+        scale = max(float(np.abs(b).max()), 1e-300)  # relative to the vector's size
+        assert float(np.abs(a - b).max()) <= rtol * scale, field.name
+
+
+@pytest.mark.parametrize(
+    "layout, source, freeze, bound",
+    [("six", "reference", True, 3.0), ("six", "measured", False, None),
+     ("heavy8", "reference", False, 3.0), ("heavy8", "measured", True, 2.5)],
+)
+def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze, bound):
+    """`step` (plain floats) against `step_reference` (law_step + actuate) from the same state,
+    over random states near and far from a helix and a lawnmower (some saturating)."""
+    from sqs_cosim.trajectory import Lawnmower
+
+    rng = np.random.default_rng(11)
+    gain = np.linspace(500.0, 5000.0, 18)
+    for trajectory in (Helix(5.0, 0.05, 0.05), Lawnmower(20.0, 5.0, 3, 0.5)):
+        d = design_controller(trajectory, nominal, 60.0, SPACING_S)
+        fast, ref = (SqsAdaptiveController(d, nominal, layout=layout, adaptation_gain=gain,
+                                           trajectory=trajectory, acceleration_source=source,
+                                           freeze_adaptation_on_saturation=freeze,
+                                           theta_bound_factor=bound) for _ in range(2))
+        n_saturated = 0
+        for k in range(150):
+            t = float(rng.uniform(-1.0, 65.0))
+            eta, nu = on_reference(trajectory, t)
+            scale = 0.3 if k % 5 == 0 else 0.01
+            eta = eta + rng.normal(scale=scale, size=6)
+            eta[5] = float(wrap_angle(eta[5]))
+            nu = nu + rng.normal(scale=scale, size=6)
+            # The same state for both; a last nu one period ago for 'measured'.
+            fast.state = ref.state = LawState(fast.theta_hat,
+                                              nu_prev=nu - rng.normal(scale=1e-3, size=6))
+            out_fast, out_ref = fast.step(t, eta, nu), ref.step_reference(t, eta, nu)
+            _assert_outputs_close(out_fast, out_ref)
+            np.testing.assert_allclose(fast.theta_hat, ref.theta_hat, rtol=1e-12, atol=1e-13)
+            np.testing.assert_array_equal(fast.state.nu_prev, nu)
+            n_saturated += out_fast.saturated
+        assert 0 < n_saturated < 150
+        assert np.abs(fast.theta_hat).max() > 0.0
+
+
+def test_fast_step_is_deterministic_and_accepts_lists(helix, nominal, design):
+    a = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3)
+    b = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3)
+    eta, nu = on_reference(helix, 4.0)
+    eta = eta + 0.02
+    for k in range(5):
+        oa = a.step(4.0 + k * DT_S, eta, nu)
+        ob = b.step(4.0 + k * DT_S, eta.tolist(), tuple(nu.tolist()))
+        for field in dataclasses.fields(oa):
+            assert np.array_equal(getattr(oa, field.name), getattr(ob, field.name)), field.name
+    oa.commands[:] = 7.0  # outputs are fresh arrays: changing one changes nothing else
+    assert not np.array_equal(a.step(5.0, eta, nu).commands, oa.commands)
+    with pytest.raises(ConfigError, match="6 values"):
+        a.step(5.0, eta[:5], nu)
+    upright = eta.copy()
+    upright[4] = math.pi / 2  # the Euler singularity: both paths refuse it
+    for step in (a.step, a.step_reference):
+        with pytest.raises(SingularityError):
+            step(5.0, upright, nu)

@@ -8,7 +8,9 @@ One job per module:
 - `sqs_design`: simultaneous quadratic stabilization (Eqs. 4, 6-9): W and gamma_i.
 - `design`: the offline design along a trajectory (`Design`, save/load).
 - `regressor`: Phi, linear in the 18 hydrodynamic parameter errors Theta.
-- `law`: the online law (Eqs. 20, 24, 32, 40, 42, 44), one pure step.
+- `law`: the online law (Eqs. 20, 24, 32, 40, 42, 44), one pure step, with optional
+  projection of Theta_hat onto a box (`regressor.theta_box`).
+- `fast`: the same step in plain floats with precomputed constants (what `step` runs).
 - `controller`: `SqsAdaptiveController`, the stateful object around the law.
 - `config`: `ControllerConfig`, validated settings loadable from TOML.
 """

@@ -12,6 +12,13 @@ Keys of the table (all optional; defaults in brackets):
     acceleration_source   "reference" or "measured" (see `law`)                    ["reference"]
     F, Q0, R              SQS choices (scalar times I6 or 6x6): Hurwitz, negative
                           definite, positive definite                              [-1, -2, 1]
+    theta_bound_factor    c >= 1 of the parameter projection: each true hydrodynamic
+                          derivative is assumed to have the nominal one's sign and at most
+                          c times its magnitude, which bounds Theta_hat to a box (see
+                          `regressor.theta_box`, `law`); inf turns projection off  [3.0]
+    freeze_adaptation_on_saturation
+                          true: no Theta_hat update in a step where a thruster command
+                          saturates (see `controller.SqsAdaptiveController`)      [true]
 
 Every error is a ConfigError naming the key.
 """
@@ -53,6 +60,8 @@ class ControllerConfig:
     F: Any = -1.0
     Q0: Any = -2.0
     R: Any = 1.0
+    theta_bound_factor: float = 3.0
+    freeze_adaptation_on_saturation: bool = True
     origin: str = dataclasses.field(default="controller", compare=False)
 
     def __post_init__(self) -> None:
@@ -77,6 +86,19 @@ class ControllerConfig:
         if margin <= 1.0:
             raise ConfigError(f"{o}: 'gamma_margin' must be > 1, got {margin!r}")
         object.__setattr__(self, "gamma_margin", margin)
+        bound = self.theta_bound_factor
+        if (isinstance(bound, bool) or not isinstance(bound, (int, float)) or math.isnan(bound)
+                or bound < 1.0):
+            raise ConfigError(
+                f"{o}: 'theta_bound_factor' must be a number >= 1 (inf: no projection), "
+                f"got {bound!r}"
+            )
+        object.__setattr__(self, "theta_bound_factor", float(bound))
+        if not isinstance(self.freeze_adaptation_on_saturation, bool):
+            raise ConfigError(
+                f"{o}: 'freeze_adaptation_on_saturation' must be true or false, "
+                f"got {self.freeze_adaptation_on_saturation!r}"
+            )
         if not isinstance(self.layout, str) or not self.layout:
             raise ConfigError(f"{o}: 'layout' must be a layout name, got {self.layout!r}")
         if self.acceleration_source not in ACCELERATION_SOURCES:

@@ -6,12 +6,14 @@
     out.commands                        # 8 thruster commands in [-1, 1], 0 where uninstalled
 
 `build_controller(config, vehicle, trajectory, duration_s)` makes the nominal model from the
-true vehicle and the config's factors, runs the offline design and builds the controller.
+true vehicle and the config's factors, runs the offline design and builds the controller;
+`controller_from_config(config, design, nominal, trajectory)` builds it for a given design.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -22,7 +24,9 @@ from ..vehicle.thrusters import allocation_matrix, installed_mask
 from .config import ControllerConfig
 from .design import Design, design_controller
 from .law import LawSettings, LawState, actuate, law_step
+from .fast import FastLaw
 from .model import NominalModel
+from .regressor import N_THETA, theta_box
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,14 +67,32 @@ class SqsAdaptiveController:
     design: the offline `Design` (made for `nominal`); nominal: the controller's nominal
     vehicle model; trajectory: the reference (default: rebuilt from the design's spec; if
     given, its spec must equal the design's); layout: installed thrusters; adaptation_gain:
-    Gamma (scalar or 18 values); dt_s: the controller period used to integrate Theta_hat.
+    Gamma (scalar or 18 values); dt_s: the controller period used to integrate Theta_hat;
+    theta_hat0: the initial estimate (default 0, the nominal model; inside the box below).
 
-    freeze_adaptation_on_saturation (default True; our addition, not in the paper): in a step
-    where any thruster command saturates, Theta_hat is not updated. The paper's analysis
-    assumes the wrench is delivered; when it is not, the tracking error stays large and the
-    update (proportional to it) winds Theta_hat up. In our runs (helix, 50 % model,
-    Gamma = 2e3, 0.77 m initial error, six thrusters of 40 N) the loop diverged without this
-    and converged with it; with forces applied directly (no saturation) it converged either way.
+    Two additions of ours, not in the paper, for the case its analysis leaves out: thrusters
+    that saturate, so that the wrench asked for is not delivered, the tracking error stays
+    large and the update (proportional to it) winds Theta_hat up.
+
+    theta_bound_factor (default 3.0; None or inf: off): parameter projection (Ioannou & Sun,
+    "Robust Adaptive Control", Sec. 8.5). Theta_hat is kept in the box of `regressor.theta_box`:
+    every true derivative has the nominal one's sign and at most theta_bound_factor times its
+    magnitude. The update is clipped to the box componentwise after each Euler step (the
+    discrete projection for a box and diagonal Gamma), which keeps the Lyapunov argument and
+    bounds Theta_hat whatever happens. Needs theta_bound_factor >= 1 / (nominal factor) for
+    the true Theta to be inside (2 for the 50 % model).
+
+    freeze_adaptation_on_saturation (default True): in a step where any thruster command
+    saturates, Theta_hat is not updated (conditional integration). Helix, 50 % model, six
+    40 N thrusters, errors of +-(0.5 m, 0.1-0.2 rad), Gamma = 2e3 and 5e3, 60 s: without
+    projection the loop diverges without the freeze in every case and, with it, still settles
+    in saturation from some initial errors (up to 147 mm, 0.74 rad); with projection it ends
+    within 0.2-1.3 mm with or without the freeze, neither consistently better (the freeze is
+    kept as a second line of defence, e.g. for runs with projection off).
+
+    `step` evaluates the law with `fast.FastLaw` (plain floats, precomputed constants);
+    `step_reference` does the same step with the pure functions of `law`, the readable
+    statement of the law. They agree to rounding and share the state.
     """
 
     def __init__(
@@ -84,6 +106,7 @@ class SqsAdaptiveController:
         acceleration_source: str = "reference",
         theta_hat0: np.ndarray | None = None,
         freeze_adaptation_on_saturation: bool = True,
+        theta_bound_factor: float | None = 3.0,
     ) -> None:
         if not design.matches(nominal):
             raise ConfigError(
@@ -99,29 +122,92 @@ class SqsAdaptiveController:
         self.model = NominalModel.from_params(nominal)
         self.trajectory = trajectory
         self.layout = layout
+        if theta_bound_factor is None or theta_bound_factor == math.inf:
+            lower = upper = None
+        else:
+            try:
+                lower, upper = theta_box(nominal, theta_bound_factor)
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    f"controller: 'theta_bound_factor' must be a number >= 1 (or None / inf for "
+                    f"no projection), got {theta_bound_factor!r}"
+                ) from None
+        self.theta_bound_factor = theta_bound_factor
         self.settings = LawSettings(
             gamma=design.gamma, adaptation_gain=adaptation_gain, dt_s=dt_s,
-            acceleration_source=acceleration_source,
+            acceleration_source=acceleration_source, theta_lower=lower, theta_upper=upper,
         )
         self._allocation = allocation_matrix(nominal, layout)
         self._installed = installed_mask(nominal, layout)
-        self._theta_hat0 = theta_hat0
+        initial = LawState.initial(theta_hat0)
+        if lower is not None and (np.any(initial.theta_hat < lower)
+                                  or np.any(initial.theta_hat > upper)):
+            raise ConfigError(
+                "controller: theta_hat0 is outside the box of 'theta_bound_factor' (see "
+                "regressor.theta_box)"
+            )
+        self._theta_hat0 = initial.theta_hat.copy()
         self.freeze_adaptation_on_saturation = bool(freeze_adaptation_on_saturation)
-        self.state = LawState.initial(theta_hat0)
+        self._fast = FastLaw(design, self.model, nominal, self.settings, self._allocation,
+                             self._installed)
+        self.reset()
+
+    @property
+    def theta_box(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lower, upper) of the projection, or None without projection."""
+        if not self.settings.projects:
+            return None
+        return self.settings.theta_lower.copy(), self.settings.theta_upper.copy()
 
     def reset(self) -> None:
-        """Back to the initial estimate."""
-        self.state = LawState.initial(self._theta_hat0)
+        """Back to the initial estimate (and no last nu)."""
+        self._theta = self._theta_hat0.tolist()
+        self._nu_prev = None
+
+    @property
+    def state(self) -> LawState:
+        """The law's state (theta_hat, nu_prev) as a `LawState` (a snapshot)."""
+        nu_prev = None if self._nu_prev is None else np.array(self._nu_prev)
+        return LawState(theta_hat=np.array(self._theta), nu_prev=nu_prev)
+
+    @state.setter
+    def state(self, value: LawState) -> None:
+        theta = np.asarray(value.theta_hat, dtype=float)
+        if theta.shape != (N_THETA,):
+            raise ConfigError(f"controller: theta_hat must have {N_THETA} values")
+        self._theta = theta.tolist()
+        self._nu_prev = None if value.nu_prev is None else np.asarray(value.nu_prev, float).tolist()
 
     @property
     def theta_hat(self) -> np.ndarray:
-        return self.state.theta_hat.copy()
+        return np.array(self._theta)
 
     def step(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> ControllerOutput:
         """Thruster commands for the state (eta, nu) measured at time t_s."""
-        theta_used = self.state.theta_hat
+        eta_l = eta.tolist() if type(eta) is np.ndarray else [float(e) for e in eta]
+        nu_l = nu.tolist() if type(nu) is np.ndarray else [float(n) for n in nu]
+        if len(eta_l) != 6 or len(nu_l) != 6:
+            raise ConfigError("controller: eta and nu must have 6 values each")
+        theta_used = self._theta
+        (i, eta_err, eta_dot_err, tau_r, tau_ff, tau_fb, tau_theta, tau_breve, v1, theta_next,
+         tau_body, commands, thrust, n_saturated) = self._fast.step(
+            t_s, eta_l, nu_l, theta_used, self._nu_prev, self.trajectory)
+        if not (n_saturated and self.freeze_adaptation_on_saturation):
+            self._theta = theta_next
+        self._nu_prev = nu_l
+        array = np.array
+        return ControllerOutput(
+            float(t_s), i, array(commands), array(thrust), array(tau_body), array(tau_r),
+            array(tau_ff), array(tau_fb), array(tau_theta), array(tau_breve), array(theta_used),
+            array(eta_err), array(eta_dot_err), v1, n_saturated,
+        )
+
+    def step_reference(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> ControllerOutput:
+        """`step` by the pure functions `law.law_step` and `law.actuate` (slow, readable)."""
+        state = self.state
+        theta_used = state.theta_hat
         terms, new_state = law_step(
-            t_s, eta, nu, self.state, self.design, self.model, self.trajectory, self.settings
+            t_s, eta, nu, state, self.design, self.model, self.trajectory, self.settings
         )
         act = actuate(self.model, self.nominal, np.asarray(eta, dtype=float), terms.tau_breve,
                       self._allocation, self._installed)
@@ -152,6 +238,20 @@ def nominal_params(config: ControllerConfig, vehicle: VehicleParams) -> VehicleP
     return vehicle.scaled(config.nominal_added_mass_factor, config.nominal_damping_factor)
 
 
+def controller_from_config(
+    config: ControllerConfig, design: Design, nominal: VehicleParams,
+    trajectory: Trajectory | None = None,
+) -> SqsAdaptiveController:
+    """The controller for an existing design, with every setting of `config` (gain, period,
+    layout, acceleration source, projection, freeze on saturation)."""
+    return SqsAdaptiveController(
+        design, nominal, layout=config.layout, adaptation_gain=config.gamma_vector(),
+        dt_s=config.dt_s, trajectory=trajectory, acceleration_source=config.acceleration_source,
+        freeze_adaptation_on_saturation=config.freeze_adaptation_on_saturation,
+        theta_bound_factor=config.theta_bound_factor,
+    )
+
+
 def build_controller(
     config: ControllerConfig, vehicle: VehicleParams, trajectory: Trajectory, duration_s: float
 ) -> SqsAdaptiveController:
@@ -160,7 +260,4 @@ def build_controller(
     design = design_controller(
         trajectory, nominal, duration_s, config.spacing_s, config.gamma_margin, config.choices()
     )
-    return SqsAdaptiveController(
-        design, nominal, layout=config.layout, adaptation_gain=config.gamma_vector(),
-        dt_s=config.dt_s, trajectory=trajectory, acceleration_source=config.acceleration_source,
-    )
+    return controller_from_config(config, design, nominal, trajectory)

@@ -11,6 +11,7 @@ wrapped, the helix's psi_r is not) and eta_dot_err = eta_dot_r - J(eta) nu:
     tau_fb     = (gamma/2) B^T W^-1 xi_err = (gamma/2)(eta_err + eta_dot_err) (paper's W)
     tau_Theta  = Y Theta_hat,  Y = J M0^-1 Phi                                (Eq. 44)
     Theta_hat_dot = Gamma Y^T B^T W^-1 xi_err                                  (Eq. 42)
+                 (optionally projected onto a box of Theta, see below)
 
 Signs. The true vehicle is M0 nu_dot + n0 + Phi Theta = tau (see `regressor`), so
 eta_ddot = A2(xi) + tau_breve - Y Theta: adding +Y Theta_hat cancels the model error as
@@ -26,7 +27,23 @@ high-frequency output back into Phi).
 
 Theta_hat is integrated by explicit Euler with the controller period dt: tau_Theta uses the
 estimate before the update. B^T W^-1 is taken from the design's W (= [I, I] for the paper's W).
-Then tau = M0 J^-1 tau_breve, thrusts = allocation tau, commands = inverse thrust curve,
+
+Parameter projection (our addition, not in the paper). If the settings hold a box
+[theta_lower, theta_upper] (from prior knowledge of the physics, see `regressor.theta_box`),
+each component of the Euler update is clipped to it:
+
+    Theta_hat+ = Pr( Theta_hat + dt Gamma Y^T s ),  Pr = componentwise clip to the box.
+
+This is the projection modification of Ioannou & Sun, "Robust Adaptive Control" (1996),
+Sec. 8.5: keep Theta_hat in a known convex set S that contains the true Theta. For a diagonal
+Gamma the projection onto a box in the Gamma^-1-weighted norm is the componentwise clip, and
+projecting onto a convex set that contains Theta is non-expansive in that norm: the projected
+step never has a larger Theta_tilde^T Gamma^-1 Theta_tilde than the unprojected one, so the
+Lyapunov argument above is kept, and Theta_hat is bounded whatever the tracking error does,
+e.g. while the thrusters saturate and the wrench asked for is not delivered (a case the
+paper's analysis leaves out).
+
+Actuation: tau = M0 J^-1 tau_breve, thrusts = allocation tau, commands = inverse thrust curve,
 saturated to [-1, 1].
 """
 
@@ -56,12 +73,16 @@ ACCELERATION_SOURCES = ("reference", "measured")
 
 @dataclasses.dataclass(frozen=True)
 class LawSettings:
-    """gamma (feedback gain), adaptation_gain = diag(Gamma) (18), dt_s, acceleration_source."""
+    """gamma (feedback gain), adaptation_gain = diag(Gamma) (18), dt_s, acceleration_source;
+    theta_lower, theta_upper (18 each, or both None): the projection box of Theta_hat
+    (None: no projection, the paper's law)."""
 
     gamma: float
     adaptation_gain: np.ndarray
     dt_s: float
     acceleration_source: str = "reference"
+    theta_lower: np.ndarray | None = None
+    theta_upper: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         gain = np.array(self.adaptation_gain, dtype=float)
@@ -82,6 +103,25 @@ class LawSettings:
                 f"controller: 'acceleration_source' must be one of {ACCELERATION_SOURCES}, "
                 f"got {self.acceleration_source!r}"
             )
+        if (self.theta_lower is None) != (self.theta_upper is None):
+            raise ConfigError("controller: give both theta_lower and theta_upper, or neither")
+        if self.theta_lower is not None:
+            lower = np.array(self.theta_lower, dtype=float)
+            upper = np.array(self.theta_upper, dtype=float)
+            if (lower.shape != (N_THETA,) or upper.shape != (N_THETA,) or np.any(np.isnan(lower))
+                    or np.any(np.isnan(upper)) or np.any(lower > upper)):
+                raise ConfigError(
+                    f"controller: the Theta box must be {N_THETA} lower <= upper bounds"
+                )
+            lower.setflags(write=False)
+            upper.setflags(write=False)
+            object.__setattr__(self, "theta_lower", lower)
+            object.__setattr__(self, "theta_upper", upper)
+
+    @property
+    def projects(self) -> bool:
+        """True if Theta_hat is projected onto a box."""
+        return self.theta_lower is not None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -145,6 +185,16 @@ def adaptation_update(
     return theta_hat + dt_s * adaptation_gain * (Y.T @ s)
 
 
+def project_theta(
+    theta_hat: np.ndarray, lower: np.ndarray | None, upper: np.ndarray | None
+) -> np.ndarray:
+    """Pr(Theta_hat): each component clipped to [lower, upper] (the discrete projection onto
+    the box, Ioannou & Sun Sec. 8.5); unchanged (a copy) without a box. A new array."""
+    if lower is None:
+        return np.array(theta_hat, dtype=float)
+    return np.minimum(np.maximum(theta_hat, lower), upper)
+
+
 def law_step(
     t_s: float,
     eta: np.ndarray,
@@ -187,7 +237,10 @@ def law_step(
     xi_err = np.concatenate([eta_err, eta_dot_err])
     v1 = float(xi_err @ design.W_inv @ xi_err)
     new_state = LawState(
-        theta_hat=adaptation_update(state.theta_hat, Y, s, settings.adaptation_gain, settings.dt_s),
+        theta_hat=project_theta(
+            adaptation_update(state.theta_hat, Y, s, settings.adaptation_gain, settings.dt_s),
+            settings.theta_lower, settings.theta_upper,
+        ),
         nu_prev=nu.copy(),
     )
     terms = LawTerms(

@@ -18,6 +18,8 @@ column k of d(C_A nu)/dm is v_k [S(omega) e_k; S(v) e_k] (k < 3) or omega_j [0; 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 N_THETA = 18
@@ -53,3 +55,28 @@ def theta_error(true_params, nominal_params) -> np.ndarray:
             true_params.quadratic_damping - nominal_params.quadratic_damping,
         ]
     )
+
+
+def nominal_derivatives(nominal_params) -> np.ndarray:
+    """The nominal model's 18 diagonal hydrodynamic derivatives, in Theta's order."""
+    return np.concatenate(
+        [nominal_params.added_mass, nominal_params.linear_damping, nominal_params.quadratic_damping]
+    )
+
+
+def theta_box(nominal_params, bound_factor: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper): the box of physically possible Theta, from prior knowledge.
+
+    Prior: every true derivative p_k has the sign of the nominal one p0_k (added mass and
+    damping derivatives are all negative in Fossen's signs) and |p_k| <= c |p0_k| with
+    c = bound_factor >= 1. So p_k lies between 0 and c p0_k, and Theta_k = p_k - p0_k between
+    -p0_k and (c - 1) p0_k. Theta = 0 (the nominal model) is inside; a nominal derivative of
+    zero pins its Theta_k to 0 (nothing to adapt). The true Theta is inside only if the
+    nominal model is within a factor c of the truth: with the nominal factor 0.5, c >= 2.
+    """
+    c = float(bound_factor)
+    if not c >= 1.0 or math.isinf(c):
+        raise ValueError(f"theta box: bound factor must be finite and >= 1, got {bound_factor!r}")
+    p0 = nominal_derivatives(nominal_params)
+    a, b = -p0, (c - 1.0) * p0
+    return np.minimum(a, b), np.maximum(a, b)

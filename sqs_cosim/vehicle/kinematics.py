@@ -127,9 +127,11 @@ def euler_to_quaternion(phi: float, theta: float, psi: float) -> np.ndarray:
     return q if q[0] >= 0.0 else -q
 
 
-def quaternion_to_euler(q: np.ndarray) -> np.ndarray:
-    """[phi, theta, psi] of a unit quaternion [w, x, y, z]; psi in (-pi, pi]."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+def quaternion_to_euler(q) -> np.ndarray:
+    """[phi, theta, psi] of a quaternion [w, x, y, z] (normalized first); psi in (-pi, pi]."""
+    w, x, y, z = (float(c) for c in q)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
     phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     theta = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - x * z))))
     psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

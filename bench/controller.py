@@ -1,0 +1,76 @@
+"""python -m bench controller: the SQS-adaptive controller's median cost per step, and the
+in-process co-simulation's cost per step (plant FMU + controller through the float32 link +
+result.csv) against fmpy's own `simulate_fmu` of the same FMU and step with constant inputs,
+in the same run. Per-step costs are slopes between a short and a long run, so set-up
+(extraction, instantiation, the offline design) is not counted for either side."""
+
+from __future__ import annotations
+
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from fmpy import simulate_fmu
+
+from sqs_cosim.experiment import load_experiment
+from sqs_cosim.plant.build import ensure_plant_fmu
+from sqs_cosim.tracking_run import make_controller, make_design, run_in_process
+from sqs_cosim.vehicle.kinematics import jacobian_inverse
+
+from .timing import report
+
+TARGET_RATIO = 4.0
+SHORT_S, LONG_S = 5.0, 25.0
+
+
+def controller_step_us(samples: int) -> float:
+    experiment = load_experiment().with_changes(controller={"layout": "six"})
+    controller = make_controller(experiment, make_design(experiment))
+    trajectory = experiment.trajectory()
+    rng = np.random.default_rng(1)
+    times = []
+    for k in range(samples):
+        t = 0.01 * k
+        eta, eta_dot, _ = trajectory.evaluate(t)
+        eta = eta + rng.normal(0, 1e-3, 6)
+        nu = jacobian_inverse(eta) @ eta_dot
+        start = time.perf_counter_ns()
+        controller.step(t, eta, nu)
+        times.append((time.perf_counter_ns() - start) / 1e3)
+    return statistics.median(times[samples // 10:])
+
+
+def run(rounds: int, steps: int) -> int:
+    fmu = ensure_plant_fmu(2)
+    base = load_experiment()
+    work = Path(tempfile.mkdtemp(prefix="bench-controller-"))
+    commands = {f"thruster_cmd_{k}": 0.1 for k in range(1, 9)}
+
+    def fmpy_run(duration_s: float) -> float:
+        start = time.perf_counter()
+        simulate_fmu(str(fmu), stop_time=duration_s, step_size=0.01, output_interval=0.01,
+                     start_values=commands, fmi_type="CoSimulation")
+        return time.perf_counter() - start
+
+    def cosim_run(duration_s: float) -> float:
+        experiment = base.with_changes(duration_s=duration_s)
+        summary = run_in_process(experiment, work / "run", plots=False, progress=False)
+        return summary["wall_time_s"]  # the stepping loop alone
+
+    slopes: dict[str, list[float]] = {"fmpy simulate_fmu (constant inputs)": [], "in-process co-simulation": []}
+    try:
+        for _ in range(rounds):
+            for name, runner in (("fmpy simulate_fmu (constant inputs)", fmpy_run), ("in-process co-simulation", cosim_run)):
+                short, long = runner(SHORT_S), runner(LONG_S)
+                slopes[name].append((long - short) / ((LONG_S - SHORT_S) / 0.01) * 1e6)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    figures = {name: statistics.median(values) for name, values in slopes.items()}
+    step_us = controller_step_us(max(500, steps // 5))
+    print(f"bench controller: SqsAdaptiveController.step median {step_us:.1f} us (six thrusters, Gamma = 2e3)")
+    ok = report(f"per 10 ms step, slope between {SHORT_S:g} s and {LONG_S:g} s runs, median of {rounds} rounds",
+                figures, "fmpy simulate_fmu (constant inputs)", TARGET_RATIO)
+    return 0 if ok else 1

@@ -1,0 +1,123 @@
+"""Observers of the tracking runs: the result.csv recorder with its error metrics, and a
+progress line for interactive terminals."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..trajectory import Trajectory
+from ..vehicle.kinematics import wrap_angle
+from .execution import Outcome, StepRecord
+from .recorder import CsvRecorder
+
+ETA_NAMES = ("x", "y", "z", "phi", "theta", "psi")
+NU_NAMES = ("u", "v", "w", "p", "q", "r")
+RESULT_COLUMNS = (
+    ("time_s",)
+    + ETA_NAMES
+    + tuple(f"{n}_ref" for n in ETA_NAMES)
+    + tuple(f"e_{n}" for n in ETA_NAMES)
+    + NU_NAMES
+    + tuple(f"cmd_{k}" for k in range(1, 9))
+    + tuple(f"thrust_{k}" for k in range(1, 9))
+    + ("theta_hat_norm", "n_saturated")
+)
+
+
+def tracking_error(eta_ref: np.ndarray, eta: np.ndarray) -> np.ndarray:
+    """Reference minus actual, angle errors wrapped to the smallest signed angle."""
+    error = eta_ref - eta
+    error[3:] = wrap_angle(error[3:])
+    return error
+
+
+class TrackingRecorder:
+    """Writes result.csv (one row per controller period, the state and the reference at the
+    same instant) and keeps the errors for `metrics()`."""
+
+    def __init__(self, path: Path, trajectory: Trajectory):
+        self.trajectory = trajectory
+        self.csv = CsvRecorder(path, RESULT_COLUMNS)
+        self._row = np.zeros(len(RESULT_COLUMNS))
+        self._times: list[float] = []
+        self._errors: list[np.ndarray] = []
+        self._saturated_steps = 0
+
+    def on_step(self, record: StepRecord) -> None:
+        eta_ref = self.trajectory.evaluate(record.time_s)[0]
+        error = tracking_error(eta_ref, record.eta)
+        output = record.controller_output
+        row = self._row  # one preallocated row, filled by slices (cheaper than concatenating)
+        row[0] = record.time_s
+        row[1:7] = record.eta
+        row[7:13] = eta_ref
+        row[13:19] = error
+        row[19:25] = record.nu
+        row[25:33] = record.commands
+        row[33:41] = record.thrust_n
+        if output is not None:
+            row[41] = math.sqrt(float(output.theta_hat @ output.theta_hat))
+            row[42] = output.n_saturated
+            self._saturated_steps += output.n_saturated > 0
+        else:
+            row[41], row[42] = math.nan, 0.0
+        self._times.append(record.time_s)
+        self._errors.append(error)
+        self.csv.write(row)
+
+    def on_finish(self, outcome: Outcome) -> None:
+        self.csv.close()
+
+    def metrics(self) -> dict[str, float | int]:
+        """The summary's tracking figures (NaN where no step was recorded)."""
+        if not self._errors:
+            nan = math.nan
+            return dict(rms_position_error_m=nan, rms_position_error_final_third_m=nan,
+                        max_position_error_m=nan, final_position_error_m=nan,
+                        rms_attitude_error_rad=nan, saturated_steps=0)
+        errors = np.array(self._errors)
+        times = np.array(self._times)
+        position = np.linalg.norm(errors[:, :3], axis=1)
+        attitude = np.linalg.norm(errors[:, 3:], axis=1)
+        final_third = times >= times[0] + (times[-1] - times[0]) * 2.0 / 3.0
+        rms = lambda values: float(np.sqrt(np.mean(values**2)))  # noqa: E731
+        return dict(
+            rms_position_error_m=rms(position),
+            rms_position_error_final_third_m=rms(position[final_third]),
+            max_position_error_m=float(position.max()),
+            final_position_error_m=float(position[-1]),
+            rms_attitude_error_rad=rms(attitude),
+            saturated_steps=self._saturated_steps,
+        )
+
+
+class ProgressObserver:
+    """A one-line progress bar on an interactive stderr; silent in pipes and CI."""
+
+    def __init__(self, total_steps: int, stream=None, interval_s: float = 0.5):
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.total = max(1, total_steps)
+        self.interval_s = interval_s
+        self._last = 0.0
+
+    def on_step(self, record: StepRecord) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self._last >= self.interval_s:
+            self._last = now
+            done = (record.index + 1) / self.total
+            bar = "#" * int(30 * done)
+            self.stream.write(f"\r[{bar:<30}] {100 * done:5.1f} %  t = {record.time_s:7.2f} s")
+            self.stream.flush()
+
+    def on_finish(self, outcome: Outcome) -> None:
+        if self.enabled:
+            self.stream.write("\r" + " " * 60 + "\r")
+            self.stream.flush()

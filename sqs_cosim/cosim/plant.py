@@ -1,0 +1,67 @@
+"""The plant slave: an FMU seen through the canonical plant interface the master speaks
+(8 normalized thruster commands and an ocean current in; NED position, 3-2-1 Euler angles,
+attitude quaternion, body velocities and applied thrusts out).
+
+`FmuPlant` serves an FMU that already has the canonical variable names (our plant FMU);
+third-party FMUs reach the same interface through a mapping file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..plant.slave import FmuSlave
+from ..plant.variables import STATE_NAMES
+
+N_THRUSTERS = 8
+COMMAND_NAMES = tuple(f"thruster_cmd_{k}" for k in range(1, N_THRUSTERS + 1))
+CURRENT_NAMES = ("current_n", "current_e", "current_d")
+QUATERNION_NAMES = ("q_w", "q_x", "q_y", "q_z")
+THRUST_NAMES = tuple(f"thrust_{k}" for k in range(1, N_THRUSTERS + 1))
+
+
+class FmuPlant:
+    """The plant FMU stepped at a fixed communication step.
+
+    After `step`, `eta`, `nu`, `quaternion` and `thrust_n` are views of the FMU's outputs
+    (valid until the next step); commands and current set before a step hold over it.
+    """
+
+    def __init__(self, fmu_path: str | Path, start_values: dict[str, float | bool] | None = None,
+                 instance_name: str = "plant"):
+        self.slave = FmuSlave(fmu_path, instance_name)
+        try:
+            self.slave.initialize(0.0, start_values)
+            self._inputs = self.slave.real_block(COMMAND_NAMES + CURRENT_NAMES)
+            self._outputs = self.slave.real_block(STATE_NAMES + QUATERNION_NAMES + THRUST_NAMES)
+        except BaseException:
+            self.slave.close()
+            raise
+        values = self._outputs.values
+        self.eta = values[0:6]
+        self.nu = values[6:12]
+        self.quaternion = values[12:16]
+        self.thrust_n = values[16:24]
+        self.slave.read(self._outputs)
+
+    def set_commands(self, commands: np.ndarray) -> None:
+        self._inputs.values[:N_THRUSTERS] = commands
+
+    def set_current(self, current_ned_m_s: np.ndarray) -> None:
+        self._inputs.values[N_THRUSTERS:] = current_ned_m_s
+
+    def step(self, time_s: float, step_s: float) -> None:
+        self.slave.write(self._inputs)
+        self.slave.do_step(time_s, step_s)
+        self.slave.read(self._outputs)
+
+    def close(self) -> None:
+        self.slave.close()
+
+    def __enter__(self) -> "FmuPlant":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,74 @@
+"""result.csv, written row by row as the run goes, so that a crash, Ctrl-C, SIGTERM or even
+SIGKILL of the run leaves every completed step on disk.
+
+Values are written as the shortest decimal that reads back to the same float64 (Python's
+repr), so two runs can be compared bit for bit. The formatting happens in a writer process
+(`csv_writer`): this side only hands each row over a pipe as raw float64 bytes.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+WRITER_TIMEOUT_S = 60.0
+
+
+class RecorderError(OSError):
+    """The writer process failed; the message says how."""
+
+
+class CsvRecorder:
+    def __init__(self, path: Path, columns: Sequence[str]):
+        self.path = Path(path)
+        self.columns = tuple(columns)
+        self.rows_written = 0
+        self._writer = subprocess.Popen(
+            [sys.executable, "-m", "sqs_cosim.cosim.csv_writer", str(self.path), str(len(self.columns))],
+            stdin=subprocess.PIPE, stderr=subprocess.PIPE,
+        )
+        self._fd = self._writer.stdin.fileno()
+        self._send((",".join(self.columns) + "\n").encode("utf-8"))
+
+    def _send(self, data: bytes) -> None:
+        try:
+            while data:  # os.write may write less than asked to a full pipe
+                data = data[os.write(self._fd, data):]
+        except BrokenPipeError:
+            raise RecorderError(f"the result writer for {self.path} stopped: "
+                                f"{self._writer_error() or 'no message'}") from None
+
+    def _writer_error(self) -> str:
+        try:
+            _, err = self._writer.communicate(timeout=5)
+        except subprocess.TimeoutExpired:
+            return ""
+        return (err or b"").decode("utf-8", "replace").strip().splitlines()[-1:][0] if err else ""
+
+    def write(self, values: Sequence[float]) -> None:
+        row = np.asarray(values, dtype="<f8")  # no copy for a float64 array
+        if row.shape != (len(self.columns),):
+            raise ValueError(f"row has {row.size} values for {len(self.columns)} columns")
+        self._send(row.tobytes())
+        self.rows_written += 1
+
+    def close(self) -> None:
+        """Wait until every row is on disk."""
+        if self._writer.stdin.closed:
+            return
+        self._writer.stdin.close()
+        try:
+            code = self._writer.wait(timeout=WRITER_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self._writer.kill()
+            self._writer.wait()
+            raise RecorderError(f"the result writer for {self.path} did not finish in {WRITER_TIMEOUT_S:g} s") from None
+        if code != 0:
+            message = (self._writer.stderr.read() or b"").decode("utf-8", "replace").strip()
+            raise RecorderError(f"the result writer for {self.path} failed (exit {code}): {message[-300:]}")
+        self._writer.stderr.close()

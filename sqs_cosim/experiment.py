@@ -1,0 +1,126 @@
+"""Experiments: a TOML file with [experiment], [trajectory] and [controller] tables.
+
+The default (`sqs_cosim/data/experiments/helix.toml`) is the paper's helix on the BlueROV2
+Heavy; every value in it that the paper does not give is labelled as our choice.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .controller.config import ControllerConfig, controller_config_from_dict
+from .errors import ConfigError
+from .trajectory import Trajectory, trajectory_from_spec
+from .vehicle.params import VehicleParams, load_vehicle
+
+DEFAULT_EXPERIMENT = "helix"
+_EXPERIMENT_KEYS = ("name", "duration_s", "plant_step_s", "fmi_version", "vehicle", "initial_error")
+_TABLES = ("experiment", "trajectory", "controller")
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    name: str
+    duration_s: float
+    plant_step_s: float
+    fmi_version: int
+    vehicle_path: Path
+    initial_error: np.ndarray  # reference minus actual at t = 0
+    trajectory_spec: dict[str, Any]
+    controller: ControllerConfig
+    origin: str
+
+    def vehicle(self) -> VehicleParams:
+        return load_vehicle(self.vehicle_path)
+
+    def trajectory(self) -> Trajectory:
+        return trajectory_from_spec(self.trajectory_spec)
+
+    def with_changes(self, **changes: Any) -> "Experiment":
+        """A copy with [experiment] values or controller settings replaced (`controller={...}`)."""
+        controller_changes = changes.pop("controller", None)
+        experiment = dataclasses.replace(self, **changes)
+        if controller_changes:
+            experiment = dataclasses.replace(
+                experiment, controller=dataclasses.replace(self.controller, **controller_changes)
+            )
+        return experiment
+
+
+def default_experiment_path() -> Path:
+    return Path(str(resources.files("sqs_cosim.data") / "experiments" / f"{DEFAULT_EXPERIMENT}.toml"))
+
+
+def _vehicle_path(value: Any, origin: str) -> Path:
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{origin}: 'experiment.vehicle' must be a vehicle name or a path")
+    packaged = Path(str(resources.files("sqs_cosim.data") / "vehicles" / f"{value}.toml"))
+    if packaged.is_file():
+        return packaged
+    path = Path(value).expanduser()
+    if not path.is_file():
+        raise ConfigError(f"{origin}: 'experiment.vehicle' = {value!r} is neither a packaged vehicle "
+                          "(e.g. 'bluerov2_heavy') nor an existing file")
+    return path
+
+
+def experiment_from_dict(data: dict, origin: str) -> Experiment:
+    for table in data:
+        if table not in _TABLES:
+            raise ConfigError(f"{origin}: unknown table [{table}]; expected {', '.join(_TABLES)}")
+    table = data.get("experiment", {})
+    for key in table:
+        if key not in _EXPERIMENT_KEYS:
+            raise ConfigError(f"{origin}: unknown key 'experiment.{key}'; expected one of "
+                              f"{', '.join(_EXPERIMENT_KEYS)}")
+    missing = [key for key in _EXPERIMENT_KEYS if key not in table]
+    if missing:
+        raise ConfigError(f"{origin}: missing key 'experiment.{missing[0]}'")
+
+    def positive(key: str) -> float:
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise ConfigError(f"{origin}: 'experiment.{key}' must be a positive number, got {value!r}")
+        return float(value)
+
+    if table["fmi_version"] not in (2, 3) or isinstance(table["fmi_version"], bool):
+        raise ConfigError(f"{origin}: 'experiment.fmi_version' must be 2 or 3, got {table['fmi_version']!r}")
+    error = table["initial_error"]
+    if (not isinstance(error, list) or len(error) != 6
+            or any(isinstance(e, bool) or not isinstance(e, (int, float)) or not math.isfinite(e) for e in error)):
+        raise ConfigError(f"{origin}: 'experiment.initial_error' must be 6 finite numbers "
+                          "(x, y, z in m; phi, theta, psi in rad)")
+    if "trajectory" not in data:
+        raise ConfigError(f"{origin}: missing table [trajectory]")
+    experiment = Experiment(
+        name=str(table["name"]),
+        duration_s=positive("duration_s"),
+        plant_step_s=positive("plant_step_s"),
+        fmi_version=int(table["fmi_version"]),
+        vehicle_path=_vehicle_path(table["vehicle"], origin),
+        initial_error=np.array(error, dtype=float),
+        trajectory_spec=dict(data["trajectory"]),
+        controller=controller_config_from_dict(data.get("controller", {}), origin=f"{origin} [controller]"),
+        origin=origin,
+    )
+    experiment.trajectory()  # validates the [trajectory] table now, with its own message
+    return experiment
+
+
+def load_experiment(path: str | Path | None = None) -> Experiment:
+    """The experiment in `path`, or the default helix experiment."""
+    file = Path(path) if path is not None else default_experiment_path()
+    try:
+        data = tomllib.loads(file.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"cannot read experiment file {file}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"experiment file {file} is not valid TOML: {exc}") from None
+    return experiment_from_dict(data, origin=str(file))
