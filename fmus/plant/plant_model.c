@@ -218,14 +218,14 @@ static void build_mass_matrices(PlantModel *m)
         for (j = 0; j < PLANT_N_DOF; j++) m->M[i][j] = m->M_RB[i][j] + m->M_A[i][j];
 }
 
-/* C(nu) nu for the skew-symmetric C of a symmetric mass matrix (Fossen Thm 3.2, Eq. 3.46):
- * a = M11 v1 + M12 v2, b = M21 v1 + M22 v2, C nu = [-S(a) v2; -S(a) v1 - S(b) v2]. */
-static void coriolis_times(double M[PLANT_N_DOF][PLANT_N_DOF], const double nu[PLANT_N_DOF],
-                           double out[PLANT_N_DOF])
+/* C(nu) nu for the skew-symmetric C of a symmetric mass matrix M (Fossen Thm 3.2, Eq. 3.46)
+ * from the momentum M nu = [a; b] (a = M11 v1 + M12 v2, b = M21 v1 + M22 v2):
+ * C nu = [-S(a) v2; -S(a) v1 - S(b) v2]. */
+static void coriolis_from_momentum(const double Mnu[PLANT_N_DOF], const double nu[PLANT_N_DOF],
+                                   double out[PLANT_N_DOF])
 {
-    double Mnu[PLANT_N_DOF], a_v1[3], a_v2[3], b_v2[3];
+    double a_v1[3], a_v2[3], b_v2[3];
     int i;
-    mat6_vec(M, nu, Mnu); /* Mnu = [a; b] */
     cross(Mnu, nu + 3, a_v2);
     cross(Mnu, nu, a_v1);
     cross(Mnu + 3, nu + 3, b_v2);
@@ -233,6 +233,25 @@ static void coriolis_times(double M[PLANT_N_DOF][PLANT_N_DOF], const double nu[P
         out[i] = -a_v2[i];
         out[i + 3] = -a_v1[i] - b_v2[i];
     }
+}
+
+/* C(nu) nu for a full mass matrix (the rigid body's M_RB). */
+static void coriolis_times(double M[PLANT_N_DOF][PLANT_N_DOF], const double nu[PLANT_N_DOF],
+                           double out[PLANT_N_DOF])
+{
+    double Mnu[PLANT_N_DOF];
+    mat6_vec(M, nu, Mnu);
+    coriolis_from_momentum(Mnu, nu, out);
+}
+
+/* C(nu) nu for a diagonal mass matrix diag(d) (the added mass M_A). */
+static void coriolis_diagonal_times(const double d[PLANT_N_DOF], const double nu[PLANT_N_DOF],
+                                    double out[PLANT_N_DOF])
+{
+    double Mnu[PLANT_N_DOF];
+    int i;
+    for (i = 0; i < PLANT_N_DOF; i++) Mnu[i] = d[i] * nu[i];
+    coriolis_from_momentum(Mnu, nu, out);
 }
 
 /* Sines and cosines of the Euler angles, computed once per derivative evaluation: the
@@ -248,22 +267,6 @@ static EulerTrig euler_trig(const double eta[PLANT_N_DOF])
     t.cth = cos(eta[4]);  t.sth = sin(eta[4]);
     t.cpsi = cos(eta[5]); t.spsi = sin(eta[5]);
     return t;
-}
-
-/* The same for a diagonal mass matrix diag(d) (added mass M_A): a = d1 v1, b = d2 v2. */
-static void coriolis_diagonal_times(const double d[PLANT_N_DOF], const double nu[PLANT_N_DOF],
-                                    double out[PLANT_N_DOF])
-{
-    double Mnu[PLANT_N_DOF], a_v1[3], a_v2[3], b_v2[3];
-    int i;
-    for (i = 0; i < PLANT_N_DOF; i++) Mnu[i] = d[i] * nu[i];
-    cross(Mnu, nu + 3, a_v2);
-    cross(Mnu, nu, a_v1);
-    cross(Mnu + 3, nu + 3, b_v2);
-    for (i = 0; i < 3; i++) {
-        out[i] = -a_v2[i];
-        out[i + 3] = -a_v1[i] - b_v2[i];
-    }
 }
 
 /* R_b^n(Theta), 3-2-1 Euler angles (Fossen Eq. 2.18). */
