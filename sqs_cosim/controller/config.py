@@ -27,13 +27,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError
+from ..tomlfile import read_toml
 from .law import ACCELERATION_SOURCES
 from .regressor import N_THETA
 from .sqs_design import SqsChoices
@@ -137,10 +137,5 @@ def controller_config_from_dict(table: dict[str, Any], origin: str = "controller
 def load_controller_config(path: str | Path, table: str = "controller") -> ControllerConfig:
     """Load the `table` table of a TOML file (an absent table gives the defaults)."""
     file = Path(path)
-    try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"cannot read {file}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{file} is not valid TOML: {exc}") from None
+    data = read_toml(file, "controller file")
     return controller_config_from_dict(data.get(table, {}), origin=f"{file} [{table}]")

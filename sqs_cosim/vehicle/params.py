@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from ..tomlfile import read_toml
 
 DEFAULT_VEHICLE = "bluerov2_heavy"
 
@@ -99,14 +99,7 @@ def default_vehicle_path() -> Path:
 def load_vehicle(path: str | Path | None = None) -> VehicleParams:
     """Load and validate a vehicle TOML file (the BlueROV2 Heavy when `path` is None)."""
     file = Path(path) if path is not None else default_vehicle_path()
-    try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read vehicle file {file}: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"vehicle file {file} is not valid TOML: {exc}") from None
+    data = read_toml(file, "vehicle file")
     return vehicle_from_dict(data, origin=str(file))
 
 
