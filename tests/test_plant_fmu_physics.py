@@ -157,3 +157,9 @@ def test_nan_input_raises_a_typed_error_naming_the_variable(plant_fmus):
         with pytest.raises(FmuError, match="thruster_cmd_3") as info:
             slave.do_step(0.0, STEP_S)
         assert isinstance(info.value, RuntimeError)
+
+
+def test_invalid_parameter_raises_a_typed_error_naming_it(plant_fmus):
+    with FmuSlave(plant_fmus[3]) as slave:
+        with pytest.raises(FmuError, match="mass"):
+            slave.initialize(0.0, {"mass": -1.0})

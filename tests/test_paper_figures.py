@@ -1,0 +1,22 @@
+"""The paper's setting on the plant FMU reproduces the prototype's figures (a plain numpy
+prototype that applied the forces directly; thrust allocation and saturation may shift them
+a little, a large gap would mean a bug): helix r = 5 m, a = 0.05 rad/s, b = 0.05 m/s,
+150 s, nominal points every 5 s, 50 % model, six thrusters, zero initial error."""
+
+import pytest
+
+from sqs_cosim.experiment import load_experiment
+from sqs_cosim.tracking_run import run_in_process
+
+# Gamma -> RMS position error over the final third in the prototype (m).
+PROTOTYPE = {0.0: 2.5e-3, 2e3: 0.35e-3, 5e3: 0.28e-3}
+
+
+@pytest.mark.parametrize("gamma", sorted(PROTOTYPE))
+def test_final_third_error_matches_the_prototype(tmp_path, gamma):
+    experiment = load_experiment().with_changes(controller={"adaptation_gain": gamma, "layout": "six"})
+    assert experiment.duration_s == 150.0 and experiment.controller.spacing_s == 5.0
+    summary = run_in_process(experiment, tmp_path / "run", plots=False, progress=False)
+    assert summary["complete"] and summary["saturated_steps"] == 0
+    assert summary["rms_position_error_final_third_m"] == pytest.approx(PROTOTYPE[gamma], rel=0.15)
+    assert 62.0 < summary["gamma"] < 68.0  # 1.1 x gamma_i = 59.27 (prototype, without margin: 63.3)
