@@ -1,4 +1,5 @@
-"""Experiments: a TOML file with [experiment], [trajectory] and [controller] tables.
+"""Experiments: a TOML file with [experiment], [trajectory] and [controller] tables, and
+optional [[manipulator]] tables (ocean current, thruster failure, sensor noise).
 
 The default (`sqs_cosim/data/experiments/helix.toml`) is the paper's helix on the BlueROV2
 Heavy; every value in it that the paper does not give is labelled as our choice.
@@ -8,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -16,13 +16,15 @@ from typing import Any
 import numpy as np
 
 from .controller.config import ControllerConfig, controller_config_from_dict
+from .cosim.manipulators import validate_manipulators
 from .errors import ConfigError
+from .tomlfile import read_toml
 from .trajectory import Trajectory, trajectory_from_spec
 from .vehicle.params import VehicleParams, load_vehicle
 
 DEFAULT_EXPERIMENT = "helix"
 _EXPERIMENT_KEYS = ("name", "duration_s", "plant_step_s", "fmi_version", "vehicle", "initial_error")
-_TABLES = ("experiment", "trajectory", "controller")
+_TABLES = ("experiment", "trajectory", "controller", "manipulator")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,6 +38,7 @@ class Experiment:
     trajectory_spec: dict[str, Any]
     controller: ControllerConfig
     origin: str
+    manipulators: tuple[dict[str, Any], ...] = ()  # validated [[manipulator]] tables, in file order
 
     def vehicle(self) -> VehicleParams:
         return load_vehicle(self.vehicle_path)
@@ -109,6 +112,7 @@ def experiment_from_dict(data: dict, origin: str) -> Experiment:
         trajectory_spec=dict(data["trajectory"]),
         controller=controller_config_from_dict(data.get("controller", {}), origin=f"{origin} [controller]"),
         origin=origin,
+        manipulators=validate_manipulators(data.get("manipulator", []), origin),
     )
     experiment.trajectory()  # validates the [trajectory] table now, with its own message
     return experiment
@@ -117,10 +121,5 @@ def experiment_from_dict(data: dict, origin: str) -> Experiment:
 def load_experiment(path: str | Path | None = None) -> Experiment:
     """The experiment in `path`, or the default helix experiment."""
     file = Path(path) if path is not None else default_experiment_path()
-    try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"cannot read experiment file {file}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"experiment file {file} is not valid TOML: {exc}") from None
+    data = read_toml(file, "experiment file")
     return experiment_from_dict(data, origin=str(file))

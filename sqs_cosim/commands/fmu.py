@@ -1,13 +1,13 @@
-"""`sqs-cosim fmu build | validate | info`: the plant FMUs, and any other FMU."""
+"""`sqs-cosim fmu build | validate | info | check`: the plant FMUs, and any other FMU."""
 
 from __future__ import annotations
 
 import argparse
-import zipfile
 from pathlib import Path
 
 from ..errors import FmuError
 from ..plant.build import build_plant_fmus, ensure_plant_fmu
+from ..plant.fmu_file import check_archive
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,6 +18,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     build.add_argument("--out", type=Path, default=None, help="build directory (default: fmus/build)")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.set_defaults(handler=_build)
+
+    check = fmu_sub.add_parser("check", help="check an FMU and its mapping file before running it")
+    check.add_argument("fmu", type=Path, help="path to an .fmu file")
+    check.add_argument("--mapping", type=Path, help="mapping file (default: the built-in mapping of our FMU)")
+    check.set_defaults(handler=_check)
 
     for name, handler, text in (
         ("validate", _validate, "check an FMU against the FMI standard (default: the plant FMUs)"),
@@ -35,15 +40,39 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def checked_fmu_path(path: Path) -> Path:
-    """The path of an existing zip file, or a one-line FmuError saying what is wrong."""
-    if not path.exists():
-        raise FmuError(f"no such FMU: {path}")
-    if not zipfile.is_zipfile(path):
-        raise FmuError(f"{path} is not an FMU (not a zip archive)")
-    with zipfile.ZipFile(path) as archive:
-        if "modelDescription.xml" not in archive.namelist():
-            raise FmuError(f"{path} is not an FMU (no modelDescription.xml at its top level)")
+    """The path of an existing zip file with a modelDescription.xml, or a one-line FmuError."""
+    check_archive(path)
     return path
+
+
+def _check(args: argparse.Namespace) -> int:
+    """fmpy's validator, the platform binary and the mapping, one problem a line; exit 1 on any."""
+    from fmpy.validation import validate_fmu
+
+    from ..cosim.mapping import builtin_mapping, load_mapping
+    from ..cosim.mapping_check import check_mapping
+    from ..plant.fmu_file import binary_problems, interface_of, read_description
+
+    mapping = load_mapping(args.mapping) if args.mapping is not None else builtin_mapping()
+    md = read_description(args.fmu)  # not an FMU at all: one line, exit 2
+    interface = interface_of(md)
+    problems = [f"FMI: {p}" for p in validate_fmu(str(args.fmu))]
+    problems += binary_problems(args.fmu, md, interface)
+    if interface == "modelExchange":
+        from ..plant.me_slave import event_indicator_count
+
+        from ..plant.fmu_file import MODEL_EXCHANGE_EVENTS
+
+        events = event_indicator_count(md)
+        if events:
+            problems.append(MODEL_EXCHANGE_EVENTS.format(name=args.fmu.name, n=events))
+    problems += [f"mapping: {p}" for p in check_mapping(md, mapping)]
+    kind = "co-simulation" if interface == "coSimulation" else "model exchange (integrated by sqs-cosim, RK4)"
+    print(f"{args.fmu}: FMI {md.fmiVersion}, {kind}; mapping {mapping.origin}: "
+          f"{len(problems)} problem{'s' if len(problems) != 1 else ''}")
+    for problem in problems:
+        print(f"  {problem}")
+    return 1 if problems else 0
 
 
 def _validate(args: argparse.Namespace) -> int:

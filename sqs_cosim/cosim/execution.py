@@ -6,6 +6,10 @@ Each controller period, at plant step k (time k * plant_step):
   3. every observer sees the record of the period (state at t_k, commands, applied thrust).
 State and reference are thus compared at the same instant t_k.
 
+Manipulators (optional) act at fixed points of that order: `sensed` changes the state the
+controller reads, `commands` what the plant receives, `before_step` the plant's inputs before
+each plant step. A pacer (optional) holds the end of each controller period to wall time.
+
 A run ends complete, or incomplete with a reason (Ctrl-C, SIGTERM, an FMU or controller
 error); either way observers are finished, so what was computed is on disk.
 """
@@ -21,9 +25,11 @@ import numpy as np
 from bridge.state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands
 
 from ..errors import SqsCosimError
+from .manipulators import Manipulator, SensedPlant
+from .pacing import RealTimePacer
 from .plant import FmuPlant
-from .signals import RunStopped
-from .timebase import Timebase
+from .signals import RunStopped, stop_at_period_end
+from .timebase import US_PER_S, Timebase
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,6 +85,8 @@ class Outcome:
     plant_steps: int
     sim_time_s: float
     wall_time_s: float
+    overruns: int | None = None  # paced runs only
+    max_lateness_s: float | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -92,27 +100,65 @@ def run_execution(
     timebase: Timebase,
     plant_steps: int,
     observers: Sequence[Observer] = (),
+    *,
+    pacer: RealTimePacer | None = None,
+    manipulators: Sequence[Manipulator] = (),
 ) -> Outcome:
     """Run `plant_steps` plant steps (a whole number of controller periods)."""
     decimation = timebase.decimation
     if plant_steps % decimation:
         raise ValueError("plant_steps must be a whole number of controller periods")
     step_s = timebase.plant_step_s
+    sensing = [m for m in manipulators if type(m).sensed is not Manipulator.sensed]
+    commanding = [m for m in manipulators if type(m).commands is not Manipulator.commands]
+    stepping = [m for m in manipulators if type(m).before_step is not Manipulator.before_step]
     done_periods = 0
     complete, reason = False, ""
     wall_start = time.perf_counter()
+    if pacer is not None:
+        pacer.start()
+    step_us = timebase.plant_step_us
+    plant_step, set_commands = plant.step, plant.set_commands  # bound once: the loop is the hot path
+    controller_commands = controller.commands
+    keep_state = bool(observers) or bool(sensing)
+    eta = nu = None
     try:
-        for k in range(0, plant_steps, decimation):
-            eta, nu = plant.eta.copy(), plant.nu.copy()
-            commands = controller.commands(k, k * timebase.plant_step_us, plant)
-            plant.set_commands(commands)
-            for j in range(k, k + decimation):
-                plant.step(timebase.time_s(j), step_s)
-            record = StepRecord(done_periods, timebase.time_s(k), eta, nu, commands,
-                                plant.thrust_n.copy(), controller.last_output)
-            for observer in observers:
-                observer.on_step(record)
-            done_periods += 1
+        with stop_at_period_end() as stop:
+            for k in range(0, plant_steps, decimation):
+                if stop.reason is not None:
+                    raise RunStopped(stop.reason)
+                if keep_state:
+                    eta, nu = plant.eta.copy(), plant.nu.copy()
+                t_k = k * step_us / US_PER_S  # = timebase.time_s(k), inlined
+                seen = plant
+                if sensing:
+                    seen_eta, seen_nu = eta, nu
+                    for manipulator in sensing:
+                        seen_eta, seen_nu = manipulator.sensed(t_k, seen_eta, seen_nu)
+                    seen = SensedPlant(plant, seen_eta, seen_nu)
+                commands = controller_commands(k, k * step_us, seen)
+                for manipulator in commanding:
+                    commands = manipulator.commands(t_k, commands)
+                set_commands(commands)
+                if stepping:
+                    for j in range(k, k + decimation):
+                        t_j = j * step_us / US_PER_S
+                        for manipulator in stepping:
+                            manipulator.before_step(t_j, plant)
+                        plant_step(t_j, step_s)
+                else:
+                    for j in range(k, k + decimation):
+                        plant_step(j * step_us / US_PER_S, step_s)
+                if pacer is not None:
+                    pacer.wait_until((k + decimation) * step_us / US_PER_S)
+                if observers:
+                    record = StepRecord(done_periods, t_k, eta, nu, commands,
+                                        plant.thrust_n.copy(), controller.last_output)
+                    for observer in observers:
+                        observer.on_step(record)
+                done_periods += 1
+            if stop.reason is not None:  # a signal during the last period
+                raise RunStopped(stop.reason)
         complete = True
     except KeyboardInterrupt:
         reason = "interrupted (SIGINT)"
@@ -128,6 +174,8 @@ def run_execution(
             plant_steps=done_periods * decimation,
             sim_time_s=timebase.time_s(done_periods * decimation),
             wall_time_s=time.perf_counter() - wall_start,
+            overruns=pacer.overruns if pacer is not None else None,
+            max_lateness_s=pacer.max_lateness_s if pacer is not None else None,
         )
         for observer in observers:
             observer.on_finish(outcome)

@@ -63,6 +63,12 @@ class FmuSlave:
     Use as a context manager, or call `close()`; it removes the extracted folder.
     """
 
+    # The FMI interface this class drives, and fmpy's class for it per FMI version
+    # (`me_slave.MeSlave` drives model exchange with the same buffers).
+    INTERFACE = "coSimulation"
+    INTERFACE_TEXT = "co-simulation"
+    FMPY_CLASSES = {2: FMU2Slave, 3: FMU3Slave}
+
     def __init__(self, fmu_path: str | Path, instance_name: str = "instance", debug_logging: bool = False):
         path = Path(fmu_path).resolve()  # fmpy changes directory while loading: absolute paths only
         try:
@@ -71,8 +77,11 @@ class FmuSlave:
             raise FmuError(f"cannot read {path}: {exc}") from None
         self.path = path
         self.fmi_version = int(self.model_description.fmiVersion.split(".")[0])
-        if self.model_description.coSimulation is None:
-            raise FmuError(f"{path.name} has no co-simulation interface")
+        if self.fmi_version not in (2, 3):
+            raise FmuError(f"{path.name} is an FMI {self.model_description.fmiVersion} FMU; "
+                           "sqs-cosim runs FMI 2.0 and 3.0 FMUs")
+        if getattr(self.model_description, self.INTERFACE) is None:
+            raise FmuError(f"{path.name} has no {self.INTERFACE_TEXT} interface")
         self.variables = {v.name: v for v in self.model_description.modelVariables}
         self.log_lines: collections.deque[str] = collections.deque(maxlen=_LOG_LINES_KEPT)
         self._unzip_dir = tempfile.mkdtemp(prefix="sqs-cosim-fmu-")
@@ -83,10 +92,13 @@ class FmuSlave:
             kwargs = dict(
                 guid=self.model_description.guid,
                 unzipDirectory=self._unzip_dir,
-                modelIdentifier=self.model_description.coSimulation.modelIdentifier,
+                modelIdentifier=getattr(self.model_description, self.INTERFACE).modelIdentifier,
                 instanceName=instance_name,
             )
-            self._fmu = FMU2Slave(**kwargs) if self.fmi_version == 2 else FMU3Slave(**kwargs)
+            try:
+                self._fmu = self.FMPY_CLASSES[self.fmi_version](**kwargs)
+            except Exception as exc:  # fmpy: OSError from dlopen, AttributeError for a missing FMI function
+                raise FmuError(f"cannot load the binary of {path.name}: {exc}") from None
             self._instantiate(debug_logging)
         except BaseException:
             self.close()

@@ -1,0 +1,117 @@
+"""python -m bench master: the co-simulation master's overhead per step. Our `run_execution`
+steps our plant FMU through `FmuPlant` with a constant-command controller slave and no
+observer, against a bare hand-written loop over the same FMU through `FmuSlave` (write
+inputs, doStep, read outputs: the cheapest stepping this FMU allows from Python), and fmpy's
+list-based setReal/doStep/getReal for reference; same FMU, same 10 ms step, same commands,
+alternating in rounds."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from sqs_cosim.cosim.execution import run_execution
+from sqs_cosim.cosim.plant import COMMAND_NAMES, CURRENT_NAMES, QUATERNION_NAMES, THRUST_NAMES, FmuPlant
+from sqs_cosim.cosim.timebase import Timebase
+from sqs_cosim.plant.build import ensure_plant_fmu
+from sqs_cosim.plant.slave import FmuSlave
+from sqs_cosim.plant.variables import STATE_NAMES
+
+from .timing import alternate, report
+
+STEP_S = 0.01
+TARGET_RATIO = 1.3
+BARE = "bare FmuSlave loop (write/doStep/read)"
+MASTER = "run_execution (FmuPlant, constant commands)"
+FMPY = "bare fmpy loop (setReal/doStep/getReal)"
+
+
+class ContinuingPlant(FmuPlant):
+    """FmuPlant whose FMU time runs on across the benchmark's chunks (each chunk is a new
+    run_execution from 0; the FMU checks that its time is continuous). The one addition per
+    step is charged to the master."""
+
+    offset_s = 0.0
+
+    def step(self, time_s: float, step_s: float) -> None:
+        FmuPlant.step(self, time_s + self.offset_s, step_s)
+
+
+class ConstantCommands:
+    last_output = None
+
+    def __init__(self, commands: np.ndarray):
+        self._commands = commands
+
+    def commands(self, step: int, time_us: int, plant) -> np.ndarray:
+        return self._commands
+
+
+def run(rounds: int, steps: int) -> int:
+    path = ensure_plant_fmu(2)
+    commands = np.array([0.2, 0.2, -0.2, -0.2, 0.0, 0.0, 0.0, 0.0])
+    timebase = Timebase.from_seconds(STEP_S, STEP_S)
+    controller = ConstantCommands(commands)
+    outputs = STATE_NAMES + QUATERNION_NAMES + THRUST_NAMES  # what FmuPlant reads each step
+
+    plant = ContinuingPlant(path, instance_name="master")
+    bare = FmuSlave(path, "bare")
+    bare.initialize()
+    in_block, out_block = bare.real_block(COMMAND_NAMES + CURRENT_NAMES), bare.real_block(outputs)
+    in_block.values[:8] = commands
+    bare_steps = [0]
+
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = tempfile.mkdtemp(prefix="bench-master-")
+    extract(str(path), unzipdir=unzip)
+    fmpy_slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                           instanceName="fmpy")
+    fmpy_slave.instantiate()
+    fmpy_slave.setupExperiment(startTime=0.0)
+    fmpy_slave.enterInitializationMode()
+    fmpy_slave.exitInitializationMode()
+    in_vr, out_vr = [vr[n] for n in COMMAND_NAMES + CURRENT_NAMES], [vr[n] for n in outputs]
+    in_list = commands.tolist() + [0.0, 0.0, 0.0]
+    fmpy_steps = [0]
+
+    def bare_loop(n: int) -> None:
+        k = bare_steps[0]
+        for i in range(k, k + n):
+            bare.write(in_block)
+            bare.do_step(i * STEP_S, STEP_S)
+            bare.read(out_block)
+        bare_steps[0] = k + n
+
+    def fmpy_loop(n: int) -> None:
+        k = fmpy_steps[0]
+        for i in range(k, k + n):
+            fmpy_slave.setReal(in_vr, in_list)
+            fmpy_slave.doStep(i * STEP_S, STEP_S)
+            fmpy_slave.getReal(out_vr)
+        fmpy_steps[0] = k + n
+
+    def master(n: int) -> None:
+        outcome = run_execution(plant, controller, timebase, n)
+        if not outcome.complete:
+            raise RuntimeError(f"the benchmark run failed: {outcome.reason}")
+        plant.offset_s += n * STEP_S
+
+    try:
+        figures = alternate({BARE: bare_loop, MASTER: master, FMPY: fmpy_loop}, rounds, steps)
+    finally:
+        plant.close()
+        bare.close()
+        fmpy_slave.terminate()
+        fmpy_slave.freeInstance()
+        fmpy_slave.freeLibrary()
+        shutil.rmtree(unzip, ignore_errors=True)
+    ok = report(f"bench master: {len(COMMAND_NAMES) + len(CURRENT_NAMES)} inputs, doStep {STEP_S * 1e3:g} ms "
+                f"(1 ms RK4 substeps), {len(outputs)} outputs per step; median of {rounds} rounds x {steps} steps",
+                {BARE: figures[BARE], MASTER: figures[MASTER]}, BARE, TARGET_RATIO)
+    print(f"  for reference, {FMPY}: {figures[FMPY]:.2f} us/step ({figures[FMPY] / figures[BARE]:.2f}x the bare loop)")
+    return 0 if ok else 1

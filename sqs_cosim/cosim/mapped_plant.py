@@ -1,0 +1,196 @@
+"""The mapped plant slave: any FMI 2.0 or 3.0 plant FMU (co-simulation, or model exchange
+through our fixed-step integrator) seen through the canonical plant interface, by way of a
+mapping file. It has `FmuPlant`'s interface; `FmuPlant` stays the fast path for our own FMU.
+
+Every conversion is a pure function (`conventions`, `thruster_input_values`); this class only
+moves values between the FMU's buffers and the canonical arrays.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..plant.fmu_file import preflight
+from ..plant.me_slave import MeSlave
+from ..plant.slave import FmuSlave
+from ..vehicle.kinematics import euler_to_quaternion, quaternion_to_euler
+from ..vehicle.params import VehicleParams
+from .conventions import (
+    body_rates_to_euler_rates,
+    body_vector_to_frd,
+    body_velocity_to_world,
+    euler_rates_to_body_rates,
+    euler_rates_to_ned_frd,
+    euler_to_ned_frd,
+    quaternion_to_ned_frd,
+    unwrap_to,
+    world_vector_to_ned,
+    world_velocity_to_body,
+)
+from .mapping import PlantMapping, ThrusterInputs
+from .mapping_check import check_mapping
+
+N_THRUSTERS = 8
+
+
+def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, commands: np.ndarray) -> np.ndarray:
+    """The FMU's thruster inputs for 8 normalized commands: the command clipped to [-1, 1]
+    (as our plant clamps it), as the mapped quantity (F = c_th Omega |Omega|, Omega = cmd omega_max),
+    then scale and offset."""
+    slots = np.asarray(thrusters.slots) - 1
+    command = np.clip(np.asarray(commands, dtype=float)[slots], -1.0, 1.0)
+    if thrusters.quantity == "command":
+        value = command
+    else:
+        omega = command * vehicle.omega_max_rad_s
+        value = omega if thrusters.quantity == "propeller_speed_rad_s" else vehicle.c_th_n_s2 * omega * np.abs(omega)
+    return thrusters.scale * value + thrusters.offset
+
+
+def applied_thrust(vehicle: VehicleParams, commands: np.ndarray, slots) -> np.ndarray:
+    """Thrust per canonical slot (N) of the clipped commands, zero where no thruster is mapped."""
+    thrust = np.zeros(N_THRUSTERS)
+    index = np.asarray(slots) - 1
+    omega = np.clip(np.asarray(commands, dtype=float)[index], -1.0, 1.0) * vehicle.omega_max_rad_s
+    thrust[index] = vehicle.c_th_n_s2 * omega * np.abs(omega)
+    return thrust
+
+
+def start_values(mapping: PlantMapping, eta0: np.ndarray, nu0: np.ndarray) -> dict[str, float]:
+    """The FMU's start values that carry the initial state (NED/FRD eta0, nu0), in the FMU's
+    conventions; velocities in the frames the mapping gives for its outputs."""
+    world, body = mapping.world_frame, mapping.body_frame
+    eta0, nu0 = np.asarray(eta0, dtype=float), np.asarray(nu0, dtype=float)
+    values: dict[str, np.ndarray] = {"position": world_vector_to_ned(eta0[:3], world)}
+    if "euler" in mapping.start:
+        values["euler"] = euler_to_ned_frd(eta0[3:], world, body)  # the map is its own inverse
+    if "quaternion" in mapping.start:
+        values["quaternion"] = quaternion_to_ned_frd(euler_to_quaternion(*eta0[3:]), world, body)
+    if mapping.linear_velocity_frame == "body":
+        values["linear_velocity"] = body_vector_to_frd(nu0[:3], body)
+    else:
+        values["linear_velocity"] = world_vector_to_ned(body_velocity_to_world(eta0, nu0[:3]), world)
+    if mapping.angular_velocity_frame == "body":
+        values["angular_velocity"] = body_vector_to_frd(nu0[3:], body)
+    elif mapping.angular_velocity_frame == "world":
+        values["angular_velocity"] = world_vector_to_ned(body_velocity_to_world(eta0, nu0[3:]), world)
+    else:
+        values["angular_velocity"] = euler_rates_to_ned_frd(body_rates_to_euler_rates(eta0, nu0[3:]), world, body)
+    result: dict[str, float] = {}
+    for role, names in mapping.start.items():
+        result.update({name: float(value) for name, value in zip(names, values[role])})
+    return result
+
+
+def mapping_problem(mapping: PlantMapping, problems: list[str], fmu_path: Path) -> ConfigError:
+    more = f" ({len(problems) - 1} more: run 'sqs-cosim fmu check {fmu_path} --mapping {mapping.origin}')" \
+        if len(problems) > 1 else ""
+    return ConfigError(f"mapping {mapping.origin} does not fit {fmu_path.name}: {problems[0]}{more}")
+
+
+class MappedPlant:
+    """A third-party plant FMU behind the canonical interface (see `FmuPlant`)."""
+
+    def __init__(self, fmu_path: str | Path, mapping: PlantMapping, vehicle: VehicleParams,
+                 eta0: np.ndarray, nu0: np.ndarray, instance_name: str = "plant"):
+        path = Path(fmu_path)
+        md, interface = preflight(path)
+        problems = check_mapping(md, mapping)
+        if problems:
+            raise mapping_problem(mapping, problems, path)
+        self.mapping = mapping
+        self.vehicle = vehicle
+        if interface == "coSimulation":
+            self.slave = FmuSlave(path, instance_name)
+        else:
+            self.slave = MeSlave(path, instance_name, step_s=mapping.model_exchange_step_s)
+        try:
+            values = dict(mapping.parameters)
+            values.update(start_values(mapping, eta0, nu0))
+            self.slave.initialize(0.0, values)
+            self._bind()
+        except BaseException:
+            self.slave.close()
+            raise
+        self.eta = np.zeros(6)
+        self.nu = np.zeros(6)
+        self.quaternion = np.zeros(4)
+        self.thrust_n = np.zeros(N_THRUSTERS)
+        self._commands = np.zeros(N_THRUSTERS)
+        self._previous_angles: np.ndarray | None = None
+        self.slave.read(self._outputs)
+        self._convert_outputs()
+
+    def _bind(self) -> None:
+        m = self.mapping
+        inputs = list(m.thrusters.variables) + list(m.current or ())
+        self._n_thrusters = len(m.thrusters.variables)
+        self._inputs = self.slave.real_block(inputs)
+        outputs: list[str] = []
+        self._slices: dict[str, slice] = {}
+        for role, names in list(m.outputs.items()) + ([("thrust", m.thrust_outputs)] if m.thrust_outputs else []):
+            self._slices[role] = slice(len(outputs), len(outputs) + len(names))
+            outputs += names
+        self._outputs = self.slave.real_block(outputs)
+
+    def _convert_outputs(self) -> None:
+        m, v, s = self.mapping, self._outputs.values, self._slices
+        world, body = m.world_frame, m.body_frame
+        self.eta[:3] = world_vector_to_ned(v[s["position"]], world)
+        quaternion = quaternion_to_ned_frd(v[s["quaternion"]], world, body) if "quaternion" in s else None
+        if "euler" in s:
+            angles = euler_to_ned_frd(v[s["euler"]], world, body)
+        else:
+            angles = quaternion_to_euler(quaternion)
+        if self._previous_angles is not None:  # continuous roll and yaw across the +-pi cut
+            angles[0] = unwrap_to(angles[0], self._previous_angles[0])
+            angles[2] = unwrap_to(angles[2], self._previous_angles[2])
+        self._previous_angles = angles
+        self.eta[3:] = angles
+        self.quaternion[:] = quaternion if quaternion is not None else euler_to_quaternion(*angles)
+        linear, angular = v[s["linear_velocity"]], v[s["angular_velocity"]]
+        if m.linear_velocity_frame == "body":
+            self.nu[:3] = body_vector_to_frd(linear, body)
+        else:
+            self.nu[:3] = world_velocity_to_body(self.eta, world_vector_to_ned(linear, world))
+        if m.angular_velocity_frame == "body":
+            self.nu[3:] = body_vector_to_frd(angular, body)
+        elif m.angular_velocity_frame == "world":
+            self.nu[3:] = world_velocity_to_body(self.eta, world_vector_to_ned(angular, world))
+        else:
+            self.nu[3:] = euler_rates_to_body_rates(self.eta, euler_rates_to_ned_frd(angular, world, body))
+        if "thrust" in s:
+            self.thrust_n[:] = 0.0
+            self.thrust_n[np.asarray(m.thrusters.slots) - 1] = v[s["thrust"]]
+        else:
+            self.thrust_n[:] = applied_thrust(self.vehicle, self._commands, m.thrusters.slots)
+
+    def set_commands(self, commands: np.ndarray) -> None:
+        self._commands[:] = commands
+        self._inputs.values[:self._n_thrusters] = thruster_input_values(self.mapping.thrusters, self.vehicle, commands)
+
+    def set_current(self, current_ned_m_s: np.ndarray) -> None:
+        if self.mapping.current is None:
+            if np.any(np.asarray(current_ned_m_s) != 0.0):
+                raise ConfigError(f"mapping {self.mapping.origin} maps no current inputs "
+                                  "([inputs.current]); this plant cannot take an ocean current")
+            return
+        self._inputs.values[self._n_thrusters:] = world_vector_to_ned(current_ned_m_s, self.mapping.world_frame)
+
+    def step(self, time_s: float, step_s: float) -> None:
+        self.slave.write(self._inputs)
+        self.slave.do_step(time_s, step_s)
+        self.slave.read(self._outputs)
+        self._convert_outputs()
+
+    def close(self) -> None:
+        self.slave.close()
+
+    def __enter__(self) -> "MappedPlant":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,236 @@
+"""Plant mapping files: how a third-party FMU's own variables play the roles of the
+canonical plant interface (thruster inputs, an optional current input, NED position, attitude,
+body velocities; start values that carry the experiment's initial state; parameter overrides).
+
+A mapping is TOML (the README has a full example). `load_mapping` reads and checks its
+structure (unknown keys, wrong types: ConfigError naming the key); `check_mapping` (in
+`mapping_check`) holds it against an FMU's modelDescription. Our own plant FMU has the
+built-in identity mapping, `builtin_mapping()`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError
+from ..tomlfile import read_toml
+from ..plant.variables import STATE_NAMES
+from .conventions import BODY_FRAMES, WORLD_FRAMES
+
+N_THRUSTER_SLOTS = 8
+# What a thruster input of the FMU means, and the unit it has when scale = 1, offset = 0.
+THRUSTER_QUANTITIES = {"command": "1", "thrust_n": "N", "propeller_speed_rad_s": "rad/s"}
+LINEAR_VELOCITY_FRAMES = ("body", "world")
+ANGULAR_VELOCITY_FRAMES = ("body", "world", "euler_rates")
+DEFAULT_ME_STEP_S = 1e-3
+
+# The roles of the state, in [outputs] and [start]: (key, length, unit).
+STATE_ROLES = (("position", 3, "m"), ("euler", 3, "rad"), ("quaternion", 4, "1"),
+               ("linear_velocity", 3, "m/s"), ("angular_velocity", 3, "rad/s"))
+_TABLES = ("plant", "inputs", "outputs", "start", "parameters")
+_PLANT_KEYS = ("name", "world_frame", "body_frame", "model_exchange_step_s")
+_THRUSTER_KEYS = ("variables", "slots", "quantity", "scale", "offset", "unit")
+_OUTPUT_KEYS = tuple(r[0] for r in STATE_ROLES) + ("linear_velocity_frame", "angular_velocity_frame", "thrust")
+_START_KEYS = tuple(r[0] for r in STATE_ROLES)
+
+
+@dataclasses.dataclass(frozen=True)
+class ThrusterInputs:
+    """FMU value = scale * q(command) + offset, q the `quantity` of the clipped command."""
+
+    variables: tuple[str, ...]
+    slots: tuple[int, ...]  # the canonical thruster (1..8) each variable serves
+    quantity: str = "command"
+    scale: float = 1.0
+    offset: float = 0.0
+    unit: str | None = None  # the unit the FMU receives; None: the quantity's, when unscaled
+
+    @property
+    def expected_unit(self) -> str | None:
+        if self.unit is not None:
+            return self.unit
+        return THRUSTER_QUANTITIES[self.quantity] if (self.scale, self.offset) == (1.0, 0.0) else None
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantMapping:
+    name: str
+    origin: str
+    world_frame: str = "NED"
+    body_frame: str = "FRD"
+    thrusters: ThrusterInputs | None = None
+    current: tuple[str, ...] | None = None  # world frame of the FMU, m/s
+    outputs: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)  # STATE_ROLES keys
+    linear_velocity_frame: str = "body"
+    angular_velocity_frame: str = "body"
+    thrust_outputs: tuple[str, ...] | None = None  # N, one per thruster variable
+    start: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
+    parameters: dict[str, float | int | bool] = dataclasses.field(default_factory=dict)
+    model_exchange_step_s: float = DEFAULT_ME_STEP_S
+    builtin: bool = False
+
+    def missing_roles(self) -> list[str]:
+        """Required roles the file does not map (each a problem for `fmu check`)."""
+        missing = []
+        if self.thrusters is None:
+            missing.append("inputs.thrusters")
+        for role in ("position", "linear_velocity", "angular_velocity"):
+            if role not in self.outputs:
+                missing.append(f"outputs.{role}")
+        if "euler" not in self.outputs and "quaternion" not in self.outputs:
+            missing.append("outputs.euler or outputs.quaternion")
+        for role in ("position", "linear_velocity", "angular_velocity"):
+            if role not in self.start:
+                missing.append(f"start.{role}")
+        if "euler" not in self.start and "quaternion" not in self.start:
+            missing.append("start.euler or start.quaternion")
+        return missing
+
+    def require_complete(self) -> None:
+        missing = self.missing_roles()
+        if missing:
+            raise ConfigError(f"{self.origin}: the mapping does not map the required role "
+                              f"'{missing[0]}'" + (f" ({len(missing) - 1} more)" if len(missing) > 1 else ""))
+
+
+def builtin_mapping() -> PlantMapping:
+    """Our plant FMU: every role under its canonical name (the identity mapping)."""
+    return PlantMapping(
+        name="sqs-cosim plant (built in)",
+        origin="built-in mapping",
+        thrusters=ThrusterInputs(tuple(f"thruster_cmd_{k}" for k in range(1, 9)), tuple(range(1, 9))),
+        current=("current_n", "current_e", "current_d"),
+        outputs={"position": ("x", "y", "z"), "euler": ("phi", "theta", "psi"),
+                 "quaternion": ("q_w", "q_x", "q_y", "q_z"),
+                 "linear_velocity": ("u", "v", "w"), "angular_velocity": ("p", "q", "r")},
+        thrust_outputs=tuple(f"thrust_{k}" for k in range(1, 9)),
+        start={"position": tuple(f"{n}0" for n in STATE_NAMES[0:3]),
+               "euler": tuple(f"{n}0" for n in STATE_NAMES[3:6]),
+               "linear_velocity": tuple(f"{n}0" for n in STATE_NAMES[6:9]),
+               "angular_velocity": tuple(f"{n}0" for n in STATE_NAMES[9:12])},
+        builtin=True,
+    )
+
+
+# -- reading ---------------------------------------------------------------------------------
+
+def _unknown(table: dict, allowed: tuple[str, ...], where: str, origin: str) -> None:
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{origin}: unknown key '{where}{key}'; expected one of {', '.join(allowed)}")
+
+
+def _names(value: Any, key: str, origin: str, length: int | None = None) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) and v for v in value):
+        raise ConfigError(f"{origin}: '{key}' must be a list of FMU variable names")
+    if length is not None and len(value) != length:
+        raise ConfigError(f"{origin}: '{key}' must name {length} variables, got {len(value)}")
+    return tuple(value)
+
+
+def _number(value: Any, key: str, origin: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{origin}: '{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _choice(value: Any, choices: tuple[str, ...], key: str, origin: str) -> str:
+    if value not in choices:
+        raise ConfigError(f"{origin}: '{key}' must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def _thrusters(table: Any, origin: str) -> ThrusterInputs:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{origin}: 'inputs.thrusters' must be a table")
+    _unknown(table, _THRUSTER_KEYS, "inputs.thrusters.", origin)
+    if "variables" not in table:
+        raise ConfigError(f"{origin}: missing key 'inputs.thrusters.variables'")
+    names = _names(table["variables"], "inputs.thrusters.variables", origin)
+    if len(names) > N_THRUSTER_SLOTS:
+        raise ConfigError(f"{origin}: 'inputs.thrusters.variables' names {len(names)} thrusters; "
+                          f"the master has {N_THRUSTER_SLOTS} slots")
+    slots = table.get("slots", list(range(1, len(names) + 1)))
+    if (not isinstance(slots, list) or len(slots) != len(names) or len(set(slots)) != len(slots)
+            or not all(isinstance(s, int) and not isinstance(s, bool) and 1 <= s <= N_THRUSTER_SLOTS for s in slots)):
+        raise ConfigError(f"{origin}: 'inputs.thrusters.slots' must give a distinct thruster number "
+                          f"1..{N_THRUSTER_SLOTS} for each of the {len(names)} variables")
+    unit = table.get("unit")
+    if unit is not None and not isinstance(unit, str):
+        raise ConfigError(f"{origin}: 'inputs.thrusters.unit' must be a string")
+    return ThrusterInputs(
+        variables=names, slots=tuple(slots),
+        quantity=_choice(table.get("quantity", "command"), tuple(THRUSTER_QUANTITIES), "inputs.thrusters.quantity", origin),
+        scale=_number(table.get("scale", 1.0), "inputs.thrusters.scale", origin),
+        offset=_number(table.get("offset", 0.0), "inputs.thrusters.offset", origin),
+        unit=unit,
+    )
+
+
+def _state_roles(table: Any, allowed: tuple[str, ...], prefix: str, origin: str) -> dict[str, tuple[str, ...]]:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{origin}: '[{prefix.rstrip('.')}]' must be a table")
+    _unknown(table, allowed, prefix, origin)
+    lengths = {key: length for key, length, _ in STATE_ROLES}
+    return {key: _names(table[key], prefix + key, origin, lengths[key]) for key in lengths if key in table}
+
+
+def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
+    _unknown(data, _TABLES, "", origin)
+    plant = data.get("plant", {})
+    _unknown(plant, _PLANT_KEYS, "plant.", origin)
+    world = _choice(plant.get("world_frame", "NED"), WORLD_FRAMES, "plant.world_frame", origin)
+    body = _choice(plant.get("body_frame", "FRD"), BODY_FRAMES, "plant.body_frame", origin)
+    me_step = _number(plant.get("model_exchange_step_s", DEFAULT_ME_STEP_S), "plant.model_exchange_step_s", origin)
+    if me_step <= 0:
+        raise ConfigError(f"{origin}: 'plant.model_exchange_step_s' must be positive, got {me_step}")
+
+    inputs = data.get("inputs", {})
+    _unknown(inputs, ("thrusters", "current"), "inputs.", origin)
+    thrusters = _thrusters(inputs["thrusters"], origin) if "thrusters" in inputs else None
+    current = None
+    if "current" in inputs:
+        table = inputs["current"]
+        if not isinstance(table, dict):
+            raise ConfigError(f"{origin}: 'inputs.current' must be a table")
+        _unknown(table, ("variables",), "inputs.current.", origin)
+        current = _names(table.get("variables"), "inputs.current.variables", origin, 3)
+
+    outputs_table = data.get("outputs", {})
+    outputs = _state_roles(outputs_table, _OUTPUT_KEYS, "outputs.", origin)
+    thrust = None
+    if "thrust" in outputs_table:
+        count = len(thrusters.variables) if thrusters else None
+        thrust = _names(outputs_table["thrust"], "outputs.thrust", origin, count)
+    parameters = data.get("parameters", {})
+    if not isinstance(parameters, dict):
+        raise ConfigError(f"{origin}: '[parameters]' must be a table of FMU variable = value")
+    for key, value in parameters.items():
+        if not isinstance(value, (bool, int, float)) or (isinstance(value, float) and not math.isfinite(value)):
+            raise ConfigError(f"{origin}: 'parameters.{key}' must be a finite number or a boolean, got {value!r}")
+    return PlantMapping(
+        name=str(plant.get("name", Path(origin).stem)),
+        origin=origin,
+        world_frame=world,
+        body_frame=body,
+        thrusters=thrusters,
+        current=current,
+        outputs=outputs,
+        linear_velocity_frame=_choice(outputs_table.get("linear_velocity_frame", "body"), LINEAR_VELOCITY_FRAMES,
+                                      "outputs.linear_velocity_frame", origin),
+        angular_velocity_frame=_choice(outputs_table.get("angular_velocity_frame", "body"), ANGULAR_VELOCITY_FRAMES,
+                                       "outputs.angular_velocity_frame", origin),
+        thrust_outputs=thrust,
+        start=_state_roles(data.get("start", {}), _START_KEYS, "start.", origin),
+        parameters=dict(parameters),
+        model_exchange_step_s=me_step,
+    )
+
+
+def load_mapping(path: str | Path) -> PlantMapping:
+    file = Path(path)
+    data = read_toml(file, "mapping file")
+    return mapping_from_dict(data, origin=str(file))

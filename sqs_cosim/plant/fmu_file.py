@@ -1,0 +1,134 @@
+"""What can be told about an FMU file before running it: is it an FMU, which FMI version and
+interface, is there a binary for this platform, does it export every FMI function fmpy binds.
+
+Each failure is one sentence (an FmuError for the first, or the list for `fmu check`), so a
+user learns "no binary for linux64" rather than a ctypes traceback.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import tempfile
+import zipfile
+from pathlib import Path
+
+from ..errors import FmuError
+
+INTERFACES = ("coSimulation", "modelExchange")
+MODEL_EXCHANGE_EVENTS = (
+    "{name} is a model-exchange-only FMU with {n} event indicator(s): sqs-cosim's fixed-step "
+    "integrator runs only event-free models, and fmpy's co-simulation wrapper "
+    "(fmpy.util.add_cswrapper) is not available in this fmpy")
+
+
+def check_archive(path: Path) -> str | None:
+    """The fmiVersion of an existing zip with a top-level modelDescription.xml, or FmuError."""
+    if not path.exists():
+        raise FmuError(f"no such FMU: {path}")
+    if not zipfile.is_zipfile(path):
+        raise FmuError(f"{path} is not an FMU (not a zip archive)")
+    with zipfile.ZipFile(path) as archive:
+        if "modelDescription.xml" not in archive.namelist():
+            raise FmuError(f"{path} is not an FMU (no modelDescription.xml at its top level)")
+        return _fmi_version(archive.read("modelDescription.xml"))
+
+
+def read_description(path: str | Path):
+    """The modelDescription of an FMI 2.0 or 3.0 FMU at `path`; FmuError saying what is wrong."""
+    from fmpy import read_model_description
+
+    path = Path(path)
+    version = check_archive(path)
+    if version is not None and not version.startswith(("2.", "3.")):
+        raise FmuError(f"{path.name} is an FMI {version} FMU; sqs-cosim runs FMI 2.0 and 3.0 FMUs "
+                       "(export it as FMI 2.0 or 3.0)")
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as exc:  # fmpy raises bare Exceptions for malformed descriptions
+        raise FmuError(f"cannot read the modelDescription.xml of {path}: {exc}") from None
+    if not md.fmiVersion.startswith(("2.", "3.")):
+        raise FmuError(f"{path.name} is an FMI {md.fmiVersion} FMU; sqs-cosim runs FMI 2.0 and 3.0 FMUs "
+                       "(export it as FMI 2.0 or 3.0)")
+    return md
+
+
+def _fmi_version(xml: bytes) -> str | None:
+    """The fmiVersion attribute, read before fmpy parses the file by that version's schema."""
+    import xml.etree.ElementTree as ElementTree
+
+    try:
+        return ElementTree.fromstring(xml).get("fmiVersion")
+    except ElementTree.ParseError:
+        return None  # fmpy's reader says what is wrong with it
+
+
+def interface_of(md) -> str:
+    """'coSimulation' when the FMU has it (stepped by the FMU itself), else 'modelExchange'."""
+    for interface in INTERFACES:
+        if getattr(md, interface, None) is not None:
+            return interface
+    raise FmuError(f"{md.modelName} has neither a co-simulation nor a model-exchange interface")
+
+
+def _platform_dir(md) -> str:
+    from fmpy import platform, platform_tuple
+
+    return platform if md.fmiVersion.startswith("2.") else platform_tuple
+
+
+def binary_name(md, interface: str) -> str:
+    from fmpy import sharedLibraryExtension
+
+    identifier = getattr(md, interface).modelIdentifier
+    return f"binaries/{_platform_dir(md)}/{identifier}{sharedLibraryExtension}"
+
+
+def required_functions(md, interface: str) -> list[str]:
+    """Every FMI function fmpy binds for this version and interface (it binds them all at load)."""
+    from fmpy.fmi2 import FMU2Model, FMU2Slave
+    from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+    version = 2 if md.fmiVersion.startswith("2.") else 3
+    cls = {(2, "coSimulation"): FMU2Slave, (2, "modelExchange"): FMU2Model,
+           (3, "coSimulation"): FMU3Slave, (3, "modelExchange"): FMU3Model}[(version, interface)]
+    prefix = f"fmi{version}"
+    return sorted(name for name in dir(cls) if name.startswith(prefix) and callable(getattr(cls, name)))
+
+
+def binary_problems(path: str | Path, md, interface: str) -> list[str]:
+    """Platform-binary problems, one sentence each: missing binary, unloadable, missing functions."""
+    path = Path(path)
+    name = binary_name(md, interface)
+    with zipfile.ZipFile(path) as archive:
+        names = archive.namelist()
+        if name not in names:
+            present = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
+            return [f"{path.name} has no binary for this platform: {name} is missing"
+                    + (f" (it has binaries for: {', '.join(present)})" if present else " (it has no binaries)")]
+        with tempfile.TemporaryDirectory(prefix="sqs-cosim-check-") as tmp:
+            library = Path(tmp) / Path(name).name
+            library.write_bytes(archive.read(name))
+            try:
+                dll = ctypes.CDLL(str(library))
+            except OSError as exc:
+                return [f"{path.name}: cannot load {name}: {exc}"]
+            missing = [f for f in required_functions(md, interface) if not hasattr(dll, f)]
+    if missing:
+        return [f"{path.name}: {name} does not export the FMI function"
+                f"{'s' if len(missing) > 1 else ''} {', '.join(missing)}"]
+    return []
+
+
+def preflight(path: str | Path):
+    """(modelDescription, interface) of a runnable FMU, or FmuError with the first problem."""
+    from .me_slave import event_indicator_count
+
+    md = read_description(path)
+    interface = interface_of(md)
+    events = event_indicator_count(md)
+    if interface == "modelExchange" and events:
+        raise FmuError(MODEL_EXCHANGE_EVENTS.format(name=Path(path).name, n=events))
+    problems = binary_problems(path, md, interface)
+    if problems:
+        raise FmuError(problems[0])
+    return md, interface

@@ -1,0 +1,145 @@
+"""Frame conversions against closed forms, the mapping file's structure checks, and the
+built-in mapping through the mapped plant equal, bit for bit, to the fast path."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from sqs_cosim.cosim import conventions as cv
+from sqs_cosim.cosim.execution import InProcessController, run_execution
+from sqs_cosim.cosim.mapped_plant import MappedPlant, start_values, thruster_input_values
+from sqs_cosim.cosim.mapping import builtin_mapping, mapping_from_dict
+from sqs_cosim.cosim.observers import TrackingRecorder
+from sqs_cosim.cosim.plant import FmuPlant
+from sqs_cosim.cosim.timebase import Timebase
+from sqs_cosim.errors import ConfigError
+from sqs_cosim.experiment import load_experiment
+from sqs_cosim.tracking_run import initial_state, make_controller, make_design, plant_start_values
+from sqs_cosim.vehicle.kinematics import euler_to_quaternion, rotation_body_to_ned
+
+RNG = np.random.default_rng(7)
+ANGLES = [np.array([RNG.uniform(-1, 1), RNG.uniform(-1.2, 1.2), RNG.uniform(-3, 3)]) for _ in range(20)]
+
+
+def test_enu_ned_and_flu_frd_swap_axes_as_rep_103_says():
+    np.testing.assert_array_equal(cv.world_vector_to_ned([1.0, 2.0, 3.0], "ENU"), [2.0, 1.0, -3.0])
+    np.testing.assert_array_equal(cv.body_vector_to_frd([1.0, 2.0, 3.0], "FLU"), [1.0, -2.0, -3.0])
+    np.testing.assert_array_equal(cv.world_vector_to_ned([1.0, 2.0, 3.0], "NED"), [1.0, 2.0, 3.0])
+    # Each map is its own inverse.
+    v = RNG.normal(size=3)
+    np.testing.assert_array_equal(cv.world_vector_to_ned(cv.world_vector_to_ned(v, "ENU"), "ENU"), v)
+
+
+@pytest.mark.parametrize("world, body", [("ENU", "FLU"), ("ENU", "FRD"), ("NED", "FLU"), ("NED", "FRD")])
+def test_euler_and_quaternion_conversions_agree_with_the_rotation_matrices(world, body):
+    P_w = cv.NED_FROM_ENU if world == "ENU" else np.eye(3)
+    P_b = cv.FRD_FROM_FLU if body == "FLU" else np.eye(3)
+    for angles in ANGLES:
+        R_theirs = rotation_body_to_ned(*angles)  # the FMU's body in the FMU's world
+        R_ours = P_w @ R_theirs @ P_b
+        converted = cv.euler_to_ned_frd(angles, world, body)
+        np.testing.assert_allclose(rotation_body_to_ned(*converted), R_ours, atol=1e-12)
+        np.testing.assert_allclose(cv.euler_to_ned_frd(converted, world, body) % (2 * math.pi),
+                                   angles % (2 * math.pi), atol=1e-9)  # its own inverse
+        q = cv.quaternion_to_ned_frd(euler_to_quaternion(*angles), world, body)
+        assert q[0] >= 0
+        np.testing.assert_allclose(q, euler_to_quaternion(*cv.rotation_to_euler(R_ours)), atol=1e-12)
+
+
+def test_enu_flu_euler_closed_form():
+    """Roll stays, pitch flips sign, yaw is measured from north instead of east, clockwise."""
+    np.testing.assert_allclose(cv.euler_to_ned_frd([0.1, 0.2, 0.3], "ENU", "FLU"), [0.1, -0.2, math.pi / 2 - 0.3])
+    # Facing east in ENU (yaw 0) is heading 90 degrees in NED.
+    np.testing.assert_allclose(cv.euler_to_ned_frd([0.0, 0.0, 0.0], "ENU", "FLU"), [0.0, 0.0, math.pi / 2])
+    np.testing.assert_allclose(cv.euler_rates_to_ned_frd([1.0, 2.0, 3.0], "ENU", "FLU"), [1.0, -2.0, -3.0])
+
+
+def test_velocity_frames_and_euler_rates():
+    for angles in ANGLES[:5]:
+        eta = np.concatenate([np.zeros(3), angles])
+        v_body = RNG.normal(size=3)
+        v_world = cv.body_velocity_to_world(eta, v_body)
+        np.testing.assert_allclose(v_world, rotation_body_to_ned(*angles) @ v_body, atol=1e-15)
+        np.testing.assert_allclose(cv.world_velocity_to_body(eta, v_world), v_body, atol=1e-14)
+        omega = RNG.normal(size=3)
+        np.testing.assert_allclose(cv.euler_rates_to_body_rates(eta, cv.body_rates_to_euler_rates(eta, omega)),
+                                   omega, atol=1e-12)
+    assert cv.unwrap_to(-3.1, 3.1) == pytest.approx(-3.1 + 2 * math.pi)
+    assert cv.unwrap_to(0.5, 0.4) == 0.5
+
+
+def test_thruster_conversions_follow_the_thrust_curve():
+    vehicle = load_experiment().vehicle()
+    commands = np.array([1.0, -1.0, 0.5, -0.5, 2.0, 0.0, 0.25, -0.25])
+    base = {"variables": [f"t{k}" for k in range(1, 9)]}
+    thrust = mapping_from_dict({"inputs": {"thrusters": {**base, "quantity": "thrust_n"}}}, "m").thrusters
+    np.testing.assert_allclose(thruster_input_values(thrust, vehicle, commands)[:2], [40.0, -40.0], rtol=1e-3)
+    assert thruster_input_values(thrust, vehicle, commands)[4] == thruster_input_values(thrust, vehicle, commands)[0]
+    rpm = mapping_from_dict({"inputs": {"thrusters": {**base, "quantity": "propeller_speed_rad_s",
+                                                      "scale": 60 / (2 * math.pi)}}}, "m").thrusters
+    np.testing.assert_allclose(thruster_input_values(rpm, vehicle, commands)[2],
+                               0.5 * vehicle.omega_max_rad_s * 60 / (2 * math.pi))
+    six = mapping_from_dict({"inputs": {"thrusters": {"variables": ["a", "b"], "slots": [3, 7]}}}, "m").thrusters
+    np.testing.assert_array_equal(thruster_input_values(six, vehicle, commands), [0.5, 0.25])
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"plant": {"world_frame": "NWU"}}, "'plant.world_frame' must be one of NED, ENU, got 'NWU'"),
+    ({"plant": {"colour": 1}}, "unknown key 'plant.colour'"),
+    ({"inputs": {"thrusters": {"variables": ["a"], "quantity": "volts"}}}, "'inputs.thrusters.quantity' must be one of"),
+    ({"inputs": {"thrusters": {"variables": ["a", "b"], "slots": [1, 1]}}}, "'inputs.thrusters.slots' must give a distinct"),
+    ({"outputs": {"position": ["a", "b"]}}, "'outputs.position' must name 3 variables, got 2"),
+    ({"outputs": {"angular_velocity_frame": "inertial"}}, "'outputs.angular_velocity_frame' must be one of body, world, euler_rates"),
+    ({"parameters": {"k": "stiff"}}, "'parameters.k' must be a finite number or a boolean"),
+    ({"sensors": {}}, "unknown key 'sensors'"),
+])
+def test_bad_mapping_files_name_the_key(data, message):
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        mapping_from_dict(data, "bad.toml")
+
+
+def test_start_values_carry_the_initial_state_into_the_fmu_convention():
+    mapping = mapping_from_dict({
+        "plant": {"world_frame": "ENU", "body_frame": "FLU"},
+        "start": {"position": ["e", "n", "u"], "euler": ["r", "p", "y"], "linear_velocity": ["vf", "vl", "vu"],
+                  "angular_velocity": ["wf", "wl", "wu"]}}, "m")
+    values = start_values(mapping, [1.0, 2.0, 3.0, 0.1, 0.2, 0.3], [0.4, 0.5, 0.6, 0.7, 0.8, 0.9])
+    assert values == pytest.approx({"e": 2.0, "n": 1.0, "u": -3.0, "r": 0.1, "p": -0.2, "y": math.pi / 2 - 0.3,
+                                    "vf": 0.4, "vl": -0.5, "vu": -0.6, "wf": 0.7, "wl": -0.8, "wu": -0.9})
+
+
+def test_the_built_in_mapping_through_the_mapped_plant_equals_the_fast_path(plant_fmus, tmp_path):
+    """Our FMU through MappedPlant with the identity mapping: byte-identical result.csv."""
+    experiment = load_experiment().with_changes(duration_s=2.0, initial_error=np.array([0.2, 0.1, -0.1, 0.05, 0.0, 0.1]))
+    design = make_design(experiment)
+    eta0, nu0 = initial_state(experiment)
+    vehicle = experiment.vehicle()
+    values = plant_start_values(vehicle, experiment.controller.layout, eta0, nu0)
+    parameters = {k: v for k, v in values.items() if not k.endswith("0")}
+    mapping = dataclasses.replace(builtin_mapping(), builtin=False, parameters=parameters)
+    timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
+    steps = timebase.steps_for(experiment.duration_s)
+    for name, plant in (("fast", FmuPlant(plant_fmus[2], values)),
+                        ("mapped", MappedPlant(plant_fmus[2], mapping, vehicle, eta0, nu0))):
+        recorder = TrackingRecorder(tmp_path / f"{name}.csv", experiment.trajectory())
+        with plant:
+            assert run_execution(plant, InProcessController(make_controller(experiment, design)), timebase, steps,
+                                 [recorder]).complete
+    assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "mapped.csv").read_bytes()
+
+
+def test_the_readme_mapping_example_is_a_valid_complete_mapping():
+    import re
+    import tomllib
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    section = text[text.index("## Swapping in a plant FMU"):]
+    example = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
+    mapping = mapping_from_dict(tomllib.loads(example), "README")
+    assert mapping.missing_roles() == []
+    assert mapping.world_frame == "ENU" and mapping.thrusters.slots == (1, 2, 3, 4, 5, 6)
