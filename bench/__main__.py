@@ -8,6 +8,8 @@ import importlib
 BENCHMARKS = {
     "controller": "bench.controller",
     "fmu": "bench.fmu",
+    "master": "bench.master",
+    "link": "bench.link",
 }
 
 

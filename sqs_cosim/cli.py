@@ -11,6 +11,7 @@ import sys
 
 from . import __version__
 from .commands import fmu as fmu_commands
+from .commands import hil as hil_commands
 from .commands import paper as paper_commands
 from .commands import run as run_commands
 from .errors import SqsCosimError
@@ -28,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     fmu_commands.register(sub)
     run_commands.register(sub)
     paper_commands.register(sub)
+    hil_commands.register(sub)
     return parser
 
 

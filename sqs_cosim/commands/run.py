@@ -9,6 +9,7 @@ from pathlib import Path
 from ..controller.design import Design
 from ..errors import ConfigError
 from ..experiment import load_experiment
+from . import hil
 
 DEFAULT_RESULTS_DIR = Path("results")
 
@@ -27,6 +28,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--out", type=Path, default=DEFAULT_RESULTS_DIR / "run", help="results folder (default results/run)")
     run.add_argument("--duration", type=float, help="override the experiment's duration_s")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--fmu", type=Path, help="plant FMU to run instead of ours (FMI 2.0 or 3.0)")
+    run.add_argument("--mapping", type=Path,
+                     help="mapping file of the --fmu plant's variables (default: the built-in mapping of our FMU)")
+    run.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None, metavar="FACTOR",
+                     help="pace simulated time to wall time x FACTOR (default 1)")
+    hil.add_mode_flags(run)  # the MAVLink mode's flags: failsafe, lockstep retries, --gcs, --tlog, signing
     run.set_defaults(handler=_run)
 
 
@@ -46,9 +53,27 @@ def _design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plant_options(args: argparse.Namespace) -> dict:
+    """run_in_process's fmu_path, mapping and pacer from --fmu, --mapping and --realtime."""
+    from ..cosim.mapping import load_mapping
+    from ..cosim.pacing import RealTimePacer
+
+    if args.mapping is not None and args.fmu is None:
+        raise ConfigError("--mapping needs --fmu: the mapping describes that FMU's variables")
+    options: dict = {}
+    if args.fmu is not None:
+        options["fmu_path"] = args.fmu
+        options["mapping"] = load_mapping(args.mapping) if args.mapping is not None else None
+    if args.realtime is not None:
+        options["pacer"] = RealTimePacer(args.realtime)
+    return options
+
+
 def _run(args: argparse.Namespace) -> int:
     if not args.in_process:
-        raise ConfigError("the MAVLink mode of 'sqs-cosim run' is not built yet; use 'sqs-cosim run --in-process'")
+        from bridge.launcher import launch
+
+        return launch(args)  # plant and controller as two processes over MAVLink on loopback
     from ..tracking_run import run_in_process
 
     experiment = load_experiment(args.config)
@@ -57,13 +82,17 @@ def _run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--duration must be positive, got {args.duration}")
         experiment = experiment.with_changes(duration_s=args.duration)
     design = Design.load(args.design) if args.design else None
-    summary = run_in_process(experiment, args.out, design=design, plots=not args.no_plots)
+    summary = run_in_process(experiment, args.out, design=design, plots=not args.no_plots,
+                             **_plant_options(args))
     print(f"{summary['mode']} run of {experiment.name}: {summary['steps']} steps, "
           f"{summary['sim_time_s']:g} s simulated in {summary['wall_time_s']:.2f} s "
           f"(real-time factor {summary['real_time_factor']:.1f})")
     print(f"RMS position error {summary['rms_position_error_m']:.3e} m "
           f"(final third {summary['rms_position_error_final_third_m']:.3e} m), "
           f"final {summary['final_position_error_m']:.3e} m; results in {args.out}")
+    if "overruns" in summary:
+        print(f"real-time x{summary['realtime_factor']:g}: {summary['overruns']} overruns, "
+              f"max lateness {summary['max_lateness_ms']:.2f} ms")
     if not summary["complete"]:
         print(f"sqs-cosim: error: run incomplete: {summary['reason']}; the steps up to then are in "
               f"{args.out / 'result.csv'}", file=sys.stderr)

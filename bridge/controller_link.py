@@ -1,0 +1,111 @@
+"""The controller side of the link: ODOMETRY in, the SQS-adaptive controller, setpoints out.
+
+Each ODOMETRY from the vehicle becomes eta, nu through `state_codec.decode_state` (the very
+function the in-process mode uses, so both modes feed the controller the same numbers),
+and the answer, HIL_ACTUATOR_CONTROLS echoing the state's time_usec, goes back in one
+datagram with the controller's diagnostics (DEBUG_FLOAT_ARRAY, sent first).
+
+Stamps: a state newer than the last one answered is computed (of several pending, only
+the newest: in real time a late controller skips, it does not queue); a state with the
+last stamp again (the plant re-asking after a loss) gets the stored answer again, so the
+controller, which integrates its adaptation, steps exactly once per stamp; an older stamp
+is stale and dropped. The loop ends on the vehicle's HEARTBEAT with MAV_STATE_POWEROFF,
+on SIGTERM/SIGINT, or after `idle_s` without a state once states have come.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from . import messages
+from .link import Link
+from .state_codec import AngleUnwrapper, decode_state, quantize_commands
+
+
+@dataclasses.dataclass
+class ControllerStats:
+    states: int = 0
+    steps: int = 0
+    answers_repeated: int = 0
+    stale_states: int = 0
+    skipped_states: int = 0
+    non_finite_states: int = 0
+    vehicle_heartbeats: int = 0
+    other_messages: int = 0
+
+
+class ControllerLink:
+    def __init__(self, link: Link, controller, lockstep: bool = True, idle_s: float = 10.0):
+        """controller: anything with step(t_s, eta, nu) -> output (commands, n_saturated, theta_hat)."""
+        self.link = link
+        self.controller = controller
+        self.lockstep = lockstep
+        self.idle_s = idle_s
+        self.stats = ControllerStats()
+        self.reason = ""
+        self._unwrapper = AngleUnwrapper()
+        self._last_stamp = -1
+        self._answer: tuple | None = None
+
+    def _answer_state(self, state) -> None:
+        eta, nu = decode_state(state, self._unwrapper)
+        output = self.controller.step(state.time_usec * 1e-6, eta, nu)
+        commands = quantize_commands(output.commands).tolist()
+        self._answer = (messages.diagnostics(state.time_usec, output.n_saturated, output.theta_hat),
+                        messages.actuator_controls(state.time_usec, commands, self.lockstep))
+        self._last_stamp = state.time_usec
+        self.stats.steps += 1
+        self.link.send(*self._answer)
+
+    def serve(self, should_stop=lambda: False) -> str:
+        """Answer states until the run ends; returns why it ended."""
+        link, stats = self.link, self.stats
+        last_state_at = None
+        while not should_stop():
+            now = time.monotonic()
+            link.heartbeat_due(now)
+            newest = None
+            for message in link.receive(0.2):
+                msgid = message.get_msgId()
+                if msgid == messages.ODOMETRY:
+                    stats.states += 1
+                    if message.time_usec < self._last_stamp:
+                        stats.stale_states += 1
+                    elif message.time_usec == self._last_stamp:
+                        if self._answer is not None:  # the plant re-asks: same answer, no new step
+                            stats.answers_repeated += 1
+                            link.send(*self._answer)  # re-packed: fresh sequence and signature
+                    else:
+                        state = messages.state_from_odometry(message)
+                        if state is None:
+                            stats.non_finite_states += 1
+                            continue
+                        if newest is not None:
+                            stats.skipped_states += newest.time_usec < state.time_usec
+                        if newest is None or state.time_usec > newest.time_usec:
+                            newest = state
+                elif msgid == messages.HEARTBEAT:
+                    stats.vehicle_heartbeats += 1
+                    if message.system_status == mavlink2.MAV_STATE_POWEROFF:
+                        self.reason = "the vehicle ended the run"
+                        return self.reason
+                else:
+                    stats.other_messages += 1
+            if newest is not None:
+                self._answer_state(newest)
+                last_state_at = time.monotonic()
+            elif last_state_at is not None and time.monotonic() - last_state_at > self.idle_s:
+                self.reason = f"no state from the vehicle for {self.idle_s:g} s"
+                return self.reason
+        self.reason = self.reason or "stopped"
+        return self.reason
+
+    def report(self) -> dict:
+        report = dict(self.link.counters_dict()) | dataclasses.asdict(self.stats) | {"reason": self.reason}
+        theta_hat = getattr(self.controller, "theta_hat", None)
+        if theta_hat is not None:  # the estimate after the last step, in full precision
+            report["theta_hat_final"] = [float(x) for x in theta_hat]
+        return report

@@ -1,0 +1,49 @@
+"""`sqs-cosim controller`: the SQS-adaptive controller alone, served over a MAVLink link.
+
+It needs nothing but MAVLink from the vehicle: ODOMETRY in, HIL_ACTUATOR_CONTROLS out.
+The experiment file gives it the trajectory and its own settings (nominal model, gains,
+layout), as it would on a real vehicle's companion computer.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+from pathlib import Path
+
+from sqs_cosim.tracking_run import make_controller, make_design
+
+from . import messages
+from .controller_link import ControllerLink
+from .plant_process import LinkOptions, _write_port_file
+
+
+def run_controller(experiment, link_options: LinkOptions, design=None, lockstep: bool = True,
+                   idle_s: float = 10.0, report: str | None = None, port_file: str | None = None) -> dict:
+    design = design if design is not None else make_design(experiment)
+    controller = make_controller(experiment, design)
+    link = link_options.open(lambda: messages.controller_heartbeat())
+    stop = {"why": ""}
+
+    def on_signal(signum, frame):
+        stop["why"] = f"terminated ({signal.Signals(signum).name})"
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    served = ControllerLink(link, controller, lockstep=lockstep, idle_s=idle_s)
+    try:
+        if port_file:
+            _write_port_file(port_file, link)
+        served.serve(lambda: bool(stop["why"]))
+        if stop["why"]:
+            served.reason = stop["why"]
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        result = served.report()
+        link.close()
+        if report:
+            tmp = f"{report}.tmp"
+            Path(tmp).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+            os.replace(tmp, report)
+    return result

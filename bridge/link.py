@@ -1,0 +1,261 @@
+"""One MAVLink 2 link: a transport, the `common` dialect's packer and decoder, signing,
+the peers it listens to, a tlog, and counters of everything it refused.
+
+Receiving, per datagram (the parser starts afresh on every datagram, so a truncated one
+cannot swallow the next good one): frames are found by their magic byte and length, each
+is decoded by the dialect (CRC with CRC_EXTRA), then the policy is applied in this order:
+  1. signing on: MAVLink 1 and unsigned frames refused; the signature verified
+     independently (`signing.Verifier`) *before* the stream's timestamp is trusted;
+  2. the sender's (system, component) must be a configured peer, in any mode;
+Everything refused is counted by kind and never raises. A listening (udp:) endpoint
+answers the address of the first accepted packet; it moves to another address only after
+the current one has been silent for `PEER_SILENCE_S` (or at once, when the packet was
+signed), so spoofed traffic from elsewhere cannot steer the replies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from . import messages
+from .fastpath import Packer, decode_v2
+from .signing import Signer, Verifier
+from .tlog import TlogWriter
+from .transport import Transport
+
+FAST_IDS = frozenset((messages.ODOMETRY, messages.HIL_ACTUATOR_CONTROLS, messages.DEBUG_FLOAT_ARRAY,
+                      messages.HEARTBEAT))
+MAX_DATAGRAM = 4096  # a MAVLink 2 frame is at most 280 bytes; bigger datagrams are refused
+PEER_SILENCE_S = 2.0
+HEARTBEAT_PERIOD_S = 1.0
+_V2, _V1 = 0xFD, 0xFE
+
+
+@dataclasses.dataclass
+class LinkCounters:
+    datagrams: int = 0
+    bytes: int = 0
+    packets: int = 0              # frames accepted and handed on
+    packets_sent: int = 0
+    oversize_datagrams: int = 0
+    garbage_bytes: int = 0        # bytes outside any frame
+    truncated: int = 0            # a frame running past the end of its datagram
+    bad_crc: int = 0
+    bad_header: int = 0           # unknown incompat flags, bad length
+    unknown_msgid: int = 0
+    wrong_ids: int = 0            # sender is not a configured peer
+    unsigned_refused: int = 0
+    mavlink1_refused: int = 0
+    bad_signature: int = 0
+    replayed: int = 0             # signed, but timestamp not above the stream's last
+    send_dropped: int = 0
+    send_errors: int = 0
+
+    def dropped(self) -> int:
+        return (self.oversize_datagrams + self.truncated + self.bad_crc + self.bad_header
+                + self.unknown_msgid + self.wrong_ids + self.unsigned_refused + self.mavlink1_refused
+                + self.bad_signature + self.replayed)
+
+    def as_dict(self) -> dict[str, int]:
+        return dataclasses.asdict(self) | {"dropped": self.dropped()}
+
+
+class Link:
+    def __init__(self, transport: Transport, system_id: int, component_id: int,
+                 peers: set[tuple[int, int]] | None, signing_key: bytes | None = None,
+                 link_id: int = 0, tlog: TlogWriter | None = None, heartbeat=None):
+        """peers: the (system, component) ids accepted; None accepts every sender (a GCS port)."""
+        self.transport = transport
+        self.peers = peers
+        self.tlog = tlog
+        self.counters = LinkCounters()
+        self._signed = signing_key is not None
+        self._packer = Packer(system_id, component_id, Signer(signing_key, link_id) if self._signed else None)
+        self._decoder = mavlink2.MAVLink(None, 0, 0)  # never given a key: see signing.py
+        if self._signed:
+            self._verifier = Verifier(signing_key)
+        self._heartbeat = heartbeat
+        self._next_heartbeat = 0.0
+        self._peer_seen = 0.0
+        self._stream_buffer = bytearray()
+        self.peer_heard = False
+
+    @property
+    def system_id(self) -> int:
+        return self._packer.system_id
+
+    # -- sending ---------------------------------------------------------------------
+
+    def pack(self, message) -> bytes:
+        data = self._packer.pack(message)
+        if self.tlog is not None:
+            self.tlog.write(data)
+        return data
+
+    def send(self, *messages_) -> bool:
+        """All the messages in one datagram (in order)."""
+        data = b"".join(self.pack(m) for m in messages_)
+        self.counters.packets_sent += len(messages_)
+        return self.transport.send(data)
+
+    def send_bytes(self, data: bytes) -> bool:
+        return self.transport.send(data)
+
+    def heartbeat_due(self, now: float | None = None) -> None:
+        """Send the HEARTBEAT if a period has passed (call it from the loop)."""
+        now = time.monotonic() if now is None else now
+        if self._heartbeat is not None and now >= self._next_heartbeat:
+            self._next_heartbeat = now + HEARTBEAT_PERIOD_S
+            self.send(self._heartbeat())
+
+    # -- receiving -------------------------------------------------------------------
+
+    def receive(self, timeout_s: float) -> list:
+        """Accepted messages that arrived within timeout_s (possibly none)."""
+        out: list = []
+        for data, source in self.transport.receive(timeout_s):
+            if self.transport.is_stream:
+                self._stream_buffer += data
+                self.counters.bytes += len(data)
+                del self._stream_buffer[: self._parse(self._stream_buffer, source, out, stream=True)]
+            else:
+                self.counters.datagrams += 1
+                self.counters.bytes += len(data)
+                if len(data) > MAX_DATAGRAM:
+                    self.counters.oversize_datagrams += 1
+                    continue
+                self._parse(data, source, out, stream=False)
+        return out
+
+    def _parse(self, data, source, out: list, stream: bool) -> int:
+        """Frames of `data` into `out`; returns how many bytes were consumed."""
+        counters = self.counters
+        n = len(data)
+        i = 0
+        while i < n:
+            magic = data[i]
+            if magic != _V2 and magic != _V1:
+                j = _next_magic(data, i + 1)
+                counters.garbage_bytes += j - i
+                i = j
+                continue
+            if magic == _V2:
+                if n - i < 10:
+                    if stream:
+                        return i
+                    counters.truncated += 1
+                    break
+                flags = data[i + 2]
+                if flags & ~1:
+                    counters.bad_header += 1
+                    i += 1
+                    continue
+                total = 12 + data[i + 1] + (13 if flags & 1 else 0)
+            else:
+                if n - i < 6:
+                    if stream:
+                        return i
+                    counters.truncated += 1
+                    break
+                flags = 0
+                total = 8 + data[i + 1]
+            if i + total > n:
+                if stream:
+                    return i
+                counters.truncated += 1
+                i += 1
+                continue
+            frame = data[i:i + total]
+            message = self._decode(frame, magic)
+            if message is None:
+                i += 1  # not a frame after all: look for the next magic byte inside it
+                continue
+            i += total
+            if self.tlog is not None:
+                self.tlog.write(bytes(frame))
+            if self._admit(frame, magic, flags, message, source):
+                out.append(message)
+        return i
+
+    def _decode(self, frame, magic: int):
+        if magic == _V2:
+            message = decode_v2(frame, FAST_IDS)
+            if message is False:
+                self.counters.bad_crc += 1
+                return None
+            if message is not None:
+                return message
+        try:
+            message = self._decoder.decode(bytearray(frame))
+        except mavlink2.MAVError as exc:
+            if "CRC" in str(exc):
+                self.counters.bad_crc += 1
+            else:
+                self.counters.bad_header += 1
+            return None
+        except Exception:  # a malformed payload the dialect cannot unpack
+            self.counters.bad_header += 1
+            return None
+        if isinstance(message, mavlink2.MAVLink_unknown):
+            self.counters.unknown_msgid += 1
+            return None
+        return message
+
+    def _admit(self, frame: bytearray, magic: int, flags: int, message, source) -> bool:
+        counters = self.counters
+        ids = (frame[5], frame[6]) if magic == _V2 else (frame[3], frame[4])
+        if self._signed:
+            if magic == _V1:
+                counters.mavlink1_refused += 1
+                return False
+            if not flags & 1:
+                counters.unsigned_refused += 1
+                return False
+        if self.peers is not None and ids not in self.peers:
+            counters.wrong_ids += 1
+            return False
+        if self._signed:
+            verdict = self._verifier.check(frame, *ids)
+            if verdict != "ok":
+                setattr(counters, verdict, getattr(counters, verdict) + 1)
+                return False
+        counters.packets += 1
+        self._learn_peer(source)
+        return True
+
+    def _learn_peer(self, source) -> None:
+        transport = self.transport
+        now = time.monotonic()
+        if not transport.is_stream and not getattr(transport, "fixed_peer", True):
+            if transport.peer is None or source == transport.peer or self._signed \
+                    or now - self._peer_seen > PEER_SILENCE_S:
+                transport.peer = source
+            else:
+                return  # a packet from another address while the peer is alive: not followed
+        self._peer_seen = now
+        self.peer_heard = True
+
+    # -- life cycle ------------------------------------------------------------------
+
+    def counters_dict(self) -> dict[str, int]:
+        self.counters.send_dropped = self.transport.send_dropped
+        self.counters.send_errors = self.transport.send_errors
+        return self.counters.as_dict()
+
+    def close(self) -> None:
+        if self.tlog is not None:
+            self.tlog.close()
+        self.transport.close()
+
+
+def _next_magic(data, start: int) -> int:
+    a = data.find(b"\xfd", start)
+    b = data.find(b"\xfe", start)
+    candidates = [x for x in (a, b) if x >= 0]
+    return min(candidates) if candidates else len(data)
+
+
+__all__ = ["Link", "LinkCounters", "MAX_DATAGRAM", "messages"]

@@ -1,0 +1,105 @@
+"""MAVLink 2 message signing, verified here rather than by pymavlink.
+
+A signed packet ends with 13 bytes: link id (1), timestamp (6, little-endian, 10 µs units
+since 2015-01-01 00:00 UTC), signature (6) = the first 6 bytes of
+SHA-256(secret key + the packet up to and including the timestamp).
+
+Outgoing: one link id per link; the timestamp comes from the wall clock and never goes
+below the last one used (so it is monotonic within a run and, with a sane clock, across
+restarts, as the spec asks).
+
+Incoming: the signature is checked *before* the stream's timestamp is looked at or
+recorded. pymavlink records the timestamp first, so a single forged packet with a
+far-future timestamp would lock out every later genuine packet; here a packet whose
+signature fails never touches the stream table. A verified packet must carry a
+timestamp above its stream's last one (replays refused), and a new stream may not start
+more than a minute behind our clock.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import struct
+import time
+from pathlib import Path
+
+from sqs_cosim.errors import ConfigError
+
+KEY_BYTES = 32
+SIGNATURE_BLOCK = 13
+EPOCH_2015_S = 1420070400  # 2015-01-01T00:00:00Z
+NEW_STREAM_MAX_LAG = 60 * 100_000  # one minute in 10 µs units
+
+
+def load_key(path: str | Path) -> bytes:
+    """The 32-byte secret: a file of exactly 32 raw bytes, or of 64 hex digits."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read signing key file {path}: {exc.strerror}") from None
+    if len(data) == KEY_BYTES:
+        return data
+    text = data.strip()
+    if len(text) == 2 * KEY_BYTES:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    raise ConfigError(f"signing key file {path} must hold exactly 32 bytes (raw, or 64 hex digits); "
+                      f"it holds {len(data)} bytes")
+
+
+def wall_timestamp() -> int:
+    """Now in 10 µs units since 2015-01-01 UTC."""
+    return int((time.time() - EPOCH_2015_S) * 100_000)
+
+
+class Signer:
+    """The signing state of one outgoing link: key, link id, and a timestamp that starts at
+    the wall clock, never falls below it and strictly increases packet by packet."""
+
+    def __init__(self, key: bytes, link_id: int):
+        if len(key) != KEY_BYTES:
+            raise ConfigError("a MAVLink signing key has 32 bytes")
+        if not 0 <= link_id <= 255:
+            raise ConfigError(f"signing link id {link_id} must be 0..255")
+        self.key = key
+        self.link_id = link_id
+        self.timestamp = wall_timestamp()
+
+    def next_timestamp(self) -> int:
+        now = wall_timestamp()
+        self.timestamp = now if now > self.timestamp else self.timestamp + 1
+        return self.timestamp
+
+
+class Verifier:
+    """Checks incoming signed frames; keeps the last timestamp of every (link, sys, comp)."""
+
+    def __init__(self, key: bytes):
+        self.key = key
+        self.streams: dict[tuple[int, int, int], int] = {}
+
+    @staticmethod
+    def timestamp_of(frame: bytes) -> int:
+        return int.from_bytes(frame[-12:-6], "little")
+
+    def signature_ok(self, frame: bytes) -> bool:
+        expected = hashlib.sha256(self.key + frame[:-6]).digest()[:6]
+        return hmac.compare_digest(expected, frame[-6:])
+
+    def check(self, frame: bytes, system_id: int, component_id: int) -> str:
+        """'ok', 'bad_signature' or 'replayed'. Only an 'ok' frame updates the stream."""
+        if not self.signature_ok(frame):
+            return "bad_signature"
+        stream = (frame[-13], system_id, component_id)
+        timestamp = self.timestamp_of(frame)
+        last = self.streams.get(stream)
+        if last is not None:
+            if timestamp <= last:
+                return "replayed"
+        elif timestamp + NEW_STREAM_MAX_LAG < wall_timestamp():
+            return "replayed"  # a new stream far behind our clock: an old recording
+        self.streams[stream] = timestamp
+        return "ok"

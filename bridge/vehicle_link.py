@@ -1,0 +1,223 @@
+"""The plant side of the link, as controller slaves of the master (`run_execution`), so the
+recorder and every other observer are the in-process mode's own.
+
+Lockstep (`LockstepController`): for the controller period starting at plant step k the
+plant publishes the state stamped time_usec = k * plant_step and waits for the setpoint
+carrying that stamp. Setpoints with an older stamp (duplicates, late answers) and any newer
+one are dropped and counted. If no answer arrives within `retry_ms`, the same state is
+sent again (a fresh packet: new sequence number and signature); after `max_retries`
+re-sends the run stops with an error naming the step, and the master flushes the results.
+Time never depends on the wall clock here, so the trajectory is the in-process one, bit
+for bit, whatever the link loses, duplicates or delays.
+
+Real time (`RealtimeController`): the master paces the periods on the wall clock; the plant
+publishes the state and applies the newest setpoint received so far, without waiting.
+A setpoint older than `timeout_ms` (its stamp against the current time) is replaced by
+zero thrust: the failsafe, counted per step and logged when it starts and ends. Control
+resumes when fresh setpoints return. With no setpoint for `loss_s`, the run ends
+(incomplete, "link lost").
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from sqs_cosim.errors import SqsCosimError
+
+from . import messages
+from .link import Link
+from .state_codec import encode_state
+
+N_THRUSTERS = 8
+N_THETA = 18
+
+
+class LinkError(SqsCosimError, ConnectionError):
+    """The MAVLink peer did not answer as the protocol requires; the message says how."""
+
+
+class VehicleLink:
+    """State out, setpoints in, for one controller (the `peers` of the link)."""
+
+    def __init__(self, link: Link, gcs=None, n_thrusters: int = N_THRUSTERS, log=None):
+        self.link = link
+        self.gcs = gcs
+        self.n = n_thrusters
+        self.log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
+        self.stats = dict(states_sent=0, state_resends=0, setpoints=0, stale_setpoints=0,
+                          future_setpoints=0, non_finite_setpoints=0, clamped_setpoints=0,
+                          diagnostics=0, other_messages=0, controller_heartbeats=0)
+        self._diagnostics: dict[int, messages.RemoteOutput] = {}
+        self._state_message = None
+
+    def wait_for_controller(self, timeout_s: float) -> None:
+        """Until the controller's HEARTBEAT (so a listening endpoint knows where to send)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.link.heartbeat_due()
+            if self.gcs is not None:
+                self.gcs.idle()
+            for message in self.link.receive(0.05):
+                if message.get_msgId() == messages.HEARTBEAT:
+                    self.stats["controller_heartbeats"] += 1
+                    return
+            if time.monotonic() > deadline:
+                raise LinkError(f"no HEARTBEAT from the controller (ids {sorted(self.link.peers or [])}) "
+                                f"within {timeout_s:g} s on {self.link.transport.endpoint.url}")
+
+    def publish(self, time_us: int, plant) -> None:
+        state = encode_state(time_us, plant.eta[:3], plant.quaternion, plant.nu)
+        self._state_message = messages.odometry(state)
+        self.link.send(self._state_message)
+        self.stats["states_sent"] += 1
+        if self.gcs is not None:
+            self.gcs.offer(state, plant.eta[3:6])
+
+    def resend(self) -> None:
+        self.link.send(self._state_message)
+        self.stats["state_resends"] += 1
+
+    def poll(self, timeout_s: float) -> list[tuple[int, np.ndarray]]:
+        """Valid setpoints received within timeout_s, as (stamp, commands)."""
+        setpoints = []
+        stats = self.stats
+        for message in self.link.receive(timeout_s):
+            msgid = message.get_msgId()
+            if msgid == messages.HIL_ACTUATOR_CONTROLS:
+                commands, clamped = messages.commands_from_actuator_controls(message, self.n)
+                if commands is None:
+                    stats["non_finite_setpoints"] += 1
+                    continue
+                stats["clamped_setpoints"] += clamped
+                setpoints.append((message.time_usec, commands))
+            elif msgid == messages.DEBUG_FLOAT_ARRAY:
+                output = messages.output_from_diagnostics(message, N_THETA)
+                if output is not None:
+                    stats["diagnostics"] += 1
+                    self._diagnostics[message.time_usec] = output
+            elif msgid == messages.HEARTBEAT:
+                stats["controller_heartbeats"] += 1
+            else:
+                stats["other_messages"] += 1
+        return setpoints
+
+    def diagnostics_for(self, stamp: int):
+        """The controller's report of the step answering `stamp` (older ones are forgotten)."""
+        output = self._diagnostics.pop(stamp, None)
+        if len(self._diagnostics) > 64:
+            for old in [s for s in self._diagnostics if s < stamp]:
+                del self._diagnostics[old]
+        return output
+
+    def finish(self) -> None:
+        """Tell the controller the run is over: HEARTBEAT with MAV_STATE_POWEROFF (a few, for loss)."""
+        message = messages.vehicle_heartbeat(mavlink2.MAV_STATE_POWEROFF)
+        for _ in range(3):
+            self.link.send(message)
+
+    def report(self) -> dict:
+        report = dict(self.link.counters_dict()) | self.stats
+        if self.gcs is not None:
+            report["gcs"] = self.gcs.report()
+        return report
+
+
+class LockstepController:
+    """The remote controller in lockstep (see the module doc)."""
+
+    def __init__(self, vehicle: VehicleLink, retry_ms: float = 50.0, max_retries: int = 100):
+        self.vehicle = vehicle
+        self.retry_s = retry_ms / 1000.0
+        self.max_retries = max_retries
+        self.last_output = None
+        self._last_stamp = -1
+
+    def commands(self, step: int, time_us: int, plant) -> np.ndarray:
+        vehicle, link, stats = self.vehicle, self.vehicle.link, self.vehicle.stats
+        vehicle.publish(time_us, plant)
+        retries = 0
+        now = time.monotonic()
+        link.heartbeat_due(now)
+        deadline = now + self.retry_s
+        while True:
+            for stamp, commands in vehicle.poll(max(0.0, deadline - time.monotonic())):
+                if stamp == time_us:
+                    self._last_stamp = stamp
+                    stats["setpoints"] += 1
+                    self.last_output = vehicle.diagnostics_for(stamp)
+                    return commands
+                stats["stale_setpoints" if stamp < time_us else "future_setpoints"] += 1
+            now = time.monotonic()
+            if now >= deadline:
+                if retries >= self.max_retries:
+                    raise LinkError(
+                        f"no setpoint from the controller for t = {time_us / 1e6:g} s after {retries} re-sends "
+                        f"({self.retry_s * 1e3:g} ms apart): the controller is unreachable or stopped")
+                retries += 1
+                vehicle.resend()
+                deadline = now + self.retry_s
+                link.heartbeat_due(now)
+
+
+class RealtimeController:
+    """The remote controller in real time, with the zero-thrust failsafe (see the module doc)."""
+
+    def __init__(self, vehicle: VehicleLink, controller_period_us: int, timeout_ms: float | None = None,
+                 loss_s: float = 3.0):
+        self.vehicle = vehicle
+        self.timeout_us = int(round((timeout_ms * 1000) if timeout_ms is not None else 3 * controller_period_us))
+        self.loss_us = int(round(loss_s * 1e6))
+        self.last_output = None
+        self._zero = np.zeros(vehicle.n)
+        self._stamp = -1             # newest setpoint's stamp
+        self._commands = self._zero
+        self._output = None
+        self._in_failsafe = False
+        self._last_fresh_us = 0      # time of the last step that had a fresh setpoint
+        stats = vehicle.stats
+        stats.update(failsafe_steps=0, failsafe_events=0, max_setpoint_age_ms=0.0)
+
+    def commands(self, step: int, time_us: int, plant) -> np.ndarray:
+        vehicle, stats = self.vehicle, self.vehicle.stats
+        for stamp, commands in vehicle.poll(0.0):
+            if stamp > time_us:
+                stats["future_setpoints"] += 1
+            elif stamp <= self._stamp:
+                stats["stale_setpoints"] += 1
+            else:
+                stats["setpoints"] += 1
+                self._stamp, self._commands = stamp, commands
+                self._output = vehicle.diagnostics_for(stamp)
+        vehicle.publish(time_us, plant)
+        vehicle.link.heartbeat_due()
+        if self._stamp < 0:  # nothing yet: neutral, and failsafe once the timeout has passed
+            age_us = time_us
+            fresh = age_us <= self.timeout_us
+            commands = self._zero
+        else:
+            age_us = time_us - self._stamp
+            fresh = age_us <= self.timeout_us
+            commands = self._commands if fresh else self._zero
+            stats["max_setpoint_age_ms"] = max(stats["max_setpoint_age_ms"], age_us / 1000.0)
+        if fresh:
+            self._last_fresh_us = time_us
+            if self._in_failsafe:
+                self._in_failsafe = False
+                vehicle.log(f"sqs-cosim plant: setpoints resumed at t = {time_us / 1e6:.3f} s, control restored")
+            self.last_output = self._output if self._stamp >= 0 else None
+            return commands
+        stats["failsafe_steps"] += 1
+        self.last_output = None
+        if not self._in_failsafe:
+            self._in_failsafe = True
+            stats["failsafe_events"] += 1
+            vehicle.log(f"sqs-cosim plant: failsafe at t = {time_us / 1e6:.3f} s: newest setpoint is "
+                        f"{age_us / 1000:.0f} ms old (timeout {self.timeout_us / 1000:g} ms), zero thrust")
+        if time_us - self._last_fresh_us > self.loss_us:
+            raise LinkError(f"link lost: no fresh setpoint for {(time_us - self._last_fresh_us) / 1e6:.2f} s "
+                            f"(limit {self.loss_us / 1e6:g} s) at t = {time_us / 1e6:.3f} s")
+        return self._zero
