@@ -30,6 +30,7 @@ from sqs_cosim.errors import ConfigError
 START_TIMEOUT_S = 60.0
 GRACE_S = 5.0
 POLL_S = 0.05
+PLANT_FINISH_S = 30.0  # after the controller's clean exit
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
@@ -81,6 +82,15 @@ class Child:
                 self.process.wait()
         self._log_file.close()
         return self.process.returncode
+
+
+def _finishes(child: "Child", timeout_s: float) -> bool:
+    """True when the child exits within timeout_s."""
+    try:
+        child.process.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return False
+    return True
 
 
 def _side_args(args) -> list[str]:
@@ -161,6 +171,10 @@ def launch(args) -> int:
                     break
                 code = controller.poll()
                 if code is not None:
+                    # A controller that exits cleanly has seen the vehicle end the run; the
+                    # plant may still be writing its results, so give it time to finish.
+                    if code == 0 and _finishes(plant, PLANT_FINISH_S):
+                        continue
                     died = ("controller", _how_it_ended(code, controller.log))
                     break
                 time.sleep(POLL_S)
