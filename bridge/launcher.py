@@ -186,6 +186,10 @@ def launch(args) -> int:
         if "plant" in children:  # the plant first: it flushes results and tells the controller
             codes["plant"] = children["plant"].stop(30.0)
         if "controller" in children:
+            # After a plant that ended the run, the controller leaves by itself on the
+            # plant's final heartbeat: let it, before stopping it.
+            if "plant" in codes and codes["plant"] in (0, 1):
+                _finishes(children["controller"], GRACE_S)
             codes["controller"] = children["controller"].stop()
         for leftover in work.iterdir():
             leftover.unlink()

@@ -173,7 +173,10 @@ class Attacker:
                 flipped[12 + rng.randrange(20)] ^= 1 << rng.randrange(8)  # inside the payload
                 victim(direction, bytes(flipped))
                 self._count("bit_flipped")
-                victim(direction, genuine[rng.randrange(20)])  # an old genuine packet, replayed
+                # An old genuine state or setpoint, replayed (HEARTBEATs, which the first
+                # packets may include, would not count as stale).
+                old = [p for p in genuine[:20] if p[0] == 0xFD and p[7] | p[8] << 8 | p[9] << 16 != 0]
+                victim(direction, old[rng.randrange(len(old))])
                 self._count("replayed")
                 victim(direction, bytes(5000))
                 self._count("oversize")
