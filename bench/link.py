@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import socket
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2

@@ -3,8 +3,6 @@ and what it leaves in the results folder (result.csv, summary.json, design.npz, 
 
 from __future__ import annotations
 
-import dataclasses
-import time
 from pathlib import Path
 from typing import Any
 

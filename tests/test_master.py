@@ -4,10 +4,6 @@ real-time pacing, manipulators, and a run stopped by Ctrl-C."""
 from __future__ import annotations
 
 import json
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -177,34 +173,3 @@ def test_bad_manipulator_tables_fail_naming_the_key(tmp_path, text, message):
     with pytest.raises(ConfigError) as info:
         load_experiment(_config_with(tmp_path, "[[manipulator]]\n" + text))
     assert message in str(info.value)
-
-
-def test_sigint_midway_leaves_every_completed_step(tmp_path):
-    out = tmp_path / "interrupted"
-    process = subprocess.Popen(
-        [sys.executable, "-m", "sqs_cosim", "run", "--in-process", "--duration", "600", "--no-plots",
-         "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )
-    try:
-        csv = out / "result.csv"
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            if csv.exists() and csv.stat().st_size > 200_000:
-                break
-            time.sleep(0.05)
-        else:
-            pytest.fail("the run did not start writing result.csv within 60 s")
-        process.send_signal(signal.SIGINT)
-        _, stderr = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
-    assert process.returncode == 1, stderr
-    assert "run incomplete: interrupted (SIGINT)" in stderr
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["complete"] is False and summary["reason"] == "interrupted (SIGINT)"
-    result = read_result(csv)
-    assert len(result["time_s"]) == summary["steps"] > 100
-    np.testing.assert_array_equal(result["time_s"], np.arange(summary["steps"]) * 10_000 / 1e6)
-    assert csv.read_text().endswith("\n")

@@ -17,7 +17,6 @@ from fmpy.validation import validate_fmu
 from sqs_cosim.errors import FmuBuildError
 from sqs_cosim.plant import build as build_module
 from sqs_cosim.plant.build import (
-    FMU_NAMES,
     STAMP_NAME,
     binary_dirs,
     build_plant_fmus,

@@ -4,7 +4,6 @@ determinism, and what a user sees when a run or its config goes wrong."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -145,7 +144,9 @@ def test_bad_experiment_files_fail_with_one_line(tmp_path, edit, message):
     assert len(lines) == 1 and lines[0].startswith("sqs-cosim: error: ") and message in lines[0]
 
 
-def test_sigterm_midway_leaves_every_completed_step(tmp_path):
+@pytest.mark.parametrize("signum, reason", [(signal.SIGTERM, "terminated (SIGTERM)"),
+                                            (signal.SIGINT, "interrupted (SIGINT)")])
+def test_a_signal_midway_leaves_every_completed_step(tmp_path, signum, reason):
     out = tmp_path / "killed"
     process = subprocess.Popen(
         [sys.executable, "-m", "sqs_cosim", "run", "--in-process", "--duration", "600", "--no-plots",
@@ -160,16 +161,16 @@ def test_sigterm_midway_leaves_every_completed_step(tmp_path):
             time.sleep(0.05)
         else:
             pytest.fail("the run did not start writing result.csv within 60 s")
-        process.send_signal(signal.SIGTERM)
+        process.send_signal(signum)
         _, stderr = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             process.kill()
             process.wait()
-    assert process.returncode == 1
-    assert "run incomplete: terminated (SIGTERM)" in stderr
+    assert process.returncode == 1, stderr
+    assert f"run incomplete: {reason}" in stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["complete"] is False and summary["reason"] == "terminated (SIGTERM)"
+    assert summary["complete"] is False and summary["reason"] == reason
     result = read_result(csv)
     rows = len(result["time_s"])
     assert rows == summary["steps"] > 100
