@@ -14,7 +14,7 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from sqs_cosim.cosim.execution import run_execution
+from sqs_cosim.cosim.execution import ConstantCommands, run_execution
 from sqs_cosim.cosim.plant import COMMAND_NAMES, CURRENT_NAMES, QUATERNION_NAMES, THRUST_NAMES, FmuPlant
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.plant.build import ensure_plant_fmu
@@ -39,16 +39,6 @@ class ContinuingPlant(FmuPlant):
 
     def step(self, time_s: float, step_s: float) -> None:
         FmuPlant.step(self, time_s + self.offset_s, step_s)
-
-
-class ConstantCommands:
-    last_output = None
-
-    def __init__(self, commands: np.ndarray):
-        self._commands = commands
-
-    def commands(self, step: int, time_us: int, plant) -> np.ndarray:
-        return self._commands
 
 
 def run(rounds: int, steps: int) -> int:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sqs_cosim.cli import main
-from sqs_cosim.cosim.execution import run_execution
+from sqs_cosim.cosim.execution import ConstantCommands, run_execution
 from sqs_cosim.cosim.manipulators import OceanCurrent, make_manipulators, validate_manipulator
 from sqs_cosim.cosim.pacing import RealTimePacer
 from sqs_cosim.cosim.plant import FmuPlant
@@ -18,16 +18,6 @@ from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import default_experiment_path, load_experiment
 from sqs_cosim.plots import read_result
 from sqs_cosim.tracking_run import run_in_process
-
-
-class ConstantCommands:
-    last_output = None
-
-    def __init__(self, commands):
-        self._commands = np.asarray(commands, dtype=float)
-
-    def commands(self, step, time_us, plant):
-        return self._commands
 
 
 class CountingPlant:

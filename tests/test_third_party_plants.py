@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sqs_cosim.cosim.execution import run_execution
+from sqs_cosim.cosim.execution import ConstantCommands, run_execution
 from sqs_cosim.cosim.mapped_plant import MappedPlant
 from sqs_cosim.cosim.mapping import load_mapping, mapping_from_dict
 from sqs_cosim.cosim.timebase import Timebase
@@ -105,16 +105,6 @@ OSCILLATOR_MAPPING = {
               "linear_velocity": ["v[0]", "v[1]", "v[2]"], "angular_velocity": ["v[3]", "v[4]", "v[5]"]},
     "parameters": {**{f"k[{i}]": K for i in range(6)}, **{f"c[{i}]": C for i in range(6)}},
 }
-
-
-class ConstantCommands:
-    last_output = None
-
-    def __init__(self, commands):
-        self._commands = np.asarray(commands, dtype=float)
-
-    def commands(self, step, time_us, plant):
-        return self._commands
 
 
 def test_crane_harmonic_oscillator_runs_open_loop_through_a_mapping():

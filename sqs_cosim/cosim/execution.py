@@ -71,6 +71,19 @@ class InProcessController:
         return quantize_commands(self.last_output.commands)
 
 
+class ConstantCommands:
+    """An open-loop controller slave: the same commands every period (tests, benchmarks,
+    open-loop runs of a plant)."""
+
+    last_output = None
+
+    def __init__(self, commands) -> None:
+        self._commands = np.asarray(commands, dtype=float)
+
+    def commands(self, step: int, time_us: int, plant) -> np.ndarray:
+        return self._commands
+
+
 class Observer(Protocol):
     def on_step(self, record: StepRecord) -> None: ...
 
