@@ -7,20 +7,15 @@ alternating in rounds."""
 
 from __future__ import annotations
 
-import shutil
-import tempfile
-
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 
 from sqs_cosim.cosim.execution import ConstantCommands, run_execution
 from sqs_cosim.cosim.plant import COMMAND_NAMES, CURRENT_NAMES, QUATERNION_NAMES, THRUST_NAMES, FmuPlant
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.plant.build import ensure_plant_fmu
-from sqs_cosim.plant.slave import FmuSlave
 from sqs_cosim.plant.variables import STATE_NAMES
 
+from .loops import FmpyListLoop, FmuSlaveLoop
 from .timing import alternate, report
 
 STEP_S = 0.01
@@ -49,41 +44,10 @@ def run(rounds: int, steps: int) -> int:
     outputs = STATE_NAMES + QUATERNION_NAMES + THRUST_NAMES  # what FmuPlant reads each step
 
     plant = ContinuingPlant(path, instance_name="master")
-    bare = FmuSlave(path, "bare")
-    bare.initialize()
-    in_block, out_block = bare.real_block(COMMAND_NAMES + CURRENT_NAMES), bare.real_block(outputs)
-    in_block.values[:8] = commands
-    bare_steps = [0]
-
-    md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    unzip = tempfile.mkdtemp(prefix="bench-master-")
-    extract(str(path), unzipdir=unzip)
-    fmpy_slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                           instanceName="fmpy")
-    fmpy_slave.instantiate()
-    fmpy_slave.setupExperiment(startTime=0.0)
-    fmpy_slave.enterInitializationMode()
-    fmpy_slave.exitInitializationMode()
-    in_vr, out_vr = [vr[n] for n in COMMAND_NAMES + CURRENT_NAMES], [vr[n] for n in outputs]
-    in_list = commands.tolist() + [0.0, 0.0, 0.0]
-    fmpy_steps = [0]
-
-    def bare_loop(n: int) -> None:
-        k = bare_steps[0]
-        for i in range(k, k + n):
-            bare.write(in_block)
-            bare.do_step(i * STEP_S, STEP_S)
-            bare.read(out_block)
-        bare_steps[0] = k + n
-
-    def fmpy_loop(n: int) -> None:
-        k = fmpy_steps[0]
-        for i in range(k, k + n):
-            fmpy_slave.setReal(in_vr, in_list)
-            fmpy_slave.doStep(i * STEP_S, STEP_S)
-            fmpy_slave.getReal(out_vr)
-        fmpy_steps[0] = k + n
+    inputs = COMMAND_NAMES + CURRENT_NAMES
+    values = commands.tolist() + [0.0, 0.0, 0.0]
+    bare_loop = FmuSlaveLoop(path, inputs, values, outputs, STEP_S)
+    fmpy_loop = FmpyListLoop(path, inputs, values, outputs, STEP_S)
 
     def master(n: int) -> None:
         outcome = run_execution(plant, controller, timebase, n)
@@ -95,11 +59,8 @@ def run(rounds: int, steps: int) -> int:
         figures = alternate({BARE: bare_loop, MASTER: master, FMPY: fmpy_loop}, rounds, steps)
     finally:
         plant.close()
-        bare.close()
-        fmpy_slave.terminate()
-        fmpy_slave.freeInstance()
-        fmpy_slave.freeLibrary()
-        shutil.rmtree(unzip, ignore_errors=True)
+        bare_loop.close()
+        fmpy_loop.close()
     ok = report(f"bench master: {len(COMMAND_NAMES) + len(CURRENT_NAMES)} inputs, doStep {STEP_S * 1e3:g} ms "
                 f"(1 ms RK4 substeps), {len(outputs)} outputs per step; median of {rounds} rounds x {steps} steps",
                 {BARE: figures[BARE], MASTER: figures[MASTER]}, BARE, TARGET_RATIO)
