@@ -143,3 +143,12 @@ def test_the_readme_mapping_example_is_a_valid_complete_mapping():
     mapping = mapping_from_dict(tomllib.loads(example), "README")
     assert mapping.missing_roles() == []
     assert mapping.world_frame == "ENU" and mapping.thrusters.slots == (1, 2, 3, 4, 5, 6)
+
+
+def test_split_step_matches_the_c_plants_substeps():
+    from sqs_cosim.plant.me_slave import split_step
+
+    assert split_step(0.01, 1e-3) == (10, 0.0)  # 0.01 / 0.001 is 9.999...: float noise absorbed
+    n, rest = split_step(0.0125, 1e-3)
+    assert n == 12 and abs(rest - 0.0005) < 1e-15
+    assert split_step(0.0005, 1e-3) == (0, 0.0005)

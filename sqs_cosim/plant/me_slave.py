@@ -24,6 +24,19 @@ from .slave import FmuSlave
 _STEP_RELATIVE_TOLERANCE = 1e-9  # a remainder within this of 0 or h is float noise (as in the C plant)
 
 
+def split_step(step_s: float, h: float) -> tuple[int, float]:
+    """A communication step as n full internal steps of h plus a shorter rest (0 when the
+    step is a multiple of h, to within float noise), as the C plant's plant_advance does."""
+    n_full = math.floor(step_s / h)
+    rest = step_s - n_full * h
+    if rest > h * (1.0 - _STEP_RELATIVE_TOLERANCE):
+        n_full += 1
+        rest = step_s - n_full * h
+    if abs(rest) <= h * _STEP_RELATIVE_TOLERANCE:
+        rest = 0.0
+    return int(n_full), rest
+
+
 def event_indicator_count(model_description) -> int:
     return int(getattr(model_description, "numberOfEventIndicators", 0) or 0)
 
@@ -130,15 +143,9 @@ class MeSlave(FmuSlave):
     def do_step(self, current_time_s: float, step_size_s: float) -> None:
         """Integrate from `current_time_s` by `step_size_s`, inputs as last written."""
         h = self.step_s
-        n_full = math.floor(step_size_s / h)
-        rest = step_size_s - n_full * h
-        if rest > h * (1.0 - _STEP_RELATIVE_TOLERANCE):
-            n_full += 1
-            rest = step_size_s - n_full * h
-        if abs(rest) <= h * _STEP_RELATIVE_TOLERANCE:
-            rest = 0.0
+        n_full, rest = split_step(step_size_s, h)
         self._states()  # the FMU may have changed its states at an input change
-        for i in range(int(n_full)):
+        for i in range(n_full):
             self._rk4(current_time_s + i * h, h)
         if rest > 0.0:
             self._rk4(current_time_s + n_full * h, rest)

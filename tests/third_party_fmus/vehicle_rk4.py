@@ -8,15 +8,14 @@ Shipped into each PythonFMU as a project file; it imports sqs_cosim, which the h
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
+from sqs_cosim.plant.me_slave import split_step
 from sqs_cosim.vehicle.dynamics import state_derivative
 from sqs_cosim.vehicle.params import load_vehicle
 
 INTERNAL_STEP_S = 1e-3
-STEP_RELATIVE_TOLERANCE = 1e-9
 
 
 class VehicleRk4:
@@ -40,14 +39,8 @@ class VehicleRk4:
     def advance(self, step_s: float) -> None:
         tau = self.params.configuration @ self.thrust_n
         h = INTERNAL_STEP_S
-        n_full = math.floor(step_s / h)
-        rest = step_s - n_full * h
-        if rest > h * (1.0 - STEP_RELATIVE_TOLERANCE):
-            n_full += 1
-            rest = step_s - n_full * h
-        if abs(rest) <= h * STEP_RELATIVE_TOLERANCE:
-            rest = 0.0
-        for _ in range(int(n_full)):
+        n_full, rest = split_step(step_s, h)
+        for _ in range(n_full):
             self._rk4(tau, h)
         if rest > 0.0:
             self._rk4(tau, rest)
