@@ -78,3 +78,13 @@ def test_summary_is_json_with_nulls_for_non_finite(tmp_path):
     write_summary(tmp_path / "s.json", {"a": np.float64(1.5), "b": math.nan, "c": np.arange(3), "d": {"e": math.inf}})
     assert json.loads((tmp_path / "s.json").read_text()) == {"a": 1.5, "b": None, "c": [0, 1, 2], "d": {"e": None}}
     assert not (tmp_path / "s.json.tmp").exists()
+
+
+def test_a_failing_writer_is_reported_with_its_reason(tmp_path):
+    from sqs_cosim.cosim.recorder import RecorderError
+
+    recorder = CsvRecorder(tmp_path / "no_such_dir" / "r.csv", ("a",))  # the writer cannot open it
+    with pytest.raises(RecorderError, match="result writer .* (stopped|failed).*No such file or directory"):
+        for _ in range(100_000):  # until the pipe breaks (or close reports the exit)
+            recorder.write([1.0])
+        recorder.close()

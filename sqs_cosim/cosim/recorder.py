@@ -40,15 +40,16 @@ class CsvRecorder:
             while data:  # os.write may write less than asked to a full pipe
                 data = data[os.write(self._fd, data):]
         except BrokenPipeError:
-            raise RecorderError(f"the result writer for {self.path} stopped: "
-                                f"{self._writer_error() or 'no message'}") from None
+            raise RecorderError(f"the result writer for {self.path} stopped: {self._writer_said()}") from None
 
-    def _writer_error(self) -> str:
+    def _writer_said(self) -> str:
+        """The last line the (ended or ending) writer wrote to stderr."""
         try:
-            _, err = self._writer.communicate(timeout=5)
+            self._writer.wait(timeout=5)
         except subprocess.TimeoutExpired:
-            return ""
-        return (err or b"").decode("utf-8", "replace").strip().splitlines()[-1:][0] if err else ""
+            return "no message (it is still running)"
+        lines = (self._writer.stderr.read() or b"").decode("utf-8", "replace").strip().splitlines()
+        return lines[-1] if lines else "no message"
 
     def write(self, values: Sequence[float]) -> None:
         row = np.asarray(values, dtype="<f8")  # no copy for a float64 array
@@ -69,6 +70,5 @@ class CsvRecorder:
             self._writer.wait()
             raise RecorderError(f"the result writer for {self.path} did not finish in {WRITER_TIMEOUT_S:g} s") from None
         if code != 0:
-            message = (self._writer.stderr.read() or b"").decode("utf-8", "replace").strip()
-            raise RecorderError(f"the result writer for {self.path} failed (exit {code}): {message[-300:]}")
+            raise RecorderError(f"the result writer for {self.path} failed (exit {code}): {self._writer_said()}")
         self._writer.stderr.close()
