@@ -17,7 +17,11 @@ class FmuError(SqsCosimError, RuntimeError):
     """An FMU call failed; the message carries the FMU's own log line where there is one."""
 
 
-class FmuBuildError(SqsCosimError, RuntimeError):
+class NativeBuildError(SqsCosimError, RuntimeError):
+    """Compiling one of sqs-cosim's C parts (the plant FMU, the controller's step) failed."""
+
+
+class FmuBuildError(NativeBuildError):
     """Building the plant FMU from its C sources failed."""
 
 

@@ -16,3 +16,29 @@ def test_every_package_is_listed_in_pyproject():
     }
     assert found <= listed, f"add to pyproject [tool.setuptools] packages: {sorted(found - listed)}"
     assert "sqs_cosim.plant.c_sources" in listed
+
+
+def test_the_wheel_carries_every_c_source_an_installed_sqs_cosim_compiles(tmp_path):
+    """An installed sqs-cosim (no checkout) builds its plant FMU and the controller's C step
+    from sources shipped as package data: build a wheel offline and look inside."""
+    import shutil
+    import subprocess
+    import sys
+    import zipfile
+
+    tree = tmp_path / "tree"
+    for name in ("sqs_cosim", "bridge", "fmus/plant"):
+        shutil.copytree(ROOT / name, tree / name, ignore=shutil.ignore_patterns("__pycache__", "build"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, tree / name)
+    result = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+                             "-w", str(tmp_path / "dist"), str(tree)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    (wheel,) = (tmp_path / "dist").glob("sqs_cosim-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for c_file in (ROOT / "fmus" / "plant").glob("*.[ch]"):
+        assert f"sqs_cosim/plant/c_sources/{c_file.name}" in names
+    for c_file in (ROOT / "sqs_cosim" / "controller" / "c_law").glob("*.[ch]"):
+        assert f"sqs_cosim/controller/c_law/{c_file.name}" in names
+    assert "sqs_cosim/data/vehicles/bluerov2_heavy.toml" in names
+    assert not [name for name in names if name.endswith((".so", ".fmu"))]  # sources only

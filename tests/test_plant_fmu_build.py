@@ -14,8 +14,8 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from sqs_cosim import cbuild
 from sqs_cosim.errors import FmuBuildError
-from sqs_cosim.plant import build as build_module
 from sqs_cosim.plant.build import (
     STAMP_NAME,
     binary_dirs,
@@ -186,7 +186,7 @@ def test_compile_error_raises_and_leaves_no_half_fmu(tmp_path):
 
 
 def test_missing_gcc_is_an_actionable_error(tmp_path, monkeypatch):
-    monkeypatch.setattr(build_module.shutil, "which", lambda name: None)
+    monkeypatch.setattr(cbuild.shutil, "which", lambda name: None)
     with pytest.raises(FmuBuildError, match="gcc not found on PATH"):
         build_plant_fmus(tmp_path / "build", force=True)
     assert not any((tmp_path / "build").glob("*.fmu"))

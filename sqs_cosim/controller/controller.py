@@ -24,7 +24,11 @@ from ..vehicle.thrusters import allocation_matrix, installed_mask
 from .config import ControllerConfig
 from .design import Design, design_controller
 from .law import LawSettings, LawState, actuate, law_step
-from .fast import FastLaw
+from .fast import (
+    OUT_COMMANDS, OUT_ETA_DOT_ERR, OUT_ETA_ERR, OUT_INTERVAL, OUT_N_SATURATED, OUT_TAU_BODY,
+    OUT_TAU_BREVE, OUT_TAU_FB, OUT_TAU_FF, OUT_TAU_R, OUT_TAU_THETA, OUT_THETA_USED, OUT_THRUST,
+    OUT_V1, FastLaw,
+)
 from .model import NominalModel
 from .regressor import N_THETA, theta_box
 
@@ -90,7 +94,7 @@ class SqsAdaptiveController:
     within 0.2-1.3 mm with or without the freeze, neither consistently better (the freeze is
     kept as a second line of defence, e.g. for runs with projection off).
 
-    `step` evaluates the law with `fast.FastLaw` (plain floats, precomputed constants);
+    `step` evaluates the law with `fast.FastLaw` (in C, precomputed constants);
     `step_reference` does the same step with the pure functions of `law`, the readable
     statement of the law. They agree to rounding and share the state.
     """
@@ -149,7 +153,7 @@ class SqsAdaptiveController:
         self._theta_hat0 = initial.theta_hat.copy()
         self.freeze_adaptation_on_saturation = bool(freeze_adaptation_on_saturation)
         self._fast = FastLaw(design, self.model, nominal, self.settings, self._allocation,
-                             self._installed)
+                             self._installed, self.freeze_adaptation_on_saturation)
         self.reset()
 
     @property
@@ -161,45 +165,42 @@ class SqsAdaptiveController:
 
     def reset(self) -> None:
         """Back to the initial estimate (and no last nu)."""
-        self._theta = self._theta_hat0.tolist()
-        self._nu_prev = None
+        self._fast.set_state(self._theta_hat0, None)
 
     @property
     def state(self) -> LawState:
         """The law's state (theta_hat, nu_prev) as a `LawState` (a snapshot)."""
-        nu_prev = None if self._nu_prev is None else np.array(self._nu_prev)
-        return LawState(theta_hat=np.array(self._theta), nu_prev=nu_prev)
+        nu_prev = self._fast.nu_prev
+        return LawState(theta_hat=np.array(self._fast.theta_hat),
+                        nu_prev=None if nu_prev is None else np.array(nu_prev))
 
     @state.setter
     def state(self, value: LawState) -> None:
         theta = np.asarray(value.theta_hat, dtype=float)
         if theta.shape != (N_THETA,):
             raise ConfigError(f"controller: theta_hat must have {N_THETA} values")
-        self._theta = theta.tolist()
-        self._nu_prev = None if value.nu_prev is None else np.asarray(value.nu_prev, float).tolist()
+        nu_prev = None if value.nu_prev is None else np.asarray(value.nu_prev, float)
+        if nu_prev is not None and nu_prev.shape != (6,):
+            raise ConfigError("controller: nu_prev must have 6 values")
+        self._fast.set_state(theta, nu_prev)
 
     @property
     def theta_hat(self) -> np.ndarray:
-        return np.array(self._theta)
+        return np.array(self._fast.theta_hat)
 
     def step(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> ControllerOutput:
         """Thruster commands for the state (eta, nu) measured at time t_s."""
-        eta_l = eta.tolist() if type(eta) is np.ndarray else [float(e) for e in eta]
-        nu_l = nu.tolist() if type(nu) is np.ndarray else [float(n) for n in nu]
-        if len(eta_l) != 6 or len(nu_l) != 6:
+        if len(eta) != 6 or len(nu) != 6:
             raise ConfigError("controller: eta and nu must have 6 values each")
-        theta_used = self._theta
-        (i, eta_err, eta_dot_err, tau_r, tau_ff, tau_fb, tau_theta, tau_breve, v1, theta_next,
-         tau_body, commands, thrust, n_saturated) = self._fast.step(
-            t_s, eta_l, nu_l, theta_used, self._nu_prev, self.trajectory)
-        if not (n_saturated and self.freeze_adaptation_on_saturation):
-            self._theta = theta_next
-        self._nu_prev = nu_l
-        array = np.array
+        out = self._fast.step(t_s, eta, nu, self.trajectory)
+        # Views of one fresh vector: each output owns its numbers, at one allocation a step.
         return ControllerOutput(
-            float(t_s), i, array(commands), array(thrust), array(tau_body), array(tau_r),
-            array(tau_ff), array(tau_fb), array(tau_theta), array(tau_breve), array(theta_used),
-            array(eta_err), array(eta_dot_err), v1, n_saturated,
+            float(t_s), int(out[OUT_INTERVAL]), out[OUT_COMMANDS:OUT_THRUST],
+            out[OUT_THRUST:OUT_THETA_USED], out[OUT_TAU_BODY:OUT_COMMANDS],
+            out[OUT_TAU_R:OUT_TAU_FF], out[OUT_TAU_FF:OUT_TAU_FB], out[OUT_TAU_FB:OUT_TAU_THETA],
+            out[OUT_TAU_THETA:OUT_TAU_BREVE], out[OUT_TAU_BREVE:OUT_TAU_BODY],
+            out[OUT_THETA_USED:OUT_V1], out[OUT_ETA_ERR:OUT_ETA_DOT_ERR],
+            out[OUT_ETA_DOT_ERR:OUT_TAU_R], float(out[OUT_V1]), int(out[OUT_N_SATURATED]),
         )
 
     def step_reference(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> ControllerOutput:

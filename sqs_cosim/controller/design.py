@@ -29,7 +29,7 @@ from .model import NominalModel, unforced_acceleration
 
 _FORMAT = "sqs-cosim-design-1"
 # A time within this fraction of a spacing below t_i counts as t_i (float rounding of k*dt).
-_INTERVAL_TOLERANCE = 1e-9
+INTERVAL_TOLERANCE = 1e-9
 
 _ARRAY_FIELDS = (
     "t_nominal_s", "xi_r", "eta_ddot_r", "tau_r", "A21", "A22", "gamma_i", "W", "W_inv",
@@ -90,7 +90,7 @@ class Design:
 
     def interval_index(self, t_s: float) -> int:
         """i with t_i <= t < t_{i+1}, clipped to [0, N-1] (beyond the end: the last point)."""
-        i = math.floor((t_s - float(self.t_nominal_s[0])) / self.spacing_s + _INTERVAL_TOLERANCE)
+        i = math.floor((t_s - float(self.t_nominal_s[0])) / self.spacing_s + INTERVAL_TOLERANCE)
         return min(max(i, 0), self.n_points - 1)
 
     def matches(self, nominal: VehicleParams) -> bool:

@@ -9,17 +9,16 @@ a half-written FMU; the stamp is written last.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import os
 import platform
 import shutil
-import subprocess
 import tempfile
 import zipfile
 from importlib import resources
 from pathlib import Path
 
+from ..cbuild import COMMON_CFLAGS, build_lock, run_gcc
 from ..errors import FmuBuildError
 from ..vehicle.params import default_vehicle_path, load_vehicle
 from .generate import C_SOURCES, COMPILE_UNITS, GENERATED_C, MODEL_IDENTIFIER, generate_files
@@ -28,13 +27,9 @@ FMU_NAMES = {2: "sqs_plant_fmi2.fmu", 3: "sqs_plant_fmi3.fmu"}
 STAMP_NAME = "sqs_plant.stamp"
 GENERATED_DIR_NAME = "generated"
 CFLAGS = (
-    "-std=c99", "-O3", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
+    *COMMON_CFLAGS, "-shared",
     # Only the FMI functions (FMI2_Export / FMI3_Export = visibility default) are exported.
     "-fvisibility=hidden",
-    # No fused multiply-add contraction: the same arithmetic on every machine and build.
-    "-ffp-contract=off",
-    # errno is never read: lets gcc pair sin/cos into sincos and inline sqrt (hot path).
-    "-fno-math-errno",
 )
 
 
@@ -118,35 +113,10 @@ def _up_to_date(build_dir: Path, stamp: str) -> bool:
     )
 
 
-@contextlib.contextmanager
-def _build_lock(build_dir: Path):
-    """Serialize builds into one directory (advisory flock; a no-op where fcntl is absent)."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - non-POSIX
-        yield
-        return
-    with open(build_dir / ".build.lock", "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 def _compile(fmi_version: int, src: Path, gen: Path, output: Path) -> None:
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        raise FmuBuildError("gcc not found on PATH; install it (e.g. apt-get install gcc) to build the plant FMU")
     units = [str((gen if name in GENERATED_C else src) / name) for name in COMPILE_UNITS[fmi_version]]
-    command = [gcc, *CFLAGS, f"-I{fmi_headers_dir()}", f"-I{gen}", f"-I{src}", *units, "-o", str(output), "-lm"]
-    result = subprocess.run(command, capture_output=True, text=True)
-    if result.returncode != 0:
-        errors = [line for line in result.stderr.splitlines() if "error" in line]
-        first = errors[0] if errors else (result.stderr.strip().splitlines() or ["(no output)"])[0]
-        raise FmuBuildError(
-            f"gcc failed to compile the FMI {fmi_version} plant FMU: {first}\n{result.stderr.strip()}"
-        )
+    run_gcc([*CFLAGS, f"-I{fmi_headers_dir()}", f"-I{gen}", f"-I{src}", *units, "-o", str(output), "-lm"],
+            f"the FMI {fmi_version} plant FMU", FmuBuildError)
 
 
 def _write_fmu(fmi_version: int, src: Path, gen: Path, generated: dict[str, str], binary: Path,
@@ -183,7 +153,7 @@ def build_plant_fmus(build_dir: str | Path | None = None, force: bool = False,
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise FmuBuildError(f"cannot create the FMU build directory {out}: {exc.strerror}") from None
-    with _build_lock(out):
+    with build_lock(out):
         if not force and _up_to_date(out, stamp):
             return paths
         with tempfile.TemporaryDirectory(prefix=".building-", dir=out) as tmp:

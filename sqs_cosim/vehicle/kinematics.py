@@ -20,13 +20,17 @@ def skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
+def pitch_singularity_error(theta: float) -> SingularityError:
+    return SingularityError(
+        f"pitch theta = {math.degrees(theta):.3f} deg is within "
+        f"{math.degrees(PITCH_SINGULARITY_MARGIN_RAD)} deg of +-90 deg, where 3-2-1 Euler "
+        "angles are singular; keep |theta| below 90 deg"
+    )
+
+
 def check_pitch(theta: float) -> None:
     if abs(math.cos(theta)) < math.sin(PITCH_SINGULARITY_MARGIN_RAD):
-        raise SingularityError(
-            f"pitch theta = {math.degrees(theta):.3f} deg is within "
-            f"{math.degrees(PITCH_SINGULARITY_MARGIN_RAD)} deg of +-90 deg, where 3-2-1 Euler "
-            "angles are singular; keep |theta| below 90 deg"
-        )
+        raise pitch_singularity_error(theta)
 
 
 def rotation_body_to_ned(phi: float, theta: float, psi: float) -> np.ndarray:

@@ -1,0 +1,69 @@
+/* One step of the SQS-adaptive tracking law (Kumar, Dasgupta & Kumar 2008) in C: the same
+ * equations as sqs_cosim/controller/law.py (the readable statement, and the reference the
+ * tests hold this to), for the co-simulation's hot path. Python owns every allocation:
+ * it fills SqsLaw once from the offline design, keeps SqsLawState, evaluates the reference
+ * trajectory and calls sqs_law_step once per controller period. */
+#ifndef SQS_LAW_H
+#define SQS_LAW_H
+
+#define SQS_N_THETA 18
+#define SQS_N_SLOTS 8
+
+/* Offsets into the output vector of sqs_law_step (all doubles). */
+enum {
+    SQS_OUT_ETA_ERR = 0,       /* 6: eta_r - eta, angles wrapped to [-pi, pi) */
+    SQS_OUT_ETA_DOT_ERR = 6,   /* 6 */
+    SQS_OUT_TAU_R = 12,        /* 6: the interval's nominal input (Eq. 20) */
+    SQS_OUT_TAU_FF = 18,       /* 6: Eq. 24 */
+    SQS_OUT_TAU_FB = 24,       /* 6: (gamma / 2) B^T W^-1 xi_err */
+    SQS_OUT_TAU_THETA = 30,    /* 6: Y Theta_hat (Eq. 44) */
+    SQS_OUT_TAU_BREVE = 36,    /* 6: the sum (Eq. 40) */
+    SQS_OUT_TAU_BODY = 42,     /* 6: M0 J^-1 tau_breve, N and N m */
+    SQS_OUT_COMMANDS = 48,     /* 8 slots, saturated to [-1, 1] */
+    SQS_OUT_THRUST = 56,       /* 8 slots, N, what the saturated commands give */
+    SQS_OUT_THETA_USED = 64,   /* 18: the estimate this step used */
+    SQS_OUT_V1 = 82,           /* xi_err^T W^-1 xi_err */
+    SQS_OUT_N_SATURATED = 83,
+    SQS_OUT_INTERVAL = 84,
+    SQS_OUT_SIZE = 85
+};
+
+enum { SQS_LAW_OK = 0, SQS_LAW_SINGULAR_PITCH = 1 };
+
+typedef struct {
+    int n_points;
+    int n_installed;                 /* rows of alloc */
+    int slots[SQS_N_SLOTS];          /* slot of each installed thruster */
+    int measured_acceleration;       /* 1: nu_dot from the last nu; 0: from the reference */
+    int projects;                    /* 1: clip Theta_hat to [theta_lower, theta_upper] */
+    int freeze_on_saturation;        /* 1: no update in a step with a saturated command */
+    double t0_s, spacing_s, interval_tolerance;
+    double sin_pitch_margin;         /* |cos(theta)| below this is singular */
+    double half_gamma, dt_s;
+    double omega_max_rad_s, c_th_n_s2, max_thrust_n;
+    double mass[36], mass_inv[36];   /* M0 and M0^-1, row-major */
+    double alloc[SQS_N_SLOTS * 6];   /* n_installed x 6, row-major */
+    double dt_gain[SQS_N_THETA];     /* dt_s * diag(Gamma) */
+    double theta_lower[SQS_N_THETA], theta_upper[SQS_N_THETA];
+    double w_inv[144];               /* W^-1, 12 x 12 row-major */
+    const double *xi_r;              /* n_points x 12: [eta_r, eta_dot_r] at t_i */
+    const double *eta_ddot_r;        /* n_points x 6 */
+    const double *tau_r;             /* n_points x 6 */
+    const double *a2;                /* n_points x 6 x 12: [A21 A22] at t_i */
+} SqsLaw;
+
+typedef struct {
+    double theta_hat[SQS_N_THETA];
+    double nu_prev[6];
+    int has_nu_prev;
+} SqsLawState;
+
+/* ref: eta_r, eta_dot_r, eta_ddot_r at t_s (18). Updates state (Theta_hat unless frozen,
+ * nu_prev) and fills out; on SQS_LAW_SINGULAR_PITCH nothing is written. */
+int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double eta[6],
+                 const double nu[6], const double ref[18], double out[SQS_OUT_SIZE]);
+
+/* sizeof(SqsLaw), sizeof(SqsLawState), SQS_OUT_SIZE: the Python side checks its mirror. */
+void sqs_law_layout(int sizes[3]);
+
+#endif
