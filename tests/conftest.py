@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 
 import pytest
@@ -16,6 +17,16 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave
 
 from sqs_cosim.plant.build import build_plant_fmus
+
+
+def copy_c_sources(source: Path, destination: Path, append_to: str | None = None,
+                   text: str = "") -> Path:
+    """A copy of a C source directory, with `text` appended to the file `append_to`."""
+    shutil.copytree(source, destination)
+    if append_to is not None:
+        with open(destination / append_to, "a") as handle:
+            handle.write(text)
+    return destination
 
 
 @pytest.fixture(scope="session")

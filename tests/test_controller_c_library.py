@@ -4,10 +4,10 @@ pure law's is tests/test_controller_law.py's `test_fast_step_equals_the_pure_law
 from __future__ import annotations
 
 import ctypes
-import shutil
 
 import pytest
 
+from conftest import copy_c_sources
 from sqs_cosim import cbuild
 from sqs_cosim.controller import fast
 from sqs_cosim.controller.c_library import build_law_library, load_law_library, source_dir
@@ -15,8 +15,7 @@ from sqs_cosim.errors import NativeBuildError, SqsCosimError
 
 
 def test_the_library_is_built_once_per_source_and_rebuilt_when_it_changes(tmp_path):
-    src = tmp_path / "src"
-    shutil.copytree(source_dir(), src)
+    src = copy_c_sources(source_dir(), tmp_path / "src")
     out = tmp_path / "build"
     first = build_law_library(out, src)
     built_at = first.stat().st_mtime_ns
@@ -33,10 +32,7 @@ def test_the_library_is_built_once_per_source_and_rebuilt_when_it_changes(tmp_pa
 
 
 def test_a_compile_error_names_gcc_error_and_leaves_no_library(tmp_path):
-    src = tmp_path / "src"
-    shutil.copytree(source_dir(), src)
-    with open(src / "sqs_law.c", "a") as handle:
-        handle.write("this is not C;\n")
+    src = copy_c_sources(source_dir(), tmp_path / "src", "sqs_law.c", "this is not C;\n")
     out = tmp_path / "build"
     with pytest.raises(NativeBuildError) as info:
         build_law_library(out, src)

@@ -14,6 +14,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from conftest import copy_c_sources
 from sqs_cosim import cbuild
 from sqs_cosim.errors import FmuBuildError
 from sqs_cosim.plant.build import (
@@ -172,10 +173,7 @@ def test_rebuild_only_when_something_changed(tmp_path):
 
 
 def test_compile_error_raises_and_leaves_no_half_fmu(tmp_path):
-    src = tmp_path / "src"
-    shutil.copytree(plant_source_dir(), src)
-    with open(src / "plant_model.c", "a") as handle:
-        handle.write("this is not C;\n")
+    src = copy_c_sources(plant_source_dir(), tmp_path / "src", "plant_model.c", "this is not C;\n")
     out = tmp_path / "build"
     with pytest.raises(FmuBuildError) as info:
         build_plant_fmus(out, source_dir=src)
