@@ -2,8 +2,9 @@
 
 Each ODOMETRY from the vehicle becomes eta, nu through `state_codec.decode_state` (the very
 function the in-process mode uses, so both modes feed the controller the same numbers),
-and the answer, HIL_ACTUATOR_CONTROLS echoing the state's time_usec, goes back in one
-datagram with the controller's diagnostics (DEBUG_FLOAT_ARRAY, sent first).
+and the answer, HIL_ACTUATOR_CONTROLS echoing the state's time_usec with the commands
+rounded by `state_codec.to_float32` (as `quantize_commands` rounds them in-process), goes
+back in one datagram with the controller's diagnostics (DEBUG_FLOAT_ARRAY, sent first).
 
 Stamps: a state newer than the last one answered is computed (of several pending, only
 the newest: in real time a late controller skips, it does not queue); a state with the
@@ -22,7 +23,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from . import messages
 from .link import Link
-from .state_codec import AngleUnwrapper, decode_state, quantize_commands
+from .state_codec import AngleUnwrapper, decode_state, to_float32
 
 
 @dataclasses.dataclass
@@ -53,9 +54,8 @@ class ControllerLink:
     def _answer_state(self, state) -> None:
         eta, nu = decode_state(state, self._unwrapper)
         output = self.controller.step(state.time_usec * 1e-6, eta, nu)
-        commands = quantize_commands(output.commands).tolist()
         self._answer = (messages.diagnostics(state.time_usec, output.n_saturated, output.theta_hat),
-                        messages.actuator_controls(state.time_usec, commands, self.lockstep))
+                        messages.actuator_controls(state.time_usec, to_float32(output.commands), self.lockstep))
         self._last_stamp = state.time_usec
         self.stats.steps += 1
         self.link.send(*self._answer)
@@ -64,8 +64,8 @@ class ControllerLink:
         """Answer states until the run ends; returns why it ended."""
         link, stats = self.link, self.stats
         last_state_at = None
+        now = time.monotonic()
         while not should_stop():
-            now = time.monotonic()
             link.heartbeat_due(now)
             newest = None
             for message in link.receive(0.2):
@@ -94,10 +94,11 @@ class ControllerLink:
                         return self.reason
                 else:
                     stats.other_messages += 1
+            now = time.monotonic()  # after the wait: when the newest state arrived, at the latest
             if newest is not None:
                 self._answer_state(newest)
-                last_state_at = time.monotonic()
-            elif last_state_at is not None and time.monotonic() - last_state_at > self.idle_s:
+                last_state_at = now
+            elif last_state_at is not None and now - last_state_at > self.idle_s:
                 self.reason = f"no state from the vehicle for {self.idle_s:g} s"
                 return self.reason
         self.reason = self.reason or "stopped"

@@ -3,7 +3,8 @@ the peers it listens to, a tlog, and counters of everything it refused.
 
 Receiving, per datagram (the parser starts afresh on every datagram, so a truncated one
 cannot swallow the next good one): frames are found by their magic byte and length, each
-is decoded by the dialect (CRC with CRC_EXTRA), then the policy is applied in this order:
+is decoded (CRC with CRC_EXTRA; the lockstep messages and HEARTBEAT by `fastpath`, the
+others by the dialect), then the policy is applied in this order:
   1. signing on: MAVLink 1 and unsigned frames refused; the signature verified
      independently (`signing.Verifier`) *before* the stream's timestamp is trusted;
   2. the sender's (system, component) must be a configured peer, in any mode;
@@ -96,8 +97,8 @@ class Link:
         return data
 
     def send(self, *messages_) -> bool:
-        """All the messages in one datagram (in order)."""
-        data = b"".join(self.pack(m) for m in messages_)
+        """All the messages (payloads or dialect message objects) in one datagram, in order."""
+        data = self.pack(messages_[0]) if len(messages_) == 1 else b"".join([self.pack(m) for m in messages_])
         self.counters.packets_sent += len(messages_)
         return self.transport.send(data)
 
@@ -116,21 +117,25 @@ class Link:
     def receive(self, timeout_s: float) -> list:
         """Accepted messages that arrived within timeout_s (possibly none)."""
         out: list = []
+        counters = self.counters
+        stream = self.transport.is_stream
         for data, source in self.transport.receive(timeout_s):
-            if self.transport.is_stream:
+            accepted = len(out)
+            counters.bytes += len(data)
+            if stream:
                 self._stream_buffer += data
-                self.counters.bytes += len(data)
-                del self._stream_buffer[: self._parse(self._stream_buffer, source, out, stream=True)]
+                del self._stream_buffer[: self._parse(self._stream_buffer, out, stream=True)]
             else:
-                self.counters.datagrams += 1
-                self.counters.bytes += len(data)
+                counters.datagrams += 1
                 if len(data) > MAX_DATAGRAM:
-                    self.counters.oversize_datagrams += 1
+                    counters.oversize_datagrams += 1
                     continue
-                self._parse(data, source, out, stream=False)
+                self._parse(data, out, stream=False)
+            if len(out) > accepted:  # once per datagram: its frames all come from one source
+                self._learn_peer(source)
         return out
 
-    def _parse(self, data, source, out: list, stream: bool) -> int:
+    def _parse(self, data, out: list, stream: bool) -> int:
         """Frames of `data` into `out`; returns how many bytes were consumed."""
         counters = self.counters
         n = len(data)
@@ -169,25 +174,24 @@ class Link:
                 i += 1
                 continue
             frame = data[i:i + total]
-            message = self._decode(frame, magic)
+            message = decode_v2(frame, FAST_IDS) if magic == _V2 else None
+            if message is None:
+                message = self._decode(frame)
+            elif message is False:
+                counters.bad_crc += 1
+                message = None
             if message is None:
                 i += 1  # not a frame after all: look for the next magic byte inside it
                 continue
             i += total
             if self.tlog is not None:
                 self.tlog.write(bytes(frame))
-            if self._admit(frame, magic, flags, message, source):
+            if self._admit(frame, magic, flags):
                 out.append(message)
         return i
 
-    def _decode(self, frame, magic: int):
-        if magic == _V2:
-            message = decode_v2(frame, FAST_IDS)
-            if message is False:
-                self.counters.bad_crc += 1
-                return None
-            if message is not None:
-                return message
+    def _decode(self, frame):
+        """A frame the fast path does not decode, by the dialect (None if it cannot)."""
         try:
             message = self._decoder.decode(bytearray(frame))
         except mavlink2.MAVError as exc:
@@ -204,7 +208,7 @@ class Link:
             return None
         return message
 
-    def _admit(self, frame: bytearray, magic: int, flags: int, message, source) -> bool:
+    def _admit(self, frame: bytearray, magic: int, flags: int) -> bool:
         counters = self.counters
         ids = (frame[5], frame[6]) if magic == _V2 else (frame[3], frame[4])
         if self._signed:
@@ -223,7 +227,6 @@ class Link:
                 setattr(counters, verdict, getattr(counters, verdict) + 1)
                 return False
         counters.packets += 1
-        self._learn_peer(source)
         return True
 
     def _learn_peer(self, source) -> None:

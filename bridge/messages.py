@@ -12,26 +12,33 @@
     plant -> GCS          HEARTBEAT, ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY
 
 Values go through `bridge.state_codec`: exactly the float32 quantization the in-process
-mode applies. The MAVLink 2 `common` dialect is imported explicitly (no MAVLINK20 globals).
+mode applies. The three messages of every lockstep step are built as `fastpath.Payload`s
+from templates of their constant fields; the others as the dialect's message objects
+(`Link.send` takes both). The MAVLink 2 `common` dialect is imported explicitly (no
+MAVLINK20 globals).
 A profile for another autopilot (ArduSub's MANUAL_CONTROL, PX4's HIL_* set) is another
 module with these functions.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sqs_cosim.vehicle.kinematics import rotation_body_to_ned
 
-from .state_codec import StateMessage, encode_state
+from .fastpath import FastMessage, Payload, Template
+from .state_codec import StateMessage, to_float32
 
 N_CONTROLS = 16
 NAN_COVARIANCE = [math.nan] + [0.0] * 20
 DIAGNOSTICS_NAME = b"sqs_ctrl"
+_DIAGNOSTICS_NAMES = (DIAGNOSTICS_NAME, DIAGNOSTICS_NAME.decode())  # as sent, as decoded
+DEBUG_FLOAT_ARRAY_LENGTH = 58
 LOCKSTEP_FLAG = mavlink2.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
 ARMED_HIL_MODE = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED | mavlink2.MAV_MODE_FLAG_HIL_ENABLED
 
@@ -59,37 +66,40 @@ def controller_heartbeat(system_status: int = mavlink2.MAV_STATE_ACTIVE):
     return heartbeat(CONTROLLER_TYPE, mavlink2.MAV_AUTOPILOT_INVALID, system_status)
 
 
-def odometry(state: StateMessage):
-    p, q, v, w = (a.tolist() for a in (state.position_ned_m, state.quaternion_wxyz,
-                                        state.velocity_body_m_s, state.rates_body_rad_s))
-    return mavlink2.MAVLink_odometry_message(
-        state.time_usec, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD,
-        p[0], p[1], p[2], q, v[0], v[1], v[2], w[0], w[1], w[2],
-        NAN_COVARIANCE, NAN_COVARIANCE, 0, mavlink2.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100,
-    )
+def odometry(state: StateMessage) -> Payload:
+    return _ODOMETRY.payload(state.time_usec, *state.values)
 
 
 def state_from_odometry(msg) -> StateMessage | None:
-    """The state an ODOMETRY carries, or None if its frames are not ours or a value is not finite."""
+    """The state an ODOMETRY carries, or None if its frames are not ours or a value is not finite.
+    The values came as float32, so they are the state exactly: nothing to round again."""
     if msg.frame_id != mavlink2.MAV_FRAME_LOCAL_NED or msg.child_frame_id != mavlink2.MAV_FRAME_BODY_FRD:
         return None
-    values = (msg.x, msg.y, msg.z, *msg.q, msg.vx, msg.vy, msg.vz, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-    if not all(map(math.isfinite, values)):
+    if isinstance(msg, FastMessage):
+        values = msg.span("x", "yawspeed")
+    else:
+        values = (msg.x, msg.y, msg.z, *msg.q, msg.vx, msg.vy, msg.vz, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+    if not all_finite(values):
         return None
-    return encode_state(msg.time_usec, values[0:3], values[3:7], values[7:13])
+    return tuple.__new__(StateMessage, (msg.time_usec, values))  # without NamedTuple's slow __new__
 
 
-def actuator_controls(time_usec: int, commands, lockstep: bool):
+def all_finite(values) -> bool:
+    """For values received as float32: their float64 sum cannot overflow, so it is finite
+    exactly when every value is (one C-level pass instead of a test per value)."""
+    return math.isfinite(sum(values))
+
+
+def actuator_controls(time_usec: int, commands, lockstep: bool) -> Payload:
     """commands: float32-quantized thruster commands (at most 16)."""
-    controls = list(commands) + [0.0] * (N_CONTROLS - len(commands))
-    return mavlink2.MAVLink_hil_actuator_controls_message(
-        time_usec, controls, ARMED_HIL_MODE, LOCKSTEP_FLAG if lockstep else 0)
+    return _actuator_controls_template(len(commands)).payload(
+        time_usec, LOCKSTEP_FLAG if lockstep else 0, *commands)
 
 
 def commands_from_actuator_controls(msg, n: int) -> tuple[np.ndarray | None, bool]:
     """(commands, clamped): the first n controls clamped to [-1, 1]; None if one is not finite."""
     values = msg.controls[:n]
-    if not all(map(math.isfinite, values)):
+    if not all_finite(values):
         return None, False
     clamped = max(values) > 1.0 or min(values) < -1.0
     if clamped:
@@ -97,44 +107,68 @@ def commands_from_actuator_controls(msg, n: int) -> tuple[np.ndarray | None, boo
     return np.array(values), clamped
 
 
-@dataclasses.dataclass(frozen=True)
-class RemoteOutput:
+class RemoteOutput(NamedTuple):
     """What the remote controller reports of a step (for result.csv's diagnostic columns)."""
 
     theta_hat: np.ndarray
     n_saturated: int
 
 
-def diagnostics(time_usec: int, n_saturated: int, theta_hat) -> object:
-    data = [float(n_saturated)] + [float(x) for x in theta_hat]
-    if len(data) > 58:
+def diagnostics(time_usec: int, n_saturated: int, theta_hat) -> Payload:
+    """n_saturated and theta_hat (rounded to float32) as the data of the "sqs_ctrl" array."""
+    theta = theta_hat.tolist() if isinstance(theta_hat, np.ndarray) else list(theta_hat)
+    if len(theta) > DEBUG_FLOAT_ARRAY_LENGTH - 1:
         raise ValueError("theta_hat does not fit a DEBUG_FLOAT_ARRAY")
-    data += [0.0] * (58 - len(data))
-    return mavlink2.MAVLink_debug_float_array_message(time_usec, DIAGNOSTICS_NAME, 0, data)
+    template = _diagnostics_template(1 + len(theta))
+    try:  # packing as float32 is the rounding itself
+        return template.payload(time_usec, 0, DIAGNOSTICS_NAME, n_saturated, *theta)
+    except OverflowError:  # a value beyond float32's range: +-inf, as to_float32 makes it
+        return template.payload(time_usec, 0, DIAGNOSTICS_NAME, n_saturated, *to_float32(theta))
 
 
 def output_from_diagnostics(msg, n_theta: int) -> RemoteOutput | None:
-    name = msg.name.encode("ascii", "replace") if isinstance(msg.name, str) else msg.name
-    if name != DIAGNOSTICS_NAME:
+    if msg.name not in _DIAGNOSTICS_NAMES:
         return None
     data = msg.data[: 1 + n_theta]
-    if not all(map(math.isfinite, data)):
+    if not all_finite(data):
         return None
-    return RemoteOutput(theta_hat=np.array(data[1:]), n_saturated=int(data[0]))
+    return tuple.__new__(RemoteOutput, (np.array(data[1:]), int(data[0])))  # without NamedTuple's slow __new__
+
+
+# Payload templates: the leading fields given per message, the constant rest packed once.
+
+_ODOMETRY = Template(mavlink2.MAVLink_odometry_message(
+    0, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD, 0.0, 0.0, 0.0, [0.0] * 4, 0.0, 0.0, 0.0,
+    0.0, 0.0, 0.0, NAN_COVARIANCE, NAN_COVARIANCE, 0, mavlink2.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100,
+), 14)  # time_usec, x, y, z, q[4], vx, vy, vz, rollspeed, pitchspeed, yawspeed
+
+
+@functools.lru_cache(maxsize=None)
+def _actuator_controls_template(n_commands: int) -> Template:
+    """time_usec, flags and the first n controls given; the other controls zero, mode armed HIL."""
+    return Template(mavlink2.MAVLink_hil_actuator_controls_message(0, [0.0] * N_CONTROLS, ARMED_HIL_MODE, 0),
+                    2 + n_commands)
+
+
+@functools.lru_cache(maxsize=None)
+def _diagnostics_template(n_data: int) -> Template:
+    """time_usec, array_id, name and the first n_data floats of data given; the rest zero."""
+    return Template(mavlink2.MAVLink_debug_float_array_message(
+        0, DIAGNOSTICS_NAME, 0, [0.0] * DEBUG_FLOAT_ARRAY_LENGTH), 3 + n_data)
 
 
 # -- ground station stream -------------------------------------------------------------
 
 def attitude_quaternion(time_boot_ms: int, state: StateMessage):
-    q, w = state.quaternion_wxyz.tolist(), state.rates_body_rad_s.tolist()
+    q, w = state.quaternion_wxyz, state.rates_body_rad_s
     return mavlink2.MAVLink_attitude_quaternion_message(time_boot_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2],
                                                         [0.0, 0.0, 0.0, 0.0])
 
 
 def local_position_ned(time_boot_ms: int, state: StateMessage, euler: np.ndarray):
     """Position and NED velocity (R(euler) times the body velocity)."""
-    p = state.position_ned_m.tolist()
-    v = (rotation_body_to_ned(*euler) @ state.velocity_body_m_s.astype(float)).tolist()
+    p = state.position_ned_m
+    v = (rotation_body_to_ned(*euler) @ np.array(state.velocity_body_m_s)).tolist()
     return mavlink2.MAVLink_local_position_ned_message(time_boot_ms, p[0], p[1], p[2], v[0], v[1], v[2])
 
 

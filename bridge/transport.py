@@ -125,30 +125,33 @@ class UdpTransport(Transport):
         return False
 
     def receive(self, timeout_s: float) -> list[tuple[bytes, object]]:
+        # Poll first, and poll again after each datagram: a poll that finds nothing costs
+        # less than a receive that fails (a syscall and a raised BlockingIOError).
         out = []
-        recv = self.sock.recvfrom_into
-        buffer = self._buffer
-        spin_until = None
+        if not self._wait(timeout_s):
+            return out
+        recv, buffer, ready = self.sock.recvfrom_into, self._buffer, self._poll.poll
         while True:
             try:
                 n, source = recv(buffer)
+                out.append((bytes(buffer[:n]), source))
             except BlockingIOError:
-                if out or timeout_s <= 0:
-                    return out
-                if self.spin_s > 0:  # spin briefly before sleeping: waking a sleeper costs more
-                    now = time.perf_counter()
-                    if spin_until is None:
-                        spin_until = now + min(self.spin_s, timeout_s)
-                    if now < spin_until:
-                        continue
-                if not self._poll.poll(_timeout_ms(timeout_s - (self.spin_s if spin_until else 0.0))):
-                    return out
-                timeout_s = 0.0  # woke up with data: drain it, then return
-                continue
+                return out
             except OSError:  # ICMP errors surface on receive too
                 self.send_errors += 1
-                continue
-            out.append((bytes(buffer[:n]), source))
+            if not ready(0):
+                return out
+
+    def _wait(self, timeout_s: float) -> bool:
+        """Whether a datagram (or an error) is pending within timeout_s."""
+        poll = self._poll.poll
+        if timeout_s > 0 and self.spin_s > 0:  # spin briefly before sleeping: waking a sleeper costs more
+            spin_until = time.perf_counter() + min(self.spin_s, timeout_s)
+            while time.perf_counter() < spin_until:
+                if poll(0):
+                    return True
+            timeout_s -= self.spin_s
+        return bool(poll(_timeout_ms(timeout_s)))
 
     def fileno(self) -> int:
         return self.sock.fileno()

@@ -92,7 +92,8 @@ class VehicleLink:
                 if commands is None:
                     stats["non_finite_setpoints"] += 1
                     continue
-                stats["clamped_setpoints"] += clamped
+                if clamped:
+                    stats["clamped_setpoints"] += 1
                 setpoints.append((message.time_usec, commands))
             elif msgid == messages.DEBUG_FLOAT_ARRAY:
                 output = messages.output_from_diagnostics(message, N_THETA)
@@ -143,8 +144,9 @@ class LockstepController:
         now = time.monotonic()
         link.heartbeat_due(now)
         deadline = now + self.retry_s
+        timeout_s = self.retry_s
         while True:
-            for stamp, commands in vehicle.poll(max(0.0, deadline - time.monotonic())):
+            for stamp, commands in vehicle.poll(timeout_s):
                 if stamp == time_us:
                     self._last_stamp = stamp
                     stats["setpoints"] += 1
@@ -161,6 +163,7 @@ class LockstepController:
                 vehicle.resend()
                 deadline = now + self.retry_s
                 link.heartbeat_due(now)
+            timeout_s = deadline - now
 
 
 class RealtimeController:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import struct
+import threading
 import time
 
 import numpy as np
@@ -25,12 +26,33 @@ KEY = bytes(range(32))
 STATE = encode_state(120_000, [1.5, -2.25, 3.0], [0.5, 0.5, -0.5, 0.5], [0.1, -0.2, 0.3, 0.01, -0.02, 0.03])
 
 
+THETA = np.linspace(-1, 1, 18)
+
+
 def all_messages():
-    return [messages.odometry(STATE), messages.actuator_controls(120_000, [0.25, -1.0, 1.0, 0.0, 0.5, 0, 0, 0], True),
-            messages.diagnostics(120_000, 3, np.linspace(-1, 1, 18)), messages.vehicle_heartbeat(),
-            messages.controller_heartbeat(), messages.attitude_quaternion(120, STATE),
-            messages.local_position_ned(120, STATE, np.array([0.1, 0.2, 0.3])),
-            messages.command_ack(511, mavlink2.MAV_RESULT_UNSUPPORTED, 255, 190)]
+    """(ours, pymavlink's): what the bridge sends, next to the same message built by the
+    dialect's own constructor, field by field, for the profile's templated payloads."""
+    nan_covariance = [math.nan] + [0.0] * 20
+    p, q, v = STATE.values[0:3], list(STATE.values[3:7]), STATE.values[7:13]
+    commands = [0.25, -1.0, 1.0, 0.0, 0.5, 0, 0, 0]
+    theta32 = THETA.astype(np.float32).astype(float).tolist()
+    templated = [
+        (messages.odometry(STATE), mavlink2.MAVLink_odometry_message(
+            120_000, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD, *p, q, *v, nan_covariance,
+            nan_covariance, 0, mavlink2.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)),
+        (messages.actuator_controls(120_000, commands, True), mavlink2.MAVLink_hil_actuator_controls_message(
+            120_000, commands + [0.0] * 8, messages.ARMED_HIL_MODE, 1)),
+        (messages.actuator_controls(7, [0.0] * 3, False), mavlink2.MAVLink_hil_actuator_controls_message(
+            7, [0.0] * 16, messages.ARMED_HIL_MODE, 0)),
+        (messages.diagnostics(120_000, 3, THETA), mavlink2.MAVLink_debug_float_array_message(
+            120_000, b"sqs_ctrl", 0, [3.0] + theta32 + [0.0] * 39)),
+        (messages.diagnostics(5, 0, [0.5, 0.0, 0.0]), mavlink2.MAVLink_debug_float_array_message(
+            5, b"sqs_ctrl", 0, [0.0, 0.5] + [0.0] * 56)),  # trailing zeros stripped into the data
+    ]
+    plain = [messages.vehicle_heartbeat(), messages.controller_heartbeat(), messages.attitude_quaternion(120, STATE),
+             messages.local_position_ned(120, STATE, np.array([0.1, 0.2, 0.3])),
+             messages.command_ack(511, mavlink2.MAV_RESULT_UNSUPPORTED, 255, 190)]
+    return templated + [(m, m) for m in plain]
 
 
 @pytest.mark.parametrize("signed", [False, True])
@@ -42,20 +64,79 @@ def test_fast_framing_is_byte_for_byte_pymavlinks(signed):
     ours = Packer(1, 1, signer)
     if signed:
         reference.signing.secret_key, reference.signing.link_id, reference.signing.sign_outgoing = KEY, 3, True
-    for message in all_messages():
+    for message, theirs_message in all_messages():
         if signed:
             reference.signing.timestamp = signer.timestamp + 1 if signer.timestamp + 1 > wall_timestamp() else 0
-        theirs = message.pack(reference)
+        theirs = theirs_message.pack(reference)
         reference.seq = (reference.seq + 1) % 256
         mine = ours.pack(message)
         if signed:  # same bytes up to the timestamp; the signature checks out either way
             assert mine[:-13] == theirs[:-13] and Verifier(KEY).signature_ok(mine)
         else:
-            assert mine == theirs, message.get_type()
+            assert mine == theirs, theirs_message.get_type()
         decoded = mavlink2.MAVLink(None).decode(bytearray(mine))
-        fast = decode_v2(mine, {message.id})
-        for name in decoded.get_fieldnames():
-            assert repr(getattr(fast, name)) == repr(getattr(decoded, name)), (message.get_type(), name)
+        fast = decode_v2(mine, {theirs_message.get_msgId()})
+        assert (fast.get_msgId(), fast.get_type()) == (decoded.get_msgId(), decoded.get_type())
+        assert (fast.get_srcSystem(), fast.get_srcComponent(), fast.get_seq()) == (1, 1, decoded.get_seq())
+        assert_same_fields(fast, decoded)
+
+
+def assert_same_fields(fast, decoded):
+    """Every field of a FastMessage equals pymavlink's (arrays as tuples rather than lists)."""
+    for name in decoded.get_fieldnames():
+        ours, theirs = getattr(fast, name), getattr(decoded, name)
+        if isinstance(theirs, list):
+            assert isinstance(ours, tuple), (decoded.get_type(), name)
+            ours = list(ours)
+        assert repr(ours) == repr(theirs), (decoded.get_type(), name)
+
+
+_SAMPLE = {"uint8_t": 200, "int8_t": -100, "uint16_t": 60000, "int16_t": -30000, "uint32_t": 4_000_000_000,
+           "int32_t": -2_000_000_000, "uint64_t": 2**63 + 5, "int64_t": -(2**62), "float": -1.25, "double": 3.5e300}
+
+
+def sample_message(cls):
+    """A message of any type with a value in every field (arrays end with a zero, so their
+    trailing zeros are stripped on the wire and restored by the decoder)."""
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    args = []
+    for name, ftype in zip(cls.fieldnames, cls.fieldtypes):
+        n = lengths[name]
+        if ftype == "char":
+            args.append("sqs"[:max(1, n - 1)].encode())
+        elif n:
+            args.append([_SAMPLE[ftype]] * (n - 1) + [0])
+        else:
+            args.append(_SAMPLE[ftype])
+    return cls(*args)
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_fast_framing_and_decoding_equal_pymavlinks_for_every_message_of_the_dialect(signed):
+    from bridge.signing import Signer
+
+    packer = Packer(9, 42, Signer(KEY, 1) if signed else None)
+    reference = mavlink2.MAVLink(None, 9, 42)
+    for msgid, cls in mavlink2.mavlink_map.items():
+        reference.seq = packer.seq
+        frame = packer.pack(sample_message(cls))
+        if not signed:
+            assert frame == sample_message(cls).pack(reference), cls.msgname
+        decoded = mavlink2.MAVLink(None).decode(bytearray(frame))
+        fast = decode_v2(frame, {msgid})
+        assert (fast.get_msgId(), fast.get_type(), fast.get_srcSystem(), fast.get_srcComponent()) == \
+            (msgid, decoded.get_type(), 9, 42)
+        assert_same_fields(fast, decoded)
+
+
+def test_payloads_turn_into_the_dialects_messages_and_bad_crcs_are_refused():
+    message = messages.actuator_controls(10_000, [0.5] * 8, True).message()
+    assert isinstance(message, mavlink2.MAVLink_hil_actuator_controls_message)
+    assert message.time_usec == 10_000 and message.controls == [0.5] * 8 + [0.0] * 8 and message.flags == 1
+    frame = bytearray(Packer(1, 191).pack(messages.odometry(STATE)))
+    frame[20] ^= 1
+    assert decode_v2(bytes(frame), {messages.ODOMETRY}) is False
+    assert decode_v2(bytes(frame), {messages.HEARTBEAT}) is None  # not a fast id: the dialect's business
 
 
 def pair(signing_key=None, peer_key="same"):
@@ -108,8 +189,9 @@ def test_signed_link_refuses_unsigned_mavlink1_forged_and_replayed_and_is_not_lo
         forger.signing.link_id, forger.signing.timestamp = 2, 2**47  # wrong key, far-future stamp
         replay = b.pack(msg)
         b.send_bytes(replay)
-        for datagram in (msg.pack(forger), Packer(1, 191).pack(msg), msg.pack(mavlink2.MAVLink(None, 1, 191), force_mavlink1=True),
-                         replay):
+        dialect_msg = msg.message()  # for pymavlink's own packer
+        for datagram in (dialect_msg.pack(forger), Packer(1, 191).pack(msg),
+                         dialect_msg.pack(mavlink2.MAVLink(None, 1, 191), force_mavlink1=True), replay):
             b.send_bytes(datagram)
         b.send(msg)  # genuine, after the forgery: still accepted
         got = receive_all(a, 2)
@@ -146,8 +228,10 @@ def test_keys_endpoints_and_setpoint_validation(tmp_path):
                         {messages.HIL_ACTUATOR_CONTROLS})
     commands, clamped = messages.commands_from_actuator_controls(decoded, 8)
     assert clamped and commands.tolist() == [1.0, -1.0, 0.5, 0, 0, 0, 0, 0]
-    decoded.controls[3] = math.inf
-    assert messages.commands_from_actuator_controls(decoded, 8) == (None, False)
+    for bad in (math.inf, -math.inf, math.nan):  # decoded fields are read-only: send the bad value
+        decoded = decode_v2(Packer(1, 191).pack(messages.actuator_controls(0, [0.5, 0, 0, bad, 0, 0, 0, 0], True)),
+                            {messages.HIL_ACTUATOR_CONTROLS})
+        assert messages.commands_from_actuator_controls(decoded, 8) == (None, False)
 
 
 def test_tcp_endpoints_carry_the_stream():
@@ -186,3 +270,28 @@ def test_tlog_records_sent_and_received_packets_for_mavlogdump(tmp_path):
     while (m := log.recv_match()) is not None:
         kinds.append(m.get_type())
     assert kinds == ["HEARTBEAT", "HIL_ACTUATOR_CONTROLS", "ODOMETRY"]
+
+
+def test_udp_receive_waits_up_to_the_timeout_then_returns_everything_pending():
+    listener = open_transport("udp:127.0.0.1:0")
+    port = listener.local_address[1]
+    sender = open_transport(f"udpout:127.0.0.1:{port}")
+    try:
+        start = time.monotonic()
+        assert listener.receive(0.0) == [] and time.monotonic() - start < 0.02
+        assert listener.receive(0.05) == [] and time.monotonic() - start >= 0.05
+        for k in range(3):
+            sender.send(bytes([k]) * 10)
+        time.sleep(0.05)
+        got = listener.receive(1.0)
+        assert [data for data, _ in got] == [bytes([k]) * 10 for k in range(3)]
+        assert got[0][1] == sender.local_address
+        late = threading.Timer(0.05, sender.send, (b"late",))
+        start = time.monotonic()
+        late.start()
+        assert [data for data, _ in listener.receive(2.0)] == [b"late"]
+        assert time.monotonic() - start < 1.0  # woken by the datagram, not by the timeout
+        late.join()
+    finally:
+        listener.close()
+        sender.close()

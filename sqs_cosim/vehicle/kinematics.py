@@ -134,9 +134,14 @@ def euler_to_quaternion(phi: float, theta: float, psi: float) -> np.ndarray:
 def quaternion_to_euler(q) -> np.ndarray:
     """[phi, theta, psi] of a quaternion [w, x, y, z] (normalized first); psi in (-pi, pi]."""
     w, x, y, z = (float(c) for c in q)
+    return np.array(euler_angles(w, x, y, z))
+
+
+def euler_angles(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """`quaternion_to_euler` in plain floats (for per-step code that needs no array)."""
     norm = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / norm, x / norm, y / norm, z / norm
     phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     theta = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - x * z))))
     psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.array([phi, theta, psi])
+    return phi, theta, psi
