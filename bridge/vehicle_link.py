@@ -135,7 +135,6 @@ class LockstepController:
         self.retry_s = retry_ms / 1000.0
         self.max_retries = max_retries
         self.last_output = None
-        self._last_stamp = -1
 
     def commands(self, step: int, time_us: int, plant) -> np.ndarray:
         vehicle, link, stats = self.vehicle, self.vehicle.link, self.vehicle.stats
@@ -148,7 +147,6 @@ class LockstepController:
         while True:
             for stamp, commands in vehicle.poll(timeout_s):
                 if stamp == time_us:
-                    self._last_stamp = stamp
                     stats["setpoints"] += 1
                     self.last_output = vehicle.diagnostics_for(stamp)
                     return commands
