@@ -10,7 +10,8 @@ One job per module:
 - `regressor`: Phi, linear in the 18 hydrodynamic parameter errors Theta.
 - `law`: the online law (Eqs. 20, 24, 32, 40, 42, 44), one pure step, with optional
   projection of Theta_hat onto a box (`regressor.theta_box`).
-- `fast`: the same step in plain floats with precomputed constants (what `step` runs).
+- `fast`: the same step in C (`c_law/sqs_law.c`) with precomputed constants (what `step` runs).
+- `c_library`: builds that C step with gcc on first use and loads it.
 - `controller`: `SqsAdaptiveController`, the stateful object around the law.
 - `config`: `ControllerConfig`, validated settings loadable from TOML.
 """
