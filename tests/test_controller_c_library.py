@@ -23,7 +23,7 @@ def test_the_library_is_built_once_per_source_and_rebuilt_when_it_changes(tmp_pa
     with open(src / "sqs_law.c", "a") as handle:
         handle.write("/* a changed source */\n")
     second = build_law_library(out, src)
-    assert second != first and second.is_file()
+    assert second != first and second.is_file() and not first.exists()  # the old build is removed
     assert not list(out.glob(".building-*"))
     # What was built is a working law: the layout the Python mirror expects.
     sizes = (ctypes.c_int * 3)()

@@ -1,7 +1,7 @@
 """The controller's C step (c_law/sqs_law.c): built with gcc on first use, then loaded.
 
 The library's file name carries a hash of its sources and flags, so a changed source gets
-a new file and an existing file is never stale; builds go to a temporary name and are
+a new file (and the older builds are removed) and an existing file is never stale; builds go to a temporary name and are
 moved into place, under the build directory's lock, so a concurrent or interrupted build
 never leaves a half-written library. From a checkout it goes to build/c_law/, otherwise to
 the user's cache directory.
@@ -66,6 +66,9 @@ def build_law_library(build_dir: str | Path | None = None, src: str | Path | Non
             run_gcc([*CFLAGS, f"-I{src}", str(src / "sqs_law.c"), "-o", str(partial), "-lm"],
                     "the controller's C step", NativeBuildError)
             os.replace(partial, library)
+        for old in out.glob("sqs_law-*.so"):  # builds of older sources (a process that has one
+            if old != library:                 # loaded keeps it: unlinking does not unmap it)
+                old.unlink(missing_ok=True)
     return library
 
 
