@@ -93,7 +93,9 @@ def test_run_over_mavlink_equals_in_process_and_leaves_nothing_behind(tmp_path, 
 
 def test_lockstep_through_a_lossy_relay_gives_the_same_trajectory(tmp_path, reference, procs):
     plant, port = start_plant(procs, tmp_path / "lossy", "--duration", DURATION, "--retry-ms", "20")
-    relay = Relay(port, drop=0.05, duplicate=0.05, reorder=0.05, delay=0.05, seed=7)
+    # Duplicates and delays at 10 %: a stale state at the controller needs a copy of state k
+    # to arrive after state k+1, about 0.02 per step, so ~6 in 300 steps (none: p ~ 0.002).
+    relay = Relay(port, drop=0.05, duplicate=0.1, reorder=0.05, delay=0.1, seed=7)
     try:
         controller = start_controller(procs, relay.port, tmp_path / "controller.log", "--duration", DURATION,
                                       "--report", str(tmp_path / "controller.json"))
