@@ -4,7 +4,9 @@ Everything binds 127.0.0.1 only and is bounded in time."""
 
 from __future__ import annotations
 
+import contextlib
 import heapq
+import json
 import os
 import random
 import select
@@ -58,6 +60,26 @@ def wait_for_file(path: Path, timeout_s: float, process: subprocess.Popen | None
             raise AssertionError(f"{path} did not appear within {timeout_s} s")
         time.sleep(0.02)
     return path.read_text().strip()
+
+
+@contextlib.contextmanager
+def launched_run(out: Path, *args: str):
+    """`sqs-cosim run ARGS --no-plots --out OUT` as a launcher process: yields (launcher, the
+    pids of its plant and controller) once both run. If the test leaves with the launcher
+    still running, its children are resumed (one may be SIGSTOPped) and it is killed."""
+    launcher = subprocess.Popen(PYTHON + ["run", *args, "--no-plots", "--out", str(out)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pids: dict[str, int] = {}
+    try:
+        pids.update(json.loads(wait_for_file(out / "processes.json", 60, launcher)))
+        yield launcher, pids
+    finally:
+        if launcher.poll() is None:
+            for pid in pids.values():
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGCONT)
+            launcher.kill()
+            launcher.wait()
 
 
 def start_plant(procs: Processes, out: Path, *extra: str) -> tuple[subprocess.Popen, int]:

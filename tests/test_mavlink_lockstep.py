@@ -19,8 +19,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sqs_cosim.cli import main
 from sqs_cosim.plots import read_result
 
-from mavlink_tools import (PYTHON, Processes, Relay, assert_same_trajectory, children_of, port_is_free,
-                            start_controller, start_plant, wait_for_file)
+from mavlink_tools import (PYTHON, Processes, Relay, assert_same_trajectory, children_of, launched_run,
+                            port_is_free, start_controller, start_plant)
 
 DURATION = "3"
 SUMMARY_KEYS = {"mode", "complete", "steps", "sim_time_s", "wall_time_s", "real_time_factor", "gamma", "Gamma",
@@ -250,20 +250,13 @@ def test_adversarial_input_changes_nothing_and_is_counted(tmp_path, reference, p
 
 def test_launcher_reports_a_dead_plant_and_stops_the_controller(tmp_path):
     out = tmp_path / "dies"
-    launcher = subprocess.Popen(PYTHON + ["run", "--duration", "600", "--no-plots", "--out", str(out)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        pids = json.loads(wait_for_file(out / "processes.json", 60, launcher))
+    with launched_run(out, "--duration", "600") as (launcher, pids):
         deadline = time.monotonic() + 60
         while not (out / "result.csv").exists() or (out / "result.csv").stat().st_size < 200_000:
             assert time.monotonic() < deadline
             time.sleep(0.05)
         os.kill(pids["plant"], signal.SIGKILL)
         _, stderr = launcher.communicate(timeout=60)
-    finally:
-        if launcher.poll() is None:
-            launcher.kill()
-            launcher.wait()
     assert launcher.returncode == 1
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and "plant process died (killed by SIGKILL)" in lines[0], stderr

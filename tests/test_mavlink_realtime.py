@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
 import time
 
 import numpy as np
@@ -15,7 +14,7 @@ import pytest
 
 from sqs_cosim.plots import read_result
 
-from mavlink_tools import PYTHON, Processes, children_of, start_controller, start_plant, wait_for_file
+from mavlink_tools import Processes, children_of, launched_run, start_controller, start_plant
 
 
 @pytest.fixture
@@ -36,20 +35,12 @@ def _wait_rows(csv, rows: int, timeout_s: float = 60.0) -> None:
 
 def test_paused_controller_triggers_zero_thrust_and_tracking_recovers(tmp_path):
     out = tmp_path / "rt"
-    launcher = subprocess.Popen(PYTHON + ["run", "--realtime", "--duration", "7", "--no-plots", "--out", str(out)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        pids = json.loads(wait_for_file(out / "processes.json", 60, launcher))
+    with launched_run(out, "--realtime", "--duration", "7") as (launcher, pids):
         _wait_rows(out / "result.csv", 150)  # 1.5 s in
         os.kill(pids["controller"], signal.SIGSTOP)
         time.sleep(1.0)
         os.kill(pids["controller"], signal.SIGCONT)
         stdout, stderr = launcher.communicate(timeout=60)
-    finally:
-        if launcher.poll() is None:
-            os.kill(pids["controller"], signal.SIGCONT)
-            launcher.kill()
-            launcher.wait()
     assert launcher.returncode == 0, stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["mode"] == "mavlink-realtime" and summary["complete"] is True and summary["steps"] == 700
@@ -73,17 +64,10 @@ def test_paused_controller_triggers_zero_thrust_and_tracking_recovers(tmp_path):
 
 def test_killed_controller_ends_the_run_incomplete_and_the_launcher_says_why(tmp_path):
     out = tmp_path / "killed"
-    launcher = subprocess.Popen(PYTHON + ["run", "--realtime", "--duration", "60", "--no-plots", "--out", str(out)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        pids = json.loads(wait_for_file(out / "processes.json", 60, launcher))
+    with launched_run(out, "--realtime", "--duration", "60") as (launcher, pids):
         _wait_rows(out / "result.csv", 100)
         os.kill(pids["controller"], signal.SIGKILL)
         _, stderr = launcher.communicate(timeout=60)
-    finally:
-        if launcher.poll() is None:
-            launcher.kill()
-            launcher.wait()
     assert launcher.returncode == 1
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and "controller process died (killed by SIGKILL)" in lines[0], stderr

@@ -342,32 +342,26 @@ def test_get_set_and_serialized_fmu_state_rewind_exactly(open_plant, version):
     state = plant.fmu.getFMUState()
     blob = plant.fmu.serializeFMUState(state)
 
-    def continue_run():
-        plant.t = saved_t
+    def continue_run(driver):
+        driver.t = saved_t
         trajectory = []
         for k in range(5, 25):
-            plant.set(**scripted_inputs(k))
-            plant.step(0.0125)
-            trajectory.append(plant.outputs())
+            driver.set(**scripted_inputs(k))
+            driver.step(0.0125)
+            trajectory.append(driver.outputs())
         return trajectory
 
-    first = continue_run()
+    first = continue_run(plant)
     plant.fmu.setFMUState(state)
-    assert continue_run() == first                      # bit-identical re-run
+    assert continue_run(plant) == first                 # bit-identical re-run
     restored = plant.fmu.deserializeFMUState(blob)
     plant.fmu.setFMUState(restored)
-    assert continue_run() == first
+    assert continue_run(plant) == first
     # A fresh instance can adopt the serialized state too.
     other = open_plant(version).init()
     other_state = other.fmu.deserializeFMUState(blob)
     other.fmu.setFMUState(other_state)
-    other.t = saved_t
-    trajectory = []
-    for k in range(5, 25):
-        other.set(**scripted_inputs(k))
-        other.step(0.0125)
-        trajectory.append(other.outputs())
-    assert trajectory == first
+    assert continue_run(other) == first
     with pytest.raises(FMICallException):
         plant.fmu.deserializeFMUState(b"\0" * 16)
     for s in (state, restored):
