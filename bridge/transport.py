@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import select
 import socket
-import time
 
 from sqs_cosim.errors import ConfigError
 
@@ -99,7 +98,6 @@ class UdpTransport(Transport):
             raise ConfigError(f"cannot open MAVLink endpoint {endpoint.url}: {exc.strerror or exc}") from None
         self.sock.setblocking(False)
         self.fixed_peer = endpoint.scheme == "udpout"
-        self.spin_s = 0.0  # > 0: spin this long on the socket before sleeping in poll
         self._poll = select.poll()
         self._poll.register(self.sock.fileno(), select.POLLIN)
         self._buffer = bytearray(RECV_BUFFER)
@@ -128,9 +126,10 @@ class UdpTransport(Transport):
         # Poll first, and poll again after each datagram: a poll that finds nothing costs
         # less than a receive that fails (a syscall and a raised BlockingIOError).
         out = []
-        if not self._wait(timeout_s):
+        ready = self._poll.poll
+        if not ready(_timeout_ms(timeout_s)):
             return out
-        recv, buffer, ready = self.sock.recvfrom_into, self._buffer, self._poll.poll
+        recv, buffer = self.sock.recvfrom_into, self._buffer
         while True:
             try:
                 n, source = recv(buffer)
@@ -141,17 +140,6 @@ class UdpTransport(Transport):
                 self.send_errors += 1
             if not ready(0):
                 return out
-
-    def _wait(self, timeout_s: float) -> bool:
-        """Whether a datagram (or an error) is pending within timeout_s."""
-        poll = self._poll.poll
-        if timeout_s > 0 and self.spin_s > 0:  # spin briefly before sleeping: waking a sleeper costs more
-            spin_until = time.perf_counter() + min(self.spin_s, timeout_s)
-            while time.perf_counter() < spin_until:
-                if poll(0):
-                    return True
-            timeout_s -= self.spin_s
-        return bool(poll(_timeout_ms(timeout_s)))
 
     def fileno(self) -> int:
         return self.sock.fileno()
