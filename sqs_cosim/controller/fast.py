@@ -115,7 +115,6 @@ class FastLaw:
         freeze_on_saturation: bool,
     ) -> None:
         self._step = _bind(load_law_library())
-        self.design = design
         # Per nominal point, contiguous (the struct points into these; they live with self).
         self._xi_r = np.ascontiguousarray(design.xi_r, dtype=float)
         self._eta_ddot_r = np.ascontiguousarray(design.eta_ddot_r, dtype=float)
