@@ -83,10 +83,10 @@ class _ConstantController:
 
 
 def _bridge_controller(port: int) -> None:
-    from bridge.controller_link import ControllerLink
-    from bridge.link import Link
-    from bridge.messages import controller_heartbeat
-    from bridge.transport import open_transport
+    from sqs_cosim.bridge.controller_link import ControllerLink
+    from sqs_cosim.bridge.link import Link
+    from sqs_cosim.bridge.messages import controller_heartbeat
+    from sqs_cosim.bridge.transport import open_transport
 
     link = Link(open_transport(f"udpout:127.0.0.1:{port}"), 1, 191, {(1, 1)}, heartbeat=controller_heartbeat)
     ControllerLink(link, _ConstantController()).serve()
@@ -95,10 +95,10 @@ def _bridge_controller(port: int) -> None:
 
 class BridgeLockstep:
     def __init__(self):
-        from bridge.link import Link
-        from bridge.messages import vehicle_heartbeat
-        from bridge.transport import open_transport
-        from bridge.vehicle_link import LockstepController, VehicleLink
+        from sqs_cosim.bridge.link import Link
+        from sqs_cosim.bridge.messages import vehicle_heartbeat
+        from sqs_cosim.bridge.transport import open_transport
+        from sqs_cosim.bridge.vehicle_link import LockstepController, VehicleLink
         from sqs_cosim.cosim.plant import FmuPlant
         from sqs_cosim.experiment import load_experiment
         from sqs_cosim.plant.build import ensure_plant_fmu

@@ -23,7 +23,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from . import messages
 from .link import Link
-from .state_codec import AngleUnwrapper, decode_state, to_float32
+from ..cosim.state_codec import AngleUnwrapper, decode_state, to_float32
 
 
 @dataclasses.dataclass

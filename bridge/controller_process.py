@@ -12,7 +12,7 @@ import os
 import signal
 from pathlib import Path
 
-from sqs_cosim.tracking_run import make_controller, make_design
+from ..tracking_run import make_controller, make_design
 
 from . import messages
 from .controller_link import ControllerLink

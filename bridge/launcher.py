@@ -23,8 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sqs_cosim.cosim.summary import write_summary
-from sqs_cosim.errors import ConfigError
+from ..cosim.summary import write_summary
+from ..errors import ConfigError
 
 START_TIMEOUT_S = 60.0
 GRACE_S = 5.0
@@ -105,9 +105,9 @@ def _side_args(args) -> list[str]:
 
 def launch(args) -> int:
     """Run both sides; the exit status of `sqs-cosim run`."""
-    from sqs_cosim.commands.hil import load_run_experiment, plant_options
-    from sqs_cosim.controller.design import Design
-    from sqs_cosim.tracking_run import make_design
+    from ..commands.hil import load_run_experiment, plant_options
+    from ..controller.design import Design
+    from ..tracking_run import make_design
 
     if getattr(args, "fmu", None) is not None or getattr(args, "mapping", None) is not None:
         raise ConfigError("--fmu and --mapping work with --in-process only; the MAVLink plant runs our FMU")
@@ -226,7 +226,7 @@ def _finish(args, experiment, out: Path, codes: dict, died, interrupted: str) ->
 
     result = out / "result.csv"
     if not args.no_plots and result.exists() and summary.get("steps"):
-        from sqs_cosim.plots import plot_run
+        from ..plots import plot_run
 
         plot_run(result, out, title=f"{experiment.name}: {summary['mode']}")
     if summary.get("steps") is not None and "sim_time_s" in summary:

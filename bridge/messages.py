@@ -29,10 +29,10 @@ from typing import NamedTuple
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sqs_cosim.vehicle.kinematics import rotation_body_to_ned
+from ..vehicle.kinematics import rotation_body_to_ned
 
 from .fastpath import FastMessage, Payload, Template
-from .state_codec import StateMessage, to_float32
+from ..cosim.state_codec import StateMessage, to_float32
 
 N_CONTROLS = 16
 NAN_COVARIANCE = [math.nan] + [0.0] * 20

@@ -14,15 +14,15 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sqs_cosim.cosim.execution import run_execution
-from sqs_cosim.cosim.observers import ProgressObserver, TrackingRecorder
-from sqs_cosim.cosim.plant import FmuPlant
-from sqs_cosim.cosim.signals import stop_on_sigterm
-from sqs_cosim.cosim.summary import write_summary
-from sqs_cosim.cosim.timebase import Timebase
-from sqs_cosim.errors import FmuError
-from sqs_cosim.plant.build import ensure_plant_fmu
-from sqs_cosim.tracking_run import base_summary, initial_state, make_design, outcome_summary, plant_start_values
+from ..cosim.execution import run_execution
+from ..cosim.observers import ProgressObserver, TrackingRecorder
+from ..cosim.plant import FmuPlant
+from ..cosim.signals import stop_on_sigterm
+from ..cosim.summary import write_summary
+from ..cosim.timebase import Timebase
+from ..errors import FmuError
+from ..plant.build import ensure_plant_fmu
+from ..tracking_run import base_summary, initial_state, make_design, outcome_summary, plant_start_values
 
 from .gcs import GcsStream
 from .link import Link
@@ -80,7 +80,7 @@ def _write_port_file(path: str, link: Link) -> None:
 
 def _run_paced(plant, slave, timebase, plant_steps, observers, factor):
     """run_execution with the master's real-time pacer."""
-    from sqs_cosim.cosim.pacing import RealTimePacer
+    from ..cosim.pacing import RealTimePacer
 
     pacer = RealTimePacer(factor)
     if "pacer" in inspect.signature(run_execution).parameters:
@@ -166,7 +166,7 @@ def run_plant(experiment, out_dir: Path, link_options: LinkOptions, options: Pla
         if gcs is not None:
             gcs.close()
     if plots:
-        from sqs_cosim.plots import plot_run
+        from ..plots import plot_run
 
         plot_run(out_dir / "result.csv", out_dir, title=f"{experiment.name}: {mode}")
     return summary

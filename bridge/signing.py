@@ -23,7 +23,7 @@ import hmac
 import time
 from pathlib import Path
 
-from sqs_cosim.errors import ConfigError
+from ..errors import ConfigError
 
 KEY_BYTES = 32
 SIGNATURE_BLOCK = 13

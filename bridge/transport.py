@@ -18,7 +18,7 @@ import dataclasses
 import select
 import socket
 
-from sqs_cosim.errors import ConfigError
+from ..errors import ConfigError
 
 RECV_BUFFER = 65536
 _SCHEMES = ("udp", "udpin", "udpout", "tcp", "tcpin")

@@ -26,11 +26,11 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sqs_cosim.errors import SqsCosimError
+from ..errors import SqsCosimError
 
 from . import messages
 from .link import Link
-from .state_codec import encode_state
+from ..cosim.state_codec import encode_state
 
 N_THRUSTERS = 8
 N_THETA = 18

@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge import messages
-from bridge.fastpath import Packer, decode_v2
-from bridge.link import Link
-from bridge.signing import Verifier, load_key, wall_timestamp
-from bridge.state_codec import encode_state
-from bridge.tlog import TlogWriter
-from bridge.transport import open_transport, parse_endpoint
+from sqs_cosim.bridge import messages
+from sqs_cosim.bridge.fastpath import Packer, decode_v2
+from sqs_cosim.bridge.link import Link
+from sqs_cosim.bridge.signing import Verifier, load_key, wall_timestamp
+from sqs_cosim.cosim.state_codec import encode_state
+from sqs_cosim.bridge.tlog import TlogWriter
+from sqs_cosim.bridge.transport import open_transport, parse_endpoint
 from sqs_cosim.errors import ConfigError
 
 KEY = bytes(range(32))
@@ -58,7 +58,7 @@ def all_messages():
 @pytest.mark.parametrize("signed", [False, True])
 def test_fast_framing_is_byte_for_byte_pymavlinks(signed):
     reference = mavlink2.MAVLink(None, 1, 1)
-    from bridge.signing import Signer
+    from sqs_cosim.bridge.signing import Signer
 
     signer = Signer(KEY, 3) if signed else None
     ours = Packer(1, 1, signer)
@@ -113,7 +113,7 @@ def sample_message(cls):
 
 @pytest.mark.parametrize("signed", [False, True])
 def test_fast_framing_and_decoding_equal_pymavlinks_for_every_message_of_the_dialect(signed):
-    from bridge.signing import Signer
+    from sqs_cosim.bridge.signing import Signer
 
     packer = Packer(9, 42, Signer(KEY, 1) if signed else None)
     reference = mavlink2.MAVLink(None, 9, 42)
@@ -204,7 +204,7 @@ def test_signed_link_refuses_unsigned_mavlink1_forged_and_replayed_and_is_not_lo
 
 
 def test_signing_timestamps_follow_the_wall_clock_and_only_grow():
-    from bridge.signing import Signer
+    from sqs_cosim.bridge.signing import Signer
 
     signer = Signer(KEY, 1)
     stamps = [signer.next_timestamp() for _ in range(1000)]

@@ -8,14 +8,17 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_every_package_is_listed_in_pyproject():
-    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(setuptools["packages"])
+    folders = {"sqs_cosim": "sqs_cosim"} | setuptools["package-dir"]  # package -> its folder
     found = {
-        ".".join(init.parent.relative_to(ROOT).parts)
-        for top in ("sqs_cosim", "bridge")
-        for init in (ROOT / top).rglob("__init__.py")
+        ".".join((package, *init.parent.relative_to(ROOT / folder).parts))
+        for package, folder in folders.items() if package != "sqs_cosim.plant.c_sources"
+        for init in (ROOT / folder).rglob("__init__.py")
     }
     assert found <= listed, f"add to pyproject [tool.setuptools] packages: {sorted(found - listed)}"
-    assert "sqs_cosim.plant.c_sources" in listed
+    assert {"sqs_cosim.plant.c_sources", "sqs_cosim.bridge"} <= listed
+    assert {name.split(".")[0] for name in listed} == {"sqs_cosim"}  # no generic top-level package
 
 
 def test_the_wheel_carries_every_c_source_an_installed_sqs_cosim_compiles(tmp_path):
@@ -41,4 +44,8 @@ def test_the_wheel_carries_every_c_source_an_installed_sqs_cosim_compiles(tmp_pa
     for c_file in (ROOT / "sqs_cosim" / "controller" / "c_law").glob("*.[ch]"):
         assert f"sqs_cosim/controller/c_law/{c_file.name}" in names
     assert "sqs_cosim/data/vehicles/bluerov2_heavy.toml" in names
+    assert "sqs_cosim/bridge/launcher.py" in names
+    # The only top-level package is sqs_cosim (the bridge ships inside it).
+    tops = {name.split("/")[0] for name in names if not name.startswith("sqs_cosim-")}
+    assert tops == {"sqs_cosim"}, tops
     assert not [name for name in names if name.endswith((".so", ".fmu"))]  # sources only

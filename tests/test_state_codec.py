@@ -5,9 +5,9 @@ import warnings
 
 import numpy as np
 
-from bridge import messages
-from bridge.fastpath import Packer, decode_v2
-from bridge.state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands, to_float32
+from sqs_cosim.bridge import messages
+from sqs_cosim.bridge.fastpath import Packer, decode_v2
+from sqs_cosim.cosim.state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands, to_float32
 from sqs_cosim.vehicle.kinematics import euler_to_quaternion
 
 

@@ -101,7 +101,7 @@ def _load_design(args):
 
 
 def _link_options(args, default_link_id: int):
-    from bridge.plant_process import LinkOptions
+    from sqs_cosim.bridge.plant_process import LinkOptions
 
     return LinkOptions(url=args.link, system_id=args.ids[0], component_id=args.ids[1],
                        peer_system_id=args.peer_ids[0], peer_component_id=args.peer_ids[1],
@@ -110,7 +110,7 @@ def _link_options(args, default_link_id: int):
 
 
 def plant_options(args):
-    from bridge.plant_process import PlantOptions
+    from sqs_cosim.bridge.plant_process import PlantOptions
 
     for name in ("timeout_ms", "loss_s", "retry_ms", "gcs_rate_hz"):
         value = getattr(args, name)
@@ -127,7 +127,7 @@ def plant_options(args):
 
 
 def _plant(args: argparse.Namespace) -> int:
-    from bridge.plant_process import run_plant
+    from sqs_cosim.bridge.plant_process import run_plant
 
     experiment = load_run_experiment(args)
     summary = run_plant(experiment, args.out, _link_options(args, 1), plant_options(args),
@@ -141,7 +141,7 @@ def _plant(args: argparse.Namespace) -> int:
 
 
 def _controller(args: argparse.Namespace) -> int:
-    from bridge.controller_process import run_controller
+    from sqs_cosim.bridge.controller_process import run_controller
 
     experiment = load_run_experiment(args)
     report = run_controller(experiment, _link_options(args, 2), design=_load_design(args),

@@ -71,7 +71,7 @@ def _plant_options(args: argparse.Namespace) -> dict:
 
 def _run(args: argparse.Namespace) -> int:
     if not args.in_process:
-        from bridge.launcher import launch
+        from sqs_cosim.bridge.launcher import launch
 
         return launch(args)  # plant and controller as two processes over MAVLink on loopback
     from ..tracking_run import run_in_process

@@ -22,7 +22,7 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-from bridge.state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands
+from .state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands
 
 from ..errors import SqsCosimError
 from .manipulators import Manipulator, SensedPlant
@@ -57,7 +57,7 @@ class ControllerSlave(Protocol):
 
 class InProcessController:
     """The controller in this process, fed through the link's float32 quantization
-    (`bridge.state_codec`) so that the trajectory equals a MAVLink lockstep run's."""
+    (`cosim.state_codec`) so that the trajectory equals a MAVLink lockstep run's."""
 
     def __init__(self, controller) -> None:
         self.controller = controller
