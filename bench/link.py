@@ -3,7 +3,7 @@
 against a raw pymavlink ping-pong of the same two messages between two processes (raw
 UDP sockets, the dialect's packer and `parse_buffer`), in the same run, alternating.
 
-The lockstep side is the bridge's own path: `VehicleLink` + `LockstepController` in this
+The lockstep side is the bridge's own path: `VehicleLink` + `LockstepControllerProxy` in this
 process with the plant FMU, `ControllerLink` in a child process answering with a constant
 command (the SQS law itself is `python -m bench controller`'s business). Then the real-time
 factor of a full `sqs-cosim run` (MAVLink lockstep, SQS controller, result.csv) at 100 Hz.
@@ -98,11 +98,11 @@ class BridgeLockstep:
         from sqs_cosim.bridge.link import Link
         from sqs_cosim.bridge.messages import vehicle_heartbeat
         from sqs_cosim.bridge.transport import open_transport
-        from sqs_cosim.bridge.vehicle_link import LockstepController, VehicleLink
-        from sqs_cosim.cosim.plant import FmuPlant
+        from sqs_cosim.bridge.vehicle_link import LockstepControllerProxy, VehicleLink
+        from sqs_cosim.cosim.fmu_plant import FmuPlant
         from sqs_cosim.experiment import load_experiment
         from sqs_cosim.plant.build import ensure_plant_fmu
-        from sqs_cosim.tracking_run import initial_state, plant_start_values
+        from sqs_cosim.run_setup import initial_state, plant_start_values
 
         experiment = load_experiment()
         eta0, nu0 = initial_state(experiment)
@@ -112,7 +112,7 @@ class BridgeLockstep:
         self.child = subprocess.Popen([sys.executable, "-m", "bench.link", "bridge-controller", str(port)])
         self.vehicle = VehicleLink(link)
         self.vehicle.wait_for_controller(60.0)
-        self.slave = LockstepController(self.vehicle)
+        self.slave = LockstepControllerProxy(self.vehicle)
         self.k = 0
 
     def __call__(self, steps: int) -> None:

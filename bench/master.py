@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from sqs_cosim.cosim.execution import ConstantCommands, run_execution
-from sqs_cosim.cosim.plant import COMMAND_NAMES, CURRENT_NAMES, QUATERNION_NAMES, THRUST_NAMES, FmuPlant
+from sqs_cosim.cosim.fmu_plant import COMMAND_NAMES, CURRENT_NAMES, QUATERNION_NAMES, THRUST_NAMES, FmuPlant
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.plant.build import ensure_plant_fmu
 from sqs_cosim.plant.variables import STATE_NAMES

@@ -12,18 +12,20 @@ import os
 import signal
 from pathlib import Path
 
-from ..tracking_run import make_controller, make_design
-
+from ..controller.offline_design import Design
+from ..experiment import Experiment
+from ..run_setup import make_controller, make_design
 from . import messages
 from .controller_link import ControllerLink
-from .plant_process import LinkOptions, _write_port_file
+from .options import LinkOptions, write_port_file
 
 
-def run_controller(experiment, link_options: LinkOptions, design=None, lockstep: bool = True,
-                   idle_s: float = 10.0, report: str | None = None, port_file: str | None = None) -> dict:
+def run_controller(experiment: Experiment, link_options: LinkOptions, design: Design | None = None,
+                   lockstep: bool = True, idle_s: float = 10.0, report: str | None = None,
+                   port_file: str | None = None) -> dict:
     design = design if design is not None else make_design(experiment)
     controller = make_controller(experiment, design)
-    link = link_options.open(lambda: messages.controller_heartbeat())
+    link = link_options.open(messages.controller_heartbeat)
     stop = {"why": ""}
 
     def on_signal(signum, frame):
@@ -33,7 +35,7 @@ def run_controller(experiment, link_options: LinkOptions, design=None, lockstep:
     served = ControllerLink(link, controller, lockstep=lockstep, idle_s=idle_s)
     try:
         if port_file:
-            _write_port_file(port_file, link)
+            write_port_file(port_file, link)
         served.serve(lambda: bool(stop["why"]))
         if stop["why"]:
             served.reason = stop["why"]

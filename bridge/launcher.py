@@ -15,6 +15,7 @@ design.npz, plots, and plant.log / controller.log with what each side printed.
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import json
 import signal
 import subprocess
@@ -22,9 +23,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
+from ..controller.offline_design import Design
 from ..cosim.summary import write_summary
-from ..errors import ConfigError
+from ..experiment import Experiment
+from ..run_setup import check_plant, make_design
+from .options import VehicleOptions
 
 START_TIMEOUT_S = 60.0
 GRACE_S = 5.0
@@ -92,48 +97,74 @@ def _finishes(child: "Child", timeout_s: float) -> bool:
     return True
 
 
-def _side_args(args) -> list[str]:
-    argv = []
-    if args.config is not None:
-        argv += ["--config", str(args.config)]
-    if args.duration is not None:
-        argv += ["--duration", repr(float(args.duration))]
-    if getattr(args, "signing_key_file", None):
-        argv += ["--signing-key-file", str(Path(args.signing_key_file).resolve())]
+@dataclasses.dataclass(frozen=True)
+class LaunchOptions:
+    """What `sqs-cosim run` (MAVLink) passes on to its two children."""
+
+    out_dir: Path
+    vehicle: VehicleOptions = VehicleOptions()
+    experiment_file: Path | None = None  # None: the packaged default
+    duration_s: float | None = None      # overrides the experiment's duration_s
+    design_file: Path | None = None      # None: design now, once, for both sides
+    fmu: Path | None = None              # a third-party plant FMU (default: ours)
+    mapping: Path | None = None          # its mapping file (default: the built-in mapping)
+    tlog: Path | None = None
+    signing_key_file: Path | None = None
+    plots: bool = True
+
+
+def _absolute(path) -> str:
+    return str(Path(path).resolve())
+
+
+def _common_argv(options: LaunchOptions, design_path: Path) -> list[str]:
+    """The flags both children get: the same experiment, design and key."""
+    argv = ["--design", str(design_path)]
+    if options.experiment_file is not None:
+        argv += ["--config", _absolute(options.experiment_file)]
+    if options.duration_s is not None:
+        argv += ["--duration", repr(float(options.duration_s))]
+    if options.signing_key_file is not None:
+        argv += ["--signing-key-file", _absolute(options.signing_key_file)]
+    if options.vehicle.realtime:
+        argv += ["--realtime", repr(float(options.vehicle.realtime_factor))]
     return argv
 
 
-def launch(args) -> int:
-    """Run both sides; the exit status of `sqs-cosim run`."""
-    from ..commands.hil import load_run_experiment, plant_options
-    from ..controller.design import Design
-    from ..tracking_run import make_design
+def _plant_argv(options: LaunchOptions, port_file: Path) -> list[str]:
+    vehicle = options.vehicle
+    argv = ["plant", "--link", "udp:127.0.0.1:0", "--port-file", str(port_file), "--out", str(options.out_dir),
+            "--no-plots", "--retry-ms", repr(vehicle.retry_ms), "--max-retries", str(vehicle.max_retries),
+            "--loss-s", repr(vehicle.loss_s), "--gcs-rate-hz", repr(vehicle.gcs_rate_hz)]
+    for flag, value in (("--timeout-ms", vehicle.timeout_ms), ("--gcs", vehicle.gcs)):
+        if value is not None:
+            argv += [flag, str(value)]
+    for flag, path in (("--tlog", options.tlog), ("--fmu", options.fmu), ("--mapping", options.mapping)):
+        if path is not None:
+            argv += [flag, _absolute(path)]
+    return argv
 
-    if getattr(args, "fmu", None) is not None or getattr(args, "mapping", None) is not None:
-        raise ConfigError("--fmu and --mapping work with --in-process only; the MAVLink plant runs our FMU")
-    experiment = load_run_experiment(args)  # errors in the config stop us before any process starts
-    plant_options(args)  # validates the flags the same way the plant will
-    out: Path = args.out.resolve()
+
+def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict[str, Any]:
+    """Run both sides into options.out_dir; the summary (also in summary.json). `experiment`
+    is the one the children will load from options (loaded here to check it first);
+    `mapping` is the loaded options.mapping, checked against options.fmu here."""
+    if options.fmu is not None:
+        check_plant(options.fmu, mapping)  # errors stop us before any process starts
+    out = options.out_dir.resolve()
+    options = dataclasses.replace(options, out_dir=out)
+    design = Design.load(options.design_file) if options.design_file else make_design(experiment)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "result.csv", "controller.json"):
         (out / stale).unlink(missing_ok=True)
-    design = Design.load(args.design) if args.design else make_design(experiment)
     design_path = out / "design.npz"
     design.save(design_path)
 
     python = [sys.executable, "-m", "sqs_cosim"]
-    common = _side_args(args) + ["--design", str(design_path)]
+    common = _common_argv(options, design_path)
     work = Path(tempfile.mkdtemp(prefix="sqs-cosim-launch-"))
     port_file = work / "plant.port"
-    plant_argv = python + ["plant", "--link", "udp:127.0.0.1:0", "--port-file", str(port_file),
-                           "--out", str(out), "--no-plots"] + common
-    for flag, value in (("--timeout-ms", args.timeout_ms), ("--loss-s", args.loss_s),
-                        ("--retry-ms", args.retry_ms), ("--max-retries", args.max_retries),
-                        ("--gcs", args.gcs), ("--gcs-rate-hz", args.gcs_rate_hz), ("--tlog", args.tlog)):
-        if value is not None:
-            plant_argv += [flag, str(Path(value).resolve()) if flag == "--tlog" else str(value)]
-    if args.realtime is not None:
-        plant_argv += ["--realtime", repr(float(args.realtime))]
+    plant_argv = python + _plant_argv(options, port_file) + common
 
     children: dict[str, Child] = {}
     died = None  # (side, why)
@@ -157,8 +188,6 @@ def launch(args) -> int:
             host, port = port_file.read_text().split()[0].rsplit(":", 1)
             controller_argv = python + ["controller", "--link", f"udpout:{host}:{port}",
                                         "--report", str(out / "controller.json")] + common
-            if args.realtime is not None:
-                controller_argv.append("--realtime")
             children["controller"] = controller = Child("controller", controller_argv, out / "controller.log")
             (out / "processes.json").write_text(json.dumps(
                 {name: child.pid for name, child in children.items()}) + "\n", encoding="utf-8")
@@ -193,16 +222,22 @@ def launch(args) -> int:
         for leftover in work.iterdir():
             leftover.unlink()
         work.rmdir()
-    return _finish(args, experiment, out, codes, died, interrupted)
+    summary = _merge_results(options, out, codes, died, interrupted)
+    if options.plots and summary.get("steps") and (out / "result.csv").exists():
+        from ..plots import plot_run
+
+        plot_run(out / "result.csv", out, title=f"{experiment.name}: {summary['mode']}")
+    return summary
 
 
-def _finish(args, experiment, out: Path, codes: dict, died, interrupted: str) -> int:
+def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interrupted: str) -> dict[str, Any]:
+    """summary.json with the controller's report and each process's exit merged in."""
     summary_path = out / "summary.json"
     try:
         summary = json.loads(summary_path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        summary = {"mode": "mavlink-realtime" if args.realtime is not None else "mavlink-lockstep", "complete": False,
-                   "reason": "the plant wrote no summary"}
+        summary = {"mode": "mavlink-realtime" if options.vehicle.realtime else "mavlink-lockstep",
+                   "complete": False, "reason": "the plant wrote no summary"}
     report = out / "controller.json"
     if report.exists():
         try:
@@ -223,21 +258,4 @@ def _finish(args, experiment, out: Path, codes: dict, died, interrupted: str) ->
         summary["complete"] = False
         summary["reason"] = interrupted
     write_summary(summary_path, summary)
-
-    result = out / "result.csv"
-    if not args.no_plots and result.exists() and summary.get("steps"):
-        from ..plots import plot_run
-
-        plot_run(result, out, title=f"{experiment.name}: {summary['mode']}")
-    if summary.get("steps") is not None and "sim_time_s" in summary:
-        print(f"{summary['mode']} run of {experiment.name}: {summary['steps']} steps, "
-              f"{summary['sim_time_s']:g} s simulated in {summary['wall_time_s']:.2f} s "
-              f"(real-time factor {summary['real_time_factor']:.1f}); results in {args.out}")
-    if not summary.get("complete"):
-        print(f"sqs-cosim: error: run incomplete: {summary.get('reason')}; the steps up to then are in "
-              f"{args.out / 'result.csv'}", file=sys.stderr)
-        return 1
-    return 0
-
-
-__all__ = ["launch", "ConfigError"]
+    return summary

@@ -23,7 +23,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from . import messages
 from .fastpath import Packer, decode_v2
-from .signing import Signer, Verifier
+from .signing import SIGNATURE_BLOCK, Signer, Verifier
 from .tlog import TlogWriter
 from .transport import Transport
 
@@ -158,7 +158,7 @@ class Link:
                     counters.bad_header += 1
                     i += 1
                     continue
-                total = 12 + data[i + 1] + (13 if flags & 1 else 0)
+                total = 12 + data[i + 1] + (SIGNATURE_BLOCK if flags & 1 else 0)
             else:
                 if n - i < 6:
                     if stream:

@@ -92,7 +92,7 @@ class Verifier:
         """'ok', 'bad_signature' or 'replayed'. Only an 'ok' frame updates the stream."""
         if not self.signature_ok(frame):
             return "bad_signature"
-        stream = (frame[-13], system_id, component_id)
+        stream = (frame[-SIGNATURE_BLOCK], system_id, component_id)
         timestamp = self.timestamp_of(frame)
         last = self.streams.get(stream)
         if last is not None:

@@ -1,7 +1,7 @@
 """The plant side of the link, as controller slaves of the master (`run_execution`), so the
 recorder and every other observer are the in-process mode's own.
 
-Lockstep (`LockstepController`): for the controller period starting at plant step k the
+Lockstep (`LockstepControllerProxy`): for the controller period starting at plant step k the
 plant publishes the state stamped time_usec = k * plant_step and waits for the setpoint
 carrying that stamp. Setpoints with an older stamp (duplicates, late answers) and any newer
 one are dropped and counted. If no answer arrives within `retry_ms`, the same state is
@@ -10,7 +10,7 @@ re-sends the run stops with an error naming the step, and the master flushes the
 Time never depends on the wall clock here, so the trajectory is the in-process one, bit
 for bit, whatever the link loses, duplicates or delays.
 
-Real time (`RealtimeController`): the master paces the periods on the wall clock; the plant
+Real time (`RealtimeControllerProxy`): the master paces the periods on the wall clock; the plant
 publishes the state and applies the newest setpoint received so far, without waiting.
 A setpoint older than `timeout_ms` (its stamp against the current time) is replaced by
 zero thrust: the failsafe, counted per step and logged when it starts and ends. Control
@@ -127,7 +127,7 @@ class VehicleLink:
         return report
 
 
-class LockstepController:
+class LockstepControllerProxy:
     """The remote controller in lockstep (see the module doc)."""
 
     def __init__(self, vehicle: VehicleLink, retry_ms: float = 50.0, max_retries: int = 100):
@@ -164,7 +164,7 @@ class LockstepController:
             timeout_s = deadline - now
 
 
-class RealtimeController:
+class RealtimeControllerProxy:
     """The remote controller in real time, with the zero-thrust failsafe (see the module doc)."""
 
     def __init__(self, vehicle: VehicleLink, controller_period_us: int, timeout_ms: float | None = None,

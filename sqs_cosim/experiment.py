@@ -8,6 +8,7 @@ Heavy; every value in it that the paper does not give is labelled as our choice.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from importlib import resources
 from pathlib import Path
@@ -41,6 +42,11 @@ class Experiment:
     manipulators: tuple[dict[str, Any], ...] = ()  # validated [[manipulator]] tables, in file order
 
     def vehicle(self) -> VehicleParams:
+        """The vehicle file's parameters, read once per experiment (`with_changes` makes a new one)."""
+        return self._vehicle
+
+    @functools.cached_property
+    def _vehicle(self) -> VehicleParams:
         return load_vehicle(self.vehicle_path)
 
     def trajectory(self) -> Trajectory:

@@ -1,90 +1,79 @@
-"""One tracking run of an experiment: the plant FMU, the SQS-adaptive controller, the master,
-and what it leaves in the results folder (result.csv, summary.json, design.npz, plots)."""
+"""The one run skeleton of every mode: in-process, MAVLink lockstep, MAVLink real time.
+
+`run_tracking` sets up, once, everything an experiment means: the plant (our FMU, or a
+third-party FMU with its mapping), the design, the manipulators, pacing, the recorder, the
+progress line and summary.json. A mode supplies only its controller slave (`ControllerMode`):
+the law in this process (`InProcessMode`), or the link to a controller process
+(`sqs_cosim.bridge.plant_process.VehicleLinkMode`). So manipulators, pacing and every summary
+key act and read the same in every mode.
+
+What the results folder holds: result.csv (one row per controller period, written as the run
+goes), summary.json (written "running" at the start, rewritten with the outcome at the end,
+so a run that dies says so), design.npz and, unless disabled, the plots.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
-import numpy as np
-
-from .controller.controller import SqsAdaptiveController, controller_from_config, nominal_params
-from .controller.design import Design, design_controller
-from .cosim.execution import InProcessController, Outcome, run_execution
+from .controller.offline_design import Design
+from .cosim.execution import ControllerSlave, InProcessController, Outcome, run_execution
 from .cosim.manipulators import make_manipulators
-from .cosim.mapped_plant import MappedPlant, mapping_problem
-from .cosim.mapping import PlantMapping, builtin_mapping
-from .cosim.mapping_check import check_mapping
+from .cosim.mapping import PlantMapping
 from .cosim.observers import ProgressObserver, TrackingRecorder
 from .cosim.pacing import RealTimePacer
-from .cosim.plant import FmuPlant
-from .cosim.signals import stop_on_sigterm
+from .cosim.stop_signals import RunStopped, stop_on_sigterm
 from .cosim.summary import write_summary
 from .cosim.timebase import Timebase
-from .errors import ConfigError, FmuError
+from .errors import FmuError, SqsCosimError
 from .experiment import Experiment
 from .plant.build import ensure_plant_fmu
-from .plant.fmu_file import preflight
-from .plant.variables import STATE_NAMES, plant_variables
-from .vehicle.kinematics import jacobian_inverse
-from .vehicle.params import VehicleParams
-from .vehicle.thrusters import installed_mask
+from .run_setup import check_design, make_controller, make_design, make_plant
+
+IN_PROCESS = "in-process"
 
 
-def initial_state(experiment: Experiment) -> tuple[np.ndarray, np.ndarray]:
-    """eta0 = eta_ref(0) - initial_error; nu0 gives the reference's eta_dot at eta0."""
-    eta_ref, eta_dot_ref, _ = experiment.trajectory().evaluate(0.0)
-    eta0 = eta_ref - experiment.initial_error
-    return eta0, jacobian_inverse(eta0) @ eta_dot_ref
+class ControllerMode(Protocol):
+    """What a mode brings to the skeleton: its controller slave, and what it adds to the summary."""
+
+    name: str  # summary.json's "mode"
+
+    def open(self) -> None:
+        """Acquire what the mode needs (sockets), before any file is written: a mode that
+        cannot open leaves nothing behind."""
+
+    def connect(self, experiment: Experiment, design: Design, timebase: Timebase) -> ControllerSlave:
+        """The controller slave, ready for the first period (a remote one: connected). A
+        `SqsCosimError` or an interruption here ends the run incomplete, with no step."""
+
+    def finish(self, outcome: Outcome) -> dict[str, Any]:
+        """After the last period (or a failed `connect`): the summary keys the mode adds."""
+
+    def close(self) -> None:
+        """Release what `connect` opened; called once, whatever happened."""
 
 
-def plant_start_values(vehicle: VehicleParams, layout: str, eta0: np.ndarray, nu0: np.ndarray) -> dict[str, Any]:
-    """FMU parameters: the experiment's vehicle (so any vehicle file drives our FMU), the
-    installed thrusters of the layout, and the initial state."""
-    values: dict[str, Any] = {
-        v.name: v.start for v in plant_variables(vehicle) if v.causality == "parameter"
-    }
-    for k, installed in enumerate(installed_mask(vehicle, layout), start=1):
-        values[f"thruster_installed_{k}"] = bool(installed)
-    for name, value in zip(STATE_NAMES, np.concatenate([eta0, nu0])):
-        values[f"{name}0"] = float(value)
-    return values
+class InProcessMode:
+    """The SQS-adaptive controller in this process (no sockets)."""
 
+    name = IN_PROCESS
 
-def make_plant(experiment: Experiment, fmu_path: Path, mapping: PlantMapping | None = None,
-               checked: bool = False):
-    """The plant slave: our FMU on the fast path (`FmuPlant`, built-in mapping), any other
-    through its mapping (`MappedPlant`). `checked`: hold a user-given FMU to the built-in
-    mapping first, so a foreign FMU without a mapping fails with the variable it lacks."""
-    eta0, nu0 = initial_state(experiment)
-    vehicle = experiment.vehicle()
-    if mapping is None or mapping.builtin:
-        if checked:
-            md, _ = preflight(fmu_path)
-            problems = check_mapping(md, builtin_mapping())
-            if problems:
-                raise mapping_problem(builtin_mapping(), problems, Path(fmu_path))
-        return FmuPlant(fmu_path, plant_start_values(vehicle, experiment.controller.layout, eta0, nu0))
-    mapping.require_complete()
-    return MappedPlant(fmu_path, mapping, vehicle, eta0, nu0)
+    def __init__(self) -> None:
+        self._controller = None
 
+    def open(self) -> None:
+        pass
 
-def make_design(experiment: Experiment) -> Design:
-    """The offline design (Sec. 2-3) for the experiment's trajectory and nominal model."""
-    config = experiment.controller
-    return design_controller(
-        experiment.trajectory(), nominal_params(config, experiment.vehicle()),
-        experiment.duration_s, config.spacing_s, config.gamma_margin, config.choices(),
-    )
+    def connect(self, experiment: Experiment, design: Design, timebase: Timebase) -> InProcessController:
+        self._controller = make_controller(experiment, design)
+        return InProcessController(self._controller)
 
+    def finish(self, outcome: Outcome) -> dict[str, Any]:
+        return {"theta_hat_final": self._controller.theta_hat if self._controller is not None else None}
 
-def make_controller(experiment: Experiment, design: Design) -> SqsAdaptiveController:
-    config = experiment.controller
-    nominal = nominal_params(config, experiment.vehicle())
-    if not design.matches(nominal) or design.trajectory_spec != experiment.trajectory().spec():
-        raise ConfigError("the design file was made for another experiment (nominal model or "
-                          "trajectory differ); run 'sqs-cosim design' with this experiment")
-    return controller_from_config(config, design, nominal, experiment.trajectory())
+    def close(self) -> None:
+        pass
 
 
 def base_summary(experiment: Experiment, design: Design, mode: str) -> dict[str, Any]:
@@ -125,50 +114,81 @@ def outcome_summary(outcome: Outcome) -> dict[str, Any]:
     }
 
 
-def run_in_process(experiment: Experiment, out_dir: Path, design: Design | None = None,
-                   plots: bool = True, progress: bool = True, *, fmu_path: Path | None = None,
-                   mapping: PlantMapping | None = None, pacer: RealTimePacer | None = None) -> dict[str, Any]:
-    """Run the experiment with the controller in this process; return the summary.
+def _clamped_steps(plant) -> int | None:
+    """Our FMU's count of clamped commands; None for a plant that has no such output, or an
+    FMU in its error state that refuses even this read."""
+    try:
+        return plant.slave.get_value("clamped_steps")
+    except FmuError:
+        return None
+
+
+def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *, design: Design | None = None,
+                 fmu_path: Path | None = None, mapping: PlantMapping | None = None,
+                 realtime_factor: float | None = None, plots: bool = True, progress: bool = True) -> dict[str, Any]:
+    """Run the experiment with `mode`'s controller; return the summary (also in summary.json).
 
     `fmu_path` and `mapping` swap in another plant FMU (default: our FMU of the experiment's
-    FMI version, built-in mapping); `pacer` paces the run to wall time."""
+    FMI version, built-in mapping); `realtime_factor` paces the run to wall time x factor."""
     timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
     plant_steps = timebase.steps_for(experiment.duration_s)
+    pacer = RealTimePacer(realtime_factor) if realtime_factor is not None else None
     user_fmu = fmu_path is not None
-    fmu_path = Path(fmu_path) if user_fmu else ensure_plant_fmu(experiment.fmi_version)
-    plant = make_plant(experiment, fmu_path, mapping, checked=user_fmu)  # a bad FMU fails before any file
+    fmu_path = Path(fmu_path).resolve() if user_fmu else ensure_plant_fmu(experiment.fmi_version)
+    if design is not None:
+        check_design(experiment, design)  # a wrong design file fails before any file is written
+    mode.open()
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        design = design if design is not None else make_design(experiment)
-        controller = make_controller(experiment, design)
-        design.save(out_dir / "design.npz")
-    except BaseException:
-        plant.close()
-        raise
-
-    summary = base_summary(experiment, design, "in-process")
-    summary["fmu"] = str(fmu_path)
-    summary["mapping"] = mapping.origin if mapping is not None else "built-in"
-    summary["manipulators"] = list(experiment.manipulators)
-    if pacer is not None:
-        summary["realtime_factor"] = pacer.factor
-    summary_path = out_dir / "summary.json"
-    write_summary(summary_path, summary)  # complete: false until the run says otherwise
-    recorder = TrackingRecorder(out_dir / "result.csv", experiment.trajectory())
-    observers = [recorder] + ([ProgressObserver(plant_steps // timebase.decimation)] if progress else [])
-    with stop_on_sigterm(), plant:
-        outcome = run_execution(plant, InProcessController(controller), timebase, plant_steps, observers,
-                                pacer=pacer, manipulators=make_manipulators(experiment.manipulators))
-        try:
-            summary["clamped_steps"] = plant.slave.get_value("clamped_steps")
-        except FmuError:  # an FMU in its error state may refuse even this read
-            summary["clamped_steps"] = None
-    summary.update(outcome_summary(outcome))
-    summary.update(recorder.metrics())
-    summary["theta_hat_final"] = controller.theta_hat
-    write_summary(summary_path, summary)
-    if plots:
+        plant = make_plant(experiment, fmu_path, mapping, checked=user_fmu)  # and so does a bad FMU
+        with stop_on_sigterm(), plant:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            design = design if design is not None else make_design(experiment)
+            design.save(out_dir / "design.npz")
+            summary = base_summary(experiment, design, mode.name)
+            summary["fmu"] = str(fmu_path)
+            summary["mapping"] = mapping.origin if mapping is not None else "built-in"
+            summary["manipulators"] = list(experiment.manipulators)
+            if pacer is not None:
+                summary["realtime_factor"] = pacer.factor
+            summary_path = out_dir / "summary.json"
+            write_summary(summary_path, summary)  # complete: false until the run says otherwise
+            try:
+                _run_periods(experiment, design, mode, plant, timebase, plant_steps, pacer, out_dir,
+                             summary, progress)
+            finally:
+                write_summary(summary_path, summary)
+    finally:
+        mode.close()
+    if plots and summary["steps"]:
         from .plots import plot_run
 
-        plot_run(out_dir / "result.csv", out_dir, title=f"{experiment.name}: in-process")
+        plot_run(out_dir / "result.csv", out_dir, title=f"{experiment.name}: {mode.name}")
     return summary
+
+
+def _run_periods(experiment: Experiment, design: Design, mode: ControllerMode, plant, timebase: Timebase,
+                 plant_steps: int, pacer: RealTimePacer | None, out_dir: Path, summary: dict[str, Any],
+                 progress: bool) -> None:
+    """Connect the mode's controller, run the periods, and put the outcome into `summary`."""
+    recorder = TrackingRecorder(out_dir / "result.csv", experiment.trajectory())
+    observers = [recorder] + ([ProgressObserver(plant_steps // timebase.decimation)] if progress else [])
+    try:
+        slave = mode.connect(experiment, design, timebase)
+    except (SqsCosimError, RunStopped, KeyboardInterrupt) as exc:
+        outcome = Outcome.not_started("interrupted (SIGINT)" if isinstance(exc, KeyboardInterrupt) else str(exc))
+        recorder.on_finish(outcome)
+    else:
+        outcome = run_execution(plant, slave, timebase, plant_steps, observers, pacer=pacer,
+                                manipulators=make_manipulators(experiment.manipulators))
+    summary["clamped_steps"] = _clamped_steps(plant)
+    summary.update(outcome_summary(outcome))
+    summary.update(recorder.metrics())
+    summary.update(mode.finish(outcome))
+
+
+def run_in_process(experiment: Experiment, out_dir: Path, design: Design | None = None, plots: bool = True,
+                   progress: bool = True, *, fmu_path: Path | None = None, mapping: PlantMapping | None = None,
+                   realtime_factor: float | None = None) -> dict[str, Any]:
+    """`run_tracking` with the controller in this process."""
+    return run_tracking(experiment, out_dir, InProcessMode(), design=design, fmu_path=fmu_path, mapping=mapping,
+                        realtime_factor=realtime_factor, plots=plots, progress=progress)

@@ -18,6 +18,8 @@ from fmpy.fmi3 import FMU3Slave
 
 from sqs_cosim.plant.build import build_plant_fmus
 
+THIRD_PARTY_DIR = Path(__file__).parent / "third_party_fmus"  # test plants of other tools, and their mappings
+
 
 def copy_c_sources(source: Path, destination: Path, append_to: str | None = None,
                    text: str = "") -> Path:
@@ -27,6 +29,21 @@ def copy_c_sources(source: Path, destination: Path, append_to: str | None = None
         with open(destination / append_to, "a") as handle:
             handle.write(text)
     return destination
+
+
+@pytest.fixture(scope="session")
+def third_party_fmus(tmp_path_factory) -> dict[str, Path]:
+    """Each test plant built once per session by its own tool."""
+    from pythonfmu.builder import FmuBuilder as Fmi2Builder
+    from pythonfmu3.builder import FmuBuilder as Fmi3Builder
+
+    out = tmp_path_factory.mktemp("third_party_fmus")
+    physics = [str(THIRD_PARTY_DIR / "vehicle_rk4.py")]
+    return {
+        "enu": Fmi2Builder.build_FMU(THIRD_PARTY_DIR / "enu_flu_newton_plant.py", dest=out, project_files=physics),
+        "quaternion": Fmi3Builder.build_FMU(THIRD_PARTY_DIR / "ned_quaternion_rpm_plant.py", dest=out, project_files=physics),
+        "me": Fmi3Builder.build_FMU(THIRD_PARTY_DIR / "me_plant.py", dest=out),
+    }
 
 
 @pytest.fixture(scope="session")

@@ -21,8 +21,8 @@ import math
 import numpy as np
 import pytest
 
-from sqs_cosim.controller.controller import SqsAdaptiveController
-from sqs_cosim.controller.design import design_controller
+from sqs_cosim.controller.adaptive_controller import SqsAdaptiveController
+from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.trajectory import Helix
 from sqs_cosim.vehicle.dynamics import mass_matrix, state_derivative
 from sqs_cosim.vehicle.kinematics import jacobian_inverse, wrap_angle

@@ -7,13 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sqs_cosim.controller import sqs_design
+from sqs_cosim.controller import quadratic_stabilization
 from sqs_cosim.controller.config import (
     ControllerConfig,
     controller_config_from_dict,
     load_controller_config,
 )
-from sqs_cosim.controller.design import Design, design_controller, nominal_times
+from sqs_cosim.controller.offline_design import Design, design_controller, nominal_times
 from sqs_cosim.controller.linearize import linearize_analytic, linearize_numeric
 from sqs_cosim.controller.model import (
     NominalModel,
@@ -96,27 +96,27 @@ def test_analytic_linearization_equals_central_differences(vehicle, helix, facto
 # --- SQS -------------------------------------------------------------------------------------
 
 def test_paper_choices_give_the_papers_w():
-    W = sqs_design.common_lyapunov_matrix(sqs_design.PAPER_CHOICES)
+    W = quadratic_stabilization.common_lyapunov_matrix(quadratic_stabilization.PAPER_CHOICES)
     np.testing.assert_allclose(W, np.block([[I6, -I6], [-I6, 2 * I6]]), atol=1e-14)
     W_inv = np.linalg.inv(W)
     np.testing.assert_allclose(W_inv, np.block([[2 * I6, I6], [I6, I6]]), atol=1e-12)
-    np.testing.assert_allclose(sqs_design.input_matrix().T @ W_inv, np.hstack([I6, I6]), atol=1e-12)
-    assert sqs_design.PAPER_CHOICES.is_paper_choice()
+    np.testing.assert_allclose(quadratic_stabilization.input_matrix().T @ W_inv, np.hstack([I6, I6]), atol=1e-12)
+    assert quadratic_stabilization.PAPER_CHOICES.is_paper_choice()
 
 
 def test_choices_are_validated():
     with pytest.raises(ConfigError, match="'F' must be Hurwitz"):
-        sqs_design.SqsChoices(F=np.diag([-1, -1, -1, -1, -1, 0.1]))
+        quadratic_stabilization.SqsChoices(F=np.diag([-1, -1, -1, -1, -1, 0.1]))
     with pytest.raises(ConfigError, match="'Q0' must be negative definite"):
-        sqs_design.SqsChoices(Q0=np.diag([-2, -2, -2, -2, -2, 1.0]))
+        quadratic_stabilization.SqsChoices(Q0=np.diag([-2, -2, -2, -2, -2, 1.0]))
     with pytest.raises(ConfigError, match="'R' must be positive definite"):
-        sqs_design.SqsChoices(R=0.0)
+        quadratic_stabilization.SqsChoices(R=0.0)
     with pytest.raises(ConfigError, match="'R' must be symmetric"):
-        sqs_design.SqsChoices(R=I6 + np.triu(np.ones((6, 6)), 1))
+        quadratic_stabilization.SqsChoices(R=I6 + np.triu(np.ones((6, 6)), 1))
     with pytest.raises(ConfigError, match="'A12' must be invertible"):
-        sqs_design.SqsChoices(A12=0.0)
+        quadratic_stabilization.SqsChoices(A12=0.0)
     with pytest.raises(ConfigError, match="6x6"):
-        sqs_design.SqsChoices(F=np.eye(3))
+        quadratic_stabilization.SqsChoices(F=np.eye(3))
 
 
 def helix_linearizations(vehicle, helix, factor):
@@ -129,17 +129,17 @@ def test_closed_form_equals_general_algorithm(vehicle, helix):
     cases = helix_linearizations(vehicle, helix, 1.0) + helix_linearizations(vehicle, helix, 0.5)
     cases += [(rng.normal(size=(6, 6)), rng.normal(size=(6, 6))) for _ in range(5)]
     for A21, A22 in cases:
-        general = sqs_design.gamma_general(A21, A22, sqs_design.PAPER_CHOICES)
-        closed = sqs_design.gamma_closed_form(A21, A22)
+        general = quadratic_stabilization.gamma_general(A21, A22, quadratic_stabilization.PAPER_CHOICES)
+        closed = quadratic_stabilization.gamma_closed_form(A21, A22)
         assert closed == pytest.approx(general, rel=1e-10, abs=1e-10)
 
 
 def test_gamma_i_is_the_exact_threshold_of_eq4(vehicle, helix):
-    W = sqs_design.common_lyapunov_matrix()
+    W = quadratic_stabilization.common_lyapunov_matrix()
     for A21, A22 in helix_linearizations(vehicle, helix, 0.5):
-        g = sqs_design.gamma_closed_form(A21, A22)
-        assert sqs_design.stability_margin(A21, A22, W, g * (1 + 1e-6)) < 0.0
-        assert sqs_design.stability_margin(A21, A22, W, g * (1 - 1e-4)) > 0.0
+        g = quadratic_stabilization.gamma_closed_form(A21, A22)
+        assert quadratic_stabilization.stability_margin(A21, A22, W, g * (1 + 1e-6)) < 0.0
+        assert quadratic_stabilization.stability_margin(A21, A22, W, g * (1 - 1e-4)) > 0.0
         # The variant with A22 untransposed in q_i is not the threshold here (A22 is not
         # symmetric on the helix); it is larger on this vehicle, hence merely conservative.
         assert np.abs(A22 - A22.T).max() > 1.0
@@ -155,21 +155,21 @@ def test_general_algorithm_with_other_choices(vehicle, helix):
     Y = rng.normal(size=(6, 6))
     Q0 = -(Y @ Y.T + I6)
     R = np.diag(rng.uniform(0.5, 2.0, 6))
-    choices = sqs_design.SqsChoices(F=F, Q0=Q0, R=R)
-    W = sqs_design.common_lyapunov_matrix(choices)
+    choices = quadratic_stabilization.SqsChoices(F=F, Q0=Q0, R=R)
+    W = quadratic_stabilization.common_lyapunov_matrix(choices)
     assert np.linalg.eigvalsh(W).min() > 0.0
     np.testing.assert_allclose(F @ W[:6, :6] + W[:6, :6] @ F.T, Q0, atol=1e-10)  # Eq. 6
     for A21, A22 in helix_linearizations(vehicle, helix, 0.5):
-        g = sqs_design.gamma_general(A21, A22, choices)
-        assert sqs_design.stability_margin(A21, A22, W, g + 1e-6 * abs(g), choices) < 0.0
-        assert sqs_design.stability_margin(A21, A22, W, g - 1e-3 * abs(g), choices) > 0.0
+        g = quadratic_stabilization.gamma_general(A21, A22, choices)
+        assert quadratic_stabilization.stability_margin(A21, A22, W, g + 1e-6 * abs(g), choices) < 0.0
+        assert quadratic_stabilization.stability_margin(A21, A22, W, g - 1e-3 * abs(g), choices) > 0.0
 
 
 def test_choose_gamma():
-    assert sqs_design.choose_gamma(np.array([3.0, 5.0, 4.0]), 1.1) == pytest.approx(5.5)
-    assert sqs_design.choose_gamma(np.array([-3.0, -1.0]), 1.5) == 1.5
+    assert quadratic_stabilization.choose_gamma(np.array([3.0, 5.0, 4.0]), 1.1) == pytest.approx(5.5)
+    assert quadratic_stabilization.choose_gamma(np.array([-3.0, -1.0]), 1.5) == 1.5
     with pytest.raises(ConfigError, match="gamma_margin"):
-        sqs_design.choose_gamma(np.array([1.0]), 1.0)
+        quadratic_stabilization.choose_gamma(np.array([1.0]), 1.0)
 
 
 # --- design ------------------------------------------------------------------------------
@@ -188,7 +188,7 @@ def test_design_satisfies_eq4_at_every_nominal_point(helix_design):
     assert d.gamma_i[d.index_of_max_gamma] == d.gamma_i.max()
     assert d.time_of_max_gamma_s == d.t_nominal_s[d.index_of_max_gamma]
     for i in range(d.n_points):
-        assert sqs_design.stability_margin(d.A21[i], d.A22[i], d.W, d.gamma) < 0.0
+        assert quadratic_stabilization.stability_margin(d.A21[i], d.A22[i], d.W, d.gamma) < 0.0
     # Our figures for the helix and the 50 % BlueROV2 Heavy model (recorded in the report).
     assert 55.0 < d.gamma_i.min() <= d.gamma_i.max() < 62.0
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from sqs_cosim.controller.config import ControllerConfig
-from sqs_cosim.controller.controller import (
+from sqs_cosim.controller.adaptive_controller import (
     SqsAdaptiveController,
     build_controller,
     controller_from_config,
 )
-from sqs_cosim.controller.design import design_controller
+from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.controller.law import (
     LawSettings,
     LawState,

@@ -14,12 +14,12 @@ from sqs_cosim.cosim.execution import InProcessController, run_execution
 from sqs_cosim.cosim.mapped_plant import MappedPlant, start_values, thruster_input_values
 from sqs_cosim.cosim.mapping import builtin_mapping, mapping_from_dict
 from sqs_cosim.cosim.observers import TrackingRecorder
-from sqs_cosim.cosim.plant import FmuPlant
+from sqs_cosim.cosim.fmu_plant import FmuPlant
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import load_experiment
-from sqs_cosim.tracking_run import initial_state, make_controller, make_design, plant_start_values
-from sqs_cosim.vehicle.kinematics import euler_to_quaternion, rotation_body_to_ned
+from sqs_cosim.run_setup import initial_state, make_controller, make_design, plant_start_values
+from sqs_cosim.vehicle.kinematics import euler_to_quaternion, rotation_body_to_ned, unwrap_to
 
 RNG = np.random.default_rng(7)
 ANGLES = [np.array([RNG.uniform(-1, 1), RNG.uniform(-1.2, 1.2), RNG.uniform(-3, 3)]) for _ in range(20)]
@@ -68,8 +68,8 @@ def test_velocity_frames_and_euler_rates():
         omega = RNG.normal(size=3)
         np.testing.assert_allclose(cv.euler_rates_to_body_rates(eta, cv.body_rates_to_euler_rates(eta, omega)),
                                    omega, atol=1e-12)
-    assert cv.unwrap_to(-3.1, 3.1) == pytest.approx(-3.1 + 2 * math.pi)
-    assert cv.unwrap_to(0.5, 0.4) == 0.5
+    assert unwrap_to(-3.1, 3.1) == pytest.approx(-3.1 + 2 * math.pi)
+    assert unwrap_to(0.5, 0.4) == 0.5
 
 
 def test_thruster_conversions_follow_the_thrust_curve():

@@ -67,7 +67,7 @@ def test_run_over_mavlink_equals_in_process_and_leaves_nothing_behind(tmp_path, 
     pids = json.loads((out / "processes.json").read_text())
     for pid in pids.values():
         assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
-    port = int(summary["link_url"].rsplit(":", 1)[1]) if summary["link_url"].rsplit(":", 1)[1] != "0" else None
+    port = int(link["url"].rsplit(":", 1)[1]) if link["url"].rsplit(":", 1)[1] != "0" else None
     if port:
         assert port_is_free(port)
 

@@ -28,21 +28,6 @@ INITIAL_ERROR = np.array([0.1, -0.1, 0.05, 0.02, -0.03, 0.05])
 STATE = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 
 
-@pytest.fixture(scope="session")
-def third_party_fmus(tmp_path_factory) -> dict[str, Path]:
-    """Each test plant built once per session by its own tool."""
-    from pythonfmu.builder import FmuBuilder as Fmi2Builder
-    from pythonfmu3.builder import FmuBuilder as Fmi3Builder
-
-    out = tmp_path_factory.mktemp("third_party_fmus")
-    physics = [str(HERE / "vehicle_rk4.py")]
-    return {
-        "enu": Fmi2Builder.build_FMU(HERE / "enu_flu_newton_plant.py", dest=out, project_files=physics),
-        "quaternion": Fmi3Builder.build_FMU(HERE / "ned_quaternion_rpm_plant.py", dest=out, project_files=physics),
-        "me": Fmi3Builder.build_FMU(HERE / "me_plant.py", dest=out),
-    }
-
-
 def experiment(initial_error):
     return load_experiment().with_changes(duration_s=DURATION_S, initial_error=np.asarray(initial_error, dtype=float))
 

@@ -5,26 +5,20 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..errors import ConfigError
-from ..experiment import load_experiment
+from . import flags
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     paper = sub.add_parser("paper", help="reproduce the paper's Figs. 5 and 6 (six runs, six thrusters)")
     paper.add_argument("--out", type=Path, default=Path("results") / "paper", help="results folder (default results/paper)")
-    paper.add_argument("--config", type=Path, help="base experiment TOML file (default: the packaged helix)")
-    paper.add_argument("--duration", type=float, help="override the experiment's duration_s")
+    flags.add_experiment_flags(paper, design=False)  # each case makes its own design
     paper.set_defaults(handler=_paper)
 
 
 def _paper(args: argparse.Namespace) -> int:
     from ..paper import run_paper
 
-    experiment = load_experiment(args.config)
-    if args.duration is not None:
-        if not args.duration > 0:
-            raise ConfigError(f"--duration must be positive, got {args.duration}")
-        experiment = experiment.with_changes(duration_s=args.duration)
+    experiment = flags.experiment_from(args)
     cases = run_paper(experiment, args.out)
     print(f"{'Gamma':>8}  {'initial error':>13}  {'RMS final third (m)':>19}  {'max (m)':>9}  {'final (m)':>9}  saturated")
     for case in cases:

@@ -1,15 +1,12 @@
-"""`sqs-cosim design` and `sqs-cosim run`: the offline design, and one tracking run."""
+"""`sqs-cosim design` and `sqs-cosim run`: the offline design, and one tracking run in any mode."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from ..controller.design import Design
 from ..errors import ConfigError
-from ..experiment import load_experiment
-from . import hil
+from . import flags
 
 DEFAULT_RESULTS_DIR = Path("results")
 
@@ -23,22 +20,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     run = sub.add_parser("run", help="run a tracking co-simulation and write results and plots")
     run.add_argument("--in-process", action="store_true",
                      help="controller in this process, no sockets (same float32 quantization as MAVLink)")
-    run.add_argument("--config", type=Path, help="experiment TOML file (default: the packaged helix)")
-    run.add_argument("--design", type=Path, help="a design file from 'sqs-cosim design' (default: design now)")
+    flags.add_experiment_flags(run)
     run.add_argument("--out", type=Path, default=DEFAULT_RESULTS_DIR / "run", help="results folder (default results/run)")
-    run.add_argument("--duration", type=float, help="override the experiment's duration_s")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    run.add_argument("--fmu", type=Path, help="plant FMU to run instead of ours (FMI 2.0 or 3.0)")
-    run.add_argument("--mapping", type=Path,
-                     help="mapping file of the --fmu plant's variables (default: the built-in mapping of our FMU)")
-    run.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None, metavar="FACTOR",
-                     help="pace simulated time to wall time x FACTOR (default 1)")
-    hil.add_mode_flags(run)  # the MAVLink mode's flags: failsafe, lockstep retries, --gcs, --tlog, signing
+    flags.add_plant_fmu_flags(run)
+    flags.add_realtime_flag(run)
+    flags.add_vehicle_link_flags(run)  # MAVLink only: failsafe, lockstep retries, --gcs
+    flags.add_link_record_flags(run)
     run.set_defaults(handler=_run)
 
 
 def _design(args: argparse.Namespace) -> int:
-    from ..tracking_run import make_design
+    from ..experiment import load_experiment
+    from ..run_setup import make_design
 
     experiment = load_experiment(args.config)
     design = make_design(experiment)
@@ -53,48 +47,23 @@ def _design(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plant_options(args: argparse.Namespace) -> dict:
-    """run_in_process's fmu_path, mapping and pacer from --fmu, --mapping and --realtime."""
-    from ..cosim.mapping import load_mapping
-    from ..cosim.pacing import RealTimePacer
-
-    if args.mapping is not None and args.fmu is None:
-        raise ConfigError("--mapping needs --fmu: the mapping describes that FMU's variables")
-    options: dict = {}
-    if args.fmu is not None:
-        options["fmu_path"] = args.fmu
-        options["mapping"] = load_mapping(args.mapping) if args.mapping is not None else None
-    if args.realtime is not None:
-        options["pacer"] = RealTimePacer(args.realtime)
-    return options
-
-
 def _run(args: argparse.Namespace) -> int:
-    if not args.in_process:
-        from sqs_cosim.bridge.launcher import launch
+    experiment = flags.experiment_from(args)  # every check before any file or process
+    mapping = flags.mapping_from(args)
+    if args.in_process:
+        for flag in ("gcs", "tlog", "signing_key_file", "timeout_ms"):
+            if getattr(args, flag) is not None:
+                raise ConfigError(f"--{flag.replace('_', '-')} is a MAVLink flag; drop it or drop --in-process")
+        from ..tracking_run import run_in_process
 
-        return launch(args)  # plant and controller as two processes over MAVLink on loopback
-    from ..tracking_run import run_in_process
+        summary = run_in_process(experiment, args.out, design=flags.design_from(args), plots=not args.no_plots,
+                                 fmu_path=args.fmu, mapping=mapping, realtime_factor=flags.realtime_factor_from(args))
+    else:
+        from ..bridge.launcher import LaunchOptions, launch
 
-    experiment = load_experiment(args.config)
-    if args.duration is not None:
-        if not args.duration > 0:
-            raise ConfigError(f"--duration must be positive, got {args.duration}")
-        experiment = experiment.with_changes(duration_s=args.duration)
-    design = Design.load(args.design) if args.design else None
-    summary = run_in_process(experiment, args.out, design=design, plots=not args.no_plots,
-                             **_plant_options(args))
-    print(f"{summary['mode']} run of {experiment.name}: {summary['steps']} steps, "
-          f"{summary['sim_time_s']:g} s simulated in {summary['wall_time_s']:.2f} s "
-          f"(real-time factor {summary['real_time_factor']:.1f})")
-    print(f"RMS position error {summary['rms_position_error_m']:.3e} m "
-          f"(final third {summary['rms_position_error_final_third_m']:.3e} m), "
-          f"final {summary['final_position_error_m']:.3e} m; results in {args.out}")
-    if "overruns" in summary:
-        print(f"real-time x{summary['realtime_factor']:g}: {summary['overruns']} overruns, "
-              f"max lateness {summary['max_lateness_ms']:.2f} ms")
-    if not summary["complete"]:
-        print(f"sqs-cosim: error: run incomplete: {summary['reason']}; the steps up to then are in "
-              f"{args.out / 'result.csv'}", file=sys.stderr)
-        return 1
-    return 0
+        options = LaunchOptions(out_dir=args.out, vehicle=flags.vehicle_options_from(args),
+                                experiment_file=args.config, duration_s=args.duration, design_file=args.design,
+                                fmu=args.fmu, mapping=args.mapping, tlog=args.tlog,
+                                signing_key_file=args.signing_key_file, plots=not args.no_plots)
+        summary = launch(experiment, options, mapping)  # two processes over MAVLink on loopback
+    return flags.report_run(summary, args.out)

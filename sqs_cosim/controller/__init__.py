@@ -5,13 +5,13 @@ One job per module:
 
 - `model`: the controller's state-space form xi_dot = A(xi) + B tau_breve (nominal model).
 - `linearize`: A21, A22 = d A2 / d xi at a nominal point (analytic, and central differences).
-- `sqs_design`: simultaneous quadratic stabilization (Eqs. 4, 6-9): W and gamma_i.
-- `design`: the offline design along a trajectory (`Design`, save/load).
+- `quadratic_stabilization`: simultaneous quadratic stabilization (Eqs. 4, 6-9): W and gamma_i.
+- `offline_design`: the offline design along a trajectory (`Design`, save/load).
 - `regressor`: Phi, linear in the 18 hydrodynamic parameter errors Theta.
 - `law`: the online law (Eqs. 20, 24, 32, 40, 42, 44), one pure step, with optional
   projection of Theta_hat onto a box (`regressor.theta_box`).
 - `fast`: the same step in C (`c_law/sqs_law.c`) with precomputed constants (what `step` runs).
 - `c_library`: builds that C step with gcc on first use and loads it.
-- `controller`: `SqsAdaptiveController`, the stateful object around the law.
+- `adaptive_controller`: `SqsAdaptiveController`, the stateful object around the law.
 - `config`: `ControllerConfig`, validated settings loadable from TOML.
 """

@@ -36,7 +36,7 @@ from ..errors import ConfigError
 from ..tomlfile import read_toml
 from .law import ACCELERATION_SOURCES
 from .regressor import N_THETA
-from .sqs_design import SqsChoices
+from .quadratic_stabilization import SqsChoices
 
 
 def _number(value: Any, key: str, origin: str) -> float:

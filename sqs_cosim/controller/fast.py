@@ -26,7 +26,7 @@ import numpy as np
 from ..vehicle.kinematics import PITCH_SINGULARITY_MARGIN_RAD, check_pitch, pitch_singularity_error
 from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from .c_library import load_law_library
-from .design import INTERVAL_TOLERANCE, Design
+from .offline_design import INTERVAL_TOLERANCE, Design
 from .law import LawSettings
 from .model import NominalModel
 from .regressor import N_THETA

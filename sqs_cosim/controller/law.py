@@ -64,7 +64,7 @@ from ..vehicle.kinematics import (
 )
 from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from ..vehicle.thrusters import command_from_thrust, thrust_from_command
-from .design import Design
+from .offline_design import Design
 from .model import NominalModel
 from .regressor import N_THETA, regressor
 

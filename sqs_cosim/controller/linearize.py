@@ -32,15 +32,6 @@ _E1 = np.array([1.0, 0.0, 0.0])
 _E3 = np.array([0.0, 0.0, 1.0])
 
 
-def regular_form(A21: np.ndarray, A22: np.ndarray) -> np.ndarray:
-    """The 12 x 12 A = [[0, I], [A21, A22]]."""
-    A = np.zeros((12, 12))
-    A[:6, 6:] = np.eye(6)
-    A[6:, :6] = A21
-    A[6:, 6:] = A22
-    return A
-
-
 def _rate_inverse_partials(phi: float, theta: float):
     """E = T^-1 and dE/dphi, dE/dtheta, and the second partials (E does not depend on psi)."""
     cf, sf = math.cos(phi), math.sin(phi)

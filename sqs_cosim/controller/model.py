@@ -71,11 +71,6 @@ def input_gain(model: NominalModel, eta: np.ndarray) -> np.ndarray:
     return jacobian(eta) @ model.mass_inv
 
 
-def wrench_from_tau_breve(model: NominalModel, eta: np.ndarray, tau_breve: np.ndarray) -> np.ndarray:
-    """tau = M0 J(eta)^-1 tau_breve (body wrench, N and N m)."""
-    return model.mass @ (jacobian_inverse(eta) @ tau_breve)
-
-
 def state_derivative(model: NominalModel, xi: np.ndarray, tau_breve: np.ndarray) -> np.ndarray:
     """xi_dot = A(xi) + B tau_breve (the nominal model in the controller's coordinates)."""
     return np.concatenate([xi[6:], unforced_acceleration(model, xi) + tau_breve])

@@ -129,8 +129,3 @@ def body_rates_to_euler_rates(eta: np.ndarray, omega: np.ndarray) -> np.ndarray:
     return np.linalg.solve(euler_rate_matrix_inverse(eta[3], eta[4]), np.asarray(omega, dtype=float))
 
 
-def unwrap_to(angle: float, previous: float) -> float:
-    """`angle` plus the multiple of 2 pi that brings it nearest `previous` (continuous yaw);
-    `angle` itself, bit for bit, when no turn is added."""
-    turns = round((previous - angle) / (2.0 * math.pi))
-    return angle + 2.0 * math.pi * turns if turns else angle

@@ -27,8 +27,8 @@ from .state_codec import AngleUnwrapper, decode_state, encode_state, quantize_co
 from ..errors import SqsCosimError
 from .manipulators import Manipulator, SensedPlant
 from .pacing import RealTimePacer
-from .plant import FmuPlant
-from .signals import RunStopped, stop_at_period_end
+from .fmu_plant import FmuPlant
+from .stop_signals import RunStopped, stop_at_period_end
 from .timebase import US_PER_S, Timebase
 
 
@@ -100,6 +100,12 @@ class Outcome:
     wall_time_s: float
     overruns: int | None = None  # paced runs only
     max_lateness_s: float | None = None
+
+    @classmethod
+    def not_started(cls, reason: str) -> "Outcome":
+        """A run that ended before its first period (e.g. its controller never connected)."""
+        return cls(complete=False, reason=reason, controller_steps=0, plant_steps=0, sim_time_s=0.0,
+                   wall_time_s=0.0)
 
     @property
     def real_time_factor(self) -> float:

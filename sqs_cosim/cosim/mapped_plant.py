@@ -16,7 +16,7 @@ from ..errors import ConfigError
 from ..plant.fmu_file import preflight
 from ..plant.me_slave import MeSlave
 from ..plant.slave import FmuSlave
-from ..vehicle.kinematics import euler_to_quaternion, quaternion_to_euler
+from ..vehicle.kinematics import euler_to_quaternion, quaternion_to_euler, unwrap_to
 from ..vehicle.params import VehicleParams
 from .conventions import (
     body_rates_to_euler_rates,
@@ -26,7 +26,6 @@ from .conventions import (
     euler_rates_to_ned_frd,
     euler_to_ned_frd,
     quaternion_to_ned_frd,
-    unwrap_to,
     world_vector_to_ned,
     world_velocity_to_body,
 )

@@ -21,9 +21,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sqs_cosim.vehicle.kinematics import euler_angles
+from ..vehicle.kinematics import euler_angles, unwrap_to
 
-TWO_PI = 2.0 * math.pi
 _ONE = struct.Struct("<f")
 
 
@@ -95,8 +94,8 @@ class AngleUnwrapper:
     def unwrap(self, angles) -> list[float]:
         phi, theta, psi = map(float, angles)
         if self._previous is not None:
-            phi += TWO_PI * round((self._previous[0] - phi) / TWO_PI)
-            psi += TWO_PI * round((self._previous[2] - psi) / TWO_PI)
+            phi = unwrap_to(phi, self._previous[0])
+            psi = unwrap_to(psi, self._previous[2])
         self._previous = (phi, theta, psi)
         return [phi, theta, psi]
 

@@ -115,6 +115,13 @@ def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
     return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def unwrap_to(angle: float, previous: float) -> float:
+    """`angle` plus the multiple of 2 pi that brings it nearest `previous` (continuous yaw);
+    `angle` itself, bit for bit, when no turn is added."""
+    turns = round((previous - angle) / (2.0 * math.pi))
+    return angle + 2.0 * math.pi * turns if turns else angle
+
+
 def euler_to_quaternion(phi: float, theta: float, psi: float) -> np.ndarray:
     """Unit quaternion [w, x, y, z] of R_b^n(Theta) (Fossen Eq. 2.41 ff.), w >= 0."""
     c1, s1 = math.cos(psi / 2), math.sin(psi / 2)

@@ -22,7 +22,7 @@ from ..trajectory import Trajectory, trajectory_from_spec
 from ..vehicle.params import VehicleParams
 from ..vehicle.thrusters import allocation_matrix, installed_mask
 from .config import ControllerConfig
-from .design import Design, design_controller
+from .offline_design import Design, design_controller
 from .law import LawSettings, LawState, actuate, law_step
 from .fast import (
     OUT_COMMANDS, OUT_ETA_DOT_ERR, OUT_ETA_ERR, OUT_INTERVAL, OUT_N_SATURATED, OUT_TAU_BODY,

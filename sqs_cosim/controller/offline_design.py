@@ -6,7 +6,7 @@ gamma_i (Eq. 8), and the nominal input (Eq. 20)
 
     tau_r(t_i) = eta_ddot_r(t_i) - A2(xi_r(t_i))   (acceleration units, tau_breve space).
 
-gamma = margin * max_i gamma_i (see `sqs_design.choose_gamma`). A `Design` holds all of it and
+gamma = margin * max_i gamma_i (see `quadratic_stabilization.choose_gamma`). A `Design` holds all of it and
 round-trips exactly through an .npz file (arrays bit for bit, the trajectory as its spec).
 """
 
@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..trajectory import Trajectory, check_pitch_range
 from ..vehicle.params import VehicleParams
-from . import sqs_design
+from . import quadratic_stabilization
 from .linearize import linearize_analytic
 from .model import NominalModel, unforced_acceleration
 
@@ -85,8 +85,8 @@ class Design:
         return float(self.t_nominal_s[self.index_of_max_gamma])
 
     @property
-    def choices(self) -> sqs_design.SqsChoices:
-        return sqs_design.SqsChoices(A11=self.A11, A12=self.A12, F=self.F, Q0=self.Q0, R=self.R)
+    def choices(self) -> quadratic_stabilization.SqsChoices:
+        return quadratic_stabilization.SqsChoices(A11=self.A11, A12=self.A12, F=self.F, Q0=self.Q0, R=self.R)
 
     def interval_index(self, t_s: float) -> int:
         """i with t_i <= t < t_{i+1}, clipped to [0, N-1] (beyond the end: the last point)."""
@@ -174,13 +174,13 @@ def design_controller(
     duration_s: float,
     spacing_s: float,
     gamma_margin: float = 1.1,
-    choices: sqs_design.SqsChoices = sqs_design.PAPER_CHOICES,
+    choices: quadratic_stabilization.SqsChoices = quadratic_stabilization.PAPER_CHOICES,
 ) -> Design:
     """The offline SQS design of the controller for `trajectory` and the nominal model."""
     t = nominal_times(duration_s, spacing_s)
     check_pitch_range(trajectory, float(t[0]), float(t[-1]))
     model = NominalModel.from_params(nominal)
-    W = sqs_design.common_lyapunov_matrix(choices)
+    W = quadratic_stabilization.common_lyapunov_matrix(choices)
     n = t.shape[0]
     xi_r = np.zeros((n, 12))
     eta_ddot_r = np.zeros((n, 6))
@@ -195,8 +195,8 @@ def design_controller(
         eta_ddot_r[i] = eta_ddot
         tau_r[i] = eta_ddot - unforced_acceleration(model, xi)  # Eq. 20
         A21[i], A22[i] = linearize_analytic(model, xi)
-        gamma_i[i] = sqs_design.gamma_general(A21[i], A22[i], choices, W)  # Eq. 8
-    gamma = sqs_design.choose_gamma(gamma_i, gamma_margin)
+        gamma_i[i] = quadratic_stabilization.gamma_general(A21[i], A22[i], choices, W)  # Eq. 8
+    gamma = quadratic_stabilization.choose_gamma(gamma_i, gamma_margin)
     return Design(
         t_nominal_s=_frozen(t),
         xi_r=_frozen(xi_r),

@@ -1,0 +1,115 @@
+"""The flags that several subcommands share, each defined once with its check, and the one
+report of a finished run (`report_run`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError
+
+
+def add_experiment_flags(parser: argparse.ArgumentParser, design: bool = True) -> None:
+    parser.add_argument("--config", type=Path, help="experiment TOML file (default: the packaged helix)")
+    if design:
+        parser.add_argument("--design", type=Path, help="a design file from 'sqs-cosim design' (default: design now)")
+    parser.add_argument("--duration", type=float, help="override the experiment's duration_s")
+
+
+def add_plant_fmu_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fmu", type=Path, help="plant FMU to run instead of ours (FMI 2.0 or 3.0)")
+    parser.add_argument("--mapping", type=Path,
+                        help="mapping file of the --fmu plant's variables (default: the built-in mapping of our FMU)")
+
+
+def add_realtime_flag(parser: argparse.ArgumentParser) -> None:
+    """Absent: lockstep (or as fast as possible in-process); `--realtime [FACTOR]`: paced at
+    wall time x FACTOR (default 1)."""
+    parser.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None, metavar="FACTOR",
+                        help="pace simulated time to wall time x FACTOR (default 1); over MAVLink, not in "
+                             "lockstep, with a failsafe on stale setpoints")
+
+
+def add_link_record_flags(parser: argparse.ArgumentParser) -> None:
+    """Signing and the tlog, for every side of a link."""
+    parser.add_argument("--tlog", type=Path, metavar="FILE", help="record every packet of the link to FILE (.tlog)")
+    parser.add_argument("--signing-key-file", type=Path, metavar="FILE",
+                        help="MAVLink 2 signing with this 32-byte key (raw or hex); unsigned packets refused")
+
+
+def add_vehicle_link_flags(parser: argparse.ArgumentParser) -> None:
+    """The vehicle side's protocol flags (`plant`, and `run` over MAVLink)."""
+    parser.add_argument("--timeout-ms", type=float,
+                        help="real time: setpoint age that triggers zero thrust (default 3 controller periods)")
+    parser.add_argument("--loss-s", type=float, default=3.0,
+                        help="real time: no fresh setpoint for this long ends the run (default 3 s)")
+    parser.add_argument("--retry-ms", type=float, default=50.0,
+                        help="lockstep: re-send the state after this long without its setpoint (default 50 ms)")
+    parser.add_argument("--max-retries", type=int, default=100,
+                        help="lockstep: re-sends of one state before the run stops (default 100)")
+    parser.add_argument("--gcs", metavar="URL", help="stream telemetry to a ground station, e.g. udpout:127.0.0.1:14550")
+    parser.add_argument("--gcs-rate-hz", type=float, default=10.0, help="GCS telemetry rate (default 10 Hz)")
+
+
+def experiment_from(args: argparse.Namespace):
+    """The experiment of --config, with --duration applied."""
+    from ..experiment import load_experiment
+
+    experiment = load_experiment(args.config)
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise ConfigError(f"--duration must be positive, got {args.duration}")
+        experiment = experiment.with_changes(duration_s=args.duration)
+    return experiment
+
+
+def design_from(args: argparse.Namespace):
+    from ..controller.offline_design import Design
+
+    return Design.load(args.design) if args.design else None
+
+
+def mapping_from(args: argparse.Namespace):
+    """The loaded --mapping (None: the built-in one), checked to go with --fmu."""
+    from ..cosim.mapping import load_mapping
+
+    if args.mapping is not None and args.fmu is None:
+        raise ConfigError("--mapping needs --fmu: the mapping describes that FMU's variables")
+    return load_mapping(args.mapping.resolve()) if args.mapping is not None else None
+
+
+def realtime_factor_from(args: argparse.Namespace) -> float | None:
+    if args.realtime is not None and not args.realtime > 0:
+        raise ConfigError(f"--realtime factor must be positive, got {args.realtime}")
+    return args.realtime
+
+
+def vehicle_options_from(args: argparse.Namespace, port_file: str | None = None, connect_timeout_s: float = 60.0):
+    from ..bridge.options import VehicleOptions
+
+    return VehicleOptions(realtime_factor=realtime_factor_from(args), retry_ms=args.retry_ms,
+                          max_retries=args.max_retries, timeout_ms=args.timeout_ms, loss_s=args.loss_s,
+                          connect_timeout_s=connect_timeout_s, gcs=args.gcs, gcs_rate_hz=args.gcs_rate_hz,
+                          port_file=port_file)
+
+
+def report_run(summary: dict[str, Any], out: Path) -> int:
+    """What a finished run prints (stdout; the error line on stderr); the exit status."""
+    if summary.get("sim_time_s") is not None:
+        print(f"{summary['mode']} run of {summary.get('experiment', 'the experiment')}: {summary['steps']} steps, "
+              f"{summary['sim_time_s']:g} s simulated in {summary['wall_time_s']:.2f} s "
+              f"(real-time factor {summary['real_time_factor'] or float('inf'):.1f})")
+    if summary.get("rms_position_error_m") is not None:
+        print(f"RMS position error {summary['rms_position_error_m']:.3e} m "
+              f"(final third {summary['rms_position_error_final_third_m']:.3e} m), "
+              f"final {summary['final_position_error_m']:.3e} m; results in {out}")
+    if summary.get("overruns") is not None:
+        print(f"real-time x{summary['realtime_factor']:g}: {summary['overruns']} overruns, "
+              f"max lateness {summary['max_lateness_ms']:.2f} ms")
+    if not summary.get("complete"):
+        print(f"sqs-cosim: error: run incomplete: {summary.get('reason')}; the steps up to then are in "
+              f"{out / 'result.csv'}", file=sys.stderr)
+        return 1
+    return 0
