@@ -11,7 +11,7 @@
                           controller as MAV_TYPE_ONBOARD_CONTROLLER
     plant -> GCS          HEARTBEAT, ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY
 
-Values go through `bridge.state_codec`: exactly the float32 quantization the in-process
+Values go through `sqs_cosim.cosim.state_codec`: exactly the float32 quantization the in-process
 mode applies. The three messages of every lockstep step are built as `fastpath.Payload`s
 from templates of their constant fields; the others as the dialect's message objects
 (`Link.send` takes both). The MAVLink 2 `common` dialect is imported explicitly (no

@@ -26,14 +26,14 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from ..controller.regressor import N_THETA
 from ..errors import SqsCosimError
+from ..vehicle.params import N_THRUSTER_SLOTS
 
 from . import messages
 from .link import Link
 from ..cosim.state_codec import encode_state
 
-N_THRUSTERS = 8
-N_THETA = 18
 
 
 class LinkError(SqsCosimError, ConnectionError):
@@ -43,7 +43,7 @@ class LinkError(SqsCosimError, ConnectionError):
 class VehicleLink:
     """State out, setpoints in, for one controller (the `peers` of the link)."""
 
-    def __init__(self, link: Link, gcs=None, n_thrusters: int = N_THRUSTERS, log=None):
+    def __init__(self, link: Link, gcs=None, n_thrusters: int = N_THRUSTER_SLOTS, log=None):
         self.link = link
         self.gcs = gcs
         self.n = n_thrusters

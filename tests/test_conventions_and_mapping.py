@@ -132,15 +132,16 @@ def test_the_built_in_mapping_through_the_mapped_plant_equals_the_fast_path(plan
     assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "mapped.csv").read_bytes()
 
 
-def test_the_readme_mapping_example_is_a_valid_complete_mapping():
+def test_the_documented_mapping_example_is_a_valid_complete_mapping():
     import re
     import tomllib
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    section = text[text.index("## Swapping in a plant FMU"):]
+    page = Path(__file__).resolve().parent.parent / "docs" / "swapping-fmus.md"
+    text = page.read_text(encoding="utf-8")
+    section = text[text.index("## The mapping file"):]
     example = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
-    mapping = mapping_from_dict(tomllib.loads(example), "README")
+    mapping = mapping_from_dict(tomllib.loads(example), "docs/swapping-fmus.md")
     assert mapping.missing_roles() == []
     assert mapping.world_frame == "ENU" and mapping.thrusters.slots == (1, 2, 3, 4, 5, 6)
 

@@ -14,12 +14,12 @@ import numpy as np
 
 from ..plant.slave import FmuSlave
 from ..plant.variables import STATE_NAMES
+from ..vehicle.params import N_THRUSTER_SLOTS
 
-N_THRUSTERS = 8
-COMMAND_NAMES = tuple(f"thruster_cmd_{k}" for k in range(1, N_THRUSTERS + 1))
+COMMAND_NAMES = tuple(f"thruster_cmd_{k}" for k in range(1, N_THRUSTER_SLOTS + 1))
 CURRENT_NAMES = ("current_n", "current_e", "current_d")
 QUATERNION_NAMES = ("q_w", "q_x", "q_y", "q_z")
-THRUST_NAMES = tuple(f"thrust_{k}" for k in range(1, N_THRUSTERS + 1))
+THRUST_NAMES = tuple(f"thrust_{k}" for k in range(1, N_THRUSTER_SLOTS + 1))
 
 
 class FmuPlant:
@@ -47,10 +47,10 @@ class FmuPlant:
         self.slave.read(self._outputs)
 
     def set_commands(self, commands: np.ndarray) -> None:
-        self._inputs.values[:N_THRUSTERS] = commands
+        self._inputs.values[:N_THRUSTER_SLOTS] = commands
 
     def set_current(self, current_ned_m_s: np.ndarray) -> None:
-        self._inputs.values[N_THRUSTERS:] = current_ned_m_s
+        self._inputs.values[N_THRUSTER_SLOTS:] = current_ned_m_s
 
     def step(self, time_s: float, step_s: float) -> None:
         self.slave.write(self._inputs)

@@ -17,7 +17,7 @@ from ..plant.fmu_file import preflight
 from ..plant.me_slave import MeSlave
 from ..plant.slave import FmuSlave
 from ..vehicle.kinematics import euler_to_quaternion, quaternion_to_euler, unwrap_to
-from ..vehicle.params import VehicleParams
+from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from .conventions import (
     body_rates_to_euler_rates,
     body_vector_to_frd,
@@ -32,7 +32,6 @@ from .conventions import (
 from .mapping import PlantMapping, ThrusterInputs
 from .mapping_check import check_mapping
 
-N_THRUSTERS = 8
 
 
 def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, commands: np.ndarray) -> np.ndarray:
@@ -51,7 +50,7 @@ def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, com
 
 def applied_thrust(vehicle: VehicleParams, commands: np.ndarray, slots) -> np.ndarray:
     """Thrust per canonical slot (N) of the clipped commands, zero where no thruster is mapped."""
-    thrust = np.zeros(N_THRUSTERS)
+    thrust = np.zeros(N_THRUSTER_SLOTS)
     index = np.asarray(slots) - 1
     omega = np.clip(np.asarray(commands, dtype=float)[index], -1.0, 1.0) * vehicle.omega_max_rad_s
     thrust[index] = vehicle.c_th_n_s2 * omega * np.abs(omega)
@@ -117,8 +116,8 @@ class MappedPlant:
         self.eta = np.zeros(6)
         self.nu = np.zeros(6)
         self.quaternion = np.zeros(4)
-        self.thrust_n = np.zeros(N_THRUSTERS)
-        self._commands = np.zeros(N_THRUSTERS)
+        self.thrust_n = np.zeros(N_THRUSTER_SLOTS)
+        self._commands = np.zeros(N_THRUSTER_SLOTS)
         self._previous_angles: np.ndarray | None = None
         self.slave.read(self._outputs)
         self._convert_outputs()

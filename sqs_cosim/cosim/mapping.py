@@ -2,7 +2,7 @@
 canonical plant interface (thruster inputs, an optional current input, NED position, attitude,
 body velocities; start values that carry the experiment's initial state; parameter overrides).
 
-A mapping is TOML (the README has a full example). `load_mapping` reads and checks its
+A mapping is TOML (docs/swapping-fmus.md has a full example). `load_mapping` reads and checks its
 structure (unknown keys, wrong types: ConfigError naming the key); `check_mapping` (in
 `mapping_check`) holds it against an FMU's modelDescription. Our own plant FMU has the
 built-in identity mapping, `builtin_mapping()`.
@@ -18,9 +18,9 @@ from typing import Any
 from ..errors import ConfigError
 from ..tomlfile import read_toml
 from ..plant.variables import STATE_NAMES
+from ..vehicle.params import N_THRUSTER_SLOTS
 from .conventions import BODY_FRAMES, WORLD_FRAMES
 
-N_THRUSTER_SLOTS = 8
 # What a thruster input of the FMU means, and the unit it has when scale = 1, offset = 0.
 THRUSTER_QUANTITIES = {"command": "1", "thrust_n": "N", "propeller_speed_rad_s": "rad/s"}
 LINEAR_VELOCITY_FRAMES = ("body", "world")
