@@ -89,7 +89,7 @@ def _bridge_controller(port: int) -> None:
     from sqs_cosim.bridge.transport import open_transport
 
     link = Link(open_transport(f"udpout:127.0.0.1:{port}"), 1, 191, {(1, 1)}, heartbeat=controller_heartbeat)
-    ControllerLink(link, _ConstantController()).serve()
+    ControllerLink(link, _ConstantController(), period_us=10_000).serve()  # the stamps advance k * 10 ms
     link.close()
 
 

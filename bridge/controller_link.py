@@ -10,8 +10,15 @@ Stamps: a state newer than the last one answered is computed (of several pending
 the newest: in real time a late controller skips, it does not queue); a state with the
 last stamp again (the plant re-asking after a loss) gets the stored answer again, so the
 controller, which integrates its adaptation, steps exactly once per stamp; an older stamp
-is stale and dropped. The loop ends on the vehicle's HEARTBEAT with MAV_STATE_POWEROFF,
-on SIGTERM/SIGINT, or after `idle_s` without a state once states have come.
+is stale and dropped. A stamp beyond what the protocol can bring is dropped and counted
+(`unexpected_stamps`): in lockstep the next state is the last stamp plus one controller
+period (the first is 0); in real time a state may skip periods, up to `MAX_STAMP_JUMP_US`. So
+one forged far-future state cannot make every genuine one look stale. Only accepted states
+move the reply address of a listening endpoint (`Link.follow`).
+
+The loop ends on the vehicle's HEARTBEAT with MAV_STATE_POWEROFF (on an unsigned link, two
+of them: one unauthenticated packet cannot end a run), on SIGTERM/SIGINT, or after `idle_s`
+without a state once states have come.
 """
 
 from __future__ import annotations
@@ -22,6 +29,8 @@ import time
 from pymavlink.dialects.v20 import common as mavlink2
 
 from . import messages
+
+MAX_STAMP_JUMP_US = 10_000_000  # real time: a state at most 10 s of vehicle time after the last
 from .link import Link
 from ..cosim.state_codec import AngleUnwrapper, decode_state, to_float32
 
@@ -32,6 +41,7 @@ class ControllerStats:
     steps: int = 0
     answers_repeated: int = 0
     stale_states: int = 0
+    unexpected_stamps: int = 0
     skipped_states: int = 0
     non_finite_states: int = 0
     vehicle_heartbeats: int = 0
@@ -39,12 +49,16 @@ class ControllerStats:
 
 
 class ControllerLink:
-    def __init__(self, link: Link, controller, lockstep: bool = True, idle_s: float = 10.0):
-        """controller: anything with step(t_s, eta, nu) -> output (commands, n_saturated, theta_hat)."""
+    def __init__(self, link: Link, controller, period_us: int, lockstep: bool = True, idle_s: float = 10.0,
+                 signed: bool = False):
+        """controller: anything with step(t_s, eta, nu) -> output (commands, n_saturated, theta_hat);
+        period_us: the controller period, by which lockstep stamps advance."""
         self.link = link
         self.controller = controller
         self.lockstep = lockstep
         self.idle_s = idle_s
+        self.max_jump_us = period_us if lockstep else MAX_STAMP_JUMP_US
+        self.poweroffs_needed = 1 if signed else 2
         self.stats = ControllerStats()
         self.reason = ""
         self._unwrapper = AngleUnwrapper()
@@ -64,39 +78,47 @@ class ControllerLink:
         """Answer states until the run ends; returns why it ended."""
         link, stats = self.link, self.stats
         last_state_at = None
+        poweroffs = 0
         now = time.monotonic()
         while not should_stop():
             link.heartbeat_due(now)
             newest = None
-            for message in link.receive(0.2):
+            for message, source in link.receive(0.2):
                 msgid = message.get_msgId()
                 if msgid == messages.ODOMETRY:
                     stats.states += 1
-                    if message.time_usec < self._last_stamp:
+                    stamp = message.time_usec
+                    if stamp < self._last_stamp:
                         stats.stale_states += 1
-                    elif message.time_usec == self._last_stamp:
+                    elif stamp == self._last_stamp:
                         if self._answer is not None:  # the plant re-asks: same answer, no new step
                             stats.answers_repeated += 1
+                            link.follow(source)
                             link.send(*self._answer)  # re-packed: fresh sequence and signature
+                    elif stamp > max(self._last_stamp, 0) + self.max_jump_us:
+                        stats.unexpected_stamps += 1
                     else:
                         state = messages.state_from_odometry(message)
                         if state is None:
                             stats.non_finite_states += 1
                             continue
                         if newest is not None:
-                            stats.skipped_states += newest.time_usec < state.time_usec
-                        if newest is None or state.time_usec > newest.time_usec:
-                            newest = state
+                            stats.skipped_states += newest[0].time_usec < state.time_usec
+                        if newest is None or state.time_usec > newest[0].time_usec:
+                            newest = (state, source)
                 elif msgid == messages.HEARTBEAT:
                     stats.vehicle_heartbeats += 1
                     if message.system_status == mavlink2.MAV_STATE_POWEROFF:
-                        self.reason = "the vehicle ended the run"
-                        return self.reason
+                        poweroffs += 1
+                        if poweroffs >= self.poweroffs_needed:
+                            self.reason = "the vehicle ended the run"
+                            return self.reason
                 else:
                     stats.other_messages += 1
             now = time.monotonic()  # after the wait: when the newest state arrived, at the latest
             if newest is not None:
-                self._answer_state(newest)
+                link.follow(newest[1])
+                self._answer_state(newest[0])
                 last_state_at = now
             elif last_state_at is not None and now - last_state_at > self.idle_s:
                 self.reason = f"no state from the vehicle for {self.idle_s:g} s"

@@ -13,6 +13,7 @@ import signal
 from pathlib import Path
 
 from ..controller.offline_design import Design
+from ..cosim.timebase import Timebase
 from ..experiment import Experiment
 from ..run_setup import make_controller, make_design
 from . import messages
@@ -32,7 +33,9 @@ def run_controller(experiment: Experiment, link_options: LinkOptions, design: De
         stop["why"] = f"terminated ({signal.Signals(signum).name})"
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
-    served = ControllerLink(link, controller, lockstep=lockstep, idle_s=idle_s)
+    period_us = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s).controller_period_us
+    served = ControllerLink(link, controller, period_us, lockstep=lockstep, idle_s=idle_s,
+                            signed=link_options.signing_key_file is not None)
     try:
         if port_file:
             write_port_file(port_file, link)

@@ -43,9 +43,10 @@ class GcsStream:
         self._answer()
 
     def _answer(self) -> None:
-        for message in self.link.receive(0.0):
+        for message, source in self.link.receive(0.0):
             if message.get_msgId() == mavlink2.MAVLINK_MSG_ID_COMMAND_LONG \
                     and message.target_system in (0, self.link.system_id):
+                self.link.follow(source)  # a listening GCS port answers the station that asked
                 self.link.send(messages.command_ack(message.command, mavlink2.MAV_RESULT_UNSUPPORTED,
                                                     message.get_srcSystem(), message.get_srcComponent()))
                 self.commands_answered += 1

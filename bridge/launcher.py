@@ -30,6 +30,7 @@ from ..cosim.summary import write_summary
 from ..experiment import Experiment
 from ..run_setup import check_plant, make_design
 from .options import VehicleOptions
+from .signing import STDIN, new_key
 
 START_TIMEOUT_S = 60.0
 GRACE_S = 5.0
@@ -57,12 +58,20 @@ def _how_it_ended(code: int, log: Path) -> str:
 
 
 class Child:
-    def __init__(self, name: str, argv: list[str], log: Path):
+    def __init__(self, name: str, argv: list[str], log: Path, stdin_line: bytes | None = None):
+        """stdin_line: one line handed to the child on its standard input (the run's key), then closed."""
         self.name = name
         self.log = log
         self._log_file = open(log, "wb")
-        self.process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=self._log_file,
-                                        stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)
+        self.process = subprocess.Popen(argv, stdin=subprocess.DEVNULL if stdin_line is None else subprocess.PIPE,
+                                        stdout=self._log_file, stderr=subprocess.STDOUT,
+                                        preexec_fn=_die_with_parent)
+        if stdin_line is not None:
+            try:
+                self.process.stdin.write(stdin_line + b"\n")
+                self.process.stdin.close()
+            except BrokenPipeError:  # the child died at once; its exit says why
+                pass
 
     @property
     def pid(self) -> int:
@@ -109,7 +118,8 @@ class LaunchOptions:
     fmu: Path | None = None              # a third-party plant FMU (default: ours)
     mapping: Path | None = None          # its mapping file (default: the built-in mapping)
     tlog: Path | None = None
-    signing_key_file: Path | None = None
+    signing_key_file: Path | None = None  # None: a fresh random key for this run, unless not signing
+    signing: bool = True                  # False: an unsigned link (--no-signing)
     plots: bool = True
 
 
@@ -126,6 +136,8 @@ def _common_argv(options: LaunchOptions, design_path: Path) -> list[str]:
         argv += ["--duration", repr(float(options.duration_s))]
     if options.signing_key_file is not None:
         argv += ["--signing-key-file", _absolute(options.signing_key_file)]
+    elif options.signing:
+        argv += ["--signing-key-file", STDIN]  # the run's own key, on each child's stdin
     if options.vehicle.realtime:
         argv += ["--realtime", repr(float(options.vehicle.realtime_factor))]
     return argv
@@ -165,6 +177,8 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
     work = Path(tempfile.mkdtemp(prefix="sqs-cosim-launch-"))
     port_file = work / "plant.port"
     plant_argv = python + _plant_argv(options, port_file) + common
+    # A fresh key per run, handed to both children on their stdin: never on disk or in argv.
+    key_line = new_key().hex().encode() if options.signing and options.signing_key_file is None else None
 
     children: dict[str, Child] = {}
     died = None  # (side, why)
@@ -174,7 +188,7 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
-        children["plant"] = plant = Child("plant", plant_argv, out / "plant.log")
+        children["plant"] = plant = Child("plant", plant_argv, out / "plant.log", key_line)
         deadline = time.monotonic() + START_TIMEOUT_S
         while not port_file.exists():
             if plant.poll() is not None:
@@ -188,7 +202,8 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
             host, port = port_file.read_text().split()[0].rsplit(":", 1)
             controller_argv = python + ["controller", "--link", f"udpout:{host}:{port}",
                                         "--report", str(out / "controller.json")] + common
-            children["controller"] = controller = Child("controller", controller_argv, out / "controller.log")
+            children["controller"] = controller = Child("controller", controller_argv, out / "controller.log",
+                                                        key_line)
             (out / "processes.json").write_text(json.dumps(
                 {name: child.pid for name, child in children.items()}) + "\n", encoding="utf-8")
             while True:

@@ -8,10 +8,13 @@ others by the dialect), then the policy is applied in this order:
   1. signing on: MAVLink 1 and unsigned frames refused; the signature verified
      independently (`signing.Verifier`) *before* the stream's timestamp is trusted;
   2. the sender's (system, component) must be a configured peer, in any mode;
-Everything refused is counted by kind and never raises. A listening (udp:) endpoint
-answers the address of the first accepted packet; it moves to another address only after
-the current one has been silent for `PEER_SILENCE_S` (or at once, when the packet was
-signed), so spoofed traffic from elsewhere cannot steer the replies.
+Everything refused is counted by kind and never raises. `receive` hands on each accepted
+message with its source address; the link never follows a source by itself. A listening
+(udp:) endpoint answers `peer`, which moves only when the application accepts a message from
+a source and calls `follow(source)`: the first such source, then another only after the
+current one has been silent for `PEER_SILENCE_S` (or at once, when the packet was signed).
+So neither spoofed traffic from elsewhere nor a frame the application refuses (a NaN
+setpoint, a stale stamp) can steer the replies.
 """
 
 from __future__ import annotations
@@ -54,6 +57,8 @@ class LinkCounters:
     replayed: int = 0             # signed, but timestamp not above the stream's last
     send_dropped: int = 0
     send_errors: int = 0
+    peer_moves: int = 0           # the reply address moved to another source
+    not_followed: int = 0         # accepted messages from another address while the peer was alive
 
     def dropped(self) -> int:
         return (self.oversize_datagrams + self.truncated + self.bad_crc + self.bad_header
@@ -82,7 +87,6 @@ class Link:
         self._next_heartbeat = 0.0
         self._peer_seen = 0.0
         self._stream_buffer = bytearray()
-        self.peer_heard = False
 
     @property
     def system_id(self) -> int:
@@ -114,25 +118,25 @@ class Link:
 
     # -- receiving -------------------------------------------------------------------
 
-    def receive(self, timeout_s: float) -> list:
-        """Accepted messages that arrived within timeout_s (possibly none)."""
+    def receive(self, timeout_s: float) -> list[tuple[object, object]]:
+        """(message, source address) of the accepted messages that arrived within timeout_s
+        (possibly none)."""
         out: list = []
         counters = self.counters
         stream = self.transport.is_stream
         for data, source in self.transport.receive(timeout_s):
-            accepted = len(out)
+            messages_: list = []
             counters.bytes += len(data)
             if stream:
                 self._stream_buffer += data
-                del self._stream_buffer[: self._parse(self._stream_buffer, out, stream=True)]
+                del self._stream_buffer[: self._parse(self._stream_buffer, messages_, stream=True)]
             else:
                 counters.datagrams += 1
                 if len(data) > MAX_DATAGRAM:
                     counters.oversize_datagrams += 1
                     continue
-                self._parse(data, out, stream=False)
-            if len(out) > accepted:  # once per datagram: its frames all come from one source
-                self._learn_peer(source)
+                self._parse(data, messages_, stream=False)
+            out += [(message, source) for message in messages_]
         return out
 
     def _parse(self, data, out: list, stream: bool) -> int:
@@ -229,17 +233,23 @@ class Link:
         counters.packets += 1
         return True
 
-    def _learn_peer(self, source) -> None:
+    def follow(self, source) -> bool:
+        """The application accepted a message from `source`: on a listening endpoint, answer
+        there if it is the peer, or there is none yet, or the packet was signed, or the peer
+        has been silent for PEER_SILENCE_S. False when the source is not followed."""
         transport = self.transport
         now = time.monotonic()
         if not transport.is_stream and not getattr(transport, "fixed_peer", True):
             if transport.peer is None or source == transport.peer or self._signed \
                     or now - self._peer_seen > PEER_SILENCE_S:
+                if transport.peer is not None and source != transport.peer:
+                    self.counters.peer_moves += 1
                 transport.peer = source
             else:
-                return  # a packet from another address while the peer is alive: not followed
+                self.counters.not_followed += 1
+                return False  # another address while the peer is alive
         self._peer_seen = now
-        self.peer_heard = True
+        return True
 
     # -- life cycle ------------------------------------------------------------------
 

@@ -23,6 +23,7 @@ from . import messages
 from .gcs import GcsStream
 from .link import Link
 from .options import LinkOptions, VehicleOptions, write_port_file
+from .signing import STDIN
 from .transport import open_transport
 from .vehicle_link import LockstepControllerProxy, RealtimeControllerProxy, VehicleLink
 
@@ -65,7 +66,9 @@ class VehicleLinkMode:
         output = self._proxy.last_output if self._proxy is not None else None
         if self._connected:
             self._vehicle.finish()  # tells the controller the run is over
-        link = {"url": self.link_options.url, "signing": bool(self.link_options.signing_key_file)}
+        key = self.link_options.signing_key_file
+        link = {"url": self.link_options.url, "signing": key is not None,
+                "signing_key": None if key is None else ("per run, on stdin" if key == STDIN else key)}
         return {"link": link | self._vehicle.report(),
                 "theta_hat_final": output.theta_hat if output is not None else None}
 

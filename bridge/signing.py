@@ -12,14 +12,23 @@ Incoming: the signature is checked *before* the stream's timestamp is looked at 
 recorded. pymavlink records the timestamp first, so a single forged packet with a
 far-future timestamp would lock out every later genuine packet; here a packet whose
 signature fails never touches the stream table. A verified packet must carry a
-timestamp above its stream's last one (replays refused), and a new stream may not start
-more than a minute behind our clock.
+timestamp above its stream's last one (replays refused), and a new stream must not predate
+this endpoint's own start. The MAVLink 2 rule (a new stream within a minute of local time)
+is not enough here: both ends of a link start together, so a recording of a run a few
+seconds earlier (a tlog) would pass it and be taken as the genuine peer. The rule assumes
+both ends share a clock (one machine, or clocks kept in step, as signing assumes anyway).
+
+Keys: a file of 32 raw bytes or 64 hex digits; '-' reads the 64 hex digits from standard
+input, which is how `sqs-cosim run` hands a fresh key per run to its two children without
+writing it to disk or onto a command line.
 """
 
 from __future__ import annotations
 
 import hashlib
 import hmac
+import secrets
+import sys
 import time
 from pathlib import Path
 
@@ -28,15 +37,25 @@ from ..errors import ConfigError
 KEY_BYTES = 32
 SIGNATURE_BLOCK = 13
 EPOCH_2015_S = 1420070400  # 2015-01-01T00:00:00Z
-NEW_STREAM_MAX_LAG = 60 * 100_000  # one minute in 10 µs units
+STDIN = "-"
+
+
+def new_key() -> bytes:
+    """A fresh random key (one per run)."""
+    return secrets.token_bytes(KEY_BYTES)
 
 
 def load_key(path: str | Path) -> bytes:
-    """The 32-byte secret: a file of exactly 32 raw bytes, or of 64 hex digits."""
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"cannot read signing key file {path}: {exc.strerror}") from None
+    """The 32-byte secret: a file of exactly 32 raw bytes, or of 64 hex digits; '-' reads
+    one line of 64 hex digits from standard input."""
+    if str(path) == STDIN:
+        data = sys.stdin.buffer.readline()
+        path = "on standard input"
+    else:
+        try:
+            data = Path(path).read_bytes()
+        except OSError as exc:
+            raise ConfigError(f"cannot read signing key file {path}: {exc.strerror}") from None
     if len(data) == KEY_BYTES:
         return data
     text = data.strip()
@@ -79,6 +98,7 @@ class Verifier:
     def __init__(self, key: bytes):
         self.key = key
         self.streams: dict[tuple[int, int, int], int] = {}
+        self.started = wall_timestamp()  # a new stream older than this is a recording
 
     @staticmethod
     def timestamp_of(frame: bytes) -> int:
@@ -98,7 +118,7 @@ class Verifier:
         if last is not None:
             if timestamp <= last:
                 return "replayed"
-        elif timestamp + NEW_STREAM_MAX_LAG < wall_timestamp():
-            return "replayed"  # a new stream far behind our clock: an old recording
+        elif timestamp < self.started:
+            return "replayed"  # a new stream from before this endpoint started: a recording
         self.streams[stream] = timestamp
         return "ok"

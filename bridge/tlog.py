@@ -9,6 +9,7 @@ signature, stamps) accepts or refuses them: the log shows what arrived.
 
 from __future__ import annotations
 
+import os
 import struct
 import time
 from pathlib import Path
@@ -20,7 +21,10 @@ class TlogWriter:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb", buffering=1 << 16)
+        # 0600: a tlog of a signed link holds signed packets that an attacker could replay.
+        descriptor = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        os.fchmod(descriptor, 0o600)  # also when the file existed with wider permissions
+        self._file = os.fdopen(descriptor, "wb", buffering=1 << 16)
         self.packets = 0
 
     def write(self, packet: bytes) -> None:

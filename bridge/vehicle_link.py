@@ -16,6 +16,11 @@ A setpoint older than `timeout_ms` (its stamp against the current time) is repla
 zero thrust: the failsafe, counted per step and logged when it starts and ends. Control
 resumes when fresh setpoints return. With no setpoint for `loss_s`, the run ends
 (incomplete, "link lost").
+
+Only a setpoint the proxy accepts (finite, with the stamp it waits for) moves the reply
+address of a listening endpoint (`Link.follow`); refused frames never do. What unsigned
+forgeries could still slip in shows in the report: setpoints from more than one source
+address, and conflicting setpoints (two different answers for one stamp).
 """
 
 from __future__ import annotations
@@ -50,7 +55,8 @@ class VehicleLink:
         self.log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
         self.stats = dict(states_sent=0, state_resends=0, setpoints=0, stale_setpoints=0,
                           future_setpoints=0, non_finite_setpoints=0, clamped_setpoints=0,
-                          diagnostics=0, other_messages=0, controller_heartbeats=0)
+                          conflicting_setpoints=0, diagnostics=0, other_messages=0, controller_heartbeats=0)
+        self._setpoint_sources: set = set()
         self._diagnostics: dict[int, messages.RemoteOutput] = {}
         self._state_message = None
 
@@ -61,9 +67,10 @@ class VehicleLink:
             self.link.heartbeat_due()
             if self.gcs is not None:
                 self.gcs.idle()
-            for message in self.link.receive(0.05):
-                if message.get_msgId() == messages.HEARTBEAT:
+            for message, source in self.link.receive(0.05):
+                if message.get_msgId() == messages.HEARTBEAT and message.system_status != mavlink2.MAV_STATE_POWEROFF:
                     self.stats["controller_heartbeats"] += 1
+                    self.link.follow(source)
                     return
             if time.monotonic() > deadline:
                 raise LinkError(f"no HEARTBEAT from the controller (ids {sorted(self.link.peers or [])}) "
@@ -81,11 +88,11 @@ class VehicleLink:
         self.link.send(self._state_message)
         self.stats["state_resends"] += 1
 
-    def poll(self, timeout_s: float) -> list[tuple[int, np.ndarray]]:
-        """Valid setpoints received within timeout_s, as (stamp, commands)."""
+    def poll(self, timeout_s: float) -> list[tuple[int, np.ndarray, object]]:
+        """Valid setpoints received within timeout_s, as (stamp, commands, source address)."""
         setpoints = []
         stats = self.stats
-        for message in self.link.receive(timeout_s):
+        for message, source in self.link.receive(timeout_s):
             msgid = message.get_msgId()
             if msgid == messages.HIL_ACTUATOR_CONTROLS:
                 commands, clamped = messages.commands_from_actuator_controls(message, self.n)
@@ -94,7 +101,7 @@ class VehicleLink:
                     continue
                 if clamped:
                     stats["clamped_setpoints"] += 1
-                setpoints.append((message.time_usec, commands))
+                setpoints.append((message.time_usec, commands, source))
             elif msgid == messages.DEBUG_FLOAT_ARRAY:
                 output = messages.output_from_diagnostics(message, N_THETA)
                 if output is not None:
@@ -102,9 +109,17 @@ class VehicleLink:
                     self._diagnostics[message.time_usec] = output
             elif msgid == messages.HEARTBEAT:
                 stats["controller_heartbeats"] += 1
+                if source == self.link.transport.peer:
+                    self.link.follow(source)  # the peer is alive; a heartbeat never moves it
             else:
                 stats["other_messages"] += 1
         return setpoints
+
+    def accept(self, source) -> None:
+        """A setpoint from `source` was taken: follow it, and note the source."""
+        self.stats["setpoints"] += 1
+        self._setpoint_sources.add(source)
+        self.link.follow(source)
 
     def diagnostics_for(self, stamp: int):
         """The controller's report of the step answering `stamp` (older ones are forgotten)."""
@@ -121,7 +136,9 @@ class VehicleLink:
             self.link.send(message)
 
     def report(self) -> dict:
-        report = dict(self.link.counters_dict()) | self.stats
+        report = dict(self.link.counters_dict()) | self.stats | {"setpoint_sources": len(self._setpoint_sources)}
+        report["suspicious"] = (report["setpoint_sources"] > 1 or report["conflicting_setpoints"] > 0
+                                or report["not_followed"] > 0)
         if self.gcs is not None:
             report["gcs"] = self.gcs.report()
         return report
@@ -135,6 +152,7 @@ class LockstepControllerProxy:
         self.retry_s = retry_ms / 1000.0
         self.max_retries = max_retries
         self.last_output = None
+        self._answered = (-1, None)  # the last stamp answered, and its commands
 
     def commands(self, step: int, time_us: int, plant) -> np.ndarray:
         vehicle, link, stats = self.vehicle, self.vehicle.link, self.vehicle.stats
@@ -145,11 +163,14 @@ class LockstepControllerProxy:
         deadline = now + self.retry_s
         timeout_s = self.retry_s
         while True:
-            for stamp, commands in vehicle.poll(timeout_s):
+            for stamp, commands, source in vehicle.poll(timeout_s):
                 if stamp == time_us:
-                    stats["setpoints"] += 1
+                    vehicle.accept(source)
                     self.last_output = vehicle.diagnostics_for(stamp)
+                    self._answered = (stamp, commands)
                     return commands
+                if stamp == self._answered[0] and not np.array_equal(commands, self._answered[1]):
+                    stats["conflicting_setpoints"] += 1  # a second, different answer: someone else is talking
                 stats["stale_setpoints" if stamp < time_us else "future_setpoints"] += 1
             now = time.monotonic()
             if now >= deadline:
@@ -184,13 +205,15 @@ class RealtimeControllerProxy:
 
     def commands(self, step: int, time_us: int, plant) -> np.ndarray:
         vehicle, stats = self.vehicle, self.vehicle.stats
-        for stamp, commands in vehicle.poll(0.0):
+        for stamp, commands, source in vehicle.poll(0.0):
             if stamp > time_us:
                 stats["future_setpoints"] += 1
             elif stamp <= self._stamp:
+                if stamp == self._stamp and not np.array_equal(commands, self._commands):
+                    stats["conflicting_setpoints"] += 1
                 stats["stale_setpoints"] += 1
             else:
-                stats["setpoints"] += 1
+                vehicle.accept(source)
                 self._stamp, self._commands = stamp, commands
                 self._output = vehicle.diagnostics_for(stamp)
         vehicle.publish(time_us, plant)

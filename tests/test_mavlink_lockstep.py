@@ -244,7 +244,8 @@ def test_adversarial_input_changes_nothing_and_is_counted(tmp_path, reference, p
             assert side["bad_signature"] >= 5 and side["unsigned_refused"] >= 5 and side["replayed"] >= 5
         assert plant_link["mavlink1_refused"] == 5
     else:
-        assert plant_link["non_finite_setpoints"] == 5 and controller_link["non_finite_states"] == 5
+        # The forged state is stamped 10^12 us: beyond any lockstep stamp, dropped before its NaN is read.
+        assert plant_link["non_finite_setpoints"] == 5 and controller_link["unexpected_stamps"] == 5
         assert plant_link["stale_setpoints"] >= 5 and controller_link["stale_states"] >= 5  # the replays
 
 

@@ -149,10 +149,13 @@ def pair(signing_key=None, peer_key="same"):
 
 
 def receive_all(link, expected, timeout_s=2.0):
+    """The messages received, each source followed, as an application that accepts them would."""
     got = []
     deadline = time.monotonic() + timeout_s
     while len(got) < expected and time.monotonic() < deadline:
-        got += link.receive(0.05)
+        for message, source in link.receive(0.05):
+            link.follow(source)
+            got.append(message)
     return got
 
 

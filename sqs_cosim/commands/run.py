@@ -27,6 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     flags.add_realtime_flag(run)
     flags.add_vehicle_link_flags(run)  # MAVLink only: failsafe, lockstep retries, --gcs
     flags.add_link_record_flags(run)
+    run.add_argument("--no-signing", action="store_true",
+                     help="an unsigned link (default: signed with a fresh random key per run, or --signing-key-file)")
     run.set_defaults(handler=_run)
 
 
@@ -61,9 +63,12 @@ def _run(args: argparse.Namespace) -> int:
     else:
         from ..bridge.launcher import LaunchOptions, launch
 
+        if args.no_signing and args.signing_key_file is not None:
+            raise ConfigError("--no-signing and --signing-key-file contradict each other; give one")
         options = LaunchOptions(out_dir=args.out, vehicle=flags.vehicle_options_from(args),
                                 experiment_file=args.config, duration_s=args.duration, design_file=args.design,
                                 fmu=args.fmu, mapping=args.mapping, tlog=args.tlog,
-                                signing_key_file=args.signing_key_file, plots=not args.no_plots)
+                                signing_key_file=args.signing_key_file, signing=not args.no_signing,
+                                plots=not args.no_plots)
         summary = launch(experiment, options, mapping)  # two processes over MAVLink on loopback
     return flags.report_run(summary, args.out)
