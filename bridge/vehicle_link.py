@@ -57,6 +57,7 @@ class VehicleLink:
                           future_setpoints=0, non_finite_setpoints=0, clamped_setpoints=0,
                           conflicting_setpoints=0, diagnostics=0, other_messages=0, controller_heartbeats=0)
         self._setpoint_sources: set = set()
+        self.connected = False  # a controller HEARTBEAT has come
         self._diagnostics: dict[int, messages.RemoteOutput] = {}
         self._state_message = None
 
@@ -67,11 +68,10 @@ class VehicleLink:
             self.link.heartbeat_due()
             if self.gcs is not None:
                 self.gcs.idle()
-            for message, source in self.link.receive(0.05):
-                if message.get_msgId() == messages.HEARTBEAT and message.system_status != mavlink2.MAV_STATE_POWEROFF:
-                    self.stats["controller_heartbeats"] += 1
-                    self.link.follow(source)
-                    return
+            early = self.poll(0.05)
+            self.stats["future_setpoints"] += len(early)  # answers to states not yet sent
+            if self.connected:
+                return
             if time.monotonic() > deadline:
                 raise LinkError(f"no HEARTBEAT from the controller (ids {sorted(self.link.peers or [])}) "
                                 f"within {timeout_s:g} s on {self.link.transport.endpoint.url}")
@@ -109,7 +109,9 @@ class VehicleLink:
                     self._diagnostics[message.time_usec] = output
             elif msgid == messages.HEARTBEAT:
                 stats["controller_heartbeats"] += 1
-                if source == self.link.transport.peer:
+                if not self.connected and message.system_status != mavlink2.MAV_STATE_POWEROFF:
+                    self.connected = self.link.follow(source)  # the controller is there: answer it
+                elif source == self.link.transport.peer:
                     self.link.follow(source)  # the peer is alive; a heartbeat never moves it
             else:
                 stats["other_messages"] += 1
@@ -137,8 +139,9 @@ class VehicleLink:
 
     def report(self) -> dict:
         report = dict(self.link.counters_dict()) | self.stats | {"setpoint_sources": len(self._setpoint_sources)}
+        # A genuine controller answers only states it got, from one address, once per stamp.
         report["suspicious"] = (report["setpoint_sources"] > 1 or report["conflicting_setpoints"] > 0
-                                or report["not_followed"] > 0)
+                                or report["future_setpoints"] > 0 or report["not_followed"] > 0)
         if self.gcs is not None:
             report["gcs"] = self.gcs.report()
         return report

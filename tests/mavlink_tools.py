@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
 
 from sqs_cosim.plots import read_result
 
@@ -220,3 +221,15 @@ def children_of(pid: int) -> list[int]:
             except OSError:
                 pass
     return found
+
+
+def frame(msg, system_id, component_id, mav1=False, key=None, timestamp=None, link_id=0) -> bytes:
+    """msg packed by pymavlink as (system_id, component_id) would send it: MAVLink 1 or 2,
+    signed with `key` at `timestamp` (10 us units since 2015) on `link_id` if a key is given."""
+    mav = mavlink2.MAVLink(None, system_id, component_id)
+    if key is not None:
+        mav.signing.secret_key = key
+        mav.signing.sign_outgoing = True
+        mav.signing.link_id = link_id
+        mav.signing.timestamp = timestamp
+    return msg.pack(mav, force_mavlink1=mav1)

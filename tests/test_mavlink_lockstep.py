@@ -19,8 +19,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sqs_cosim.cli import main
 from sqs_cosim.plots import read_result
 
-from mavlink_tools import (PYTHON, Processes, Relay, assert_same_trajectory, children_of, launched_run,
-                            port_is_free, start_controller, start_plant)
+from mavlink_tools import (PYTHON, Processes, Relay, assert_same_trajectory, children_of, frame,
+                            launched_run, port_is_free, start_controller, start_plant)
 
 DURATION = "3"
 SUMMARY_KEYS = {"mode", "complete", "steps", "sim_time_s", "wall_time_s", "real_time_factor", "gamma", "Gamma",
@@ -114,16 +114,6 @@ def test_lockstep_through_a_lossy_relay_gives_the_same_trajectory(tmp_path, refe
 
 # -- adversarial input ---------------------------------------------------------------
 
-def _frame(msg, system_id, component_id, mav1=False, key=None, timestamp=None, link_id=0):
-    mav = mavlink2.MAVLink(None, system_id, component_id)
-    if key is not None:
-        mav.signing.secret_key = key
-        mav.signing.sign_outgoing = True
-        mav.signing.link_id = link_id
-        mav.signing.timestamp = timestamp
-    return msg.pack(mav, force_mavlink1=mav1)
-
-
 class Attacker:
     """Waits until traffic flows, then throws a fixed batch of bad input at both sides.
     `sent` counts each kind."""
@@ -182,26 +172,26 @@ class Attacker:
                 self._count("replayed")
                 victim(direction, bytes(5000))
                 self._count("oversize")
-                wrong = _frame(setpoint_huge if direction == "to_plant" else state, 42, 42, key=self.key,
+                wrong = frame(setpoint_huge if direction == "to_plant" else state, 42, 42, key=self.key,
                                timestamp=None if self.key is None else 10**13)
                 victim(direction, wrong)
                 self._count("wrong_ids")
             off_path.sendto(bytes(rng.getrandbits(8) for _ in range(100)), ("127.0.0.1", self.plant_port))
             self._count("off_path")
             if self.key is None:  # right ids, impossible values
-                self.relay.inject("to_plant", _frame(setpoint_nan, 1, 191))
-                self.relay.inject("to_controller", _frame(state, 1, 1))
+                self.relay.inject("to_plant", frame(setpoint_nan, 1, 191))
+                self.relay.inject("to_controller", frame(state, 1, 1))
                 self._count("non_finite")
             else:
                 forged_key = bytes(32)
                 future = 2**47  # far future: it must not lock the genuine stream out
-                self.relay.inject("to_plant", _frame(setpoint_huge, 1, 191, key=forged_key, timestamp=future))
-                self.relay.inject("to_controller", _frame(state, 1, 1, key=forged_key, timestamp=future, link_id=1))
+                self.relay.inject("to_plant", frame(setpoint_huge, 1, 191, key=forged_key, timestamp=future))
+                self.relay.inject("to_controller", frame(state, 1, 1, key=forged_key, timestamp=future, link_id=1))
                 self._count("forged")
-                self.relay.inject("to_plant", _frame(setpoint_huge, 1, 191))
-                self.relay.inject("to_controller", _frame(state, 1, 1))
+                self.relay.inject("to_plant", frame(setpoint_huge, 1, 191))
+                self.relay.inject("to_controller", frame(state, 1, 1))
                 self._count("unsigned")
-                self.relay.inject("to_plant", _frame(setpoint_huge, 1, 191, mav1=True))
+                self.relay.inject("to_plant", frame(setpoint_huge, 1, 191, mav1=True))
                 self._count("mavlink1")
             time.sleep(0.002)
         off_path.close()
