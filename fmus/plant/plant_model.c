@@ -351,7 +351,22 @@ static PlantStatus derivative(PlantModel *m, const double tau[PLANT_N_DOF],
     return PLANT_OK;
 }
 
-/* One classical RK4 step of size dt with tau held constant. */
+/* A state that is NaN or infinite after a step fails it, naming the state (its value reference
+ * name): the velocities nu first, since the positions and angles only integrate them. */
+static PlantStatus check_finite_state(PlantModel *m, const double next[PLANT_N_STATES], double t)
+{
+    int k, i;
+    for (k = 0; k < PLANT_N_STATES; k++) {
+        i = (k + PLANT_N_DOF) % PLANT_N_STATES; /* u .. r, then x .. psi */
+        if (!isfinite(next[i]))
+            return fail(m, "state '%s' became non-finite (%s) at t = %.10g", plant_var_name(VR_x + i),
+                        isnan(next[i]) ? "NaN" : (next[i] > 0 ? "+inf" : "-inf"), t);
+    }
+    return PLANT_OK;
+}
+
+/* One classical RK4 step of size dt with tau held constant. The state is left as it was when
+ * the step fails (the pitch singularity, a non-finite result). */
 static PlantStatus rk4_step(PlantModel *m, const double tau[PLANT_N_DOF], double dt)
 {
     double k1[PLANT_N_STATES], k2[PLANT_N_STATES], k3[PLANT_N_STATES], k4[PLANT_N_STATES];
@@ -366,7 +381,9 @@ static PlantStatus rk4_step(PlantModel *m, const double tau[PLANT_N_DOF], double
     for (i = 0; i < PLANT_N_STATES; i++) tmp[i] = x[i] + dt * k3[i];
     if (derivative(m, tau, tmp, k4)) return PLANT_FAILED;
     for (i = 0; i < PLANT_N_STATES; i++)
-        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        tmp[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    if (check_finite_state(m, tmp, plant_time(m) + dt)) return PLANT_FAILED;
+    memcpy(x, tmp, sizeof tmp);
     return PLANT_OK;
 }
 

@@ -5,8 +5,9 @@
  *   M nu_dot + C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r + g(eta) = tau - M_A nu_c_dot
  *   eta_dot = J(eta) nu,   nu_r = nu - nu_c,   nu_c = [R^T v_c; 0]
  *
- * The FMI wrappers (fmi2_plant.c, fmi3_plant.c) only translate calls; every value lives in
- * PlantModel and is reached through plant_real_slot / plant_boolean_slot by value reference.
+ * The FMI layer (fmi_instance.c, shared by the API wrappers fmi2_plant.c and fmi3_plant.c)
+ * only checks and translates calls; every value lives in PlantModel and is reached through
+ * plant_real_slot / plant_boolean_slot by value reference.
  */
 #ifndef PLANT_MODEL_H
 #define PLANT_MODEL_H
@@ -48,7 +49,10 @@ typedef struct {
     /* The hot path multiplies instead of solving: M^-1 (from L, once) and M_A's diagonal. */
     double M_inv[PLANT_N_DOF][PLANT_N_DOF];
     double M_A_diag[PLANT_N_DOF];
-    /* State [eta; nu] and time = start_time + n_steps * h + partial_s (no t += h drift). */
+    /* State [eta; nu] and time: plant_time() = start_time + n_steps * h + partial_s. Full RK4
+     * steps are counted, not summed, so they add no t += h drift however long the run; only the
+     * shorter last substeps of communication steps that are not a multiple of h are summed
+     * into partial_s (+=), one rounding per such step. */
     double state[PLANT_N_STATES];
     double start_time;
     long long n_steps;
@@ -72,7 +76,8 @@ PlantStatus plant_validate(PlantModel *m);
 PlantStatus plant_initialize(PlantModel *m, double start_time);
 
 /* Advance exactly step_size seconds: floor(step/h) RK4 steps plus one shorter last substep
- * when step_size is not a multiple of h. Inputs are checked (NaN/inf) first. */
+ * when step_size is not a multiple of h. Inputs are checked (NaN/inf) first; a substep whose
+ * result is not finite fails, naming the state, and leaves the state of the substep before. */
 PlantStatus plant_advance(PlantModel *m, double step_size);
 
 double plant_time(const PlantModel *m);

@@ -126,8 +126,8 @@ def _write_fmu(fmi_version: int, src: Path, gen: Path, generated: dict[str, str]
         fmu.writestr("modelDescription.xml", generated[f"modelDescription_fmi{fmi_version}.xml"])
         fmu.write(binary, f"binaries/{platform_dir}/{MODEL_IDENTIFIER}.so")
         for name in C_SOURCES:
-            if name.startswith("fmi") and not name.startswith(f"fmi{fmi_version}"):
-                continue  # each FMU ships its own wrapper only
+            if name.endswith(".c") and name not in COMPILE_UNITS[fmi_version]:
+                continue  # each FMU ships the C files it is built from (its own wrapper only)
             fmu.write(src / name, f"sources/{name}")
         for name in GENERATED_C:
             fmu.write(gen / name, f"sources/{name}")

@@ -8,8 +8,8 @@ Everything here is derived from the one table, `plant_variables(load_vehicle(...
 * ``modelDescription_fmi2.xml`` and ``modelDescription_fmi3.xml``.
 
 The GUID is a UUID derived (uuid5 over a sha256) from the C sources and the table, so a changed
-model, vehicle file or generator gets a new GUID. Files are returned as text and written to a
-build directory by `write_generated`; nothing generated belongs in git.
+model, vehicle file or generator gets a new GUID. Files are returned as text, which `build.py`
+writes into its build directory; nothing generated belongs in git.
 """
 
 from __future__ import annotations
@@ -28,12 +28,15 @@ MODEL_IDENTIFIER = "sqs_plant"
 MODEL_NAME = "sqs_plant"
 GENERATOR_VERSION = "1"
 # Hand-written C sources (in the plant source directory) that make up the model.
-C_SOURCES = ("plant_model.h", "plant_model.c", "fmi2_plant.c", "fmi3_plant.c")
+# The model (plant_model), the FMI instance layer both APIs share (fmi_instance) and the
+# API wrappers (fmi2_plant, fmi3_plant).
+C_SOURCES = ("plant_model.h", "plant_model.c", "fmi_instance.h", "fmi_instance.c", "fmi2_plant.c",
+             "fmi3_plant.c")
 GENERATED_C = ("plant_vars.h", "plant_vars.c")
 # Files compiled into each FMU's shared library.
 COMPILE_UNITS = {
-    2: ("plant_model.c", "plant_vars.c", "fmi2_plant.c"),
-    3: ("plant_model.c", "plant_vars.c", "fmi3_plant.c"),
+    2: ("plant_model.c", "plant_vars.c", "fmi_instance.c", "fmi2_plant.c"),
+    3: ("plant_model.c", "plant_vars.c", "fmi_instance.c", "fmi3_plant.c"),
 }
 LOG_CATEGORIES = (
     ("logEvents", "state changes: instantiation, initialization, termination, reset"),
@@ -299,15 +302,3 @@ def generate_files(source_dir: Path, params: VehicleParams | None = None) -> dic
         "modelDescription_fmi3.xml": _fmi3_xml(variables, guid),
         "buildDescription_fmi3.xml": _fmi3_build_description(),
     }
-
-
-def write_generated(out_dir: Path, files: dict[str, str]) -> dict[str, Path]:
-    """Write `generate_files` output into `out_dir`; returns {name: path}."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {}
-    for name, text in files.items():
-        path = out_dir / name
-        path.write_text(text, encoding="utf-8")
-        paths[name] = path
-    return paths
