@@ -14,6 +14,7 @@ from .commands import fmu as fmu_commands
 from .commands import hil as hil_commands
 from .commands import paper as paper_commands
 from .commands import run as run_commands
+from .commands import sweep as sweep_commands
 from .errors import SqsCosimError
 
 EXIT_USER_ERROR = 2
@@ -29,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     fmu_commands.register(sub)
     run_commands.register(sub)
     paper_commands.register(sub)
+    sweep_commands.register(sub)
     hil_commands.register(sub)
     return parser
 

@@ -13,13 +13,14 @@ ROOT = Path(__file__).resolve().parent.parent
 # of one layer never import each other.
 LAYERS = (
     ("sqs_cosim", "sqs_cosim.errors"),
-    ("sqs_cosim.tomlfile",),
+    ("sqs_cosim.tomlfile", "sqs_cosim.output_paths"),
     ("sqs_cosim.vehicle", "sqs_cosim.trajectory", "sqs_cosim.cbuild"),
     ("sqs_cosim.controller", "sqs_cosim.plant"),
     ("sqs_cosim.cosim",),               # the master: slaves, algorithm, observers, manipulators
     ("sqs_cosim.experiment",),
     ("sqs_cosim.run_setup", "sqs_cosim.plots"),
     ("sqs_cosim.tracking_run",),        # the one run skeleton of every mode
+    ("sqs_cosim.sweep",),               # many runs on Dask (sweeps, Monte Carlo, the paper's six)
     ("sqs_cosim.bridge", "sqs_cosim.paper"),
     ("sqs_cosim.commands",),
     ("sqs_cosim.cli",),

@@ -1,0 +1,16 @@
+"""Sweeps and Monte-Carlo studies: many experiments, each the one run skeleton in process,
+run on Dask (an embedded LocalCluster, or any Dask cluster by address).
+
+The parts, each with one job:
+
+- `keys`: the 'table.key' paths a sweep sets in an experiment file's TOML dict;
+- `spec`: the sweep file ([sweep], [[sweep.grid]], [[sweep.random]]) read and checked;
+- `cases`: the cases resolved and checked by the experiment's own validation, each with the
+  id that is a hash of its resolved experiment, before any case runs;
+- `files`: the vehicle, FMU and mapping files that travel with each task;
+- `task`: what a worker process runs for one case (the in-process run, in a temp folder);
+- `cluster`: the Dask client, on an embedded LocalCluster or an existing scheduler;
+- `engine`: cases submitted in a bounded window, results collected as they finish;
+- `results`: cases.csv and sweep.json; `plots`: the sweep's figures;
+- `study`: a whole sweep, from its file to its results folder (`run_sweep`).
+"""

@@ -1,0 +1,177 @@
+"""Cases: resolved experiments, each checked as `sqs-cosim run` would check it, with the files
+that travel with it and its id, a hash of the resolved experiment and of those files' bytes.
+
+A case is resolved on the experiment file's level: the base file's TOML dict with the swept
+keys set, read by `experiment_from_dict`, so that validation is the experiment's own. The
+resolved experiment is then written back as a complete dict (every default filled in), which
+is what the worker runs and what the id hashes: two spellings of one experiment (2000 and
+2000.0, a default left out or written) are one case.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..cosim.mapping import PlantMapping, load_mapping
+from ..cosim.timebase import Timebase
+from ..errors import ConfigError, SqsCosimError
+from ..experiment import Experiment, experiment_from_dict
+from ..plant.build import ensure_plant_fmu
+from ..run_setup import check_plant, initial_state
+from ..vehicle.params import VehicleParams, load_vehicle
+from ..vehicle.thrusters import installed_mask
+from .files import FilePayload, FileReader
+from .keys import Key, with_values
+
+ID_LENGTH = 16  # hex digits of sha256: 64 bits, no collision in any sweep one could run
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    number: int                          # 1-based, in the sweep's order
+    values: tuple[tuple[str, Any], ...]  # (key, value as written) of every swept key
+    data: dict                           # the resolved experiment; experiment.vehicle = the vehicle file
+    vehicle: FilePayload
+    fmu: FilePayload
+    mapping: FilePayload | None
+    fmu_path: Path                       # where the client found them (for the kept experiment.toml)
+    mapping_path: Path | None
+    user_fmu: bool                       # plant.fmu given (else: our FMU of the experiment's FMI version)
+    id: str
+    folder: str = ""                     # name of the kept results folder (default: the id)
+
+    @property
+    def folder_name(self) -> str:
+        return self.folder or self.id
+
+    def experiment(self) -> Experiment:
+        return experiment_from_dict(self.data, origin=f"case {self.id}")
+
+
+def _plain(value: Any) -> Any:
+    """TOML-ready: tuples and numpy values as lists and Python numbers."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def experiment_dict(experiment: Experiment) -> dict[str, Any]:
+    """The experiment as an experiment file's dict, every controller default written out;
+    `experiment_from_dict` of it gives back the same experiment."""
+    # A setting left unset (None) is left out: TOML has no null, and absent means the default.
+    controller = {field.name: _plain(getattr(experiment.controller, field.name))
+                  for field in dataclasses.fields(experiment.controller)
+                  if field.name != "origin" and getattr(experiment.controller, field.name) is not None}
+    data: dict[str, Any] = {
+        "experiment": {
+            "name": experiment.name,
+            "duration_s": experiment.duration_s,
+            "plant_step_s": experiment.plant_step_s,
+            "fmi_version": experiment.fmi_version,
+            "vehicle": str(Path(experiment.vehicle_path).resolve()),
+            "initial_error": [float(e) for e in experiment.initial_error],
+        },
+        "trajectory": _plain(dict(experiment.trajectory_spec)),
+        "controller": controller,
+    }
+    if experiment.manipulators:
+        data["manipulator"] = [_plain(dict(m)) for m in experiment.manipulators]
+    return data
+
+
+def case_id(data: dict, vehicle: FilePayload, fmu: FilePayload, mapping: FilePayload | None) -> str:
+    """The hash of a resolved experiment: its dict with each file named by its content."""
+    named = json.loads(json.dumps(data))
+    named["experiment"]["vehicle"] = f"sha256:{vehicle.digest}"
+    named["plant"] = {"fmu": f"sha256:{fmu.digest}", "mapping": f"sha256:{mapping.digest}" if mapping else None}
+    text = json.dumps(named, sort_keys=True, allow_nan=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:ID_LENGTH]
+
+
+class CaseResolver:
+    """Resolves cases against one base experiment dict. The checks that `run` makes only when
+    a run starts (timebase, thruster layout, initial state, the FMU against its mapping) are
+    made here too, once per distinct input, so that a bad value fails before any case runs."""
+
+    def __init__(self, base: dict, base_origin: str) -> None:
+        self.base = base
+        self.base_origin = base_origin
+        self.files = FileReader()
+        self._vehicles: dict[Path, VehicleParams] = {}
+        self._mappings: dict[Path, PlantMapping] = {}
+        self._checked_plants: set[tuple[Path, Path | None]] = set()
+        self._our_fmus: dict[int, Path] = {}
+
+    def resolve(self, settings: Sequence[tuple[Key, Any]], number: int, where: str, folder: str = "") -> Case:
+        """The case of the base experiment with `settings` (key, value) applied; `where` names
+        the setting in messages. Values of file keys must already be paths the client can read."""
+        plant = {key.name: value for key, value in settings if key.is_plant}
+        experiment = experiment_from_dict(with_values(self.base, list(settings)), origin=where)
+        return self.case_of(experiment, number, where, fmu=plant.get("fmu"), mapping=plant.get("mapping"),
+                            values=tuple((key.text, value) for key, value in settings), folder=folder)
+
+    def case_of(self, experiment: Experiment, number: int, where: str, *, fmu: str | Path | None = None,
+                mapping: str | Path | None = None, values: tuple = (), folder: str = "") -> Case:
+        """The case of an already validated experiment (plus an optional plant FMU/mapping)."""
+        if mapping is not None and fmu is None:
+            raise ConfigError(f"{where}: plant.mapping needs plant.fmu: the mapping describes that FMU's variables")
+        self._check_run(experiment, where)
+        fmu_path = Path(fmu).resolve() if fmu is not None else self._our_fmu(experiment.fmi_version)
+        mapping_path = Path(mapping).resolve() if mapping is not None else None
+        if fmu is not None:
+            self._check_plant(fmu_path, mapping_path, where)
+        data = experiment_dict(experiment)
+        vehicle = self.files.payload(Path(data["experiment"]["vehicle"]), "vehicle file")
+        fmu_payload = self.files.payload(fmu_path, "plant FMU")
+        mapping_payload = self.files.payload(mapping_path, "mapping file") if mapping_path else None
+        return Case(number=number, values=values, data=data, vehicle=vehicle, fmu=fmu_payload,
+                    mapping=mapping_payload, fmu_path=fmu_path, mapping_path=mapping_path,
+                    user_fmu=fmu is not None, id=case_id(data, vehicle, fmu_payload, mapping_payload),
+                    folder=folder)
+
+    def _check_run(self, experiment: Experiment, where: str) -> None:
+        try:
+            Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
+            path = Path(experiment.vehicle_path).resolve()
+            if path not in self._vehicles:
+                self._vehicles[path] = load_vehicle(path)
+            installed_mask(self._vehicles[path], experiment.controller.layout)
+            initial_state(experiment)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        except ArithmeticError as exc:  # SingularityError: an initial pitch at +-90 degrees
+            raise ConfigError(f"{where}: {exc}") from None
+
+    def _check_plant(self, fmu: Path, mapping: Path | None, where: str) -> None:
+        if (fmu, mapping) in self._checked_plants:
+            return
+        if not fmu.is_file():
+            raise ConfigError(f"{where}: plant.fmu {fmu} is not a file")
+        loaded = None
+        if mapping is not None:
+            if mapping not in self._mappings:
+                self._mappings[mapping] = load_mapping(mapping)
+            loaded = self._mappings[mapping]
+        try:
+            check_plant(fmu, loaded)
+        except SqsCosimError as exc:  # a mapping that misses a variable, an FMU fmpy cannot read
+            raise ConfigError(f"{where}: {exc}") from None
+        self._checked_plants.add((fmu, mapping))
+
+    def _our_fmu(self, fmi_version: int) -> Path:
+        """Our plant FMU, built here once: the same binary then runs on every worker."""
+        if fmi_version not in self._our_fmus:
+            self._our_fmus[fmi_version] = ensure_plant_fmu(fmi_version)
+        return self._our_fmus[fmi_version]

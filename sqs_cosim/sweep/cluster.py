@@ -1,0 +1,98 @@
+"""The Dask client a sweep runs on: an embedded LocalCluster (N worker processes, one thread
+each), or an existing cluster by its scheduler's address."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import logging
+import os
+from typing import Iterator
+
+from ..errors import ConfigError, SqsCosimError
+
+CONNECT_TIMEOUT_S = 20.0
+WORKER_WAIT_S = 60.0
+
+
+class ClusterError(SqsCosimError, RuntimeError):
+    """The Dask cluster cannot be reached or cannot run the cases (no worker, other versions)."""
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+@dataclasses.dataclass(frozen=True)
+class ClusterOptions:
+    workers: int | None = None    # embedded LocalCluster size (default: the cores)
+    scheduler: str | None = None  # an existing cluster's scheduler, e.g. tcp://10.0.0.5:8786
+
+    def __post_init__(self) -> None:
+        if self.workers is not None and self.scheduler is not None:
+            raise ConfigError("--workers sizes the embedded cluster; a cluster given by --scheduler has its own workers")
+        if self.workers is not None and (isinstance(self.workers, bool) or self.workers < 1):
+            raise ConfigError(f"--workers must be at least 1, got {self.workers}")
+        if self.scheduler is not None and not self.scheduler.strip():
+            raise ConfigError("--scheduler needs the scheduler's address, e.g. tcp://HOST:8786")
+
+    def describe(self) -> str:
+        return f"the Dask cluster at {self.scheduler}" if self.scheduler else "an embedded LocalCluster"
+
+
+@contextlib.contextmanager
+def dask_client(options: ClusterOptions, max_workers: int | None = None) -> Iterator["distributed.Client"]:
+    """A connected client with at least one worker; the embedded cluster is closed on exit.
+    `max_workers` caps the embedded cluster (no idle processes for a short sweep)."""
+    import distributed
+
+    if options.scheduler is None:
+        workers = options.workers or default_workers()
+        if max_workers is not None:
+            workers = max(1, min(workers, max_workers))
+        # No dashboard (nothing listens but the scheduler and workers, on loopback) and only
+        # Dask's errors on stderr, under our progress bar.
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           host="127.0.0.1", dashboard_address=None,
+                                           silence_logs=logging.ERROR)
+        try:
+            with distributed.Client(cluster) as client:
+                yield client
+        finally:
+            cluster.close()
+        return
+    try:
+        client = distributed.Client(options.scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ClusterError(f"cannot reach the Dask scheduler at {options.scheduler}: {exc}") from None
+    try:
+        try:
+            client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+        except (TimeoutError, OSError):
+            raise ClusterError(f"the Dask cluster at {options.scheduler} has no worker "
+                               f"(waited {WORKER_WAIT_S:g} s)") from None
+        yield client
+    finally:
+        client.close()
+
+
+def worker_identities(client) -> dict[str, dict[str, str]]:
+    """Worker address -> what it runs; a ClusterError unless each runs our sqs-cosim version."""
+    from .. import __version__
+    from .task import worker_identity
+
+    try:
+        identities = client.run(worker_identity)
+    except Exception as exc:  # e.g. a worker that cannot import sqs_cosim to unpickle the call
+        raise ClusterError(f"a worker cannot run sqs-cosim cases ({type(exc).__name__}: {exc}); install the "
+                           "same sqs-cosim on every worker") from None
+    wrong = {address: found["sqs_cosim"] for address, found in identities.items() if found["sqs_cosim"] != __version__}
+    if wrong:
+        address, version = next(iter(wrong.items()))
+        raise ClusterError(f"worker {address} runs sqs-cosim {version}, this client {__version__}: install the "
+                           "same sqs-cosim on every worker")
+    return identities

@@ -1,0 +1,120 @@
+"""The engine: cases submitted to a Dask client in a bounded window, results taken as they
+finish, kept folders unpacked, a progress bar over it all.
+
+The window (two tasks per worker thread) keeps every worker busy while its next task is
+already there, and keeps what the scheduler holds to that window whatever the sweep's size:
+the client submits a case only when one has finished.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+import uuid
+import zipfile
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+from .cases import Case
+from .task import CaseResult, CaseTask, failed_figures, run_case
+from .tomlwrite import dumps
+
+TASKS_PER_THREAD = 2
+EXPERIMENT_FILE = "experiment.toml"
+
+
+def task_of(case: Case, keep_dir: Path | None, plots: bool, timeout_s: float | None) -> CaseTask:
+    origin = str(keep_dir / case.folder_name / EXPERIMENT_FILE) if keep_dir is not None else f"sweep case {case.id}"
+    return CaseTask(case_id=case.id, experiment=case.data, origin=origin, vehicle=case.vehicle, fmu=case.fmu,
+                    mapping=case.mapping, keep=keep_dir is not None, plots=plots, timeout_s=timeout_s)
+
+
+def rerun_command(case: Case) -> str:
+    plant = f" --fmu {case.fmu_path}" if case.user_fmu else ""
+    plant += f" --mapping {case.mapping_path}" if case.mapping_path is not None else ""
+    return f"sqs-cosim run --in-process --config {EXPERIMENT_FILE}{plant}"
+
+
+def unpack_folder(case: Case, result: CaseResult, keep_dir: Path) -> Path:
+    """The case's run folder where the client keeps it, with its experiment.toml (the resolved
+    experiment, to run again) and summary.json's file names made the client's."""
+    folder = keep_dir / case.folder_name
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    with zipfile.ZipFile(io.BytesIO(result.folder_zip)) as archive:
+        archive.extractall(folder)
+    comment = (f"sqs-cosim sweep case {case.id}: the resolved experiment. The same figures again:\n"
+               f"  {rerun_command(case)}")
+    (folder / EXPERIMENT_FILE).write_text(dumps(case.data, comment), encoding="utf-8")
+    summary_path = folder / "summary.json"
+    if summary_path.is_file():
+        # The worker ran from its own temp copies of these files; name those the client has.
+        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        summary.update(fmu=str(case.fmu_path), experiment_file=str(folder / EXPERIMENT_FILE),
+                       mapping=str(case.mapping_path) if case.mapping_path is not None else "built-in")
+        summary_path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return folder
+
+
+def _progress_bar(total: int, progress: bool | None, desc: str):
+    from tqdm import tqdm
+
+    # progress None: a bar on an interactive stderr only (tqdm's own rule), none in CI logs.
+    return tqdm(total=total, desc=desc, unit="case", disable=None if progress is None else not progress,
+                dynamic_ncols=True, postfix={"failed": 0})
+
+
+def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, plots: bool = False,
+              timeout_s: float | None = None, progress: bool | None = None, desc: str = "cases",
+              on_result: Callable[[Case, CaseResult], None] | None = None) -> dict[str, CaseResult]:
+    """Run `cases` on the client's workers; case id -> result, `on_result` called as each ends.
+    A case's failure is its result; an interruption (Ctrl-C) cancels what is still queued."""
+    from distributed import as_completed
+
+    threads = sum(client.nthreads().values()) or 1
+    token = uuid.uuid4().hex[:8]  # our keys stay unique on a cluster shared with other sweeps
+    queue: Iterable[Case] = iter(cases)
+    in_flight: dict = {}
+
+    def submit_next():
+        case = next(queue, None)
+        if case is None:
+            return None
+        future = client.submit(run_case, task_of(case, keep_dir, plots, timeout_s),
+                               key=f"sqs-cosim-case-{case.id}-{token}", pure=False)
+        in_flight[future] = case
+        return future
+
+    first = [future for future in (submit_next() for _ in range(TASKS_PER_THREAD * threads)) if future is not None]
+    results: dict[str, CaseResult] = {}
+    failed = 0
+    bar = _progress_bar(len(cases), progress, desc)
+    finished = as_completed(first)
+    try:
+        for future in finished:
+            case = in_flight.pop(future)
+            try:
+                result = future.result()
+            except Exception as exc:  # the worker died running it (KilledWorker), or the cluster went away
+                result = CaseResult(case.id, failed_figures(f"the worker failed: {type(exc).__name__}: {exc}"))
+            future.release()
+            following = submit_next()
+            if following is not None:
+                finished.add(following)
+            if keep_dir is not None and result.folder_zip is not None:
+                unpack_folder(case, result, keep_dir)
+            results[case.id] = result
+            failed += not result.complete
+            if on_result is not None:
+                on_result(case, result)
+            bar.set_postfix(failed=failed, refresh=False)
+            bar.update(1)
+    except BaseException:
+        for future in in_flight:
+            future.cancel()
+        raise
+    finally:
+        bar.close()
+    return results

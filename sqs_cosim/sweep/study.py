@@ -1,0 +1,122 @@
+"""A whole sweep: its file read and every case resolved and checked before anything runs,
+then the cases not yet in cases.csv run on the cluster, their rows written as they finish,
+and at the end cases.csv in the sweep's order, the plots and sweep.json."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+from .. import __version__
+from ..errors import ConfigError
+from .cases import Case
+from .cluster import ClusterOptions, dask_client, worker_identities
+from .engine import run_cases
+from .expand import cases_of
+from .plots import plot_sweep
+from .results import CasesTable, read_cases, write_sweep_json
+from .spec import Sweep, load_sweep
+
+CASES_DIR = "cases"
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepReport:
+    cases: int
+    ran: int
+    skipped: int                           # already in cases.csv (--resume)
+    failed: list[tuple[str, str]]          # (case id, reason) of this run's failed cases
+    out_dir: Path
+    wall_s: float
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+
+def _versions() -> dict[str, str]:
+    import dask
+    import distributed
+    import fmpy
+    import numpy
+
+    return {"sqs_cosim": __version__, "python": platform.python_version(), "numpy": numpy.__version__,
+            "fmpy": fmpy.__version__, "dask": dask.__version__, "distributed": distributed.__version__}
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def prepare(sweep_file: Path) -> tuple[Sweep, list[Case]]:
+    """The sweep and its cases, every check done (ConfigError otherwise); nothing written."""
+    sweep = load_sweep(sweep_file)
+    cases = cases_of(sweep)
+    seen: dict[str, Case] = {}
+    for case in cases:
+        if case.id in seen:
+            raise ConfigError(f"{sweep.file}: cases {seen[case.id].number} and {case.number} are the same "
+                              "experiment (their values spell one setting two ways)")
+        seen[case.id] = case
+    return sweep, cases
+
+
+def run_sweep(sweep: Sweep, cases: list[Case], out_dir: Path, cluster: ClusterOptions, *, keep_results: bool = False,
+              resume: bool = False, progress: bool | None = None) -> SweepReport:
+    """Run the prepared sweep into out_dir (cases.csv, sweep.json, plots; cases/<id>/ kept)."""
+    start = time.perf_counter()
+    table = CasesTable(out_dir, sweep.keys)
+    done = table.open(resume)  # refuses an existing cases.csv without --resume, before any case
+    to_run = [case for case in cases if case.id not in done]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    record: dict[str, Any] = {
+        "status": "running", "sweep": sweep.description(), "versions": _versions(),
+        "cluster": {"kind": "existing" if cluster.scheduler else "local", "scheduler": cluster.scheduler},
+        "timing": {"started_utc": _now()}, "cases": len(cases), "skipped": len(cases) - len(to_run),
+    }
+    write_sweep_json(out_dir, record)
+    failed: list[tuple[str, str]] = []
+    task_s = 0.0
+
+    def on_result(case: Case, result) -> None:
+        nonlocal task_s
+        table.add(case.id, case.values, result.figures)
+        task_s += result.task_s
+        if not result.complete:
+            failed.append((case.id, str(result.figures.get("reason"))))
+
+    cluster_s = run_s = 0.0
+    try:
+        if to_run:
+            connect = time.perf_counter()
+            with dask_client(cluster, max_workers=len(to_run)) as client:
+                identities = worker_identities(client)
+                record["cluster"].update(scheduler=client.scheduler.address, workers=identities)
+                cluster_s = time.perf_counter() - connect
+                began = time.perf_counter()
+                run_cases(client, to_run, keep_dir=out_dir / CASES_DIR if keep_results else None,
+                          plots=keep_results, timeout_s=sweep.timeout_s, progress=progress, desc="sweep",
+                          on_result=on_result)
+                run_s = time.perf_counter() - began
+        record["status"] = "finished"
+    except BaseException:
+        record["status"] = "interrupted"
+        raise
+    finally:
+        if table.rows:
+            table.rewrite_in_order([case.id for case in cases])
+        ran = len(to_run) if record["status"] == "finished" else len(table.rows) - len(done)
+        record.update(ran=ran, failed=len(failed), failures=[{"case": i, "reason": r} for i, r in failed])
+        record["timing"].update(
+            finished_utc=_now(), wall_s=time.perf_counter() - start, cluster_start_s=cluster_s, cases_s=run_s,
+            per_case_s=run_s / ran if ran else None, task_s_total=task_s)
+        write_sweep_json(out_dir, record)
+    if table.rows:
+        rows = read_cases(table.path)
+        plot_sweep(rows, [(a.key.text, a.values) for a in sweep.grid], [r.key.text for r in sweep.random], out_dir)
+    return SweepReport(cases=len(cases), ran=len(to_run), skipped=len(cases) - len(to_run), failed=failed,
+                       out_dir=out_dir, wall_s=time.perf_counter() - start)

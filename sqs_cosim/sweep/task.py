@@ -1,0 +1,159 @@
+"""What a worker process runs for one case: the files of the task written on this machine,
+the experiment read from its resolved dict, and the run skeleton in process
+(`run_in_process`), in a temporary folder. The result carries the summary's figures back and,
+when the case's folder is kept, that folder as a zip: no filesystem is shared with the client.
+
+A case that fails (an FMU error, a diverging run, its timeout, a bug) is a result with
+complete = false and the reason; nothing a case does raises out of `run_case`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import math
+import os
+import socket
+import tempfile
+import threading
+import time
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from ..cosim.execution import InProcessController
+from ..cosim.mapping import load_mapping
+from ..cosim.stop_signals import RunStopped
+from ..errors import SqsCosimError
+from ..experiment import experiment_from_dict
+from ..tracking_run import InProcessMode, run_in_process, run_tracking
+from .files import FilePayload, materialize
+
+# The summary's figures that cases.csv keeps, in its column order.
+FIGURES = ("complete", "reason", "rms_position_error_m", "rms_position_error_final_third_m",
+           "max_position_error_m", "final_position_error_m", "rms_attitude_error_rad",
+           "saturated_steps", "wall_time_s")
+
+# One case at a time per process, whatever the worker's thread count: pyplot's state (the
+# plots of a kept folder) is process-global.
+_ONE_CASE = threading.Lock()
+
+
+@dataclasses.dataclass(frozen=True)
+class CaseTask:
+    case_id: str
+    experiment: dict            # the resolved experiment; experiment.vehicle is replaced by `vehicle`
+    origin: str                 # the experiment's name in messages and in summary.json
+    vehicle: FilePayload
+    fmu: FilePayload
+    mapping: FilePayload | None
+    keep: bool = False          # send the case's folder back
+    plots: bool = False         # draw tracking.png and errors.png in it (as `run` does)
+    timeout_s: float | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class CaseResult:
+    case_id: str
+    figures: dict[str, Any]     # FIGURES
+    folder_zip: bytes | None = dataclasses.field(default=None, repr=False)
+    worker: str = ""            # host:pid that ran it
+    task_s: float = 0.0         # the whole task on the worker: files, design, run, packing
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.figures.get("complete"))
+
+
+def failed_figures(reason: str) -> dict[str, Any]:
+    nan = math.nan
+    return {"complete": False, "reason": reason, "rms_position_error_m": nan,
+            "rms_position_error_final_third_m": nan, "max_position_error_m": nan,
+            "final_position_error_m": nan, "rms_attitude_error_rad": nan, "saturated_steps": 0,
+            "wall_time_s": nan}
+
+
+class _DeadlineController:
+    """The in-process controller, which ends the run once the case is past its deadline. The
+    master turns RunStopped into an incomplete outcome with this reason, between periods, so
+    the steps run so far are recorded as for any stopped run; the commands are untouched."""
+
+    def __init__(self, inner: InProcessController, deadline: float, timeout_s: float) -> None:
+        self._inner, self._deadline, self._timeout_s = inner, deadline, timeout_s
+
+    def commands(self, step: int, time_us: int, plant):
+        if time.perf_counter() > self._deadline:
+            raise RunStopped(f"timeout: the case ran longer than {self._timeout_s:g} s")
+        return self._inner.commands(step, time_us, plant)
+
+    @property
+    def last_output(self):
+        return self._inner.last_output
+
+
+class DeadlineMode(InProcessMode):
+    """In-process, with the case's timeout counted from the start of the run (design included)."""
+
+    def __init__(self, timeout_s: float) -> None:
+        super().__init__()
+        self._timeout_s = timeout_s
+        self._deadline = math.inf
+
+    def open(self) -> None:
+        self._deadline = time.perf_counter() + self._timeout_s
+
+    def connect(self, experiment, design, timebase):
+        return _DeadlineController(super().connect(experiment, design, timebase), self._deadline, self._timeout_s)
+
+
+def _zip_folder(folder: Path) -> bytes:
+    buffer = io.BytesIO()
+    # Level 1: result.csv compresses about 3x at a fraction of the default level's time.
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file():
+                archive.write(path, path.relative_to(folder).as_posix())
+    return buffer.getvalue()
+
+
+def _run(task: CaseTask, out_dir: Path) -> dict[str, Any]:
+    data = dict(task.experiment)
+    data["experiment"] = dict(data["experiment"], vehicle=str(materialize(task.vehicle)))
+    experiment = experiment_from_dict(data, origin=task.origin)
+    fmu_path = materialize(task.fmu)
+    mapping = load_mapping(materialize(task.mapping)) if task.mapping is not None else None
+    options = dict(fmu_path=fmu_path, mapping=mapping, plots=task.plots, progress=False)
+    if task.timeout_s is None:
+        return run_in_process(experiment, out_dir, **options)
+    return run_tracking(experiment, out_dir, DeadlineMode(task.timeout_s), **options)
+
+
+def run_case(task: CaseTask) -> CaseResult:
+    """Run one case in this process; never raises for what the case does."""
+    start = time.perf_counter()
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    with _ONE_CASE, tempfile.TemporaryDirectory(prefix=f"sqs-cosim-case-{task.case_id}-") as tmp:
+        out_dir = Path(tmp) / "run"
+        try:
+            summary = _run(task, out_dir)
+            figures = {name: summary.get(name) for name in FIGURES}
+        except SqsCosimError as exc:
+            figures = failed_figures(str(exc))
+        except Exception as exc:  # a bug must not take the other cases down; the reason names it
+            figures = failed_figures(f"{type(exc).__name__}: {exc}")
+        folder = _zip_folder(out_dir) if task.keep and out_dir.is_dir() else None
+    return CaseResult(task.case_id, figures, folder, worker, time.perf_counter() - start)
+
+
+def worker_identity() -> dict[str, str]:
+    """What a worker runs (sweep.json, and the client's check that every worker matches it)."""
+    import platform
+
+    import distributed
+    import fmpy
+    import numpy
+
+    from .. import __version__
+
+    return {"sqs_cosim": __version__, "python": platform.python_version(), "numpy": numpy.__version__,
+            "fmpy": fmpy.__version__, "distributed": distributed.__version__, "host": socket.gethostname()}
