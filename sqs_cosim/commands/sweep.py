@@ -41,7 +41,8 @@ def _sweep(args: argparse.Namespace) -> int:
     sweep, cases = prepare(args.file)
     out = args.out if args.out is not None else Path("results") / f"sweep-{args.file.stem}"
     report = run_sweep(sweep, cases, out, cluster, keep_results=args.keep_results, resume=args.resume)
-    print(f"{report.cases} cases: {report.ran} run, {len(report.failed)} failed, {report.skipped} already done; "
+    earlier = f" ({report.failed_before} of them failed)" if report.failed_before else ""
+    print(f"{report.cases} cases: {report.ran} run, {len(report.failed)} failed, {report.skipped} already done{earlier}; "
           f"{report.wall_s:.1f} s on {cluster.describe()}; results in {out / 'cases.csv'}")
     for case_id, reason in report.failed[:MAX_FAILURES_SHOWN]:
         print(f"sqs-cosim: case {case_id} failed: {reason}", file=sys.stderr)

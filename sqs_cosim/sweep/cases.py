@@ -18,12 +18,14 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..controller.offline_design import nominal_times
 from ..cosim.mapping import PlantMapping, load_mapping
 from ..cosim.timebase import Timebase
 from ..errors import ConfigError, SqsCosimError
 from ..experiment import Experiment, experiment_from_dict
 from ..plant.build import ensure_plant_fmu
 from ..run_setup import check_plant, initial_state
+from ..trajectory import check_pitch_range
 from ..vehicle.params import VehicleParams, load_vehicle
 from ..vehicle.thrusters import installed_mask
 from .files import FilePayload, FileReader
@@ -100,10 +102,21 @@ def case_id(data: dict, vehicle: FilePayload, fmu: FilePayload, mapping: FilePay
     return hashlib.sha256(text.encode()).hexdigest()[:ID_LENGTH]
 
 
+def _read(data: dict, where: str) -> Experiment:
+    """experiment_from_dict, each message naming the sweep's case (the trajectory's own
+    messages do not carry the origin)."""
+    try:
+        return experiment_from_dict(data, origin=where)
+    except ConfigError as exc:
+        if str(exc).startswith(where):
+            raise
+        raise ConfigError(f"{where}: {exc}") from None
+
+
 class CaseResolver:
     """Resolves cases against one base experiment dict. The checks that `run` makes only when
-    a run starts (timebase, thruster layout, initial state, the FMU against its mapping) are
-    made here too, once per distinct input, so that a bad value fails before any case runs."""
+    a run starts (timebase, thruster layout, initial state, the trajectory's pitch range over
+    the design's span, the FMU against its mapping) are made here too, once per distinct input, so that a bad value fails before any case runs."""
 
     def __init__(self, base: dict, base_origin: str) -> None:
         self.base = base
@@ -113,14 +126,22 @@ class CaseResolver:
         self._mappings: dict[Path, PlantMapping] = {}
         self._checked_plants: set[tuple[Path, Path | None]] = set()
         self._our_fmus: dict[int, Path] = {}
+        self._pitch_checked: set[tuple[str, float, float]] = set()
 
     def resolve(self, settings: Sequence[tuple[Key, Any]], number: int, where: str, folder: str = "") -> Case:
         """The case of the base experiment with `settings` (key, value) applied; `where` names
         the setting in messages. Values of file keys must already be paths the client can read."""
         plant = {key.name: value for key, value in settings if key.is_plant}
-        experiment = experiment_from_dict(with_values(self.base, list(settings)), origin=where)
+        experiment = _read(with_values(self.base, list(settings)), where)
         return self.case_of(experiment, number, where, fmu=plant.get("fmu"), mapping=plant.get("mapping"),
                             values=tuple((key.text, value) for key, value in settings), folder=folder)
+
+    def experiment_of(self, settings: Sequence[tuple[Key, Any]], where: str) -> Experiment:
+        """The base experiment with the experiment keys of `settings` set, checked as `run`
+        checks it (the plant keys are checked with the whole case, in `case_of`)."""
+        experiment = _read(with_values(self.base, list(settings)), where)
+        self._check_run(experiment, where)
+        return experiment
 
     def case_of(self, experiment: Experiment, number: int, where: str, *, fmu: str | Path | None = None,
                 mapping: str | Path | None = None, values: tuple = (), folder: str = "") -> Case:
@@ -149,6 +170,12 @@ class CaseResolver:
                 self._vehicles[path] = load_vehicle(path)
             installed_mask(self._vehicles[path], experiment.controller.layout)
             initial_state(experiment)
+            pitch = (json.dumps(experiment.trajectory_spec, sort_keys=True), experiment.duration_s,
+                     experiment.controller.spacing_s)
+            if pitch not in self._pitch_checked:  # the design's own check, once per trajectory and span
+                times = nominal_times(experiment.duration_s, experiment.controller.spacing_s)
+                check_pitch_range(experiment.trajectory(), float(times[0]), float(times[-1]))
+                self._pitch_checked.add(pitch)
         except ConfigError as exc:
             raise ConfigError(f"{where}: {exc}") from None
         except ArithmeticError as exc:  # SingularityError: an initial pitch at +-90 degrees

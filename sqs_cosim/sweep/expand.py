@@ -32,6 +32,13 @@ def _shown(value: Any) -> str:
 def cases_of(sweep: Sweep) -> list[Case]:
     """Every case, resolved and checked (a ConfigError naming the case's values otherwise)."""
     resolver = CaseResolver(sweep.base, str(sweep.experiment_file))
+    # Each grid value alone first, so that a refused value is blamed on its own entry; plant
+    # keys only with their whole case (an FMU may need the mapping of another axis).
+    for number, axis in enumerate(sweep.grid, start=1):
+        if not axis.key.is_plant:
+            for value in axis.values:
+                resolver.experiment_of([(axis.key, value)],
+                                       f"{sweep.file}: [[sweep.grid]] #{number} {axis.key.text} = {_shown(value)}")
     cases: list[Case] = []
     draws = range(sweep.draws) if sweep.random else (None,)
     for point in itertools.product(*(range(len(axis.values)) for axis in sweep.grid)):

@@ -30,12 +30,14 @@ class SweepReport:
     ran: int
     skipped: int                           # already in cases.csv (--resume)
     failed: list[tuple[str, str]]          # (case id, reason) of this run's failed cases
+    failed_before: int                     # failed cases among those skipped (--resume)
     out_dir: Path
     wall_s: float
 
     @property
     def ok(self) -> bool:
-        return not self.failed
+        """Every case of the sweep complete, those of earlier runs included."""
+        return not self.failed and not self.failed_before
 
 
 def _versions() -> dict[str, str]:
@@ -72,6 +74,7 @@ def run_sweep(sweep: Sweep, cases: list[Case], out_dir: Path, cluster: ClusterOp
     table = CasesTable(out_dir, sweep.keys)
     done = table.open(resume)  # refuses an existing cases.csv without --resume, before any case
     to_run = [case for case in cases if case.id not in done]
+    failed_before = sum(table.rows[case.id]["complete"] != "true" for case in cases if case.id in done)
     out_dir.mkdir(parents=True, exist_ok=True)
     record: dict[str, Any] = {
         "status": "running", "sweep": sweep.description(), "versions": _versions(),
@@ -119,4 +122,4 @@ def run_sweep(sweep: Sweep, cases: list[Case], out_dir: Path, cluster: ClusterOp
         rows = read_cases(table.path)
         plot_sweep(rows, [(a.key.text, a.values) for a in sweep.grid], [r.key.text for r in sweep.random], out_dir)
     return SweepReport(cases=len(cases), ran=len(to_run), skipped=len(cases) - len(to_run), failed=failed,
-                       out_dir=out_dir, wall_s=time.perf_counter() - start)
+                       failed_before=failed_before, out_dir=out_dir, wall_s=time.perf_counter() - start)

@@ -1,0 +1,204 @@
+"""Sweeps on real Dask clusters: an embedded LocalCluster (--workers), and a `dask scheduler`
+plus `dask worker` processes started here on 127.0.0.1 (--scheduler). Each case's figures in
+cases.csv equal, bit for bit, those of the same resolved experiment run in this process; a
+failing case is recorded while the others complete; --resume runs only the cases not done."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sqs_cosim.cli import main
+from sqs_cosim.controller.c_library import build_law_library
+from sqs_cosim.sweep.results import read_cases
+from sqs_cosim.sweep.study import prepare
+from sqs_cosim.sweep.task import FIGURES
+from sqs_cosim.tracking_run import run_in_process
+
+pytestmark = pytest.mark.processes
+
+SMALL_GRID = """
+[sweep]
+experiment = "helix"
+
+[[sweep.grid]]
+key = "experiment.duration_s"
+values = [1.5]
+
+[[sweep.grid]]
+key = "controller.adaptation_gain"
+values = [0.0, 5000.0]
+
+[[sweep.grid]]
+key = "experiment.initial_error"
+values = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.2, -0.1, 0.1, 0.0, 0.05, 0.1]]
+"""
+TRACKING = tuple(name for name in FIGURES if name not in ("wall_time_s",))  # wall time is the clock's
+START_TIMEOUT_S = 60.0
+
+
+@pytest.fixture(scope="module")
+def small_grid(tmp_path_factory):
+    """The sweep file, and each case's figures from run_in_process in this process."""
+    build_law_library()  # once, before any worker could race to compile it inside a case's clock
+    folder = tmp_path_factory.mktemp("small_grid")
+    path = folder / "grid.toml"
+    path.write_text(SMALL_GRID)
+    _, cases = prepare(path)
+    single = {}
+    for case in cases:
+        summary = run_in_process(case.experiment(), folder / case.id, plots=False, progress=False)
+        single[case.id] = {name: summary[name] for name in TRACKING}
+    return path, single
+
+
+def assert_figures_equal_the_single_runs(out: Path, single: dict) -> list[dict]:
+    rows = read_cases(out / "cases.csv")
+    assert [row["case"] for row in rows] == list(single)  # the sweep's order
+    for row in rows:
+        figures = {name: row[name] for name in TRACKING}
+        assert figures == single[row["case"]]
+        assert repr(row["rms_position_error_final_third_m"]) == repr(single[row["case"]]["rms_position_error_final_third_m"])
+    return rows
+
+
+def test_a_small_grid_on_a_local_cluster(small_grid, tmp_path, capsys):
+    path, single = small_grid
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--keep-results"]) == 0
+    assert "4 cases: 4 run, 0 failed, 0 already done" in capsys.readouterr().out
+    rows = assert_figures_equal_the_single_runs(out, single)
+    assert list(rows[0])[:4] == ["case", "experiment.duration_s", "controller.adaptation_gain", "experiment.initial_error"]
+    record = json.loads((out / "sweep.json").read_text())
+    assert record["status"] == "finished" and record["ran"] == 4 and record["failed"] == 0
+    assert len(record["cluster"]["workers"]) == 2 and record["versions"]["distributed"]
+    assert {p.name for p in out.glob("*.png")} == {"rms_vs_controller.adaptation_gain.png",
+                                                   "rms_vs_experiment.initial_error.png"}
+    # A kept folder is `run`'s, and its experiment.toml gives the same result.csv byte for byte.
+    kept = out / "cases" / rows[3]["case"]
+    assert {"result.csv", "summary.json", "design.npz", "tracking.png", "errors.png", "experiment.toml"} <= {
+        p.name for p in kept.iterdir()}
+    assert main(["run", "--in-process", "--config", str(kept / "experiment.toml"), "--out", str(tmp_path / "again"),
+                 "--no-plots"]) == 0
+    assert (tmp_path / "again" / "result.csv").read_bytes() == (kept / "result.csv").read_bytes()
+
+
+def _dask_command(*args: str) -> list[str]:
+    script = Path(sys.executable).parent / "dask"
+    return [str(script), *args] if script.is_file() else [sys.executable, "-m", "dask", *args]
+
+
+def _wait_for(condition, what: str, process: subprocess.Popen) -> None:
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not condition():
+        if process.poll() is not None:
+            pytest.fail(f"{what}: the process ended with {process.returncode}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"{what}: not within {START_TIMEOUT_S:g} s")
+        time.sleep(0.1)
+
+
+def _stop(process: subprocess.Popen) -> None:
+    """SIGTERM to the process group we started (the nanny and its worker processes), then
+    SIGKILL if it has not ended in 20 s."""
+    if process.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGTERM)
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGKILL)
+            process.wait(timeout=10)
+
+
+@contextlib.contextmanager
+def dask_cluster(folder: Path, workers: int):
+    """`dask scheduler` on 127.0.0.1 on a port of its choosing (read from its scheduler file)
+    and `dask worker` with `workers` processes of one thread; the address; both stopped after."""
+    scheduler_file = folder / "scheduler.json"
+    logs = folder / "logs"
+    logs.mkdir()
+    started = []
+    try:
+        scheduler = subprocess.Popen(
+            _dask_command("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                          "--scheduler-file", str(scheduler_file)),
+            stdout=subprocess.DEVNULL, stderr=open(logs / "scheduler.log", "w"), start_new_session=True, cwd=folder)
+        started.append(scheduler)
+        _wait_for(lambda: scheduler_file.is_file() and scheduler_file.stat().st_size > 0, "dask scheduler", scheduler)
+        worker = subprocess.Popen(
+            _dask_command("worker", "--scheduler-file", str(scheduler_file), "--nworkers", str(workers),
+                          "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard",
+                          "--local-directory", str(folder / "worker-space")),
+            stdout=subprocess.DEVNULL, stderr=open(logs / "worker.log", "w"), start_new_session=True, cwd=folder)
+        started.append(worker)
+        from distributed import Client
+
+        with Client(scheduler_file=str(scheduler_file), timeout="30s") as client:
+            address = client.scheduler.address
+            _wait_for(lambda: len(client.nthreads()) >= workers, "dask workers", worker)
+        yield address
+    finally:
+        for process in reversed(started):
+            _stop(process)
+
+
+def test_a_small_grid_on_dask_scheduler_and_worker_processes(small_grid, tmp_path, capsys):
+    path, single = small_grid
+    with dask_cluster(tmp_path, workers=2) as address:
+        assert address.startswith("tcp://127.0.0.1:")
+        out = tmp_path / "out"
+        assert main(["sweep", str(path), "--out", str(out), "--scheduler", address]) == 0
+    assert f"on the Dask cluster at {address}" in capsys.readouterr().out
+    assert_figures_equal_the_single_runs(out, single)
+    record = json.loads((out / "sweep.json").read_text())
+    assert record["cluster"]["kind"] == "existing" and len(record["cluster"]["workers"]) == 2
+
+
+FAILING = """
+[sweep]
+experiment = "helix"
+timeout_s = 1.5
+
+[[sweep.grid]]
+key = "experiment.duration_s"
+values = {durations}
+"""
+
+
+def test_a_failing_case_is_recorded_and_resume_runs_only_the_missing_cases(tmp_path, capsys):
+    build_law_library()
+    path = tmp_path / "failing.toml"
+    path.write_text(FAILING.format(durations="[1.0, 2.0]"))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2"]) == 0
+    first = read_cases(out / "cases.csv")
+    assert [row["complete"] for row in first] == [True, True]
+    capsys.readouterr()
+
+    # The edited file adds a case that runs past its timeout: only it runs, and it fails.
+    path.write_text(FAILING.format(durations="[1.0, 2.0, 600.0]"))
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--resume"]) == 1
+    captured = capsys.readouterr()
+    assert "3 cases: 1 run, 1 failed, 2 already done" in captured.out
+    rows = read_cases(out / "cases.csv")
+    assert rows[:2] == first  # untouched: not run again
+    assert rows[2]["experiment.duration_s"] == 600.0 and rows[2]["complete"] is False
+    assert rows[2]["reason"] == "timeout: the case ran longer than 1.5 s"
+    assert 0 < rows[2]["rms_position_error_m"] < 0.01  # the steps up to the timeout are counted
+    assert f"case {rows[2]['case']} failed: timeout: the case ran longer than 1.5 s" in captured.err
+
+    # Nothing left to run; the sweep still has its failed case (exit 1), which cases.csv keeps.
+    assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 1
+    assert "3 cases: 0 run, 0 failed, 3 already done (1 of them failed)" in capsys.readouterr().out
+    assert read_cases(out / "cases.csv") == rows
