@@ -20,7 +20,6 @@ import json
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -28,14 +27,17 @@ from typing import Any
 from ..controller.offline_design import Design
 from ..cosim.summary import write_summary
 from ..experiment import Experiment
-from ..run_setup import check_plant, make_design
+from ..output_paths import check_output_file, check_output_folder, make_output_folder
+from ..run_setup import check_design, check_plant, make_design
 from .options import VehicleOptions
-from .signing import STDIN, new_key
+from .signing import STDIN, load_key, new_key
+from .transport import parse_endpoint
 
 START_TIMEOUT_S = 60.0
 GRACE_S = 5.0
 POLL_S = 0.05
 PLANT_FINISH_S = 30.0  # after the controller's clean exit
+PORT_FILE_NAME = ".plant.port"  # the plant writes the port it bound here
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
@@ -161,12 +163,23 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
     """Run both sides into options.out_dir; the summary (also in summary.json). `experiment`
     is the one the children will load from options (loaded here to check it first);
     `mapping` is the loaded options.mapping, checked against options.fmu here."""
+    check_output_folder(options.out_dir)  # errors stop us before any process starts
+    if options.tlog is not None:
+        check_output_file(options.tlog, "--tlog")
+    if options.signing_key_file is not None:
+        load_key(options.signing_key_file)
+    if options.vehicle.gcs is not None:
+        parse_endpoint(options.vehicle.gcs)
     if options.fmu is not None:
-        check_plant(options.fmu, mapping)  # errors stop us before any process starts
+        check_plant(options.fmu, mapping)
     out = options.out_dir.resolve()
     options = dataclasses.replace(options, out_dir=out)
-    design = Design.load(options.design_file) if options.design_file else make_design(experiment)
-    out.mkdir(parents=True, exist_ok=True)
+    if options.design_file:
+        design = Design.load(options.design_file)
+        check_design(experiment, design)
+    else:
+        design = make_design(experiment)
+    make_output_folder(out)
     for stale in ("summary.json", "result.csv", "controller.json"):
         (out / stale).unlink(missing_ok=True)
     design_path = out / "design.npz"
@@ -174,8 +187,9 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
 
     python = [sys.executable, "-m", "sqs_cosim"]
     common = _common_argv(options, design_path)
-    work = Path(tempfile.mkdtemp(prefix="sqs-cosim-launch-"))
-    port_file = work / "plant.port"
+    # Inside the results folder, so that nothing outside it outlives a run (even a SIGKILLed one).
+    port_file = out / PORT_FILE_NAME
+    port_file.unlink(missing_ok=True)
     plant_argv = python + _plant_argv(options, port_file) + common
     # A fresh key per run, handed to both children on their stdin: never on disk or in argv.
     key_line = new_key().hex().encode() if options.signing and options.signing_key_file is None else None
@@ -200,6 +214,7 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
             time.sleep(0.02)
         if died is None:
             host, port = port_file.read_text().split()[0].rsplit(":", 1)
+            port_file.unlink()
             controller_argv = python + ["controller", "--link", f"udpout:{host}:{port}",
                                         "--report", str(out / "controller.json")] + common
             children["controller"] = controller = Child("controller", controller_argv, out / "controller.log",
@@ -234,9 +249,8 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
             if "plant" in codes and codes["plant"] in (0, 1):
                 _finishes(children["controller"], GRACE_S)
             codes["controller"] = children["controller"].stop()
-        for leftover in work.iterdir():
-            leftover.unlink()
-        work.rmdir()
+        port_file.unlink(missing_ok=True)
+        port_file.with_name(port_file.name + ".tmp").unlink(missing_ok=True)
     summary = _merge_results(options, out, codes, died, interrupted)
     if options.plots and summary.get("steps") and (out / "result.csv").exists():
         from ..plots import plot_run

@@ -48,11 +48,11 @@ class VehicleLinkMode:
                             self.link_options.component_id, None, heartbeat=messages.vehicle_heartbeat)
             self._gcs = GcsStream(gcs_link, self.options.gcs_rate_hz)
         self._vehicle = VehicleLink(self._link, self._gcs)
-        if self.options.port_file:
-            write_port_file(self.options.port_file, self._link)
 
     def connect(self, experiment: Experiment, design: Design, timebase: Timebase):
         options = self.options
+        if options.port_file:  # only now, with the results folder written, may the controller come
+            write_port_file(options.port_file, self._link)
         if options.realtime:
             self._proxy = RealtimeControllerProxy(self._vehicle, timebase.controller_period_us,
                                                   options.timeout_ms, options.loss_s)

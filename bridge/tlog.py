@@ -14,15 +14,20 @@ import struct
 import time
 from pathlib import Path
 
+from ..errors import ConfigError
+
 _STAMP = struct.Struct(">Q")
 
 
 class TlogWriter:
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        # 0600: a tlog of a signed link holds signed packets that an attacker could replay.
-        descriptor = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            # 0600: a tlog of a signed link holds signed packets that an attacker could replay.
+            descriptor = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        except OSError as exc:
+            raise ConfigError(f"--tlog {self.path} cannot be written: {exc.strerror}") from None
         os.fchmod(descriptor, 0o600)  # also when the file existed with wider permissions
         self._file = os.fdopen(descriptor, "wb", buffering=1 << 16)
         self.packets = 0

@@ -15,6 +15,7 @@ from .commands import hil as hil_commands
 from .commands import paper as paper_commands
 from .commands import run as run_commands
 from .commands import sweep as sweep_commands
+from .cosim.stop_signals import RunStopped
 from .errors import SqsCosimError
 
 EXIT_USER_ERROR = 2
@@ -46,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sqs-cosim: interrupted", file=sys.stderr)
         return 130
+    except RunStopped as exc:  # SIGTERM before a run had anything to keep
+        print(f"sqs-cosim: {exc}", file=sys.stderr)
+        return 143
 
 
 if __name__ == "__main__":

@@ -26,6 +26,9 @@ from .vehicle.params import VehicleParams, load_vehicle
 DEFAULT_EXPERIMENT = "helix"
 _EXPERIMENT_KEYS = ("name", "duration_s", "plant_step_s", "fmi_version", "vehicle", "initial_error")
 _TABLES = ("experiment", "trajectory", "controller", "manipulator")
+# One run keeps every controller period's tracking error in memory for its summary figures
+# (about 150 bytes a period): 10^7 periods, 28 h at 100 Hz, stay near 1.5 GB.
+MAX_CONTROLLER_PERIODS = 10_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,6 +43,14 @@ class Experiment:
     controller: ControllerConfig
     origin: str
     manipulators: tuple[dict[str, Any], ...] = ()  # validated [[manipulator]] tables, in file order
+
+    def __post_init__(self) -> None:
+        periods = self.duration_s / self.controller.dt_s
+        if periods > MAX_CONTROLLER_PERIODS:
+            raise ConfigError(
+                f"{self.origin}: a duration of {self.duration_s:g} s is {periods:.3g} controller periods of "
+                f"{self.controller.dt_s:g} s; one run holds at most {MAX_CONTROLLER_PERIODS:.0e} (each period's "
+                "error is kept for the summary): shorten duration_s (or --duration), or split the run")
 
     def vehicle(self) -> VehicleParams:
         """The vehicle file's parameters, read once per experiment (`with_changes` makes a new one)."""

@@ -15,7 +15,8 @@ from .cosim.fmu_plant import FmuPlant
 from .cosim.mapped_plant import MappedPlant, mapping_problem
 from .cosim.mapping import PlantMapping, builtin_mapping
 from .cosim.mapping_check import check_mapping
-from .errors import ConfigError
+from .cosim.mapping_start import settle_initial_state
+from .errors import ConfigError, FmuError
 from .experiment import Experiment
 from .plant.fmu_file import preflight
 from .plant.variables import STATE_NAMES, plant_variables
@@ -51,7 +52,7 @@ def check_plant(fmu_path: Path, mapping: PlantMapping | None = None) -> None:
     chosen = mapping if mapping is not None else builtin_mapping()
     if not chosen.builtin:
         chosen.require_complete()
-    md, _ = preflight(fmu_path)
+    md, _ = preflight(fmu_path, validate=True)
     problems = check_mapping(md, chosen)
     if problems:
         raise mapping_problem(chosen, problems, Path(fmu_path))
@@ -60,14 +61,26 @@ def check_plant(fmu_path: Path, mapping: PlantMapping | None = None) -> None:
 def make_plant(experiment: Experiment, fmu_path: Path, mapping: PlantMapping | None = None,
                checked: bool = False):
     """The plant slave: our FMU on the fast path (`FmuPlant`, built-in mapping), any other
-    through its mapping (`MappedPlant`). `checked`: hold a user-given FMU to its mapping first
-    (`check_plant`), so a foreign FMU without a mapping fails with the variable it lacks."""
+    through its mapping (`MappedPlant`), initialized, its state settled against the
+    experiment's initial state (`plant.initial_state`, `cosim.mapping_start`). `checked`: hold
+    a user-given FMU to its mapping first (`check_plant`), so a foreign FMU without a mapping
+    fails with the variable it lacks."""
     if checked:
         check_plant(fmu_path, mapping)
     eta0, nu0 = initial_state(experiment)
     vehicle = experiment.vehicle()
     if mapping is None or mapping.builtin:
-        return FmuPlant(fmu_path, plant_start_values(vehicle, experiment.controller.layout, eta0, nu0))
+        plant = FmuPlant(fmu_path, plant_start_values(vehicle, experiment.controller.layout, eta0, nu0))
+        try:
+            plant.initial_state = settle_initial_state(builtin_mapping(), eta0, nu0, plant.eta, plant.nu,
+                                                       Path(fmu_path).name)
+            if plant.initial_state.late_outputs:  # every role is mapped: no difference is the FMU's own start
+                raise FmuError(f"{plant.initial_state.warnings[0]}; run it through a mapping file "
+                               "(--mapping) with [start] late_outputs = \"start_values\"")
+        except BaseException:
+            plant.close()
+            raise
+        return plant
     mapping.require_complete()
     return MappedPlant(fmu_path, mapping, vehicle, eta0, nu0)
 
@@ -81,12 +94,32 @@ def make_design(experiment: Experiment) -> Design:
     )
 
 
+def design_mismatches(experiment: Experiment, design: Design) -> list[str]:
+    """Every way `design` differs from the design this experiment would make (each changes the
+    controller: its nominal points, gamma = margin x max gamma_i, or the law's model)."""
+    config = experiment.controller
+    found = []
+    if not design.matches(nominal_params(config, experiment.vehicle())):
+        found.append("the nominal model (vehicle or nominal_*_factor)")
+    if design.trajectory_spec != experiment.trajectory().spec():
+        found.append("the trajectory")
+    for name, ours, theirs in (("duration_s", experiment.duration_s, design.duration_s),
+                               ("spacing_s", config.spacing_s, design.spacing_s),
+                               ("gamma_margin", config.gamma_margin, design.gamma_margin)):
+        if ours != theirs:
+            found.append(f"{name} ({theirs:g} in the design, {ours:g} here)")
+    choices = config.choices()
+    if not all(np.array_equal(getattr(choices, k), getattr(design.choices, k)) for k in ("A11", "A12", "F", "Q0", "R")):
+        found.append("the SQS choices (F, Q0, R)")
+    return found
+
+
 def check_design(experiment: Experiment, design: Design) -> None:
-    """A ConfigError unless `design` was made for this experiment's nominal model and trajectory."""
-    nominal = nominal_params(experiment.controller, experiment.vehicle())
-    if not design.matches(nominal) or design.trajectory_spec != experiment.trajectory().spec():
-        raise ConfigError("the design file was made for another experiment (nominal model or "
-                          "trajectory differ); run 'sqs-cosim design' with this experiment")
+    """A ConfigError naming every mismatch unless `design` was made for this experiment."""
+    mismatches = design_mismatches(experiment, design)
+    if mismatches:
+        raise ConfigError(f"the design file was made for another experiment: {'; '.join(mismatches)}; "
+                          "run 'sqs-cosim design' with this experiment (and its --duration)")
 
 
 def make_controller(experiment: Experiment, design: Design) -> SqsAdaptiveController:

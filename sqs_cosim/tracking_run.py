@@ -28,6 +28,7 @@ from .cosim.summary import write_summary
 from .cosim.timebase import Timebase
 from .errors import FmuError, SqsCosimError
 from .experiment import Experiment
+from .output_paths import check_output_folder, make_output_folder
 from .plant.build import ensure_plant_fmu
 from .run_setup import check_design, make_controller, make_design, make_plant
 
@@ -130,6 +131,7 @@ def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *,
 
     `fmu_path` and `mapping` swap in another plant FMU (default: our FMU of the experiment's
     FMI version, built-in mapping); `realtime_factor` paces the run to wall time x factor."""
+    check_output_folder(out_dir)
     timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
     plant_steps = timebase.steps_for(experiment.duration_s)
     pacer = RealTimePacer(realtime_factor) if realtime_factor is not None else None
@@ -137,17 +139,34 @@ def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *,
     fmu_path = Path(fmu_path).resolve() if user_fmu else ensure_plant_fmu(experiment.fmi_version)
     if design is not None:
         check_design(experiment, design)  # a wrong design file fails before any file is written
+    with stop_on_sigterm():  # from here a SIGTERM unwinds (FMU freed, summary written once there is one)
+        summary = _run_with_files(experiment, out_dir, mode, design, fmu_path, mapping,
+                                  user_fmu, timebase, plant_steps, pacer, progress)
+    if plots and summary["steps"]:
+        from .plots import plot_run
+
+        plot_run(out_dir / "result.csv", out_dir, title=f"{experiment.name}: {mode.name}")
+    return summary
+
+
+def _run_with_files(experiment: Experiment, out_dir: Path, mode: ControllerMode, design: Design | None,
+                    fmu_path: Path, mapping: PlantMapping | None, user_fmu: bool, timebase: Timebase,
+                    plant_steps: int, pacer: RealTimePacer | None, progress: bool) -> dict[str, Any]:
+    """Open the mode and the plant (either may refuse, before any file), then write the
+    results folder and run the periods; the summary."""
     mode.open()
     try:
         plant = make_plant(experiment, fmu_path, mapping, checked=user_fmu)  # and so does a bad FMU
-        with stop_on_sigterm(), plant:
-            out_dir.mkdir(parents=True, exist_ok=True)
+        with plant:
+            make_output_folder(out_dir)
             design = design if design is not None else make_design(experiment)
             design.save(out_dir / "design.npz")
             summary = base_summary(experiment, design, mode.name)
             summary["fmu"] = str(fmu_path)
             summary["mapping"] = mapping.origin if mapping is not None else "built-in"
             summary["manipulators"] = list(experiment.manipulators)
+            summary["plant_start"] = plant.initial_state.summary()  # the state t = 0 starts from
+            summary["warnings"] = list(plant.initial_state.warnings)
             if pacer is not None:
                 summary["realtime_factor"] = pacer.factor
             summary_path = out_dir / "summary.json"
@@ -159,10 +178,6 @@ def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *,
                 write_summary(summary_path, summary)
     finally:
         mode.close()
-    if plots and summary["steps"]:
-        from .plots import plot_run
-
-        plot_run(out_dir / "result.csv", out_dir, title=f"{experiment.name}: {mode.name}")
     return summary
 
 

@@ -209,8 +209,13 @@ def test_design_save_load_round_trips_exactly(helix_design, tmp_path):
     assert again.equals(helix_design)
     assert again.gamma == helix_design.gamma and again.trajectory_spec == helix_design.trajectory_spec
     (tmp_path / "bad.npz").write_bytes(b"not a design")
-    with pytest.raises(ConfigError, match="cannot read"):
+    with pytest.raises(ConfigError, match=r"bad.npz is not a controller design \(.npz\) file; make one with "):
         Design.load(tmp_path / "bad.npz")
+    (tmp_path / "truncated.npz").write_bytes(path.read_bytes()[:3000])
+    with pytest.raises(ConfigError, match=r"truncated.npz is damaged or incomplete \(.*\); make one with 'sqs-cosim"):
+        Design.load(tmp_path / "truncated.npz")
+    with pytest.raises(ConfigError, match=r"cannot read controller design .*missing.npz: No such file"):
+        Design.load(tmp_path / "missing.npz")
 
 
 def test_interval_index_and_nominal_times(helix_design):

@@ -99,7 +99,7 @@ def test_runs_are_deterministic_and_fmi_versions_agree(tmp_path):
 
 
 def test_design_file_round_trip_gives_the_same_run(tmp_path, capsys):
-    assert main(["design", "--out", str(tmp_path / "d.npz")]) == 0
+    assert main(["design", "--duration", "3", "--out", str(tmp_path / "d.npz")]) == 0
     out = capsys.readouterr().out
     assert "gamma_i: 59.2694 .. 59.2694 (Eq. 8)" in out
     assert "gamma = 65.1963 = 1.1 x max gamma_i" in out
@@ -114,6 +114,7 @@ def cli(*args, **kwargs):
                           timeout=120, **kwargs)
 
 
+@pytest.mark.processes  # the command as a user runs it
 @pytest.mark.parametrize(
     "edit, message",
     [
@@ -144,6 +145,7 @@ def test_bad_experiment_files_fail_with_one_line(tmp_path, edit, message):
     assert len(lines) == 1 and lines[0].startswith("sqs-cosim: error: ") and message in lines[0]
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("signum, reason", [(signal.SIGTERM, "terminated (SIGTERM)"),
                                             (signal.SIGINT, "interrupted (SIGINT)")])
 def test_a_signal_midway_leaves_every_completed_step(tmp_path, signum, reason):

@@ -53,6 +53,17 @@ def add_vehicle_link_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gcs-rate-hz", type=float, default=10.0, help="GCS telemetry rate (default 10 Hz)")
 
 
+def check_outputs(args: argparse.Namespace) -> None:
+    """--out (a results folder), --tlog and --report (files): writable, before any work."""
+    from ..output_paths import check_output_file, check_output_folder
+
+    if getattr(args, "out", None) is not None:
+        check_output_folder(args.out)
+    for flag in ("tlog", "report"):
+        if getattr(args, flag, None) is not None:
+            check_output_file(Path(getattr(args, flag)), f"--{flag}")
+
+
 def experiment_from(args: argparse.Namespace):
     """The experiment of --config, with --duration applied."""
     from ..experiment import load_experiment
@@ -96,7 +107,9 @@ def vehicle_options_from(args: argparse.Namespace, port_file: str | None = None,
 
 
 def report_run(summary: dict[str, Any], out: Path) -> int:
-    """What a finished run prints (stdout; the error line on stderr); the exit status."""
+    """What a finished run prints (stdout; warnings and the error line on stderr); the exit status."""
+    for warning in summary.get("warnings") or ():
+        print(f"sqs-cosim: warning: {warning}", file=sys.stderr)
     if summary.get("sim_time_s") is not None:
         print(f"{summary['mode']} run of {summary.get('experiment', 'the experiment')}: {summary['steps']} steps, "
               f"{summary['sim_time_s']:g} s simulated in {summary['wall_time_s']:.2f} s "

@@ -68,6 +68,7 @@ def _link_options(args: argparse.Namespace, default_link_id: int):
 def _plant(args: argparse.Namespace) -> int:
     from ..bridge.plant_process import run_plant
 
+    flags.check_outputs(args)
     experiment = flags.experiment_from(args)
     mapping = flags.mapping_from(args)
     options = flags.vehicle_options_from(args, port_file=args.port_file, connect_timeout_s=args.connect_timeout_s)
@@ -79,6 +80,7 @@ def _plant(args: argparse.Namespace) -> int:
 def _controller(args: argparse.Namespace) -> int:
     from ..bridge.controller_process import run_controller
 
+    flags.check_outputs(args)
     experiment = flags.experiment_from(args)
     flags.realtime_factor_from(args)  # the factor is the vehicle's to keep; the controller only answers
     report = run_controller(experiment, _link_options(args, 2), design=flags.design_from(args),

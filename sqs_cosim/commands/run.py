@@ -15,6 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     design = sub.add_parser("design", help="compute the offline SQS design of an experiment and save it")
     design.add_argument("config", nargs="?", type=Path, help="experiment TOML file (default: the packaged helix)")
     design.add_argument("--out", type=Path, default=Path("design.npz"), help="design file to write (default design.npz)")
+    design.add_argument("--duration", type=float, help="override the experiment's duration_s (the run's must match)")
     design.set_defaults(handler=_design)
 
     run = sub.add_parser("run", help="run a tracking co-simulation and write results and plots")
@@ -33,10 +34,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _design(args: argparse.Namespace) -> int:
-    from ..experiment import load_experiment
+    from ..output_paths import check_output_file
     from ..run_setup import make_design
 
-    experiment = load_experiment(args.config)
+    check_output_file(args.out, "--out")
+    experiment = flags.experiment_from(args)
     design = make_design(experiment)
     design.save(args.out)
     i = design.index_of_max_gamma
@@ -50,7 +52,8 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    experiment = flags.experiment_from(args)  # every check before any file or process
+    flags.check_outputs(args)  # every check before any file or process
+    experiment = flags.experiment_from(args)
     mapping = flags.mapping_from(args)
     if args.in_process:
         for flag in ("gcs", "tlog", "signing_key_file", "timeout_ms"):

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -119,14 +120,22 @@ class Design:
 
     @classmethod
     def load(cls, path: str | Path) -> "Design":
+        remake = "make one with 'sqs-cosim design'"
+        try:
+            with open(path, "rb") as file:
+                is_zip = file.read(4) == b"PK\x03\x04"  # an .npz is a zip archive
+        except OSError as exc:
+            raise ConfigError(f"cannot read controller design {path}: {exc.strerror}") from None
+        if not is_zip:
+            raise ConfigError(f"{path} is not a controller design (.npz) file; {remake}")
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
                 arrays = {name: np.array(data[name]) for name in _ARRAY_FIELDS}
-        except (OSError, KeyError, ValueError) as exc:
-            raise ConfigError(f"cannot read controller design {path}: {exc}") from None
-        if meta.get("format") != _FORMAT:
-            raise ConfigError(f"{path}: not a controller design (format {meta.get('format')!r})")
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise ConfigError(f"controller design {path} is damaged or incomplete ({exc}); {remake}") from None
+        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
+            raise ConfigError(f"{path}: not a controller design of this sqs-cosim; {remake}")
         for value in arrays.values():
             value.setflags(write=False)
         return cls(

@@ -16,11 +16,14 @@ from typing import Sequence
 
 import numpy as np
 
+from ..errors import SqsCosimError
+
 WRITER_TIMEOUT_S = 60.0
 
 
-class RecorderError(OSError):
-    """The writer process failed; the message says how."""
+class RecorderError(SqsCosimError, OSError):
+    """The writer process failed; the message says how. A run that meets it ends incomplete
+    with this reason, keeping every row the writer had written."""
 
 
 class CsvRecorder:
@@ -33,6 +36,7 @@ class CsvRecorder:
             stdin=subprocess.PIPE, stderr=subprocess.PIPE,
         )
         self._fd = self._writer.stdin.fileno()
+        self.failure: str | None = None  # set once the writer has failed (said once, kept)
         self._send((",".join(self.columns) + "\n").encode("utf-8"))
 
     def _send(self, data: bytes) -> None:
@@ -40,16 +44,24 @@ class CsvRecorder:
             while data:  # os.write may write less than asked to a full pipe
                 data = data[os.write(self._fd, data):]
         except BrokenPipeError:
-            raise RecorderError(f"the result writer for {self.path} stopped: {self._writer_said()}") from None
+            raise self._failed("stopped") from None
+
+    def _failed(self, how: str) -> RecorderError:
+        """The error of a failed writer, with what it said; the first failure is kept."""
+        if self.failure is None:
+            self.failure = f"the result writer for {self.path} {how}: {self._writer_said()}"
+        return RecorderError(self.failure)
 
     def _writer_said(self) -> str:
-        """The last line the (ended or ending) writer wrote to stderr."""
+        """The last line the (ended or ending) writer wrote to stderr, or how it ended."""
         try:
-            self._writer.wait(timeout=5)
+            code = self._writer.wait(timeout=5)
         except subprocess.TimeoutExpired:
             return "no message (it is still running)"
         lines = (self._writer.stderr.read() or b"").decode("utf-8", "replace").strip().splitlines()
-        return lines[-1] if lines else "no message"
+        if lines:
+            return lines[-1]
+        return f"killed by signal {-code}" if code < 0 else f"exit status {code}, no message"
 
     def write(self, values: Sequence[float]) -> None:
         row = np.asarray(values, dtype="<f8")  # no copy for a float64 array
@@ -59,10 +71,16 @@ class CsvRecorder:
         self.rows_written += 1
 
     def close(self) -> None:
-        """Wait until every row is on disk."""
+        """Wait until every row is on disk. After a failure already reported, only clean up."""
         if self._writer.stdin.closed:
             return
-        self._writer.stdin.close()
+        try:
+            self._writer.stdin.close()
+        except BrokenPipeError:  # buffered bytes could not reach a dead writer
+            pass
+        if self.failure is not None:
+            self._writer.wait()
+            return
         try:
             code = self._writer.wait(timeout=WRITER_TIMEOUT_S)
         except subprocess.TimeoutExpired:
@@ -70,5 +88,5 @@ class CsvRecorder:
             self._writer.wait()
             raise RecorderError(f"the result writer for {self.path} did not finish in {WRITER_TIMEOUT_S:g} s") from None
         if code != 0:
-            raise RecorderError(f"the result writer for {self.path} failed (exit {code}): {self._writer_said()}")
+            raise self._failed(f"failed (exit {code})")
         self._writer.stderr.close()
