@@ -43,6 +43,8 @@ def third_party_fmus(tmp_path_factory) -> dict[str, Path]:
         "enu": Fmi2Builder.build_FMU(THIRD_PARTY_DIR / "enu_flu_newton_plant.py", dest=out, project_files=physics),
         "quaternion": Fmi3Builder.build_FMU(THIRD_PARTY_DIR / "ned_quaternion_rpm_plant.py", dest=out, project_files=physics),
         "me": Fmi3Builder.build_FMU(THIRD_PARTY_DIR / "me_plant.py", dest=out),
+        # position and heading its only start parameters, outputs only after the first step
+        "late": Fmi2Builder.build_FMU(THIRD_PARTY_DIR / "late_heading_plant.py", dest=out, project_files=physics),
     }
 
 

@@ -136,15 +136,24 @@ def test_fmu_check_passes_a_fitting_mapping_and_lists_what_a_partial_one_lacks(t
 
     fmu = third_party_fmus["quaternion"]
     assert main(["fmu", "check", str(fmu), "--mapping", str(HERE / "ned_quaternion_rpm_plant.toml")]) == 0
-    assert capsys.readouterr().out.splitlines()[0].endswith(": 0 problems")
-    # Without [start] and with a misspelt output: each problem one line, with the candidates.
+    assert capsys.readouterr().out.splitlines()[0].endswith(": 0 errors, 0 warnings")
+    # Without [start] (every role optional) and with a misspelt output: the one error, with the candidates.
     text = (HERE / "ned_quaternion_rpm_plant.toml").read_text()
     partial = tmp_path / "partial.toml"
     partial.write_text(text[:text.index("[start]")].replace('"vel_east"', '"vel_est"'))
     assert main(["fmu", "check", str(fmu), "--mapping", str(partial)]) == 1
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].endswith(": 5 problems")
-    assert "  mapping: unmapped required role 'start.position'; the FMU's candidates: init_north, init_east" in lines[1]
-    assert "  mapping: unmapped required role 'start.euler or start.quaternion'" in lines[4]
-    assert lines[5].startswith("  mapping: outputs.linear_velocity[1]: the FMU has no variable 'vel_est'; "
+    assert lines[0].endswith(": 1 error, 0 warnings") and len(lines) == 2
+    assert lines[1].startswith("  error: mapping: outputs.linear_velocity[1]: the FMU has no variable 'vel_est'; "
                                "candidates: vel_east, ")
+
+
+def test_fmu_check_warns_of_validator_findings_a_run_does_not_mind(third_party_fmus, capsys):
+    """PythonFMU writes no InitialUnknowns: fmpy's validator says so, and the plant runs
+    (test_a_third_party_plant_tracks_the_helix_like_ours), so fmu check passes it with a warning."""
+    from sqs_cosim.cli import main
+
+    assert main(["fmu", "check", str(third_party_fmus["enu"]), "--mapping", str(HERE / "enu_flu_newton_plant.toml")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].endswith(": 0 errors, 1 warning")
+    assert lines[1].startswith("  warning: FMI: ModelStructure/InitialUnknowns does not contain the expected set")

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..errors import FmuError
+from . import flags
 from ..plant.build import build_plant_fmus, ensure_plant_fmu
 from ..plant.fmu_file import check_archive
 
@@ -19,10 +20,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.set_defaults(handler=_build)
 
-    check = fmu_sub.add_parser("check", help="check an FMU and its mapping file before running it")
+    check = fmu_sub.add_parser("check", help="check an FMU and its mapping file as a run would, before running it")
     check.add_argument("fmu", type=Path, help="path to an .fmu file")
     check.add_argument("--mapping", type=Path, help="mapping file (default: the built-in mapping of our FMU)")
-    check.set_defaults(handler=_check)
+    check.add_argument("--config", type=Path,
+                       help="experiment whose initial state the check initializes the plant with "
+                            "(default: the packaged helix)")
+    check.set_defaults(handler=_check, duration=None)
 
     for name, handler, text in (
         ("validate", _validate, "check an FMU against the FMI standard (default: the plant FMUs)"),
@@ -46,18 +50,20 @@ def checked_fmu_path(path: Path) -> Path:
 
 
 def _check(args: argparse.Namespace) -> int:
-    """fmpy's validator, the platform binary and the mapping, one problem a line; exit 1 on any."""
-    from fmpy.validation import validate_fmu
-
+    """What `run` would do with this FMU and mapping, short of stepping it: errors are what
+    `run` refuses (exit 1), warnings what it runs with (exit 0). One finding a line."""
     from ..cosim.mapping import builtin_mapping, load_mapping
     from ..cosim.mapping_check import check_mapping
-    from ..plant.fmu_file import binary_problems, interface_of, read_description
+    from ..plant.fmu_file import binary_problems, interface_of, read_description, validation_findings
 
     mapping = load_mapping(args.mapping) if args.mapping is not None else builtin_mapping()
+    experiment = flags.experiment_from(args)
     md = read_description(args.fmu)  # not an FMU at all: one line, exit 2
     interface = interface_of(md)
-    problems = [f"FMI: {p}" for p in validate_fmu(str(args.fmu))]
-    problems += binary_problems(args.fmu, md, interface)
+    invalid, remarks = validation_findings(args.fmu)
+    errors = [f"FMI: {p}" for p in invalid]
+    warnings = [f"FMI: {p} (the validator's finding; a run does not depend on it)" for p in remarks]
+    errors += binary_problems(args.fmu, md, interface)
     if interface == "modelExchange":
         from ..plant.me_slave import event_indicator_count
 
@@ -65,14 +71,39 @@ def _check(args: argparse.Namespace) -> int:
 
         events = event_indicator_count(md)
         if events:
-            problems.append(MODEL_EXCHANGE_EVENTS.format(name=args.fmu.name, n=events))
-    problems += [f"mapping: {p}" for p in check_mapping(md, mapping)]
+            errors.append(MODEL_EXCHANGE_EVENTS.format(name=args.fmu.name, n=events))
+    errors += [f"mapping: {p}" for p in check_mapping(md, mapping)]
+    if not errors:  # initialize it as a run does: start values, outputs, the initial state
+        errors, found = _initialize(experiment, args.fmu, None if mapping.builtin else mapping)
+        warnings += found
     kind = "co-simulation" if interface == "coSimulation" else "model exchange (integrated by sqs-cosim, RK4)"
-    print(f"{args.fmu}: FMI {md.fmiVersion}, {kind}; mapping {mapping.origin}: "
-          f"{len(problems)} problem{'s' if len(problems) != 1 else ''}")
-    for problem in problems:
-        print(f"  {problem}")
-    return 1 if problems else 0
+    _report(f"{args.fmu}: FMI {md.fmiVersion}, {kind}; mapping {mapping.origin}", errors, warnings)
+    return 1 if errors else 0
+
+
+def _initialize(experiment, fmu: Path, mapping) -> tuple[list[str], list[str]]:
+    """(errors, warnings) of the plant's initialization with the experiment's initial state."""
+    from ..errors import SqsCosimError
+    from ..run_setup import make_plant
+
+    try:
+        plant = make_plant(experiment, fmu.resolve(), mapping)
+    except SqsCosimError as exc:
+        return ([f"initialization (experiment {experiment.name}): {exc}"],
+                [f"initialization (experiment {experiment.name}): {w}" for w in getattr(exc, "warnings", ())])
+    with plant:
+        return [], [f"initialization (experiment {experiment.name}): {w}" for w in plant.initial_state.warnings]
+
+
+def _report(head: str, errors: list[str], warnings: list[str]) -> None:
+    def count(n: int, word: str) -> str:
+        return f"{n} {word}{'s' if n != 1 else ''}"
+
+    print(f"{head}: {count(len(errors), 'error')}, {count(len(warnings), 'warning')}")
+    for line in errors:
+        print(f"  error: {line}")
+    for line in warnings:
+        print(f"  warning: {line}")
 
 
 def _validate(args: argparse.Namespace) -> int:

@@ -90,6 +90,13 @@ def euler_to_ned_frd(angles: np.ndarray, world: str, body: str) -> np.ndarray:
     return rotation_to_euler(R)
 
 
+def heading_to_ned(yaw: float, world: str) -> float:
+    """The heading (yaw of the body's forward axis, about the world's vertical) given in `world`,
+    as the NED yaw psi; also NED -> world. In ENU yaw counts counterclockwise from east, so
+    psi = pi/2 - yaw. Forward is the same axis in FRD and FLU, so the body frame plays no part."""
+    return math.pi / 2 - float(yaw) if world == "ENU" else float(yaw)
+
+
 def euler_rates_to_ned_frd(rates: np.ndarray, world: str, body: str) -> np.ndarray:
     """Time derivatives of the Euler angles, converted like `euler_to_ned_frd` (ENU/FLU and
     NED/FRD only: the mixed cases have no angle-independent map)."""

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, FmuError
 from ..plant.fmu_file import preflight
 from ..plant.me_slave import MeSlave
 from ..plant.slave import FmuSlave
@@ -25,13 +25,14 @@ from .conventions import (
     euler_rates_to_body_rates,
     euler_rates_to_ned_frd,
     euler_to_ned_frd,
+    heading_to_ned,
     quaternion_to_ned_frd,
     world_vector_to_ned,
     world_velocity_to_body,
 )
 from .mapping import PlantMapping, ThrusterInputs
 from .mapping_check import check_mapping
-
+from .mapping_start import check_first_step, settle_initial_state
 
 
 def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, commands: np.ndarray) -> np.ndarray:
@@ -59,10 +60,12 @@ def applied_thrust(vehicle: VehicleParams, commands: np.ndarray, slots) -> np.nd
 
 def start_values(mapping: PlantMapping, eta0: np.ndarray, nu0: np.ndarray) -> dict[str, float]:
     """The FMU's start values that carry the initial state (NED/FRD eta0, nu0), in the FMU's
-    conventions; velocities in the frames the mapping gives for its outputs."""
+    conventions, for the [start] roles the mapping has; velocities in the frames the mapping
+    gives for its outputs, the heading as the yaw in the FMU's world frame."""
     world, body = mapping.world_frame, mapping.body_frame
     eta0, nu0 = np.asarray(eta0, dtype=float), np.asarray(nu0, dtype=float)
-    values: dict[str, np.ndarray] = {"position": world_vector_to_ned(eta0[:3], world)}
+    values: dict[str, np.ndarray] = {"position": world_vector_to_ned(eta0[:3], world),
+                                     "heading": np.array([heading_to_ned(eta0[5], world)])}
     if "euler" in mapping.start:
         values["euler"] = euler_to_ned_frd(eta0[3:], world, body)  # the map is its own inverse
     if "quaternion" in mapping.start:
@@ -90,37 +93,60 @@ def mapping_problem(mapping: PlantMapping, problems: list[str], fmu_path: Path) 
 
 
 class MappedPlant:
-    """A third-party plant FMU behind the canonical interface (see `FmuPlant`)."""
+    """A third-party plant FMU behind the canonical interface (see `FmuPlant`).
 
-    def __init__(self, fmu_path: str | Path, mapping: PlantMapping, vehicle: VehicleParams,
+    `source` is the FMU's path, or an already opened slave with `FmuSlave`'s interface and a
+    `model_description` (an SSP system, `sqs_cosim.plant.ssp.SspSystem`), which this plant
+    then owns. After initialization the plant's state is settled against (eta0, nu0) by the
+    mapping's [start] policy (`mapping_start`); `initial_state` says how."""
+
+    def __init__(self, source, mapping: PlantMapping, vehicle: VehicleParams,
                  eta0: np.ndarray, nu0: np.ndarray, instance_name: str = "plant"):
-        path = Path(fmu_path)
-        md, interface = preflight(path)
-        problems = check_mapping(md, mapping)
-        if problems:
-            raise mapping_problem(mapping, problems, path)
+        if isinstance(source, (str, Path)):
+            path = Path(source)
+            md, interface = preflight(path)
+            problems = check_mapping(md, mapping)
+            if problems:
+                raise mapping_problem(mapping, problems, path)
+            self.slave = FmuSlave(path, instance_name) if interface == "coSimulation" else \
+                MeSlave(path, instance_name, step_s=mapping.model_exchange_step_s)
+        else:
+            self.slave = source
+            path = Path(source.path)
+            problems = check_mapping(source.model_description, mapping)
+            if problems:
+                source.close()
+                raise mapping_problem(mapping, problems, path)
         self.mapping = mapping
         self.vehicle = vehicle
-        if interface == "coSimulation":
-            self.slave = FmuSlave(path, instance_name)
-        else:
-            self.slave = MeSlave(path, instance_name, step_s=mapping.model_exchange_step_s)
-        try:
-            values = dict(mapping.parameters)
-            values.update(start_values(mapping, eta0, nu0))
-            self.slave.initialize(0.0, values)
-            self._bind()
-        except BaseException:
-            self.slave.close()
-            raise
         self.eta = np.zeros(6)
         self.nu = np.zeros(6)
         self.quaternion = np.zeros(4)
         self.thrust_n = np.zeros(N_THRUSTER_SLOTS)
         self._commands = np.zeros(N_THRUSTER_SLOTS)
         self._previous_angles: np.ndarray | None = None
-        self.slave.read(self._outputs)
-        self._convert_outputs()
+        self._first_step_check = False
+        try:
+            values = dict(mapping.parameters)
+            values.update(start_values(mapping, eta0, nu0))
+            self.slave.initialize(0.0, values)
+            self._bind()
+            self.slave.read(self._outputs)
+            self._convert_outputs()
+            self.initial_state = settle_initial_state(mapping, eta0, nu0, self.eta, self.nu, path.name)
+        except BaseException:
+            self.slave.close()
+            raise
+        if self.initial_state.late_outputs:  # else the state is the plant's, as reported
+            self._start_from(self.initial_state.eta, self.initial_state.nu)
+            self._first_step_check = True
+
+    def _start_from(self, eta: np.ndarray, nu: np.ndarray) -> None:
+        """The t = 0 sample the settled initial state gives (the outputs stay as they were)."""
+        self.eta[:] = eta
+        self.nu[:] = nu
+        self.quaternion[:] = euler_to_quaternion(*eta[3:])
+        self._previous_angles = self.eta[3:].copy()
 
     def _bind(self) -> None:
         m = self.mapping
@@ -183,6 +209,11 @@ class MappedPlant:
         self.slave.do_step(time_s, step_s)
         self.slave.read(self._outputs)
         self._convert_outputs()
+        if self._first_step_check:  # late outputs: the first step must show the written start values
+            self._first_step_check = False
+            problem = check_first_step(self.initial_state, self.eta, self.nu, Path(self.slave.path).name)
+            if problem is not None:
+                raise FmuError(problem)
 
     def close(self) -> None:
         self.slave.close()

@@ -1,6 +1,7 @@
 """Plant mapping files: how a third-party FMU's own variables play the roles of the
 canonical plant interface (thruster inputs, an optional current input, NED position, attitude,
-body velocities; start values that carry the experiment's initial state; parameter overrides).
+body velocities; start values that carry the experiment's initial state, each role optional;
+parameter overrides). The same file maps an SSP system's connectors (`--ssp`).
 
 A mapping is TOML (docs/swapping-fmus.md has a full example). `load_mapping` reads and checks its
 structure (unknown keys, wrong types: ConfigError naming the key); `check_mapping` (in
@@ -30,11 +31,18 @@ DEFAULT_ME_STEP_S = 1e-3
 # The roles of the state, in [outputs] and [start]: (key, length, unit).
 STATE_ROLES = (("position", 3, "m"), ("euler", 3, "rad"), ("quaternion", 4, "1"),
                ("linear_velocity", 3, "m/s"), ("angular_velocity", 3, "rad/s"))
+# [start] has one more: the heading alone (yaw in the FMU's world frame), one variable.
+HEADING_ROLE = ("heading", 1, "rad")
+START_ROLES = STATE_ROLES + (HEADING_ROLE,)
+DEFAULT_START_TOLERANCE = 1e-6  # per state component, in m, rad, m/s, rad/s
+LATE_OUTPUT_POLICIES = ("start_values", "refuse")
+SSP_SCHEMES = ("gauss-seidel", "jacobi")
 _TABLES = ("plant", "inputs", "outputs", "start", "parameters")
-_PLANT_KEYS = ("name", "world_frame", "body_frame", "model_exchange_step_s")
+_PLANT_KEYS = ("name", "world_frame", "body_frame", "model_exchange_step_s", "ssp_scheme")
 _THRUSTER_KEYS = ("variables", "slots", "quantity", "scale", "offset", "unit")
 _OUTPUT_KEYS = tuple(r[0] for r in STATE_ROLES) + ("linear_velocity_frame", "angular_velocity_frame", "thrust")
-_START_KEYS = tuple(r[0] for r in STATE_ROLES)
+_START_OPTION_KEYS = ("accept_plant_initial_state", "tolerance", "late_outputs")
+_START_KEYS = tuple(r[0] for r in START_ROLES) + _START_OPTION_KEYS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +64,16 @@ class ThrusterInputs:
 
 
 @dataclasses.dataclass(frozen=True)
+class StartPolicy:
+    """How the master holds the plant's state after initialization to the experiment's
+    initial state ([start] of the mapping; `mapping_start` applies it)."""
+
+    accept_plant_initial_state: bool = False  # True: warn and start from the plant's state
+    tolerance: float = DEFAULT_START_TOLERANCE  # per component, m, rad, m/s, rad/s
+    late_outputs: str = "start_values"  # outputs that miss the written start values: use those, or refuse
+
+
+@dataclasses.dataclass(frozen=True)
 class PlantMapping:
     name: str
     origin: str
@@ -67,13 +85,16 @@ class PlantMapping:
     linear_velocity_frame: str = "body"
     angular_velocity_frame: str = "body"
     thrust_outputs: tuple[str, ...] | None = None  # N, one per thruster variable
-    start: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
+    start: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)  # START_ROLES keys, all optional
+    start_policy: StartPolicy = StartPolicy()
     parameters: dict[str, float | int | bool] = dataclasses.field(default_factory=dict)
     model_exchange_step_s: float = DEFAULT_ME_STEP_S
+    ssp_scheme: str = "gauss-seidel"  # an SSP system's co-simulation scheme (`--ssp` only)
     builtin: bool = False
 
     def missing_roles(self) -> list[str]:
-        """Required roles the file does not map (each a problem for `fmu check`)."""
+        """Required roles the file does not map (each a problem for `fmu check`). Every
+        [start] role is optional: what is not mapped starts where the FMU starts."""
         missing = []
         if self.thrusters is None:
             missing.append("inputs.thrusters")
@@ -82,12 +103,16 @@ class PlantMapping:
                 missing.append(f"outputs.{role}")
         if "euler" not in self.outputs and "quaternion" not in self.outputs:
             missing.append("outputs.euler or outputs.quaternion")
-        for role in ("position", "linear_velocity", "angular_velocity"):
-            if role not in self.start:
-                missing.append(f"start.{role}")
-        if "euler" not in self.start and "quaternion" not in self.start:
-            missing.append("start.euler or start.quaternion")
         return missing
+
+    def unmapped_start_roles(self) -> list[str]:
+        """The [start] roles the file leaves to the FMU (position, attitude, velocities)."""
+        unmapped = [f"start.{role}" for role in ("position",) if role not in self.start]
+        attitude = [r for r in ("euler", "quaternion") if r in self.start]
+        if not attitude:
+            unmapped.append("start.euler" if "heading" not in self.start else "start.euler (roll, pitch)")
+        unmapped += [f"start.{role}" for role in ("linear_velocity", "angular_velocity") if role not in self.start]
+        return unmapped
 
     def require_complete(self) -> None:
         missing = self.missing_roles()
@@ -178,6 +203,29 @@ def _state_roles(table: Any, allowed: tuple[str, ...], prefix: str, origin: str)
     return {key: _names(table[key], prefix + key, origin, lengths[key]) for key in lengths if key in table}
 
 
+def _start(table: Any, origin: str) -> tuple[dict[str, tuple[str, ...]], StartPolicy]:
+    """[start]: the state roles, `heading = "VAR"`, and the policy keys."""
+    roles = _state_roles(table, _START_KEYS, "start.", origin)
+    if "heading" in table:
+        heading = table["heading"]
+        if not isinstance(heading, str) or not heading:
+            raise ConfigError(f"{origin}: 'start.heading' must be one FMU variable name (a string), "
+                              f"got {heading!r}")
+        clash = [r for r in ("euler", "quaternion") if r in roles]
+        if clash:
+            raise ConfigError(f"{origin}: 'start.heading' and 'start.{clash[0]}' both set the yaw; "
+                              "map one of them")
+        roles["heading"] = (heading,)
+    accept = table.get("accept_plant_initial_state", False)
+    if not isinstance(accept, bool):
+        raise ConfigError(f"{origin}: 'start.accept_plant_initial_state' must be true or false, got {accept!r}")
+    tolerance = _number(table.get("tolerance", DEFAULT_START_TOLERANCE), "start.tolerance", origin)
+    if tolerance <= 0:
+        raise ConfigError(f"{origin}: 'start.tolerance' must be positive, got {tolerance}")
+    late = _choice(table.get("late_outputs", "start_values"), LATE_OUTPUT_POLICIES, "start.late_outputs", origin)
+    return roles, StartPolicy(accept_plant_initial_state=accept, tolerance=tolerance, late_outputs=late)
+
+
 def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
     _unknown(data, _TABLES, "", origin)
     plant = data.get("plant", {})
@@ -205,6 +253,7 @@ def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
     if "thrust" in outputs_table:
         count = len(thrusters.variables) if thrusters else None
         thrust = _names(outputs_table["thrust"], "outputs.thrust", origin, count)
+    start, policy = _start(data.get("start", {}), origin)
     parameters = data.get("parameters", {})
     if not isinstance(parameters, dict):
         raise ConfigError(f"{origin}: '[parameters]' must be a table of FMU variable = value")
@@ -224,9 +273,11 @@ def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
         angular_velocity_frame=_choice(outputs_table.get("angular_velocity_frame", "body"), ANGULAR_VELOCITY_FRAMES,
                                        "outputs.angular_velocity_frame", origin),
         thrust_outputs=thrust,
-        start=_state_roles(data.get("start", {}), _START_KEYS, "start.", origin),
+        start=start,
+        start_policy=policy,
         parameters=dict(parameters),
         model_exchange_step_s=me_step,
+        ssp_scheme=_choice(plant.get("ssp_scheme", "gauss-seidel"), SSP_SCHEMES, "plant.ssp_scheme", origin),
     )
 
 

@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import difflib
 
-from .mapping import STATE_ROLES, PlantMapping
+from .mapping import START_ROLES, PlantMapping
 
 _REAL = ("Real", "Float64")
 _UNSPECIFIED_UNITS = ("", "1", "dimensionless", "-")
-_ROLE_UNITS = {key: unit for key, _, unit in STATE_ROLES}
+_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES}
 
 
 def _unit(variable) -> str:
@@ -113,7 +113,8 @@ def check_mapping(md, mapping: PlantMapping) -> list[str]:
             checker.check(f"outputs.thrust[{i}]", name, "output", "N")
     for role, names in mapping.start.items():
         for i, name in enumerate(names):
-            checker.check(f"start.{role}[{i}]", name, "start", _ROLE_UNITS[role])
+            checker.check(f"start.{role}" if role == "heading" else f"start.{role}[{i}]", name, "start",
+                          _ROLE_UNITS[role])
     for name, value in mapping.parameters.items():
         checker.parameter(name, value)
     return checker.problems

@@ -52,6 +52,32 @@ def read_description(path: str | Path):
     return md
 
 
+def run_validation_problems(path: str | Path) -> list[str]:
+    """What fmpy's reader refuses when it loads the FMU to run it (`FmuSlave`: the XML schema
+    and the checks `read_model_description` makes by default), one line each."""
+    from fmpy import read_model_description
+    from fmpy.model_description import ValidationError
+
+    try:
+        read_model_description(str(path), validate=True)
+    except ValidationError as exc:
+        return [str(p) for p in exc.problems]
+    except Exception as exc:  # fmpy raises bare Exceptions for schema failures
+        return [str(exc).replace("\n", " ")]
+    return []
+
+
+def validation_findings(path: str | Path) -> tuple[list[str], list[str]]:
+    """(errors, warnings) of fmpy's validator: errors are what a run refuses
+    (`run_validation_problems`), warnings the validator's further findings (variable names,
+    the model structure, paths), which do not stop a run."""
+    from fmpy.validation import validate_fmu
+
+    errors = run_validation_problems(path)
+    warnings = [str(p) for p in validate_fmu(str(path)) if str(p) not in errors]
+    return errors, warnings
+
+
 def _fmi_version(xml: bytes) -> str | None:
     """The fmiVersion attribute, read before fmpy parses the file by that version's schema."""
     import xml.etree.ElementTree as ElementTree
@@ -119,8 +145,10 @@ def binary_problems(path: str | Path, md, interface: str) -> list[str]:
     return []
 
 
-def preflight(path: str | Path):
-    """(modelDescription, interface) of a runnable FMU, or FmuError with the first problem."""
+def preflight(path: str | Path, validate: bool = False):
+    """(modelDescription, interface) of a runnable FMU, or FmuError with the first problem.
+    `validate`: also what fmpy's reader refuses when the FMU is loaded to run
+    (`run_validation_problems`), so a check before any process starts says it."""
     from .me_slave import event_indicator_count
 
     md = read_description(path)
@@ -131,4 +159,10 @@ def preflight(path: str | Path):
     problems = binary_problems(path, md, interface)
     if problems:
         raise FmuError(problems[0])
+    if validate:
+        problems = run_validation_problems(path)
+        if problems:
+            raise FmuError(f"{Path(path).name}: invalid modelDescription.xml: {problems[0]}"
+                           + (f" ({len(problems) - 1} more: run 'sqs-cosim fmu check {path}')" if len(problems) > 1
+                              else ""))
     return md, interface

@@ -19,12 +19,14 @@ INTERNAL_STEP_S = 1e-3
 
 
 class VehicleRk4:
-    """NED/FRD state [eta; nu], thrust per thruster in N, current in NED, RK4 substeps."""
+    """NED/FRD state [eta; nu], thrust per thruster in N (or the generalized force `tau`
+    itself, when set), current in NED, RK4 substeps. `params`: default, the default vehicle."""
 
-    def __init__(self) -> None:
-        self.params = load_vehicle()
+    def __init__(self, params=None) -> None:
+        self.params = params if params is not None else load_vehicle()
         self.state = np.zeros(12)
         self.thrust_n = np.zeros(8)
+        self.tau = None  # 6 forces and moments (N, N.m) in place of the thrusters' through the configuration
         self.current_ned = np.zeros(3)
 
     def _rk4(self, tau: np.ndarray, dt: float) -> None:
@@ -37,7 +39,7 @@ class VehicleRk4:
         self.state = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
     def advance(self, step_s: float) -> None:
-        tau = self.params.configuration @ self.thrust_n
+        tau = self.params.configuration @ self.thrust_n if self.tau is None else np.asarray(self.tau, dtype=float)
         h = INTERNAL_STEP_S
         n_full, rest = split_step(step_s, h)
         for _ in range(n_full):
