@@ -131,7 +131,7 @@ def dask_cluster(folder: Path, workers: int):
     started = []
     try:
         scheduler = subprocess.Popen(
-            _dask_command("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+            _dask_command("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--dashboard-address", "127.0.0.1:0",
                           "--scheduler-file", str(scheduler_file)),
             stdout=subprocess.DEVNULL, stderr=open(logs / "scheduler.log", "w"), start_new_session=True, cwd=folder)
         started.append(scheduler)

@@ -5,8 +5,10 @@ The parts, each with one job:
 
 - `keys`: the 'table.key' paths a sweep sets in an experiment file's TOML dict;
 - `spec`: the sweep file ([sweep], [[sweep.grid]], [[sweep.random]]) read and checked;
-- `cases`: the cases resolved and checked by the experiment's own validation, each with the
-  id that is a hash of its resolved experiment, before any case runs;
+- `expand`: its cases, the product of the grids times the draws (a random stream per case);
+- `cases`: each case resolved and checked by the experiment's own validation, with the id
+  that is a hash of its resolved experiment, before any case runs;
+- `tomlwrite`: a resolved experiment written back as a TOML file (to run it again);
 - `files`: the vehicle, FMU and mapping files that travel with each task;
 - `task`: what a worker process runs for one case (the in-process run, in a temp folder);
 - `cluster`: the Dask client, on an embedded LocalCluster or an existing scheduler;

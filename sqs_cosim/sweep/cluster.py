@@ -54,10 +54,12 @@ def dask_client(options: ClusterOptions, max_workers: int | None = None) -> Iter
         workers = options.workers or default_workers()
         if max_workers is not None:
             workers = max(1, min(workers, max_workers))
-        # No dashboard (nothing listens but the scheduler and workers, on loopback) and only
+        # Everything on loopback; no dashboard, and the scheduler's HTTP routes (health,
+        # metrics) on a free port rather than 8787, which another cluster may hold; only
         # Dask's errors on stderr, under our progress bar.
         cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                            host="127.0.0.1", dashboard_address=None,
+                                           scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                                            silence_logs=logging.ERROR)
         try:
             with distributed.Client(cluster) as client:
@@ -65,6 +67,13 @@ def dask_client(options: ClusterOptions, max_workers: int | None = None) -> Iter
         finally:
             cluster.close()
         return
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        parse_host_port(parse_address(options.scheduler)[1])
+    except ValueError as exc:
+        raise ClusterError(f"--scheduler {options.scheduler}: not a scheduler address ({exc}); "
+                           "expected e.g. tcp://HOST:8786") from None
     try:
         client = distributed.Client(options.scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
     except (OSError, TimeoutError, ValueError) as exc:

@@ -6,6 +6,7 @@ out (cases.csv has them)."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -88,7 +89,7 @@ def plot_random(rows: list[dict[str, Any]], random_keys: Sequence[str], grid_key
         if row.get("complete") is True and finite(row.get(FIGURE)):
             groups.setdefault(_label([(key, row[key]) for key in grid_keys]), []).append(row)
     panels = len(random_keys) + 1
-    fig, axes = plt.subplots(1, panels, figsize=(5 * panels, 4.5), squeeze=False)
+    fig, axes = plt.subplots(1, panels, figsize=(max(10, 5 * panels), 5), squeeze=False)
     errors = [row[FIGURE] for group in groups.values() for row in group]
     for ax, key in zip(axes[0], random_keys):
         for label, group in groups.items():
@@ -99,18 +100,22 @@ def plot_random(rows: list[dict[str, Any]], random_keys: Sequence[str], grid_key
         ax.grid(True, which="both", alpha=0.3)
     ax = axes[0][-1]
     if errors:
-        positive = min(errors) > 0
-        bins = (np.geomspace(min(errors), max(errors), 20) if positive and max(errors) > min(errors) else 20)
+        # Log bins when the errors span more than a decade, linear ones otherwise.
+        wide = min(errors) > 0 and max(errors) > 10 * min(errors)
+        count = int(np.clip(2 * math.sqrt(len(errors) / max(1, len(groups))), 5, 20))
+        spacing = np.geomspace if wide else np.linspace  # one set of edges for every histogram
+        bins = spacing(min(errors), max(errors), count + 1) if max(errors) > min(errors) else count
         for label, group in groups.items():
-            ax.hist([row[FIGURE] for row in group], bins=bins, histtype="step", label=label)
-        if positive:
+            ax.hist([row[FIGURE] for row in group], bins=bins, histtype="step", linewidth=1.5, label=label)
+        if wide:
             ax.set_xscale("log")
     ax.set_xlabel(Y_LABEL)
     ax.set_ylabel("cases")
     ax.set_title("distribution over the random draws")
-    if groups:
-        ax.legend(fontsize=8)
-    fig.tight_layout()
+    if groups:  # one legend for all panels, under them: the labels can be long
+        handles, labels = ax.get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", ncol=min(2, len(labels)), fontsize=8)
+    fig.tight_layout(rect=(0, min(0.5, 0.05 * math.ceil(len(groups) / 2)), 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -122,10 +127,11 @@ def plot_sweep(rows: list[dict[str, Any]], grid: Sequence[tuple[str, Sequence[An
     if not any(row.get("complete") is True for row in rows):
         return []
     paths = []
-    keys = [key for key, _ in grid]
+    # A one-value axis is a fixed setting: no plot of its own, and not in the lines' labels.
+    keys = [key for key, values in grid if len(values) > 1]
     for key, values in grid:
         if len(values) < 2:
-            continue  # a one-value axis is a fixed setting, not an axis
+            continue
         others = [k for k in keys if k != key]
         paths.append(plot_grid_axis(rows, key, values, others, out_dir / f"rms_vs_{key}.png"))
     if random_keys:

@@ -4,6 +4,7 @@ and at the end cases.csv in the sweep's order, the plots and sweep.json."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import platform
@@ -69,19 +70,19 @@ def prepare(sweep_file: Path) -> tuple[Sweep, list[Case]]:
 
 def run_sweep(sweep: Sweep, cases: list[Case], out_dir: Path, cluster: ClusterOptions, *, keep_results: bool = False,
               resume: bool = False, progress: bool | None = None) -> SweepReport:
-    """Run the prepared sweep into out_dir (cases.csv, sweep.json, plots; cases/<id>/ kept)."""
+    """Run the prepared sweep into out_dir (cases.csv, sweep.json, plots; cases/<id>/ kept).
+    Nothing is written before the cluster is up: a refused --out or an unreachable
+    scheduler leaves no files behind."""
     start = time.perf_counter()
     table = CasesTable(out_dir, sweep.keys)
     done = table.open(resume)  # refuses an existing cases.csv without --resume, before any case
     to_run = [case for case in cases if case.id not in done]
     failed_before = sum(table.rows[case.id]["complete"] != "true" for case in cases if case.id in done)
-    out_dir.mkdir(parents=True, exist_ok=True)
     record: dict[str, Any] = {
         "status": "running", "sweep": sweep.description(), "versions": _versions(),
         "cluster": {"kind": "existing" if cluster.scheduler else "local", "scheduler": cluster.scheduler},
         "timing": {"started_utc": _now()}, "cases": len(cases), "skipped": len(cases) - len(to_run),
     }
-    write_sweep_json(out_dir, record)
     failed: list[tuple[str, str]] = []
     task_s = 0.0
 
@@ -92,32 +93,33 @@ def run_sweep(sweep: Sweep, cases: list[Case], out_dir: Path, cluster: ClusterOp
         if not result.complete:
             failed.append((case.id, str(result.figures.get("reason"))))
 
-    cluster_s = run_s = 0.0
-    try:
-        if to_run:
-            connect = time.perf_counter()
-            with dask_client(cluster, max_workers=len(to_run)) as client:
-                identities = worker_identities(client)
-                record["cluster"].update(scheduler=client.scheduler.address, workers=identities)
-                cluster_s = time.perf_counter() - connect
-                began = time.perf_counter()
+    connect = time.perf_counter()
+    with dask_client(cluster, max_workers=len(to_run)) if to_run else contextlib.nullcontext() as client:
+        cluster_s = time.perf_counter() - connect
+        if client is not None:
+            record["cluster"].update(scheduler=client.scheduler.address, workers=worker_identities(client))
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_sweep_json(out_dir, record)
+        began = time.perf_counter()
+        try:
+            if client is not None:
                 run_cases(client, to_run, keep_dir=out_dir / CASES_DIR if keep_results else None,
                           plots=keep_results, timeout_s=sweep.timeout_s, progress=progress, desc="sweep",
                           on_result=on_result)
-                run_s = time.perf_counter() - began
-        record["status"] = "finished"
-    except BaseException:
-        record["status"] = "interrupted"
-        raise
-    finally:
-        if table.rows:
-            table.rewrite_in_order([case.id for case in cases])
-        ran = len(to_run) if record["status"] == "finished" else len(table.rows) - len(done)
-        record.update(ran=ran, failed=len(failed), failures=[{"case": i, "reason": r} for i, r in failed])
-        record["timing"].update(
-            finished_utc=_now(), wall_s=time.perf_counter() - start, cluster_start_s=cluster_s, cases_s=run_s,
-            per_case_s=run_s / ran if ran else None, task_s_total=task_s)
-        write_sweep_json(out_dir, record)
+            record["status"] = "finished"
+        except BaseException:
+            record["status"] = "interrupted"
+            raise
+        finally:
+            run_s = time.perf_counter() - began
+            if table.rows:
+                table.rewrite_in_order([case.id for case in cases])
+            ran = len(table.rows) - len(done)
+            record.update(ran=ran, failed=len(failed), failures=[{"case": i, "reason": r} for i, r in failed])
+            record["timing"].update(
+                finished_utc=_now(), wall_s=time.perf_counter() - start, cluster_start_s=cluster_s if client else 0.0,
+                cases_s=run_s, per_case_s=run_s / ran if ran else None, task_s_total=task_s)
+            write_sweep_json(out_dir, record)
     if table.rows:
         rows = read_cases(table.path)
         plot_sweep(rows, [(a.key.text, a.values) for a in sweep.grid], [r.key.text for r in sweep.random], out_dir)
