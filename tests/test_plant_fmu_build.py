@@ -2,20 +2,24 @@
 
 from __future__ import annotations
 
+import datetime
+import math
 import re
 import shutil
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 import fmpy
+import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from conftest import copy_c_sources
-from sqs_cosim import cbuild
+from sqs_cosim import __version__, cbuild
 from sqs_cosim.errors import FmuBuildError
 from sqs_cosim.plant.build import (
     STAMP_NAME,
@@ -100,7 +104,79 @@ def test_every_variable_matches_the_table(plant_fmus, version):
     assert md.coSimulation.modelIdentifier == "sqs_plant"
     assert md.coSimulation.canHandleVariableCommunicationStepSize
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
-    assert md.defaultExperiment.stopTime == "30" and md.defaultExperiment.stepSize == "0.01"
+    assert md.defaultExperiment.stopTime == "10" and md.defaultExperiment.stepSize == "0.01"
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_the_description_says_who_what_when_and_how_to_show_it(plant_fmus, version):
+    md = read_model_description(str(plant_fmus[version]))
+    assert md.author == "the sqs-cosim authors" and md.version == __version__
+    assert md.copyright == "Copyright (c) 2026 the sqs-cosim authors"
+    assert md.license.startswith("MIT")
+    datetime.datetime.strptime(md.generationDateAndTime, "%Y-%m-%dT%H:%M:%SZ")  # xs:dateTime, UTC
+    by_name = {v.name: v for v in md.modelVariables}
+    for k in range(1, 9):  # the commands' range, as the model clamps them
+        assert (float(by_name[f"thruster_cmd_{k}"].min), float(by_name[f"thruster_cmd_{k}"].max)) == (-1.0, 1.0)
+    units = {u.name: u for u in md.unitDefinitions}
+    for unit, shown in (("rad", "deg"), ("rad/s", "deg/s")):
+        [display] = units[unit].displayUnits
+        assert display.name == shown and display.factor == pytest.approx(180 / math.pi, rel=1e-15)
+    for name in ("phi", "theta", "psi", "phi0", "psi0"):
+        assert by_name[name].displayUnit == "deg", name
+    assert by_name["r"].displayUnit == "deg/s" and by_name["x"].displayUnit is None
+    if version == 3:
+        assert float(md.coSimulation.fixedInternalStepSize) == 1e-3  # the internal_step parameter's default
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_archive_members_have_normal_permissions_and_the_license(plant_fmus, version):
+    with zipfile.ZipFile(plant_fmus[version]) as fmu:
+        modes = {item.filename: (item.external_attr >> 16) & 0o777 for item in fmu.infolist()}
+        license_text = fmu.read("documentation/licenses/license.txt").decode()
+    binary = f"binaries/{binary_dirs()[version]}/sqs_plant.so"
+    assert modes.pop(binary) == 0o755
+    assert set(modes.values()) == {0o644}, modes
+    assert license_text == (REPO / "LICENSE").read_text()
+    assert "Copyright (c) 2026 the sqs-cosim authors" in license_text and license_text.startswith("MIT License")
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_the_fmu_ships_its_reference_result_as_the_reference_fmus_do(plant_fmus, version, tmp_path):
+    """FMI-LS-REF: extra/org.fmi-standard.fmi-ls-ref/ holds the manifest and the result it names:
+    every output over the default experiment, which fmpy reads and reproduces."""
+    from fmpy import simulate_fmu
+    from fmpy.util import read_csv
+
+    ref = "extra/org.fmi-standard.fmi-ls-ref"
+    with zipfile.ZipFile(plant_fmus[version]) as fmu:
+        manifest = ElementTree.fromstring(fmu.read(f"{ref}/fmi-ls-manifest.xml"))
+        ns = "{http://fmi-standard.org/fmi-ls-manifest}"
+        assert manifest.tag == "fmiReferences"
+        assert manifest.get(f"{ns}fmi-ls-name") == "org.fmi-standard.fmi-ls-ref"
+        assert manifest.get(f"{ns}fmi-ls-version")
+        [related] = manifest.findall("Related")
+        assert (related.get("type"), related.get("role")) == ("text/csv", "result")
+        (tmp_path / "ref.csv").write_bytes(fmu.read(f"{ref}/{related.get('source')}"))
+    reference = read_csv(str(tmp_path / "ref.csv"))
+    md = read_model_description(str(plant_fmus[version]))
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    assert list(reference.dtype.names) == ["time"] + outputs
+    assert reference["time"][0] == 0.0 and reference["time"][-1] == 10.0 and reference.size == 1001
+    assert reference["z"][-1] < -0.1  # buoyant (B > W), it rises
+    again = simulate_fmu(str(plant_fmus[version]), output=outputs, output_interval=0.01)  # the default experiment's step
+    np.testing.assert_allclose(again["time"], reference["time"], atol=1e-12)
+    for name in outputs:
+        np.testing.assert_allclose(again[name], reference[name], rtol=0, atol=1e-12, err_msg=name)
+
+
+@pytest.mark.slow  # builds both FMUs twice
+def test_source_date_epoch_makes_the_build_reproducible(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225600")  # 2026-01-01T00:00:00Z
+    first = build_plant_fmus(tmp_path / "a", force=True)
+    second = build_plant_fmus(tmp_path / "b", force=True)
+    for version in VERSIONS:
+        assert first[version].read_bytes() == second[version].read_bytes()
+        assert read_model_description(str(first[version])).generationDateAndTime == "2026-01-01T00:00:00Z"
 
 
 def _header_function_names(version: int) -> set[str]:

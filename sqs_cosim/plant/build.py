@@ -5,6 +5,13 @@ stamp (sha256 of the C sources, the generator output and the vehicle TOML) chang
 FMUs are built in a temporary directory inside the build directory and then moved into
 place with os.replace, under a lock file, so a concurrent or interrupted build never leaves
 a half-written FMU; the stamp is written last.
+
+Building needs Linux (gcc, a shared library for binaries/<linux platform>). Each FMU holds
+its modelDescription.xml (dated: SOURCE_DATE_EPOCH if set, else the build's time), the
+binary, the C sources, the license (documentation/licenses/license.txt) and, under
+extra/org.fmi-standard.fmi-ls-ref/, the reference result of its default experiment computed
+by that binary (`reference.default_experiment_result`). Members are written 0644 (the binary
+0755) whatever the umask.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import os
 import platform
 import shutil
 import tempfile
+import time
 import zipfile
 from importlib import resources
 from pathlib import Path
@@ -21,7 +29,17 @@ from pathlib import Path
 from ..cbuild import COMMON_CFLAGS, build_lock, run_gcc
 from ..errors import FmuBuildError
 from ..vehicle.params import default_vehicle_path, load_vehicle
-from .generate import C_SOURCES, COMPILE_UNITS, GENERATED_C, MODEL_IDENTIFIER, generate_files
+from .generate import (
+    C_SOURCES,
+    COMPILE_UNITS,
+    COPYRIGHT,
+    GENERATED_C,
+    LICENSE_MEMBER,
+    LS_REF_DIR,
+    MODEL_IDENTIFIER,
+    REFERENCE_RESULT,
+    generate_files,
+)
 
 FMU_NAMES = {2: "sqs_plant_fmi2.fmu", 3: "sqs_plant_fmi3.fmu"}
 STAMP_NAME = "sqs_plant.stamp"
@@ -100,6 +118,7 @@ def _stamp(src: Path, toml: Path, generated: dict[str, str]) -> str:
     for name in sorted(generated):
         digest.update(name.encode() + b"\0" + generated[name].encode() + b"\0")
     digest.update(toml.read_bytes())
+    digest.update(license_text().encode())
     digest.update(" ".join(CFLAGS).encode())
     return digest.hexdigest()
 
@@ -119,20 +138,74 @@ def _compile(fmi_version: int, src: Path, gen: Path, output: Path) -> None:
             f"the FMI {fmi_version} plant FMU", FmuBuildError)
 
 
+def license_text() -> str:
+    """The repository's LICENSE (a checkout), else the installed distribution's, else the
+    license's one-line notice."""
+    checkout = _package_root() / "LICENSE"
+    if checkout.is_file():
+        return checkout.read_text(encoding="utf-8")
+    try:
+        from importlib.metadata import distribution
+
+        for file in distribution("sqs-cosim").files or ():
+            if file.name in ("LICENSE", "LICENSE.txt"):
+                return file.read_text(encoding="utf-8")
+    except Exception:  # no metadata (a source tree without an install): the notice below
+        pass
+    return f"MIT License\n\n{COPYRIGHT}\n"
+
+
+def generation_time() -> tuple[str, tuple[int, int, int, int, int, int]]:
+    """(xs:dateTime, zip date_time) of this build: SOURCE_DATE_EPOCH if set (reproducible
+    builds), else now; UTC."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    moment = time.gmtime(int(epoch) if epoch and epoch.isdigit() else None)
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", moment), tuple(max(v, 0) for v in moment[:6])
+
+
+def _member(fmu: zipfile.ZipFile, name: str, data: bytes, date_time, executable: bool = False) -> None:
+    """One archive member with normal permissions (0644, the binary 0755), whatever the umask."""
+    info = zipfile.ZipInfo(name, date_time=(max(date_time[0], 1980),) + tuple(date_time[1:]))
+    info.create_system = 3  # Unix: the mode below is what unzip applies
+    info.external_attr = ((0o100755 if executable else 0o100644) & 0xFFFF) << 16
+    info.compress_type = zipfile.ZIP_DEFLATED
+    fmu.writestr(info, data)
+
+
 def _write_fmu(fmi_version: int, src: Path, gen: Path, generated: dict[str, str], binary: Path,
-               fmu_path: Path) -> None:
+               fmu_path: Path, date_time, extra: dict[str, str] | None = None) -> None:
     platform_dir = binary_dirs()[fmi_version]
     with zipfile.ZipFile(fmu_path, "w", zipfile.ZIP_DEFLATED) as fmu:
-        fmu.writestr("modelDescription.xml", generated[f"modelDescription_fmi{fmi_version}.xml"])
-        fmu.write(binary, f"binaries/{platform_dir}/{MODEL_IDENTIFIER}.so")
+        _member(fmu, "modelDescription.xml", generated[f"modelDescription_fmi{fmi_version}.xml"].encode(), date_time)
+        _member(fmu, f"binaries/{platform_dir}/{MODEL_IDENTIFIER}.so", binary.read_bytes(), date_time,
+                executable=True)
         for name in C_SOURCES:
             if name.endswith(".c") and name not in COMPILE_UNITS[fmi_version]:
                 continue  # each FMU ships the C files it is built from (its own wrapper only)
-            fmu.write(src / name, f"sources/{name}")
+            _member(fmu, f"sources/{name}", (src / name).read_bytes(), date_time)
         for name in GENERATED_C:
-            fmu.write(gen / name, f"sources/{name}")
+            _member(fmu, f"sources/{name}", (gen / name).read_bytes(), date_time)
         if fmi_version == 3:
-            fmu.writestr("sources/buildDescription.xml", generated["buildDescription_fmi3.xml"])
+            _member(fmu, "sources/buildDescription.xml", generated["buildDescription_fmi3.xml"].encode(), date_time)
+        _member(fmu, LICENSE_MEMBER, license_text().encode(), date_time)
+        for name, text in (extra or {}).items():
+            _member(fmu, f"{LS_REF_DIR}/{name}", text.encode(), date_time)
+
+
+def _write_fmu_with_reference(fmi_version: int, src: Path, gen: Path, generated: dict[str, str],
+                              binary: Path, fmu_path: Path, date_time) -> None:
+    """The FMU, then its default experiment run by its own binary, then the FMU again with
+    that result and its FMI-LS-REF manifest under extra/."""
+    from .reference import default_experiment_result
+
+    _write_fmu(fmi_version, src, gen, generated, binary, fmu_path, date_time)
+    try:
+        result = default_experiment_result(fmu_path)
+    except Exception as exc:  # the binary just built does not run: a build error, not a traceback
+        raise FmuBuildError(f"the FMI {fmi_version} plant FMU built but its default experiment failed: {exc}") \
+            from None
+    _write_fmu(fmi_version, src, gen, generated, binary, fmu_path, date_time,
+               extra={"fmi-ls-manifest.xml": generated["fmi-ls-manifest.xml"], REFERENCE_RESULT: result})
 
 
 def build_plant_fmus(build_dir: str | Path | None = None, force: bool = False,
@@ -160,13 +233,15 @@ def build_plant_fmus(build_dir: str | Path | None = None, force: bool = False,
             work = Path(tmp)
             gen = work / GENERATED_DIR_NAME
             gen.mkdir()
+            when, date_time = generation_time()
+            generated = generate_files(src, load_vehicle(toml), generated_at=when)  # the stamp's, dated
             for name, text in generated.items():
                 (gen / name).write_text(text, encoding="utf-8")
             for version in FMU_NAMES:
                 binary = work / f"fmi{version}" / f"{MODEL_IDENTIFIER}.so"
                 binary.parent.mkdir()
                 _compile(version, src, gen, binary)
-                _write_fmu(version, src, gen, generated, binary, work / FMU_NAMES[version])
+                _write_fmu_with_reference(version, src, gen, generated, binary, work / FMU_NAMES[version], date_time)
             (out / STAMP_NAME).unlink(missing_ok=True)  # stale until everything is in place
             for version, name in FMU_NAMES.items():
                 os.replace(work / name, paths[version])

@@ -5,7 +5,12 @@ Everything here is derived from the one table, `plant_variables(load_vehicle(...
 * ``plant_vars.h`` / ``plant_vars.c``: the value-reference enum (``VR_<name>``), counts,
   name / causality / type / start of every variable (so C defaults are never copied by hand),
   the GUID (FMI 2) = instantiation token (FMI 3) and ``PLANT_PITCH_SINGULARITY_MARGIN_RAD``;
-* ``modelDescription_fmi2.xml`` and ``modelDescription_fmi3.xml``.
+* ``modelDescription_fmi2.xml`` and ``modelDescription_fmi3.xml``: with author, version,
+  copyright and license, min/max on the thruster commands, display units in degrees for the
+  angles (and their rates), FMI 3's fixedInternalStepSize, and the generation date when
+  `build.py` passes one (it is left out of what the build stamp hashes);
+* the FMI-LS-REF manifest (``fmi-ls-manifest.xml``) that names the reference result
+  `build.py` computes (`REFERENCE_RESULT`).
 
 The GUID is a UUID derived (uuid5 over a sha256) from the C sources and the table, so a changed
 model, vehicle file or generator gets a new GUID. Files are returned as text, which `build.py`
@@ -20,13 +25,14 @@ import uuid
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from .. import __version__
 from ..vehicle.kinematics import PITCH_SINGULARITY_MARGIN_RAD
 from ..vehicle.params import VehicleParams, load_vehicle
-from .variables import UNITS, PlantVariable, plant_variables
+from .variables import DEFAULT_INTERNAL_STEP_S, UNITS, PlantVariable, plant_variables
 
 MODEL_IDENTIFIER = "sqs_plant"
 MODEL_NAME = "sqs_plant"
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 # Hand-written C sources (in the plant source directory) that make up the model.
 # The model (plant_model), the FMI instance layer both APIs share (fmi_instance) and the
 # API wrappers (fmi2_plant, fmi3_plant).
@@ -44,7 +50,22 @@ LOG_CATEGORIES = (
     ("logStatusError", "calls that return an error (bad input, bad parameter, wrong state)"),
     ("logAll", "every message of the categories above"),
 )
-DEFAULT_EXPERIMENT = {"startTime": "0", "stopTime": "30", "stepSize": "0.01"}
+DEFAULT_EXPERIMENT = {"startTime": "0", "stopTime": "10", "stepSize": "0.01"}  # also the reference result's
+AUTHOR = "the sqs-cosim authors"
+COPYRIGHT = "Copyright (c) 2026 the sqs-cosim authors"
+LICENSE = "MIT; see documentation/licenses/license.txt"
+LICENSE_MEMBER = "documentation/licenses/license.txt"
+# FMI-LS-REF (the layered standard for files related to an FMU, as the Reference-FMUs ship
+# them): the manifest and the output of the default experiment, under extra/<its name>/.
+LS_REF_NAME = "org.fmi-standard.fmi-ls-ref"
+LS_REF_VERSION = "1.0.0-alpha.1"
+LS_REF_DIR = f"extra/{LS_REF_NAME}"
+REFERENCE_RESULT = f"{MODEL_NAME}_out.csv"
+# Display units: angles (and their rates) shown in degrees; value = factor x SI value.
+DEGREES_PER_RADIAN = 180.0 / math.pi
+DISPLAY_UNITS = {"rad": "deg", "rad/s": "deg/s", "rad/s2": "deg/s2"}
+# Inputs bounded by the model: the thruster commands (clamped to this range inside doStep).
+COMMAND_RANGE = (-1.0, 1.0)
 # The independent variable, not a row of the table: value reference 0 in both FMI versions.
 TIME_NAME, TIME_VR = "time", 0
 _UUID_NAMESPACE = uuid.UUID("6f1f6c1e-4d0b-5b8e-9a57-5c2f3d9a0e11")  # fixed, project-specific
@@ -174,7 +195,11 @@ def _units_xml(variables: tuple[PlantVariable, ...]) -> list[str]:
         exponents = UNITS[unit]
         if exponents:
             attrs = " ".join(f'{base}="{exp}"' for base, exp in exponents.items())
-            lines += [f"    <Unit name={quoteattr(unit)}>", f"      <BaseUnit {attrs}/>", "    </Unit>"]
+            lines += [f"    <Unit name={quoteattr(unit)}>", f"      <BaseUnit {attrs}/>"]
+            if unit in DISPLAY_UNITS:
+                lines.append(f"      <DisplayUnit name={quoteattr(DISPLAY_UNITS[unit])}"
+                             f" factor=\"{DEGREES_PER_RADIAN!r}\"/>")
+            lines.append("    </Unit>")
         else:
             lines.append(f"    <Unit name={quoteattr(unit)}/>")
     lines.append("  </UnitDefinitions>")
@@ -192,17 +217,35 @@ def _default_experiment_xml() -> str:
     return "  <DefaultExperiment " + " ".join(f'{k}="{v}"' for k, v in DEFAULT_EXPERIMENT.items()) + "/>"
 
 
+def _metadata_xml(generated_at: str | None) -> str:
+    """The root element's who, what version, under which terms, and when (if given)."""
+    attrs = (f"author={quoteattr(AUTHOR)} version={quoteattr(__version__)} copyright={quoteattr(COPYRIGHT)}"
+             f" license={quoteattr(LICENSE)}")
+    return attrs + (f" generationDateAndTime={quoteattr(generated_at)}" if generated_at else "")
+
+
+def _real_attributes(var: PlantVariable) -> str:
+    """unit, displayUnit and min/max of a real variable (start excluded)."""
+    attrs = f' unit="{var.unit}"'
+    if var.unit in DISPLAY_UNITS:
+        attrs += f' displayUnit="{DISPLAY_UNITS[var.unit]}"'
+    if var.name.startswith("thruster_cmd_"):
+        attrs += f' min="{COMMAND_RANGE[0]!r}" max="{COMMAND_RANGE[1]!r}"'
+    return attrs
+
+
 def _variability(var: PlantVariable) -> str:
     if var.causality == "parameter":
         return "fixed"
     return "continuous" if var.var_type == "Real" else "discrete"
 
 
-def _fmi2_xml(variables: tuple[PlantVariable, ...], guid: str) -> str:
+def _fmi2_xml(variables: tuple[PlantVariable, ...], guid: str, generated_at: str | None) -> str:
     out = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="2.0" modelName="{MODEL_NAME}" guid="{guid}"',
         '  description="6-DOF AUV plant (Fossen 2011), fixed-step RK4 inside doStep"',
+        f"  {_metadata_xml(generated_at)}",
         f'  generationTool="sqs-cosim generate.py {GENERATOR_VERSION}" variableNamingConvention="flat"'
         ' numberOfEventIndicators="0">',
         f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"'
@@ -226,7 +269,7 @@ def _fmi2_xml(variables: tuple[PlantVariable, ...], guid: str) -> str:
         if v.causality == "output":
             attrs += ' initial="calculated"'
         attrs += f" description={quoteattr(v.description)}"
-        type_attrs = f' unit="{v.unit}"' if v.var_type == "Real" else ""
+        type_attrs = _real_attributes(v) if v.var_type == "Real" else ""
         if v.start is not None:
             type_attrs += f' start="{_xml_start(v)}"'
         out += [f"    <ScalarVariable {attrs}>", f"      <{v.var_type}{type_attrs}/>", "    </ScalarVariable>"]
@@ -244,15 +287,17 @@ def _fmi2_xml(variables: tuple[PlantVariable, ...], guid: str) -> str:
 _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
 
-def _fmi3_xml(variables: tuple[PlantVariable, ...], guid: str) -> str:
+def _fmi3_xml(variables: tuple[PlantVariable, ...], guid: str, generated_at: str | None) -> str:
     out = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="3.0" modelName="{MODEL_NAME}" instantiationToken="{guid}"',
         '  description="6-DOF AUV plant (Fossen 2011), fixed-step RK4 inside doStep"',
+        f"  {_metadata_xml(generated_at)}",
         f'  generationTool="sqs-cosim generate.py {GENERATOR_VERSION}" variableNamingConvention="flat">',
         f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"'
         ' canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false"'
-        ' hasEventMode="false" providesIntermediateUpdate="false"/>',
+        f' hasEventMode="false" providesIntermediateUpdate="false"'
+        f' fixedInternalStepSize="{DEFAULT_INTERNAL_STEP_S!r}"/>',
     ]
     out += _units_xml(variables) + _log_categories_xml() + [_default_experiment_xml(), "  <ModelVariables>"]
     out.append(f'    <Float64 name="{TIME_NAME}" valueReference="{TIME_VR}" causality="independent"'
@@ -264,7 +309,7 @@ def _fmi3_xml(variables: tuple[PlantVariable, ...], guid: str) -> str:
             attrs += ' initial="calculated"'
         attrs += f" description={quoteattr(v.description)}"
         if v.var_type == "Real":
-            attrs += f' unit="{v.unit}"'
+            attrs += _real_attributes(v)
         if v.start is not None:
             attrs += f' start="{_xml_start(v)}"'
         out.append(f"    <{_FMI3_TYPE[v.var_type]} {attrs}/>")
@@ -288,17 +333,37 @@ def _fmi3_build_description() -> str:
     return "\n".join(out)
 
 
+def _ls_ref_manifest() -> str:
+    """The FMI-LS-REF manifest: one related file, the default experiment's result."""
+    return "\n".join([
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiReferences",
+        '    xmlns:fmi-ls="http://fmi-standard.org/fmi-ls-manifest"',
+        f'    fmi-ls:fmi-ls-name="{LS_REF_NAME}"',
+        f'    fmi-ls:fmi-ls-version="{LS_REF_VERSION}"',
+        '    fmi-ls:fmi-ls-description="Files related to this FMU">',
+        f'  <Related type="text/csv" source="{REFERENCE_RESULT}" role="result"'
+        ' description="Every output over the default experiment (default inputs, parameters and start'
+        ' values), one row per communication step, from this build\'s binary"/>',
+        "</fmiReferences>",
+        "",
+    ])
+
+
 # ----------------------------------------------------------------------------- entry points
 
-def generate_files(source_dir: Path, params: VehicleParams | None = None) -> dict[str, str]:
-    """Every generated file as {file name: text}; `source_dir` holds the C sources (for the GUID)."""
+def generate_files(source_dir: Path, params: VehicleParams | None = None,
+                   generated_at: str | None = None) -> dict[str, str]:
+    """Every generated file as {file name: text}; `source_dir` holds the C sources (for the
+    GUID); `generated_at` (xs:dateTime) goes into the descriptions' generationDateAndTime."""
     variables = plant_variables(params if params is not None else load_vehicle())
     _check_table(variables)
     guid = model_guid(Path(source_dir), variables)
     return {
         "plant_vars.h": _c_header(variables, guid),
         "plant_vars.c": _c_source(variables),
-        "modelDescription_fmi2.xml": _fmi2_xml(variables, guid),
-        "modelDescription_fmi3.xml": _fmi3_xml(variables, guid),
+        "modelDescription_fmi2.xml": _fmi2_xml(variables, guid, generated_at),
+        "modelDescription_fmi3.xml": _fmi3_xml(variables, guid, generated_at),
         "buildDescription_fmi3.xml": _fmi3_build_description(),
+        "fmi-ls-manifest.xml": _ls_ref_manifest(),
     }
