@@ -121,6 +121,11 @@ def report_run(summary: dict[str, Any], out: Path) -> int:
     if summary.get("overruns") is not None:
         print(f"real-time x{summary['realtime_factor']:g}: {summary['overruns']} overruns, "
               f"max lateness {summary['max_lateness_ms']:.2f} ms")
+    link = summary.get("link") or {}
+    if link.get("suspicious"):
+        print(f"sqs-cosim: warning: a second voice on the link: {link.get('setpoint_sources')} setpoint sources, "
+              f"{link.get('conflicting_setpoints')} conflicting and {link.get('future_setpoints')} future setpoints "
+              "(see link in summary.json; sign the link to refuse forgeries)", file=sys.stderr)
     if not summary.get("complete"):
         print(f"sqs-cosim: error: run incomplete: {summary.get('reason')}; the steps up to then are in "
               f"{out / 'result.csv'}", file=sys.stderr)
