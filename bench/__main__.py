@@ -10,6 +10,7 @@ BENCHMARKS = {
     "fmu": "bench.fmu",
     "master": "bench.master",
     "link": "bench.link",
+    "sweep": "bench.sweep",
 }
 
 
