@@ -28,7 +28,7 @@ from ..controller.offline_design import Design
 from ..cosim.summary import write_summary
 from ..experiment import Experiment
 from ..output_paths import check_output_file, check_output_folder, make_output_folder
-from ..run_setup import check_design, check_plant, make_design
+from ..run_setup import check_design, check_plant, check_system, make_design
 from .options import VehicleOptions
 from .signing import STDIN, load_key, new_key
 from .transport import parse_endpoint
@@ -118,6 +118,7 @@ class LaunchOptions:
     duration_s: float | None = None      # overrides the experiment's duration_s
     design_file: Path | None = None      # None: design now, once, for both sides
     fmu: Path | None = None              # a third-party plant FMU (default: ours)
+    ssp: Path | None = None              # or an SSP system of FMUs as the plant
     mapping: Path | None = None          # its mapping file (default: the built-in mapping)
     tlog: Path | None = None
     signing_key_file: Path | None = None  # None: a fresh random key for this run, unless not signing
@@ -153,7 +154,8 @@ def _plant_argv(options: LaunchOptions, port_file: Path) -> list[str]:
     for flag, value in (("--timeout-ms", vehicle.timeout_ms), ("--gcs", vehicle.gcs)):
         if value is not None:
             argv += [flag, str(value)]
-    for flag, path in (("--tlog", options.tlog), ("--fmu", options.fmu), ("--mapping", options.mapping)):
+    for flag, path in (("--tlog", options.tlog), ("--fmu", options.fmu), ("--ssp", options.ssp),
+                       ("--mapping", options.mapping)):
         if path is not None:
             argv += [flag, _absolute(path)]
     return argv
@@ -172,6 +174,8 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
         parse_endpoint(options.vehicle.gcs)
     if options.fmu is not None:
         check_plant(options.fmu, mapping)
+    if options.ssp is not None:
+        check_system(options.ssp, mapping)
     out = options.out_dir.resolve()
     options = dataclasses.replace(options, out_dir=out)
     if options.design_file:

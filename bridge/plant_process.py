@@ -81,8 +81,9 @@ class VehicleLinkMode:
 
 def run_plant(experiment: Experiment, out_dir: Path, link_options: LinkOptions, options: VehicleOptions, *,
               design: Design | None = None, fmu_path: Path | None = None, mapping: PlantMapping | None = None,
+              ssp_path: Path | None = None,
               plots: bool = True, progress: bool = False) -> dict[str, Any]:
     """The vehicle side of a MAVLink run; returns the summary (also in summary.json)."""
     return run_tracking(experiment, out_dir, VehicleLinkMode(link_options, options), design=design,
-                        fmu_path=fmu_path, mapping=mapping, realtime_factor=options.realtime_factor,
+                        fmu_path=fmu_path, mapping=mapping, ssp_path=ssp_path, realtime_factor=options.realtime_factor,
                         plots=plots, progress=progress)

@@ -19,6 +19,7 @@ from .cosim.mapping_start import settle_initial_state
 from .errors import ConfigError, FmuError
 from .experiment import Experiment
 from .plant.fmu_file import preflight
+from .plant.ssp import SspSystem, read_system
 from .plant.variables import STATE_NAMES, plant_variables
 from .vehicle.kinematics import jacobian_inverse
 from .vehicle.params import VehicleParams
@@ -58,17 +59,38 @@ def check_plant(fmu_path: Path, mapping: PlantMapping | None = None) -> None:
         raise mapping_problem(chosen, problems, Path(fmu_path))
 
 
-def make_plant(experiment: Experiment, fmu_path: Path, mapping: PlantMapping | None = None,
-               checked: bool = False):
+def check_system(ssp_path: Path, mapping: PlantMapping | None) -> None:
+    """`check_plant` for an SSP system (`--ssp`): it must come with a mapping of its connectors."""
+    if mapping is None or mapping.builtin:
+        raise ConfigError("--ssp needs --mapping: a mapping file that names the system's connectors "
+                          "(docs/swapping-fmus.md#systems-of-fmus-ssp)")
+    mapping.require_complete()
+    system = read_system(ssp_path)
+    try:
+        problems = check_mapping(system.model_description, mapping)
+    finally:
+        system.close()
+    if problems:
+        raise mapping_problem(mapping, problems, Path(ssp_path))
+
+
+def make_plant(experiment: Experiment, fmu_path: Path | None, mapping: PlantMapping | None = None,
+               checked: bool = False, ssp_path: Path | None = None):
     """The plant slave: our FMU on the fast path (`FmuPlant`, built-in mapping), any other
     through its mapping (`MappedPlant`), initialized, its state settled against the
     experiment's initial state (`plant.initial_state`, `cosim.mapping_start`). `checked`: hold
     a user-given FMU to its mapping first (`check_plant`), so a foreign FMU without a mapping
-    fails with the variable it lacks."""
-    if checked:
+    fails with the variable it lacks. `ssp_path`: the plant is that SSP system of FMUs, seen
+    through `mapping` (`plant.ssp.SspSystem`, stepped by the mapping's `ssp_scheme`)."""
+    if ssp_path is not None:
+        check_system(ssp_path, mapping)
+    elif checked:
         check_plant(fmu_path, mapping)
     eta0, nu0 = initial_state(experiment)
     vehicle = experiment.vehicle()
+    if ssp_path is not None:
+        system = SspSystem(ssp_path, scheme=mapping.ssp_scheme, model_exchange_step_s=mapping.model_exchange_step_s)
+        return MappedPlant(system, mapping, vehicle, eta0, nu0)
     if mapping is None or mapping.builtin:
         plant = FmuPlant(fmu_path, plant_start_values(vehicle, experiment.controller.layout, eta0, nu0))
         try:

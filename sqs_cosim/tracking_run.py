@@ -126,22 +126,29 @@ def _clamped_steps(plant) -> int | None:
 
 def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *, design: Design | None = None,
                  fmu_path: Path | None = None, mapping: PlantMapping | None = None,
-                 realtime_factor: float | None = None, plots: bool = True, progress: bool = True) -> dict[str, Any]:
+                 realtime_factor: float | None = None, plots: bool = True, progress: bool = True,
+                 ssp_path: Path | None = None) -> dict[str, Any]:
     """Run the experiment with `mode`'s controller; return the summary (also in summary.json).
 
     `fmu_path` and `mapping` swap in another plant FMU (default: our FMU of the experiment's
-    FMI version, built-in mapping); `realtime_factor` paces the run to wall time x factor."""
+    FMI version, built-in mapping), `ssp_path` and `mapping` an SSP system of FMUs;
+    `realtime_factor` paces the run to wall time x factor."""
     check_output_folder(out_dir)
     timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
     plant_steps = timebase.steps_for(experiment.duration_s)
     pacer = RealTimePacer(realtime_factor) if realtime_factor is not None else None
-    user_fmu = fmu_path is not None
-    fmu_path = Path(fmu_path).resolve() if user_fmu else ensure_plant_fmu(experiment.fmi_version)
+    user_fmu = fmu_path is not None or ssp_path is not None
+    if ssp_path is not None:
+        ssp_path = Path(ssp_path).resolve()
+    elif fmu_path is not None:
+        fmu_path = Path(fmu_path).resolve()
+    else:
+        fmu_path = ensure_plant_fmu(experiment.fmi_version)
     if design is not None:
         check_design(experiment, design)  # a wrong design file fails before any file is written
     with stop_on_sigterm():  # from here a SIGTERM unwinds (FMU freed, summary written once there is one)
         summary = _run_with_files(experiment, out_dir, mode, design, fmu_path, mapping,
-                                  user_fmu, timebase, plant_steps, pacer, progress)
+                                  user_fmu, timebase, plant_steps, pacer, progress, ssp_path)
     if plots and summary["steps"]:
         from .plots import plot_run
 
@@ -151,18 +158,20 @@ def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *,
 
 def _run_with_files(experiment: Experiment, out_dir: Path, mode: ControllerMode, design: Design | None,
                     fmu_path: Path, mapping: PlantMapping | None, user_fmu: bool, timebase: Timebase,
-                    plant_steps: int, pacer: RealTimePacer | None, progress: bool) -> dict[str, Any]:
+                    plant_steps: int, pacer: RealTimePacer | None, progress: bool,
+                    ssp_path: Path | None = None) -> dict[str, Any]:
     """Open the mode and the plant (either may refuse, before any file), then write the
     results folder and run the periods; the summary."""
     mode.open()
     try:
-        plant = make_plant(experiment, fmu_path, mapping, checked=user_fmu)  # and so does a bad FMU
+        plant = make_plant(experiment, fmu_path, mapping, checked=user_fmu, ssp_path=ssp_path)  # and a bad FMU
         with plant:
             make_output_folder(out_dir)
             design = design if design is not None else make_design(experiment)
             design.save(out_dir / "design.npz")
             summary = base_summary(experiment, design, mode.name)
-            summary["fmu"] = str(fmu_path)
+            summary["fmu"] = str(fmu_path) if fmu_path is not None else None
+            summary["ssp"] = plant.slave.summary() if ssp_path is not None else None  # the system, its scheme
             summary["mapping"] = mapping.origin if mapping is not None else "built-in"
             summary["manipulators"] = list(experiment.manipulators)
             summary["plant_start"] = plant.initial_state.summary()  # the state t = 0 starts from
@@ -203,7 +212,7 @@ def _run_periods(experiment: Experiment, design: Design, mode: ControllerMode, p
 
 def run_in_process(experiment: Experiment, out_dir: Path, design: Design | None = None, plots: bool = True,
                    progress: bool = True, *, fmu_path: Path | None = None, mapping: PlantMapping | None = None,
-                   realtime_factor: float | None = None) -> dict[str, Any]:
+                   realtime_factor: float | None = None, ssp_path: Path | None = None) -> dict[str, Any]:
     """`run_tracking` with the controller in this process."""
     return run_tracking(experiment, out_dir, InProcessMode(), design=design, fmu_path=fmu_path, mapping=mapping,
-                        realtime_factor=realtime_factor, plots=plots, progress=progress)
+                        realtime_factor=realtime_factor, plots=plots, progress=progress, ssp_path=ssp_path)

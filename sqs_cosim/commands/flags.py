@@ -20,8 +20,11 @@ def add_experiment_flags(parser: argparse.ArgumentParser, design: bool = True) -
 
 def add_plant_fmu_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fmu", type=Path, help="plant FMU to run instead of ours (FMI 2.0 or 3.0)")
+    parser.add_argument("--ssp", type=Path, metavar="FILE",
+                        help="an SSP system of FMUs (.ssp, or .ssd next to its FMUs) as the plant; needs --mapping")
     parser.add_argument("--mapping", type=Path,
-                        help="mapping file of the --fmu plant's variables (default: the built-in mapping of our FMU)")
+                        help="mapping file of the --fmu plant's variables or the --ssp system's connectors "
+                             "(default: the built-in mapping of our FMU)")
 
 
 def add_realtime_flag(parser: argparse.ArgumentParser) -> None:
@@ -83,11 +86,17 @@ def design_from(args: argparse.Namespace):
 
 
 def mapping_from(args: argparse.Namespace):
-    """The loaded --mapping (None: the built-in one), checked to go with --fmu."""
+    """The loaded --mapping (None: the built-in one), checked to go with --fmu or --ssp."""
     from ..cosim.mapping import load_mapping
 
-    if args.mapping is not None and args.fmu is None:
-        raise ConfigError("--mapping needs --fmu: the mapping describes that FMU's variables")
+    ssp = getattr(args, "ssp", None)
+    if args.fmu is not None and ssp is not None:
+        raise ConfigError("--fmu and --ssp both name the plant; give one")
+    if args.mapping is not None and args.fmu is None and ssp is None:
+        raise ConfigError("--mapping needs --fmu: the mapping describes that FMU's variables "
+                          "(or --ssp: a system's connectors)")
+    if ssp is not None and args.mapping is None:
+        raise ConfigError("--ssp needs --mapping: a mapping file that names the system's connectors")
     return load_mapping(args.mapping.resolve()) if args.mapping is not None else None
 
 

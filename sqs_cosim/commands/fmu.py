@@ -21,8 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     build.set_defaults(handler=_build)
 
     check = fmu_sub.add_parser("check", help="check an FMU and its mapping file as a run would, before running it")
-    check.add_argument("fmu", type=Path, help="path to an .fmu file")
-    check.add_argument("--mapping", type=Path, help="mapping file (default: the built-in mapping of our FMU)")
+    check.add_argument("fmu", type=Path, help="path to an .fmu file, or an SSP system (.ssp, .ssd)")
+    check.add_argument("--mapping", type=Path, help="mapping file (default: the built-in mapping of our FMU; "
+                                                      "a system needs one)")
     check.add_argument("--config", type=Path,
                        help="experiment whose initial state the check initializes the plant with "
                             "(default: the packaged helix)")
@@ -58,6 +59,8 @@ def _check(args: argparse.Namespace) -> int:
 
     mapping = load_mapping(args.mapping) if args.mapping is not None else builtin_mapping()
     experiment = flags.experiment_from(args)
+    if args.fmu.suffix.lower() in (".ssp", ".ssd"):
+        return _check_system(args.fmu, mapping, experiment)
     md = read_description(args.fmu)  # not an FMU at all: one line, exit 2
     interface = interface_of(md)
     invalid, remarks = validation_findings(args.fmu)
@@ -81,13 +84,45 @@ def _check(args: argparse.Namespace) -> int:
     return 1 if errors else 0
 
 
-def _initialize(experiment, fmu: Path, mapping) -> tuple[list[str], list[str]]:
+def _check_system(path: Path, mapping, experiment) -> int:
+    """`fmu check` of an SSP system: each component's FMI findings, the mapping against the
+    system's connectors, the system initialized as a run would."""
+    from ..cosim.mapping_check import check_mapping
+    from ..errors import ConfigError
+    from ..plant.fmu_file import validation_findings
+    from ..plant.ssp import read_system
+
+    if mapping.builtin:
+        raise ConfigError("an SSP system needs --mapping: a mapping file that names the system's connectors")
+    system = read_system(path)  # a system that cannot be read (or a component that cannot run): exit 2
+    try:
+        errors, warnings = [], []
+        for component in system.components:
+            invalid, remarks = validation_findings(component.fmu_path)
+            errors += [f"{component.name} ({component.source}): FMI: {p}" for p in invalid]
+            warnings += [f"{component.name} ({component.source}): FMI: {p} (the validator's finding; a run does "
+                         "not depend on it)" for p in remarks]
+        errors += [f"mapping: {p}" for p in check_mapping(system.model_description, mapping)]
+        head = (f"{path}: SSP system '{system.name}' of {len(system.components)} FMUs, {mapping.ssp_scheme} in the "
+                f"order {', '.join(system.order() if mapping.ssp_scheme == 'gauss-seidel' else [c.name for c in system.components])}"
+                f"; mapping {mapping.origin}")
+    finally:
+        system.close()
+    if not errors:
+        errors, found = _initialize(experiment, None, mapping, ssp=path)
+        warnings += found
+    _report(head, errors, warnings)
+    return 1 if errors else 0
+
+
+def _initialize(experiment, fmu: Path | None, mapping, ssp: Path | None = None) -> tuple[list[str], list[str]]:
     """(errors, warnings) of the plant's initialization with the experiment's initial state."""
     from ..errors import SqsCosimError
     from ..run_setup import make_plant
 
     try:
-        plant = make_plant(experiment, fmu.resolve(), mapping)
+        plant = make_plant(experiment, fmu.resolve() if fmu is not None else None, mapping,
+                           ssp_path=ssp.resolve() if ssp is not None else None)
     except SqsCosimError as exc:
         return ([f"initialization (experiment {experiment.name}): {exc}"],
                 [f"initialization (experiment {experiment.name}): {w}" for w in getattr(exc, "warnings", ())])

@@ -73,7 +73,8 @@ def _plant(args: argparse.Namespace) -> int:
     mapping = flags.mapping_from(args)
     options = flags.vehicle_options_from(args, port_file=args.port_file, connect_timeout_s=args.connect_timeout_s)
     summary = run_plant(experiment, args.out, _link_options(args, 1), options, design=flags.design_from(args),
-                        fmu_path=args.fmu, mapping=mapping, plots=not args.no_plots, progress=True)
+                        fmu_path=args.fmu, mapping=mapping, plots=not args.no_plots, progress=True,
+                        ssp_path=args.ssp)
     return flags.report_run(summary, args.out)
 
 

@@ -62,7 +62,8 @@ def _run(args: argparse.Namespace) -> int:
         from ..tracking_run import run_in_process
 
         summary = run_in_process(experiment, args.out, design=flags.design_from(args), plots=not args.no_plots,
-                                 fmu_path=args.fmu, mapping=mapping, realtime_factor=flags.realtime_factor_from(args))
+                                 fmu_path=args.fmu, mapping=mapping, realtime_factor=flags.realtime_factor_from(args),
+                                 ssp_path=args.ssp)
     else:
         from ..bridge.launcher import LaunchOptions, launch
 
@@ -70,7 +71,7 @@ def _run(args: argparse.Namespace) -> int:
             raise ConfigError("--no-signing and --signing-key-file contradict each other; give one")
         options = LaunchOptions(out_dir=args.out, vehicle=flags.vehicle_options_from(args),
                                 experiment_file=args.config, duration_s=args.duration, design_file=args.design,
-                                fmu=args.fmu, mapping=args.mapping, tlog=args.tlog,
+                                fmu=args.fmu, mapping=args.mapping, ssp=args.ssp, tlog=args.tlog,
                                 signing_key_file=args.signing_key_file, signing=not args.no_signing,
                                 plots=not args.no_plots)
         summary = launch(experiment, options, mapping)  # two processes over MAVLink on loopback

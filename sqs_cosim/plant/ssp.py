@@ -1,0 +1,546 @@
+"""A system of FMUs as one plant slave: an SSP package (the FMI project's System Structure and
+Parameterization standard, `.ssp`, or a bare `.ssd` next to its FMUs), read with fmpy.ssp.
+
+`read_system` reads and checks the system: a flat system of FMU components (FMI 2.0 or 3.0,
+co-simulation, or model exchange integrated by our RK4), its connectors (input, output,
+parameter) and connections, with a one-line ConfigError or FmuError for the first problem. It
+gives the system a model description of its own, so a mapping file names the system's
+connectors exactly as it names an FMU's variables (`cosim.mapping_check` holds it to them):
+
+* a system connector of kind input, output or parameter is a variable of that causality, its
+  type and unit those of the FMU variable it connects to;
+* `<component>.<variable>` names any variable of a component FMU: its parameters can be set
+  (`[parameters]`, `[start]`) and its outputs read; its inputs are fed by the connections only.
+
+`SspSystem` steps the system as one co-simulation slave (`FmuSlave`'s interface), every
+component at the master's communication step h, with one of two schemes:
+
+* **Gauss-Seidel** (default): the components one after the other in the order of the
+  connections (a topological order of the component graph, ties in the SSD's order; in a
+  cycle, the first remaining component in the SSD's order goes next and reads the others'
+  outputs of the previous communication point). Each component's inputs are set just before
+  its doStep, from the system's inputs and from the latest outputs of the components they
+  connect from: those already stepped give their outputs at t + h. A component fed by a
+  memoryless one (a thruster model) thus sees the forces of the commands held over [t, t + h],
+  and the system equals the single FMU it was cut from.
+* **Jacobi**: every input set from the outputs at t, then every component stepped (order
+  irrelevant, parallelizable); a value crossing a connection lags by one step h.
+
+The coupling error of each scheme, measured against our single plant FMU, is stated in
+docs/swapping-fmus.md#systems-of-fmus-ssp.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import io
+import re
+import shutil
+import tempfile
+import types
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError, FmuError
+from .fmu_file import preflight
+
+SCHEMES = ("gauss-seidel", "jacobi")
+SSD_NAME = "SystemStructure.ssd"
+_REAL = ("Real", "Float64", "Float32")
+_FMU_TYPES = (None, "application/x-fmu-sharedlibrary")
+_SYSTEM_KINDS = ("input", "output", "parameter")
+
+
+@dataclasses.dataclass(frozen=True)
+class Connection:
+    """One connection: (element, connector) -> (element, connector); element None: the system."""
+
+    start: tuple[str | None, str]
+    end: tuple[str | None, str]
+    factor: float = 1.0
+    offset: float = 0.0
+
+    def text(self) -> str:
+        name = lambda e, c: c if e is None else f"{e}.{c}"  # noqa: E731
+        return f"{name(*self.start)} -> {name(*self.end)}"
+
+
+@dataclasses.dataclass
+class Component:
+    name: str
+    source: str
+    fmu_path: Path
+    model_description: object
+    interface: str
+    variables: dict
+    parameters: dict  # from the SSD's parameter bindings: variable -> value
+
+
+class SystemDescription:
+    """A read and checked SSP system; `close` removes the FMUs it extracted."""
+
+    def __init__(self, path: Path, name: str, components: list[Component], connectors: dict[str, str],
+                 connections: list[Connection], parameters: dict, work_dir: str,
+                 connector_types: dict[str, tuple[str, str | None]] | None = None):
+        self.path = path
+        self.name = name
+        self.components = components
+        self.by_name = {c.name: c for c in components}
+        self.connectors = connectors  # system connector -> kind
+        self.connector_types = connector_types or {}  # system connector -> (type, unit) as the SSD declares
+        self.connections = connections
+        self.parameters = parameters  # system-level bindings: connector or component.variable -> value
+        self._work_dir = work_dir
+
+    @functools.cached_property
+    def model_description(self):
+        """The system's own description (connectors, then component.variable), once checked."""
+        return _system_description(self)
+
+    def order(self) -> list[str]:
+        """The Gauss-Seidel order: topological over component -> component connections, ties
+        and cycles broken by the SSD's order."""
+        names = [c.name for c in self.components]
+        upstream = {n: set() for n in names}
+        for c in self.connections:
+            if c.start[0] is not None and c.end[0] is not None and c.start[0] != c.end[0]:
+                upstream[c.end[0]].add(c.start[0])
+        order: list[str] = []
+        while len(order) < len(names):
+            ready = [n for n in names if n not in order and upstream[n] <= set(order)]
+            order.append(ready[0] if ready else next(n for n in names if n not in order))
+        return order
+
+    def summary(self, scheme: str) -> dict:
+        return {"file": str(self.path), "system": self.name, "scheme": scheme,
+                "order": self.order() if scheme == "gauss-seidel" else [c.name for c in self.components],
+                "components": {c.name: {"source": c.source, "fmi_version": c.model_description.fmiVersion,
+                                        "interface": c.interface} for c in self.components},
+                "connections": len(self.connections)}
+
+    def close(self) -> None:
+        shutil.rmtree(self._work_dir, ignore_errors=True)
+
+
+def _variable(name, causality, type_, unit, variability="continuous", initial=None, start=None):
+    """A variable of the system's own model description, shaped like fmpy's."""
+    return types.SimpleNamespace(name=name, causality=causality, type=type_, unit=unit or None,
+                                 variability=variability, initial=initial, declaredType=None, start=start,
+                                 description=None, valueReference=None)
+
+
+def _unit_of(variable) -> str | None:
+    declared = getattr(variable, "declaredType", None)
+    return variable.unit or (declared.unit if declared is not None else None)
+
+
+def _system_description(system: SystemDescription):
+    """The model description the mapping is held to: the system's connectors, then every
+    component variable as component.variable."""
+    variables = []
+    for connector, kind in system.connectors.items():
+        targets = [c.end for c in system.connections if c.start == (None, connector)] if kind != "output" else \
+            [c.start for c in system.connections if c.end == (None, connector)]
+        linked = [system.by_name[e].variables[v] for e, v in targets if e is not None]
+        declared_type, declared_unit = system.connector_types.get(connector, (None, None))
+        type_ = linked[0].type if linked else "Real" if declared_type in (None, "Real") else declared_type
+        unit = declared_unit or (_unit_of(linked[0]) if linked else None)
+        if kind == "parameter":
+            variables.append(_variable(connector, "parameter", type_, unit, variability="fixed"))
+        else:
+            variables.append(_variable(connector, kind, type_, unit))
+    for component in system.components:
+        for v in component.model_description.modelVariables:
+            causality = "local" if v.causality == "input" else v.causality  # inputs: fed by the connections
+            variables.append(_variable(f"{component.name}.{v.name}", causality, v.type, _unit_of(v),
+                                       variability=v.variability, initial=v.initial, start=v.start))
+    for number, variable in enumerate(variables):
+        variable.valueReference = number
+    return types.SimpleNamespace(modelVariables=variables, fmiVersion="SSP 1.0", modelName=system.name,
+                                 coSimulation=types.SimpleNamespace(modelIdentifier=system.name),
+                                 modelExchange=None)
+
+
+# -- reading ---------------------------------------------------------------------------------
+
+def _ssd_package(path: Path) -> bytes | Path:
+    """What fmpy's read_ssd takes: the .ssp itself, or an in-memory package of a bare .ssd
+    with the parameter files it references (its FMUs stay where they are)."""
+    if path.suffix.lower() != ".ssd":
+        return path
+    text = path.read_text(encoding="utf-8")
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as package:
+        package.writestr(SSD_NAME, text)
+        for source in set(re.findall(r'source="([^"]+)"', text)):
+            file = path.parent / source
+            if not source.lower().endswith(".fmu") and file.is_file():
+                package.write(file, source)
+    return buffer.getvalue()
+
+
+def _connector_types(path: Path, package) -> dict[str, tuple[str, str | None]]:
+    """The system connectors' own type and unit (`<ssc:Real unit="m"/>`), which fmpy does not read."""
+    from xml.etree import ElementTree
+
+    if isinstance(package, bytes):
+        with zipfile.ZipFile(io.BytesIO(package)) as archive:
+            text = archive.read(SSD_NAME)
+    else:
+        with zipfile.ZipFile(path) as archive:
+            text = archive.read(SSD_NAME)
+    ssd, ssc = "{http://ssp-standard.org/SSP1/SystemStructureDescription}", "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
+    root = ElementTree.fromstring(text)
+    found = {}
+    for connector in root.findall(f"{ssd}System/{ssd}Connectors/{ssd}Connector"):
+        for kind in ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary"):
+            element = connector.find(f"{ssc}{kind}")
+            if element is not None:
+                found[connector.get("name")] = (kind, element.get("unit"))
+                break
+    return found
+
+
+def _value(parameter):
+    value = parameter.value
+    if parameter.type == "Real":
+        return float(value)
+    if parameter.type in ("Integer", "Enumeration"):
+        return int(value)
+    if parameter.type == "Boolean":
+        return str(value).lower() in ("true", "1")
+    raise ConfigError(f"SSP parameter '{parameter.name}' is a {parameter.type}; sqs-cosim sets Real, Integer "
+                      "and Boolean parameters")
+
+
+def _bindings(element, where: str) -> dict:
+    values = {}
+    for binding in element.parameterBindings:
+        if binding.parameterMapping:
+            raise ConfigError(f"{where}: parameter mappings (.ssm) are not supported; give the values directly")
+        prefix = binding.prefix or ""
+        for parameter_set in binding.parameterValues:
+            for parameter in parameter_set.parameters:
+                values[prefix + parameter.name] = _value(parameter)
+    return values
+
+
+def read_system(path: str | Path) -> SystemDescription:
+    """The SSP system at `path` (.ssp or .ssd), read and checked; ConfigError or FmuError
+    (a component FMU that cannot run) for the first problem."""
+    from fmpy.ssp.ssd import Component as SspComponent
+    from fmpy.ssp.ssd import System, read_ssd
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"no such SSP file: {path}")
+    package = _ssd_package(path)
+    if isinstance(package, Path) and not zipfile.is_zipfile(path):
+        raise ConfigError(f"{path} is not an SSP package (not a zip archive); give a .ssp or a .ssd file")
+    try:
+        ssd = read_ssd(io.BytesIO(package) if isinstance(package, bytes) else str(path))
+    except KeyError:
+        raise ConfigError(f"{path} is not an SSP package (no {SSD_NAME} at its top level)") from None
+    except Exception as exc:  # fmpy raises bare Exceptions with the schema's findings
+        first = [line for line in str(exc).splitlines() if line.strip()]
+        raise ConfigError(f"{path.name}: invalid SSD: {first[-1] if first else exc}") from None
+    system = ssd.system
+    where = f"{path.name}: system '{system.name}'"
+    work = tempfile.mkdtemp(prefix="sqs-cosim-ssp-")
+    try:
+        components = []
+        for element in system.elements:
+            if isinstance(element, System):
+                raise ConfigError(f"{where}: nested system '{element.name}' is not supported; flatten the system")
+            if not isinstance(element, SspComponent):
+                continue  # signal dictionary references carry no behaviour
+            if element.type not in _FMU_TYPES:
+                raise ConfigError(f"{where}: component '{element.name}' is a {element.type}; sqs-cosim runs FMU "
+                                  "components")
+            components.append(_component(path, element, work, where))
+        if not components:
+            raise ConfigError(f"{where} has no FMU components")
+        connectors = {}
+        for connector in system.connectors:
+            if connector.kind not in _SYSTEM_KINDS:
+                raise ConfigError(f"{where}: connector '{connector.name}' is of kind {connector.kind}; system "
+                                  f"connectors must be one of {', '.join(_SYSTEM_KINDS)}")
+            connectors[connector.name] = connector.kind
+        connections = [_connection(c) for c in system.connections]
+        description = SystemDescription(path, system.name, components, connectors, connections,
+                                        _bindings(system, where), work, _connector_types(path, package))
+        _check_connections(description, where)
+        return description
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+
+
+def _component(path: Path, element, work: str, where: str) -> Component:
+    source = element.source or ""
+    target = Path(work) / element.name / Path(source).name
+    target.parent.mkdir(parents=True)
+    if path.suffix.lower() == ".ssd":
+        file = path.parent / source
+        if not file.is_file():
+            raise ConfigError(f"{where}: component '{element.name}': no FMU {file}")
+        shutil.copyfile(file, target)
+    else:
+        with zipfile.ZipFile(path) as package:
+            if source not in package.namelist():
+                raise ConfigError(f"{where}: component '{element.name}': {source} is not in {path.name}")
+            target.write_bytes(package.read(source))
+    try:
+        md, interface = preflight(target, validate=True)
+    except FmuError as exc:
+        raise FmuError(f"{where}: component '{element.name}' ({source}): {exc}") from None
+    component = Component(element.name, source, target, md, interface, {v.name: v for v in md.modelVariables},
+                          _bindings(element, where))
+    for connector in element.connectors:
+        variable = component.variables.get(connector.name)
+        if variable is None:
+            raise ConfigError(f"{where}: component '{element.name}' has a connector '{connector.name}' its FMU "
+                              f"({source}) has no variable of")
+    for name in component.parameters:
+        if name not in component.variables:
+            raise ConfigError(f"{where}: component '{element.name}': a parameter binding sets '{name}', which "
+                              f"{source} does not have")
+    return component
+
+
+def _connection(c) -> Connection:
+    transformation = getattr(c, "linearTransformation", None)
+    return Connection(start=(c.startElement, c.startConnector), end=(c.endElement, c.endConnector),
+                      factor=float(transformation.factor) if transformation is not None else 1.0,
+                      offset=float(transformation.offset) if transformation is not None else 0.0)
+
+
+def _check_connections(system: SystemDescription, where: str) -> None:
+    """Every connection from something that gives a value to something that takes one, each
+    input fed once, every system output fed, reals only, units that agree."""
+    fed: set[tuple[str | None, str]] = set()
+    for c in system.connections:
+        for end, role in ((c.start, "start"), (c.end, "end")):
+            element, connector = end
+            if element is None and connector not in system.connectors:
+                raise ConfigError(f"{where}: connection {c.text()}: the system has no connector '{connector}'")
+            if element is not None and element not in system.by_name:
+                raise ConfigError(f"{where}: connection {c.text()}: no component '{element}'")
+            if element is not None and connector not in system.by_name[element].variables:
+                raise ConfigError(f"{where}: connection {c.text()}: component '{element}' has no variable "
+                                  f"'{connector}'")
+        source, target = _endpoint(system, c.start), _endpoint(system, c.end)
+        gives = source == ("system", "input") or source == ("system", "parameter") or source[1] == "output"
+        takes = target == ("system", "output") or (target[0] == "component" and target[1] in ("input", "parameter"))
+        if not gives or not takes:
+            raise ConfigError(f"{where}: connection {c.text()} goes from a {source[1]} to a {target[1]}; a "
+                              "connection carries a system input or parameter, or a component output, to a "
+                              "component input or parameter, or to a system output")
+        if c.end in fed:
+            raise ConfigError(f"{where}: {c.end[1] if c.end[0] is None else '.'.join(c.end)} is fed by two "
+                              "connections")
+        fed.add(c.end)
+        variables = [system.by_name[e].variables[v] for e, v in (c.start, c.end) if e is not None]
+        for variable in variables:
+            if variable.type not in _REAL and variable.causality != "parameter":
+                raise ConfigError(f"{where}: connection {c.text()}: '{variable.name}' is {variable.type}; sqs-cosim "
+                                  "connects real signals")
+        units = {_unit_of(v) for v in variables} | {system.connector_types.get(connector, (None, None))[1]
+                                                    for element, connector in (c.start, c.end) if element is None}
+        units -= {None, "", "1"}
+        if len(units) > 1 and (c.factor, c.offset) == (1.0, 0.0):
+            raise ConfigError(f"{where}: connection {c.text()} joins {' and '.join(sorted(units))} without a "
+                              "linear transformation")
+    for connector, kind in system.connectors.items():
+        if kind == "output" and (None, connector) not in fed:
+            raise ConfigError(f"{where}: system output '{connector}' is connected to nothing")
+
+
+def _endpoint(system: SystemDescription, end) -> tuple[str, str]:
+    element, connector = end
+    if element is None:
+        return "system", system.connectors[connector]
+    return "component", system.by_name[element].variables[connector].causality
+
+
+# -- the slave ---------------------------------------------------------------------------------
+
+class _Block:
+    """`RealBlock`'s shape for the system: `values`, addressed by system variable."""
+
+    def __init__(self, names, indices):
+        self.names = tuple(names)
+        self.count = len(indices)
+        self.values = np.zeros(self.count)
+        self.index = np.asarray(indices, dtype=int)
+
+
+class SspSystem:
+    """The system as one co-simulation slave (`FmuSlave`'s interface): extract, instantiate,
+    initialize, step with the scheme, read, close. `model_description` is the system's own
+    (see the module's docstring)."""
+
+    def __init__(self, source: str | Path | SystemDescription, instance_name: str = "plant",
+                 scheme: str = "gauss-seidel", model_exchange_step_s: float = 1e-3):
+        from .me_slave import MeSlave
+        from .slave import FmuSlave
+
+        if scheme not in SCHEMES:
+            raise ConfigError(f"SSP scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
+        self.system = source if isinstance(source, SystemDescription) else read_system(source)
+        self.path = self.system.path
+        self.scheme = scheme
+        self.model_description = self.system.model_description
+        self.variables = {v.name: v for v in self.model_description.modelVariables}
+        self._values = np.zeros(len(self.variables))
+        self.slaves = {}
+        try:
+            for c in self.system.components:
+                name = f"{instance_name}.{c.name}"
+                self.slaves[c.name] = FmuSlave(c.fmu_path, name) if c.interface == "coSimulation" else \
+                    MeSlave(c.fmu_path, name, step_s=model_exchange_step_s)
+        except BaseException:
+            self.close()
+            raise
+        self._order = self.system.order() if scheme == "gauss-seidel" else [c.name for c in self.system.components]
+        self._bound = False
+
+    def summary(self) -> dict:
+        """summary.json's "ssp": the file, the components, the scheme and its order."""
+        return self.system.summary(self.scheme)
+
+    # -- variables ------------------------------------------------------------------------
+
+    def variable(self, name: str):
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise FmuError(f"{self.path.name} has no connector or component variable '{name}'") from None
+
+    def real_block(self, names) -> _Block:
+        names = tuple(names)
+        for name in names:
+            if self.variable(name).type not in _REAL:
+                raise FmuError(f"{self.path.name}: '{name}' is {self.variable(name).type}, not a float64")
+        return _Block(names, [self.variable(n).valueReference for n in names])
+
+    def write(self, block: _Block) -> None:
+        self._values[block.index] = block.values
+
+    def read(self, block: _Block) -> np.ndarray:
+        block.values[:] = self._values[block.index]
+        return block.values
+
+    def get_value(self, name: str):
+        if "." in name and name not in self.system.connectors:
+            element, variable = name.split(".", 1)
+            if element in self.slaves:
+                return self.slaves[element].get_value(variable)
+        return float(self._values[self.variable(name).valueReference])
+
+    # -- life cycle -----------------------------------------------------------------------
+
+    def _bind(self) -> None:
+        """Per component: its inputs (a block, and where each input's value comes from) and the
+        outputs the system reads (a block, and the system variables they fill)."""
+        vr = {name: v.valueReference for name, v in self.variables.items()}
+        self._feeds = {}
+        self._outputs = {}
+        for name, slave in self.slaves.items():
+            incoming = [c for c in self.system.connections if c.end[0] == name
+                        and self.system.by_name[name].variables[c.end[1]].causality == "input"]
+            sources = np.array([vr[c.start[1] if c.start[0] is None else f"{c.start[0]}.{c.start[1]}"]
+                                for c in incoming], dtype=int)
+            factors = np.array([c.factor for c in incoming])
+            offsets = np.array([c.offset for c in incoming])
+            self._feeds[name] = (slave.real_block(c.end[1] for c in incoming), sources, factors, offsets)
+            outputs = [v.name for v in self.system.by_name[name].model_description.modelVariables
+                       if v.causality == "output" and v.type in _REAL]
+            targets = [vr[f"{name}.{o}"] for o in outputs]
+            self._outputs[name] = (slave.real_block(outputs), np.array(targets, dtype=int))
+        # system outputs: copied from the component outputs they connect to
+        links = [(vr[c.end[1]], vr[f"{c.start[0]}.{c.start[1]}"], c.factor, c.offset)
+                 for c in self.system.connections if c.end[0] is None]
+        self._system_outputs = tuple(np.array(column, dtype=float if i > 1 else int)
+                                     for i, column in enumerate(zip(*links))) if links else None
+        self._bound = True
+
+    def _collect(self, name: str) -> None:
+        block, targets = self._outputs[name]
+        self._values[targets] = self.slaves[name].read(block)
+
+    def _publish(self) -> None:
+        if self._system_outputs is not None:
+            targets, sources, factors, offsets = self._system_outputs
+            self._values[targets] = factors * self._values[sources] + offsets
+
+    def _inputs_of(self, name: str) -> np.ndarray:
+        block, sources, factors, offsets = self._feeds[name]
+        block.values[:] = factors * self._values[sources] + offsets
+        return block.values
+
+    def initialize(self, start_time_s: float = 0.0, start_values=None) -> None:
+        """Parameters (the SSD's bindings, then `start_values`: system parameter connectors
+        carried along their connections, component.variable directly), then each component's
+        initialization in the scheme's order, its inputs from what is known by then."""
+        given = dict(self.system.parameters)
+        given.update(start_values or {})
+        per_component: dict[str, dict] = {c.name: dict(c.parameters) for c in self.system.components}
+        for name, value in given.items():
+            variable = self.variable(name)
+            if name in self.system.connectors:
+                if self.system.connectors[name] != "parameter":
+                    raise FmuError(f"{self.path.name}: '{name}' is a system {self.system.connectors[name]}; "
+                                   "only parameter connectors take values before initialization")
+                if not isinstance(value, bool):
+                    self._values[variable.valueReference] = float(value)
+                for c in self.system.connections:
+                    if c.start == (None, name):
+                        per_component[c.end[0]][c.end[1]] = value if isinstance(value, bool) else \
+                            c.factor * float(value) + c.offset
+            else:
+                element, inner = name.split(".", 1)
+                if self.system.by_name[element].variables[inner].causality in ("input", "independent"):
+                    raise FmuError(f"{self.path.name}: '{name}' is fed by the system's connections; set parameters "
+                                   "or start values only")
+                per_component[element][inner] = value
+        self._bind()
+        for name in self._order:
+            block, _, _, _ = self._feeds[name]
+            values = dict(zip(block.names, self._inputs_of(name).tolist())) | per_component[name]
+            self.slaves[name].initialize(start_time_s, values)
+            self._collect(name)
+        self._publish()
+
+    def do_step(self, current_time_s: float, step_size_s: float) -> None:
+        """One communication step of the system by the scheme."""
+        if self.scheme == "jacobi":
+            for name in self._order:  # every input from the outputs at t ...
+                self._inputs_of(name)
+                self.slaves[name].write(self._feeds[name][0])
+            for name in self._order:  # ... then every component steps
+                self.slaves[name].do_step(current_time_s, step_size_s)
+            for name in self._order:
+                self._collect(name)
+        else:
+            for name in self._order:  # each with the latest outputs, t + h from those already stepped
+                self._inputs_of(name)
+                self.slaves[name].write(self._feeds[name][0])
+                self.slaves[name].do_step(current_time_s, step_size_s)
+                self._collect(name)
+        self._publish()
+
+    def close(self) -> None:
+        for slave in getattr(self, "slaves", {}).values():
+            slave.close()
+        if hasattr(self, "system"):
+            self.system.close()
+
+    def __enter__(self) -> "SspSystem":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

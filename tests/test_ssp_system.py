@@ -1,0 +1,223 @@
+"""Systems of FMUs through SSP (`--ssp`): a thruster model (PythonFMU, FMI 2.0) feeding the
+body forces into a hull model (pythonfmu3, FMI 3.0), built at test time and packed with
+tests/third_party_fmus/auv_system.ssd, whose composition is our plant. Gauss-Seidel in the
+order of the connections equals our single FMU to round-off (the thruster model has no
+state); Jacobi lags the forces by one communication step, an O(h) coupling error, measured
+here. The system runs closed loop in-process and over MAVLink, and `fmu check` checks it."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import zipfile
+
+import numpy as np
+import pytest
+
+from sqs_cosim.cli import main
+from sqs_cosim.cosim.mapping import load_mapping
+from sqs_cosim.errors import ConfigError
+from sqs_cosim.experiment import load_experiment
+from sqs_cosim.plant.ssp import SspSystem, read_system
+from sqs_cosim.plots import read_result
+from sqs_cosim.tracking_run import run_in_process
+
+from conftest import THIRD_PARTY_DIR
+from mavlink_tools import PYTHON, assert_same_trajectory
+
+SSD = THIRD_PARTY_DIR / "auv_system.ssd"
+MAPPING = THIRD_PARTY_DIR / "auv_system.toml"
+DURATION_S = 2.0
+INITIAL_ERROR = np.array([0.1, -0.1, 0.05, 0.02, -0.03, 0.05])
+STATE = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+# The coupling error of Jacobi on this 2 s closed-loop run at h = 10 ms, the largest gap to our
+# FMU (measured: 7.5e-4 m, 3.2e-4 rad, 2.6e-2 m/s; half that at h = 5 ms): below these bounds,
+# far above round-off (Gauss-Seidel's 1e-17 m).
+JACOBI_POSITION_BOUND_M = 1.5e-3
+JACOBI_ATTITUDE_BOUND_RAD = 1e-3
+
+
+@pytest.fixture(scope="module")
+def system_fmus(tmp_path_factory):
+    from pythonfmu.builder import FmuBuilder as Fmi2Builder
+    from pythonfmu3.builder import FmuBuilder as Fmi3Builder
+
+    out = tmp_path_factory.mktemp("ssp_fmus")
+    return {
+        "ThrusterModel.fmu": Fmi2Builder.build_FMU(THIRD_PARTY_DIR / "thruster_model.py", dest=out),
+        "HullModel.fmu": Fmi3Builder.build_FMU(THIRD_PARTY_DIR / "hull_model.py", dest=out,
+                                               project_files=[str(THIRD_PARTY_DIR / "vehicle_rk4.py")]),
+    }
+
+
+def pack(path, system_fmus, ssd_text: str | None = None):
+    """An .ssp of the SSD (or `ssd_text`) and the two FMUs under resources/."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as package:
+        package.writestr("SystemStructure.ssd", ssd_text if ssd_text is not None else SSD.read_text())
+        for name, fmu in system_fmus.items():
+            package.write(fmu, f"resources/{name}")
+    return path
+
+
+@pytest.fixture(scope="module")
+def auv_ssp(system_fmus, tmp_path_factory):
+    return pack(tmp_path_factory.mktemp("ssp") / "auv.ssp", system_fmus)
+
+
+def mapping_with(tmp_path, scheme: str):
+    path = tmp_path / f"{scheme}.toml"
+    path.write_text(MAPPING.read_text().replace('ssp_scheme = "gauss-seidel"', f'ssp_scheme = "{scheme}"'))
+    return path
+
+
+def experiment(**changes):
+    return load_experiment().with_changes(duration_s=DURATION_S, initial_error=INITIAL_ERROR, **changes)
+
+
+def run(tmp_path, name, **plant):
+    summary = run_in_process(experiment(**plant.pop("experiment", {})), tmp_path / name, plots=False,
+                             progress=False, **plant)
+    assert summary["complete"], summary["reason"]
+    return summary, read_result(tmp_path / name / "result.csv")
+
+
+def gaps(theirs, ours):
+    position = np.sqrt(sum((theirs[n] - ours[n]) ** 2 for n in "xyz")).max()
+    attitude = max(np.abs(theirs[n] - ours[n]).max() for n in ("phi", "theta", "psi"))
+    return position, attitude
+
+
+def test_the_system_reads_as_one_plant(auv_ssp):
+    system = read_system(auv_ssp)
+    try:
+        assert [c.name for c in system.components] == ["thrusters", "hull"]
+        assert system.order() == ["thrusters", "hull"]  # the forces flow from the thrusters to the hull
+        variables = {v.name: v for v in system.model_description.modelVariables}
+        assert variables["command_1"].causality == "input" and variables["north"].causality == "output"
+        assert variables["start_north"].causality == "parameter"
+        assert variables["north"].unit == "m"  # from the connector's FMU variable... or its own
+        assert variables["hull.init_north"].causality == "parameter"  # component variables too
+        assert variables["hull.force_x"].causality == "local"  # fed by a connection, not the mapping's
+    finally:
+        system.close()
+
+
+def test_gauss_seidel_equals_our_single_fmu_and_jacobi_is_within_its_coupling_error(auv_ssp, tmp_path):
+    _, ours = run(tmp_path, "ours")
+    gs_summary, gs = run(tmp_path, "gs", ssp_path=auv_ssp, mapping=load_mapping(mapping_with(tmp_path, "gauss-seidel")))
+    _, jacobi = run(tmp_path, "jacobi", ssp_path=auv_ssp, mapping=load_mapping(mapping_with(tmp_path, "jacobi")))
+    assert gs_summary["ssp"]["scheme"] == "gauss-seidel" and gs_summary["ssp"]["order"] == ["thrusters", "hull"]
+    assert gs_summary["fmu"] is None and gs_summary["plant_start"]["initial_state"] == "experiment"
+    # Gauss-Seidel: the composition is our plant, to round-off.
+    for name in STATE:
+        np.testing.assert_allclose(gs[name], ours[name], rtol=0, atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(gs["thrust_1"], ours["thrust_1"], atol=1e-9)
+    # Jacobi: the forces one step late; the coupling error stays within its stated bound ...
+    position, attitude = gaps(jacobi, ours)
+    assert 1e-5 < position < JACOBI_POSITION_BOUND_M and 1e-5 < attitude < JACOBI_ATTITUDE_BOUND_RAD
+    # ... and it is first order in h: half the step, half the error (a lag of one step per command).
+    fine = {"plant_step_s": 0.005}
+    _, ours_fine = run(tmp_path, "ours_fine", experiment=fine)
+    _, jacobi_fine = run(tmp_path, "jacobi_fine", ssp_path=auv_ssp,
+                         mapping=load_mapping(mapping_with(tmp_path, "jacobi")), experiment=fine)
+    ratio = position / gaps(jacobi_fine, ours_fine)[0]
+    assert 1.8 < ratio < 2.4, ratio  # measured 2.10
+
+
+def test_a_bare_ssd_next_to_its_fmus_runs_as_the_package(system_fmus, auv_ssp, tmp_path):
+    folder = tmp_path / "auv"
+    (folder / "resources").mkdir(parents=True)
+    shutil.copy(SSD, folder / "auv.ssd")
+    for name, fmu in system_fmus.items():
+        shutil.copy(fmu, folder / "resources" / name)
+    mapping = load_mapping(MAPPING)
+    experiment_ = experiment()
+    from sqs_cosim.run_setup import make_plant
+
+    with make_plant(experiment_, None, mapping, ssp_path=folder / "auv.ssd") as bare, \
+            make_plant(experiment_, None, mapping, ssp_path=auv_ssp) as packed:
+        for plant in (bare, packed):
+            plant.set_commands(np.full(8, 0.4))
+            for k in range(5):
+                plant.step(k * 0.01, 0.01)
+        np.testing.assert_array_equal(bare.eta, packed.eta)
+
+
+def test_fmu_check_checks_a_system(auv_ssp, tmp_path, capsys):
+    assert main(["fmu", "check", str(auv_ssp), "--mapping", str(MAPPING)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == (f"{auv_ssp}: SSP system 'auv' of 2 FMUs, gauss-seidel in the order thrusters, hull; "
+                        f"mapping {MAPPING}: 0 errors, 1 warning")
+    assert lines[1].startswith("  warning: thrusters (resources/ThrusterModel.fmu): FMI: ModelStructure/InitialUnknowns")
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text(MAPPING.read_text().replace('"north", "east"', '"nord", "east"'))
+    assert main(["fmu", "check", str(auv_ssp), "--mapping", str(wrong)]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith("  error: mapping: outputs.position[0]: the FMU has no variable 'nord'; "
+                               "candidates: north")
+    # run refuses the same, in one line, before any file.
+    assert main(["run", "--in-process", "--ssp", str(auv_ssp), "--mapping", str(wrong), "--duration", "1",
+                 "--no-plots", "--out", str(tmp_path / "out")]) == 2
+    assert "outputs.position[0]: the FMU has no variable 'nord'" in capsys.readouterr().err
+    assert main(["run", "--in-process", "--ssp", str(auv_ssp), "--duration", "1", "--out", str(tmp_path / "o")]) == 2
+    assert "--ssp needs --mapping" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace('endConnector="cmd_1"/>', 'endConnector="cmd_one"/>'),
+     "connection command_1 -> thrusters.cmd_one: component 'thrusters' has no variable 'cmd_one'"),
+    (lambda t: t.replace('<ssd:Connection startElement="hull" startConnector="north" endConnector="north"/>', ''),
+     "system output 'north' is connected to nothing"),
+    (lambda t: t.replace('startElement="thrusters" startConnector="force_y" endElement="hull" endConnector="force_y"',
+                         'startElement="thrusters" startConnector="force_x" endElement="hull" endConnector="force_x"'),
+     "hull.force_x is fed by two connections"),
+    (lambda t: t.replace('startElement="hull" startConnector="north" endConnector="north"',
+                         'startElement="hull" startConnector="init_north" endConnector="north"'),
+     "connection hull.init_north -> north goes from a parameter to a output"),
+    (lambda t: t.replace('kind="input"><ssc:Real/></ssd:Connector>', 'kind="inout"><ssc:Real/></ssd:Connector>', 1),
+     "connector 'command_1' is of kind inout"),
+    (lambda t: t.replace("<ssd:Elements>", "<ssd:Elemente>"), "invalid SSD"),
+])
+def test_a_broken_system_is_one_line_naming_the_problem(system_fmus, tmp_path, edit, message):
+    broken = pack(tmp_path / "broken.ssp", system_fmus, edit(SSD.read_text()))
+    with pytest.raises(ConfigError, match=None) as info:
+        read_system(broken)
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_the_system_steps_by_its_scheme(auv_ssp):
+    """Gauss-Seidel hands the hull the forces of the commands just written; Jacobi those of
+    the previous communication point (here: of the zero commands at initialization)."""
+    def hull_after_one_step(scheme: str, command: float) -> np.ndarray:
+        with SspSystem(auv_ssp, scheme=scheme) as system:
+            system.initialize(0.0, {})
+            commands = system.real_block([f"command_{k}" for k in range(1, 9)])
+            commands.values[:] = command * np.linspace(-1.0, 1.4, 8)
+            system.write(commands)
+            system.do_step(0.0, 0.01)
+            forces = [system.get_value(f"thrusters.{f}") for f in ("force_x", "force_y", "force_z")]
+            assert any(forces) == (command != 0.0)  # the thrusters saw the commands in either scheme
+            return np.array([system.get_value(f"hull.{n}") for n in ("surge", "sway", "heave", "p", "q", "r")])
+
+    driven = hull_after_one_step("gauss-seidel", 0.5)
+    free = hull_after_one_step("gauss-seidel", 0.0)
+    assert np.abs(driven - free).max() > 1e-3
+    np.testing.assert_array_equal(hull_after_one_step("jacobi", 0.5), free)
+
+
+@pytest.mark.processes
+def test_the_system_runs_over_mavlink_as_in_process(auv_ssp, tmp_path):
+    args = ["--duration", str(DURATION_S), "--no-plots", "--ssp", str(auv_ssp), "--mapping", str(MAPPING)]
+    assert main(["run", "--in-process", "--out", str(tmp_path / "in"), *args]) == 0
+    result = subprocess.run(PYTHON + ["run", "--out", str(tmp_path / "link"), *args], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert_same_trajectory(tmp_path / "in" / "result.csv", tmp_path / "link" / "result.csv")
+    in_process = json.loads((tmp_path / "in" / "summary.json").read_text())
+    mavlink = json.loads((tmp_path / "link" / "summary.json").read_text())
+    assert mavlink["complete"] and mavlink["steps"] == 200
+    assert mavlink["ssp"] == in_process["ssp"] and mavlink["ssp"]["file"] == str(auv_ssp)
+    for key in ("rms_position_error_m", "max_position_error_m", "plant_start", "mapping"):
+        assert mavlink[key] == in_process[key], key
