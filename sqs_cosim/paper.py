@@ -77,7 +77,7 @@ def run_paper(base: Experiment, out_dir: Path, progress: bool | None = None,
             result_csv = out_dir / case.folder_name / "result.csv"
             if case_error == initial_error and result_csv.is_file():
                 result = read_result(result_csv)
-                curves.append((result["time_s"], result, f"Gamma = {gamma:g} I"))
+                curves.append((result["time"], result, f"Gamma = {gamma:g} I"))
         file_name, title = FIGURES[initial_error]
         plot_error_panels(curves, out_dir / file_name, f"{title} (helix, six thrusters, 50 % model)")
     return [finished[case.id] for case in cases]

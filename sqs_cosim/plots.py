@@ -34,7 +34,7 @@ def plot_run(result_csv: Path, out_dir: Path, title: str) -> list[Path]:
     """tracking.png (path, depth, error, commands) and errors.png (six error panels)."""
     plt = _pyplot()
     r = read_result(result_csv)
-    t = r["time_s"]
+    t = r["time"]
     paths = []
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
@@ -54,8 +54,8 @@ def plot_run(result_csv: Path, out_dir: Path, title: str) -> list[Path]:
     ax.grid(True, which="both", alpha=0.3)
     ax = axes[1, 1]
     for k in range(1, 9):
-        if np.any(r[f"cmd_{k}"] != 0.0):
-            ax.plot(t, r[f"cmd_{k}"], lw=0.8, label=f"{k}")
+        if np.any(r[f"thruster_cmd_{k}"] != 0.0):
+            ax.plot(t, r[f"thruster_cmd_{k}"], lw=0.8, label=f"{k}")
     ax.set_ylim(-1.05, 1.05); ax.set_xlabel("time (s)"); ax.set_ylabel("command")
     ax.set_title("thruster commands"); ax.legend(ncol=4, fontsize=8)
     fig.suptitle(title)

@@ -100,7 +100,7 @@ def assert_same_trajectory(a_csv: Path, b_csv: Path) -> None:
     """Bit-identical in every column but theta_hat_norm, which the link carries as float32."""
     a, b = read_result(a_csv), read_result(b_csv)
     assert list(a) == list(b)
-    assert len(a["time_s"]) == len(b["time_s"]) > 0
+    assert len(a["time"]) == len(b["time"]) > 0
     for name in a:
         if name == "theta_hat_norm":
             np.testing.assert_allclose(b[name], a[name], rtol=1e-6, atol=1e-12)

@@ -88,7 +88,7 @@ def test_run_over_mavlink_equals_in_process_and_leaves_nothing_behind(tmp_path, 
     rows = read_result(out / "result.csv")
     first_state = records[0]["data"]
     assert first_state["x"] == pytest.approx(rows["x"][0], abs=1e-6)
-    assert records[1]["data"]["controls"][:8] == pytest.approx(list(rows[f"cmd_{k}"][0] for k in range(1, 9)))
+    assert records[1]["data"]["controls"][:8] == pytest.approx(list(rows[f"thruster_cmd_{k}"][0] for k in range(1, 9)))
 
 
 def test_lockstep_through_a_lossy_relay_gives_the_same_trajectory(tmp_path, reference, procs):
@@ -253,7 +253,7 @@ def test_launcher_reports_a_dead_plant_and_stops_the_controller(tmp_path):
     assert len(lines) == 1 and "plant process died (killed by SIGKILL)" in lines[0], stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and summary["processes"]["plant"]["died"] == "killed by SIGKILL"
-    assert read_result(out / "result.csv")["time_s"].size > 100  # the rows written before the kill
+    assert read_result(out / "result.csv")["time"].size > 100  # the rows written before the kill
     assert not children_of(launcher.pid)
     for pid in pids.values():
         assert not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"

@@ -78,7 +78,7 @@ def test_mavsdk_ground_station_sees_a_submarine_and_its_telemetry_matches_result
     seen = json.loads(stdout.strip().splitlines()[-1])
     assert seen.get("vehicle_type") == "SUBMARINE" and seen["system_id"] == 1, stderr[-2000:]
     rows = read_result(out / "result.csv")
-    index = {round(t * 1e6): i for i, t in enumerate(rows["time_s"])}
+    index = {round(t * 1e6): i for i, t in enumerate(rows["time"])}
     assert len(seen["odometry"]) >= 5 and len(seen["attitude_quaternion"]) >= 5
     for time_usec, x, y, z, *q in seen["odometry"]:
         i = index[time_usec]

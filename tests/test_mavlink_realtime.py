@@ -49,7 +49,7 @@ def test_paused_controller_triggers_zero_thrust_and_tracking_recovers(tmp_path):
     assert link["failsafe_events"] == 1
     assert 80 <= link["failsafe_steps"] <= 110  # the 1 s pause minus the 30 ms timeout
     r = read_result(out / "result.csv")
-    commands = np.stack([r[f"cmd_{k}"] for k in range(1, 9)], axis=1)
+    commands = np.stack([r[f"thruster_cmd_{k}"] for k in range(1, 9)], axis=1)
     zero = np.all(commands == 0.0, axis=1)
     assert zero.sum() == link["failsafe_steps"] + int(zero[0])  # neutral before the first setpoint
     stalled = np.flatnonzero(zero[1:]) + 1
@@ -73,7 +73,7 @@ def test_killed_controller_ends_the_run_incomplete_and_the_launcher_says_why(tmp
     assert len(lines) == 1 and "controller process died (killed by SIGKILL)" in lines[0], stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and "controller process died" in summary["reason"]
-    rows = read_result(out / "result.csv")["time_s"].size
+    rows = read_result(out / "result.csv")["time"].size
     assert rows == summary["steps"] >= 100  # everything computed is on disk
     assert not children_of(launcher.pid)
 
@@ -91,6 +91,6 @@ def test_plant_alone_ends_cleanly_after_a_long_loss(tmp_path, procs):
     assert summary["complete"] is False and summary["reason"].startswith("link lost: no fresh setpoint for")
     assert summary["link"]["failsafe_events"] == 1 and summary["link"]["failsafe_steps"] >= 45
     rows = read_result(tmp_path / "lost" / "result.csv")
-    assert rows["time_s"].size == summary["steps"]
+    assert rows["time"].size == summary["steps"]
     # The controller hears the vehicle's end of run and leaves on its own.
     assert controller.wait(15) == 0

@@ -59,8 +59,8 @@ def test_lockstep_applies_each_manipulator_as_the_in_process_run_does(tmp_path, 
     assert [m["kind"] for m in mavlink["manipulators"]] == [kind]
     rows = read_result(tmp_path / "link" / "result.csv")
     if kind == "thruster_failure":  # stuck at 0 from 0.5 s on, in what the plant received
-        assert np.all(rows["cmd_2"][rows["time_s"] >= 0.5] == 0.0)
-        assert np.any(rows["cmd_2"][rows["time_s"] < 0.5] != 0.0)
+        assert np.all(rows["thruster_cmd_2"][rows["time"] >= 0.5] == 0.0)
+        assert np.any(rows["thruster_cmd_2"][rows["time"] < 0.5] != 0.0)
     # The manipulator changed the run: it differs from the same run without it.
     assert main(["run", "--in-process", "--duration", DURATION, "--no-plots", "--out", str(tmp_path / "clean")]) == 0
     clean = read_result(tmp_path / "clean" / "result.csv")

@@ -80,9 +80,9 @@ def test_results_folder_holds_csv_summary_design_and_plots(tmp_path):
     assert on_disk["Gamma"] == 2000.0 and on_disk["gamma"] == pytest.approx(summary["gamma"])
     result = read_result(out / "result.csv")
     header = (out / "result.csv").read_text().splitlines()[0].split(",")
-    assert header[0] == "time_s" and header[1:7] == ["x", "y", "z", "phi", "theta", "psi"]
+    assert header[0] == "time" and header[1:7] == ["x", "y", "z", "phi", "theta", "psi"]
     assert header[7:13] == [f"{n}_ref" for n in ("x", "y", "z", "phi", "theta", "psi")]
-    np.testing.assert_array_equal(result["time_s"], np.arange(500) * 10_000 / 1e6)  # integer µs
+    np.testing.assert_array_equal(result["time"], np.arange(500) * 10_000 / 1e6)  # integer µs
     # Errors are reference minus actual at the same instant.
     np.testing.assert_allclose(result["e_x"], result["x_ref"] - result["x"], atol=1e-15)
     for name in ("tracking.png", "errors.png", "design.npz"):
@@ -174,9 +174,9 @@ def test_a_signal_midway_leaves_every_completed_step(tmp_path, signum, reason):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and summary["reason"] == reason
     result = read_result(csv)
-    rows = len(result["time_s"])
+    rows = len(result["time"])
     assert rows == summary["steps"] > 100
-    np.testing.assert_array_equal(result["time_s"], np.arange(rows) * 10_000 / 1e6)
+    np.testing.assert_array_equal(result["time"], np.arange(rows) * 10_000 / 1e6)
     assert csv.read_text().endswith("\n")  # no half-written last line
 
 

@@ -5,7 +5,7 @@ TOML as `[[manipulator]]` tables.
   time table linearly interpolated (held at the end values outside it); set before every
   plant step.
 - `thruster_failure`: one thruster's command stuck at `value` from `from_s` on; what the
-  plant receives (and result.csv's cmd_k) is the stuck value.
+  plant receives (and result.csv's thruster_cmd_k) is the stuck value.
 - `sensor_noise`: additive Gaussian noise on the state the controller sees (position,
   Euler angles, body velocities and rates), from a seeded generator drawn once per controller
   period in a fixed order, so a run stays bit-for-bit repeatable. The recorder keeps the

@@ -17,13 +17,16 @@ from .recorder import CsvRecorder
 
 ETA_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 NU_NAMES = ("u", "v", "w", "p", "q", "r")
+# Column names carry no units (the units are in docs/experiments.md and summary.json): the first
+# is `time`, as the FMI cross-check CSV convention has it, so fmpy's read_csv and plot_result
+# read the file; the commands are named as the plant FMU names its inputs.
 RESULT_COLUMNS = (
-    ("time_s",)
+    ("time",)
     + ETA_NAMES
     + tuple(f"{n}_ref" for n in ETA_NAMES)
     + tuple(f"e_{n}" for n in ETA_NAMES)
     + NU_NAMES
-    + tuple(f"cmd_{k}" for k in range(1, 9))
+    + tuple(f"thruster_cmd_{k}" for k in range(1, 9))
     + tuple(f"thrust_{k}" for k in range(1, 9))
     + ("theta_hat_norm", "n_saturated")
 )
