@@ -124,6 +124,7 @@ def test_fmu_check_lists_the_problem_and_fails(broken, case, capsys):
     assert message in captured.out, captured.out
 
 
+@pytest.mark.processes
 def test_a_broken_fmu_gives_no_traceback_from_the_command(broken):
     fmu, _, message = broken["a missing FMI symbol"]
     result = subprocess.run([sys.executable, "-m", "sqs_cosim", "run", "--in-process", "--fmu", str(fmu)],

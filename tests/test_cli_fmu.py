@@ -36,6 +36,7 @@ def test_info_lists_variables_with_units_and_starts(plant_fmus, capsys):
     assert rows["Z_wdot"][5] == "-14.57"
 
 
+@pytest.mark.processes  # the command as a user runs it
 def test_user_mistakes_give_one_line_and_exit_2(tmp_path):
     not_zip = tmp_path / "plant.fmu"
     not_zip.write_text("hello")

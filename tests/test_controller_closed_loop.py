@@ -215,6 +215,7 @@ def half_model_runs():
     return {gain: simulate(0.5, gain, ADAPTIVE_DURATION_S) for gain in (0.0, 2e3, 5e3)}
 
 
+@pytest.mark.slow  # half_model_runs: three 90 s simulations
 def test_half_model_without_adaptation_has_a_bounded_steady_error(half_model_runs):
     run = half_model_runs[0.0]
     rms = run.rms_final_third_m()
@@ -227,6 +228,7 @@ def test_half_model_without_adaptation_has_a_bounded_steady_error(half_model_run
     np.testing.assert_array_equal(run.theta_hat, np.zeros(18))
 
 
+@pytest.mark.slow
 def test_adaptation_cuts_the_steady_error(half_model_runs):
     base = half_model_runs[0.0].rms_final_third_m()
     run = half_model_runs[2e3]
@@ -236,6 +238,7 @@ def test_adaptation_cuts_the_steady_error(half_model_runs):
     assert run.n_saturated_steps == 0
 
 
+@pytest.mark.slow
 def test_large_adaptation_gain_stays_stable(half_model_runs):
     base = half_model_runs[0.0].rms_final_third_m()
     run = half_model_runs[5e3]
@@ -306,6 +309,7 @@ def _check_converged_in_box(run, label):
     assert np.all(run.theta_lowest >= lower) and np.all(run.theta_highest <= upper)
 
 
+@pytest.mark.slow  # projected_runs: four 60 s simulations
 @pytest.mark.parametrize("gain", [2e3, 5e3])
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_projection_converges_from_either_sign_of_initial_error(projected_runs, sign, gain):

@@ -51,6 +51,7 @@ def test_recorder_writes_exact_decimals(tmp_path):
         CsvRecorder(tmp_path / "s.csv", ("a", "b", "c", "d")).write([1.0, 2.0, 3.0])
 
 
+@pytest.mark.processes  # a run in a process of its own, SIGKILLed
 def test_rows_survive_a_sigkill_of_the_run(tmp_path):
     script = textwrap.dedent(f"""
         import os, signal

@@ -75,6 +75,7 @@ def test_pacer_targets_come_from_the_origin_so_lateness_never_accumulates():
         RealTimePacer(0.0)
 
 
+@pytest.mark.slow  # paced on the wall clock: 5 s and 1 s
 @pytest.mark.parametrize("factor, wall_s, tolerance", [(1.0, 5.0, 0.02), (5.0, 1.0, 0.05)])
 def test_realtime_runs_take_sim_time_over_factor(tmp_path, capsys, factor, wall_s, tolerance):
     out = tmp_path / "paced"

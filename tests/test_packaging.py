@@ -4,6 +4,8 @@ by hand because the plant's C sources are mapped in from fmus/plant)."""
 import tomllib
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -21,6 +23,7 @@ def test_every_package_is_listed_in_pyproject():
     assert {name.split(".")[0] for name in listed} == {"sqs_cosim"}  # no generic top-level package
 
 
+@pytest.mark.processes  # pip wheel in a subprocess
 def test_the_wheel_carries_every_c_source_an_installed_sqs_cosim_compiles(tmp_path):
     """An installed sqs-cosim (no checkout) builds its plant FMU and the controller's C step
     from sources shipped as package data: build a wheel offline and look inside."""

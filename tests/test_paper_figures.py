@@ -8,6 +8,8 @@ import pytest
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.tracking_run import run_in_process
 
+pytestmark = pytest.mark.slow  # 150 s of simulated time each
+
 # Gamma -> RMS position error over the final third in the prototype (m).
 PROTOTYPE = {0.0: 2.5e-3, 2e3: 0.35e-3, 5e3: 0.28e-3}
 

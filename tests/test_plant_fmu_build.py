@@ -43,6 +43,7 @@ def test_fmpy_validate_reports_no_problem(plant_fmus, version):
     assert validate_fmu(str(plant_fmus[version])) == []
 
 
+@pytest.mark.processes  # fmutool (fmu-manipulation-toolbox), a third-party program
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmutool_check_reports_no_error(plant_fmus, version):
     # fmutool -check validates against the FMI XSD and runs semantic checks; every finding is
@@ -217,6 +218,7 @@ def test_guid_is_deterministic_and_follows_the_sources(tmp_path):
     assert guid not in generate_files(src)["plant_vars.h"]
 
 
+@pytest.mark.slow  # compiles both FMUs several times
 def test_rebuild_only_when_something_changed(tmp_path):
     src = tmp_path / "src"
     shutil.copytree(plant_source_dir(), src)
