@@ -22,6 +22,8 @@ from sqs_cosim.plots import read_result
 from mavlink_tools import (PYTHON, Processes, Relay, assert_same_trajectory, children_of, frame,
                             launched_run, port_is_free, start_controller, start_plant)
 
+pytestmark = pytest.mark.processes
+
 DURATION = "3"
 SUMMARY_KEYS = {"mode", "complete", "steps", "sim_time_s", "wall_time_s", "real_time_factor", "gamma", "Gamma",
                 "rms_position_error_m", "rms_position_error_final_third_m", "max_position_error_m",
