@@ -1,7 +1,7 @@
 """python -m bench sweep: eight 30 s cases through the sweep engine on an embedded Dask
 LocalCluster of 1 and of 2 workers, against the same eight experiments run one after the
-other by `run_in_process` in this process, on the same FMU file (what `sqs-cosim run
---in-process --fmu FILE` does after its start-up), in the same run.
+other by `run_in_process` in a process of their own, on the same FMU file (what `sqs-cosim
+run --in-process --fmu FILE` does after its start-up), in the same run.
 
 Two figures:
 - parallel efficiency = T(1 worker) / (2 x T(2 workers)); target >= 0.8;
@@ -15,7 +15,10 @@ a warm-up batch runs first on each cluster, and its cost is printed apart.
 
 from __future__ import annotations
 
+import concurrent.futures
+import multiprocessing
 import os
+import resource
 import statistics
 import tempfile
 import time
@@ -45,19 +48,48 @@ values = [{", ".join(str(1000.0 * k) for k in range(CASES))}]
 """
 
 
+def _cpu_s() -> dict[str, float]:
+    """CPU seconds of this process (the runs) and of its ended children (each run's
+    result.csv writer process)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return {"run": own.ru_utime + own.ru_stime, "writer": children.ru_utime + children.ru_stime}
+
+
+_CASES: list = []
+
+
+def in_process_batch(sweep_file: str) -> tuple[float, float, float]:
+    """The eight cases one after the other by run_in_process, on the FMU the cases carry
+    (no rebuild check); (wall s, run CPU s per case, writer CPU s per case)."""
+    if not _CASES:
+        _CASES.extend(prepare(Path(sweep_file))[1])
+    work = Path(sweep_file).parent
+    before = _cpu_s()
+    start = time.perf_counter()
+    for i, case in enumerate(_CASES):
+        # Read anew each time, as `run` reads its experiment file (and the vehicle file).
+        run_in_process(case.experiment(), work / f"in-process-{i}", plots=False, progress=False,
+                       fmu_path=case.fmu_path)
+    elapsed = time.perf_counter() - start
+    after = _cpu_s()
+    return elapsed, (after["run"] - before["run"]) / CASES, (after["writer"] - before["writer"]) / CASES
+
+
 def run(rounds: int, steps: int) -> int:
     del steps  # a case is a whole experiment here, not a number of steps
     work = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
     (work / "bench.toml").write_text(SWEEP)
     _, cases = prepare(work / "bench.toml")
-    fmu = cases[0].fmu_path  # the FMU the cases carry: no rebuild check on either side
+    cpu: dict[str, list[float]] = {"run": [], "writer": []}  # CPU seconds per case
+    # The in-process runs go in a process of their own, as `run` would: here they would share
+    # the GIL with the two clusters' schedulers, which live in this process.
+    baseline = concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
 
     def in_process() -> float:
-        start = time.perf_counter()
-        for i, case in enumerate(cases):
-            # Read anew each time, as `run` reads its experiment file (and the vehicle file).
-            run_in_process(case.experiment(), work / f"in-process-{i}", plots=False, progress=False, fmu_path=fmu)
-        return time.perf_counter() - start
+        elapsed, run_cpu, writer_cpu = baseline.submit(in_process_batch, str(work / "bench.toml")).result()
+        cpu["run"].append(run_cpu)
+        cpu["writer"].append(writer_cpu)
+        return elapsed
 
     load_before = os.getloadavg()[0]
     samples: dict[str, list[float]] = {"in process, one after the other": [], "sweep, 1 worker": [],
@@ -80,6 +112,7 @@ def run(rounds: int, steps: int) -> int:
             samples["in process, one after the other"].append(in_process())
             for name, client in clients.items():
                 samples[name].append(on_cluster(client))
+    baseline.shutdown()
     t = {name: statistics.median(values) for name, values in samples.items()}
     base = t["in process, one after the other"]
     efficiency = t["sweep, 1 worker"] / (2 * t["sweep, 2 workers"])
@@ -90,6 +123,14 @@ def run(rounds: int, steps: int) -> int:
         print(f"  {name:<34} {seconds:7.3f} s   {seconds / CASES * 1e3:7.1f} ms/case   {seconds / base:5.2f}x in process")
     print(f"  clusters started in {start_s:.2f} s; first batch (workers warming up): "
           + ", ".join(f"{name} {seconds:.2f} s" for name, seconds in warm.items()))
+    run_cpu, writer_cpu = statistics.median(cpu["run"]), statistics.median(cpu["writer"])
+    # A case's wall time is about its run's CPU time (the writer keeps up on another core),
+    # and two workers cannot go faster than the CPU of run and writer together allows:
+    # T2 >= CASES (run + writer) / cores. So on a machine otherwise idle the efficiency is
+    # at most cores x run / (2 (run + writer)), whatever the engine does.
+    bound = min(1.0, (os.cpu_count() or 1) * run_cpu / (2 * (run_cpu + writer_cpu)))
+    print(f"  CPU per case: {run_cpu * 1e3:.0f} ms in the run, {writer_cpu * 1e3:.0f} ms in its result.csv writer "
+          f"process; so 2 workers on {os.cpu_count()} cores reach an efficiency of at most {bound:.2f}")
     ok_efficiency = efficiency >= EFFICIENCY_TARGET
     ok_overhead = overhead <= OVERHEAD_TARGET
     print(f"  parallel efficiency, 2 workers: {efficiency:.2f} (target >= {EFFICIENCY_TARGET}: "

@@ -48,6 +48,7 @@ class ClusterOptions:
 def dask_client(options: ClusterOptions, max_workers: int | None = None) -> Iterator["distributed.Client"]:
     """A connected client with at least one worker; the embedded cluster is closed on exit.
     `max_workers` caps the embedded cluster (no idle processes for a short sweep)."""
+    import dask
     import distributed
 
     if options.scheduler is None:
@@ -56,11 +57,13 @@ def dask_client(options: ClusterOptions, max_workers: int | None = None) -> Iter
             workers = max(1, min(workers, max_workers))
         # Everything on loopback; no dashboard, and the scheduler's HTTP routes (health,
         # metrics) on a free port rather than 8787, which another cluster may hold; only
-        # Dask's errors on stderr, under our progress bar.
-        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           host="127.0.0.1", dashboard_address=None,
-                                           scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-                                           silence_logs=logging.ERROR)
+        # Dask's errors on stderr, under our progress bar. With no dashboard to show it, the
+        # workers' statistical profiler (a look at the running case's stack every 10 ms,
+        # taking the GIL from it) is off; the nannies hand this setting to their workers.
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = distributed.LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+                scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
         try:
             with distributed.Client(cluster) as client:
                 yield client
