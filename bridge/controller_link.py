@@ -128,7 +128,7 @@ class ControllerLink:
 
     def report(self) -> dict:
         report = dict(self.link.counters_dict()) | dataclasses.asdict(self.stats) | {"reason": self.reason}
-        theta_hat = getattr(self.controller, "theta_hat", None)
-        if theta_hat is not None:  # the estimate after the last step, in full precision
-            report["theta_hat_final"] = [float(x) for x in theta_hat]
+        summary = getattr(self.controller, "adaptation_summary", None)
+        if summary is not None:  # theta_hat_final (full precision) and the adaptation's health
+            report |= summary()
         return report

@@ -275,8 +275,9 @@ def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interru
     if report.exists():
         try:
             controller = json.loads(report.read_text(encoding="utf-8"))
-            if "theta_hat_final" in controller:
-                summary["theta_hat_final"] = controller.pop("theta_hat_final")
+            for key in ("theta_hat_final", "adaptation"):  # the controller's summary keys
+                if key in controller:
+                    summary[key] = controller.pop(key)
             summary.setdefault("link", {})["controller"] = controller
         except ValueError:
             pass

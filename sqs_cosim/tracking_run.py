@@ -71,7 +71,9 @@ class InProcessMode:
         return InProcessController(self._controller)
 
     def finish(self, outcome: Outcome) -> dict[str, Any]:
-        return {"theta_hat_final": self._controller.theta_hat if self._controller is not None else None}
+        if self._controller is None:
+            return {"theta_hat_final": None, "adaptation": None}
+        return self._controller.adaptation_summary()
 
     def close(self) -> None:
         pass

@@ -253,27 +253,48 @@ def test_large_adaptation_gain_stays_stable(half_model_runs):
     assert run.n_saturated_steps == 0
 
 
-def test_without_projection_adaptation_from_an_initial_error_needs_the_saturation_freeze():
-    """The paper's law (no projection), vehicle displaced by +INITIAL_ERROR (error =
-    -INITIAL_ERROR): the thrusters saturate for ~0.25 s; with Theta_hat frozen meanwhile the
-    loop converges, without it Theta_hat winds up and the loop diverges."""
+PAPERS_UPDATE = dict(adaptation_update="euler", e_modification=0.0)  # Eq. 42 by forward Euler
+
+
+def test_without_projection_the_papers_euler_step_needs_the_saturation_freeze():
+    """The paper's update (Euler, no projection), vehicle displaced by +INITIAL_ERROR (error =
+    -INITIAL_ERROR): with Theta_hat frozen while the thrusters saturate the loop converges,
+    without the freeze it diverges. (Issue 12: the cause is the Euler step, whose adaptation
+    loop is unstable at 10 ms once the transient's regressor is large, not the saturation;
+    the normalized update converges without either guard, next test.)"""
     e0 = np.linalg.norm(INITIAL_ERROR[:3])
-    frozen = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR, theta_bound_factor=None)
+    frozen = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR, theta_bound_factor=None,
+                      **PAPERS_UPDATE)
     final = frozen.pos_norm_m()[-100:].max()
-    print(f"\n50 %, Gamma=2e3, e0={e0:.3f} m, no projection, freeze on saturation: "
+    print(f"\n50 %, Gamma=2e3, e0={e0:.3f} m, Euler, no projection, freeze on saturation: "
           f"final |e|={final * 1e3:.3f} mm, saturated steps={frozen.n_saturated_steps}")
     assert frozen.n_saturated_steps > 0
     assert final < 0.01 * e0
     free = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR, theta_bound_factor=None,
-                    freeze_adaptation_on_saturation=False)
+                    freeze_adaptation_on_saturation=False, **PAPERS_UPDATE)
     assert free.pos_norm_m()[-100:].max() > 0.5 * e0
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_normalized_update_needs_neither_projection_nor_freeze(sign):
+    """The default (normalized) update, no projection, no freeze, both signs of the error
+    that made the Euler step diverge: the loop converges."""
+    e0 = np.linalg.norm(INITIAL_ERROR[:3])
+    run = simulate(0.5, 2e3, 30.0, initial_error=sign * INITIAL_ERROR, theta_bound_factor=None,
+                   freeze_adaptation_on_saturation=False)
+    final = run.pos_norm_m()[-100:].max()
+    print(f"\n50 %, Gamma=2e3, error={sign:+g} E0, normalized, no projection, no freeze: "
+          f"final |e|={final * 1e3:.3f} mm, saturated steps={run.n_saturated_steps}")
+    assert run.n_saturated_steps > 0
+    assert final < 0.01 * e0
+    assert np.abs(run.ang_err_rad[-100:]).max() < 0.01 * np.abs(INITIAL_ERROR[3:]).max()
+
+
 def test_adaptation_from_the_opposite_initial_error():
-    """Error = +INITIAL_ERROR: without projection (freeze on), Theta_hat of the yaw damping
-    winds up to ~60 in the unsaturated moments of the transient and the loop settles in
-    saturation (64 mm / 0.74 rad); the projection (default theta_bound_factor = 3) keeps
-    Theta_hat in its box and the loop converges."""
+    """Error = +INITIAL_ERROR, the defaults (normalized update, e-modification, projection
+    with theta_bound_factor = 50, freeze): the loop converges. (With the Euler step and
+    without projection, Theta_hat of the yaw damping wound up to ~60 in the unsaturated
+    moments of the transient and the loop settled in saturation, 64 mm / 0.74 rad.)"""
     e0 = np.linalg.norm(INITIAL_ERROR[:3])
     run = simulate(0.5, 2e3, 30.0, initial_error=INITIAL_ERROR)
     final = run.pos_norm_m()[-100:].max()

@@ -284,7 +284,8 @@ def test_config_defaults_and_table():
     c = ControllerConfig()
     assert c.adaptation_gain == 2000.0 and c.dt_s == 0.01 and c.gamma_margin == 1.1
     assert c.nominal_added_mass_factor == 0.5 and c.nominal_damping_factor == 0.5
-    assert c.theta_bound_factor == 3.0 and c.freeze_adaptation_on_saturation is True
+    # Issue 12: the default box admits a vehicle with 20x the nominal damping (was 3).
+    assert c.theta_bound_factor == 50.0 and c.freeze_adaptation_on_saturation is True
     assert controller_config_from_dict({"theta_bound_factor": 2}).theta_bound_factor == 2.0
     assert controller_config_from_dict({"theta_bound_factor": float("inf")}).theta_bound_factor \
         == float("inf")

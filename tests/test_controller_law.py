@@ -262,9 +262,11 @@ def test_build_controller_from_config(vehicle, helix):
     lower, upper = ctrl.theta_box
     nominal = vehicle.scaled(0.5, 0.5)
     p0 = np.concatenate([nominal.added_mass, nominal.linear_damping, nominal.quadratic_damping])
-    np.testing.assert_array_equal(upper, -p0)  # theta_bound_factor 3: [2 p0, -p0]
-    np.testing.assert_array_equal(lower, 2.0 * p0)
+    np.testing.assert_array_equal(upper, -p0)  # theta_bound_factor 50: [49 p0, -p0]
+    np.testing.assert_allclose(lower, 49.0 * p0, rtol=1e-15)
     assert ctrl.freeze_adaptation_on_saturation
+    assert ctrl.settings.update == "normalized" and ctrl.settings.e_modification == 1e-4
+    assert not ctrl.disturbance_adaptation and ctrl.disturbance_hat is None
     other = build_controller(
         ControllerConfig(layout="six", spacing_s=10.0, theta_bound_factor=float("inf"),
                          freeze_adaptation_on_saturation=False), vehicle, helix, duration_s=40.0)
@@ -344,7 +346,7 @@ def test_controller_projection_options(helix, nominal, design):
     eta, nu = on_reference(helix, 1.0)
     nu = nu + 0.5
     boxed = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e6,
-                                  freeze_adaptation_on_saturation=False)
+                                  freeze_adaptation_on_saturation=False, theta_bound_factor=3.0)
     free = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e6,
                                  freeze_adaptation_on_saturation=False, theta_bound_factor=None)
     assert free.theta_box is None
@@ -366,10 +368,23 @@ def test_controller_projection_options(helix, nominal, design):
 
 # --- the fast step ---------------------------------------------------------------------------
 
+def _close_health(health: dict, ref) -> bool:
+    """The two records of `adaptation_summary` agree to rounding (the counts exactly)."""
+    other = ref.adaptation_summary()["adaptation"]
+    for key, value in health.items():
+        if isinstance(value, float):
+            assert value == pytest.approx(other[key], rel=1e-9, abs=1e-15), key
+        elif key == "disturbance_hat_final" and value is not None:
+            np.testing.assert_allclose(value, other[key], rtol=1e-12, atol=1e-13)
+        else:
+            assert value == other[key], key
+    return True
+
+
 def _assert_outputs_close(fast, ref, rtol=1e-12):
     for field in dataclasses.fields(fast):
         a, b = getattr(fast, field.name), getattr(ref, field.name)
-        if field.name in ("interval", "n_saturated", "t_s"):
+        if field.name in ("interval", "n_saturated", "t_s", "n_at_bound"):
             assert a == b, field.name
             continue
         a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -383,13 +398,19 @@ def _assert_outputs_close(fast, ref, rtol=1e-12):
 
 
 @pytest.mark.parametrize(
-    "layout, source, freeze, bound",
-    [("six", "reference", True, 3.0), ("six", "measured", False, None),
-     ("heavy8", "reference", False, 3.0), ("heavy8", "measured", True, 2.5)],
+    "layout, source, freeze, bound, update, e_mod, disturbance",
+    [("six", "reference", True, 3.0, "euler", 0.0, False),
+     ("six", "measured", False, None, "normalized", 3e-4, False),
+     ("heavy8", "reference", False, 3.0, "normalized", 1e-2, True),
+     ("heavy8", "measured", True, 2.5, "euler", 3e-4, True),
+     ("six", "reference", False, None, "normalized", 0.0, True)],
 )
-def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze, bound):
+def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze, bound, update, e_mod,
+                                       disturbance):
     """`step` (plain floats) against `step_reference` (law_step + actuate) from the same state,
-    over random states near and far from a helix and a lawnmower (some saturating)."""
+    over random states near and far from a helix and a lawnmower (some saturating), for each
+    update, with and without e-modification, projection and disturbance estimate: the
+    outputs, the estimates and the excitation sums agree."""
     from sqs_cosim.trajectory import Lawnmower
 
     rng = np.random.default_rng(11)
@@ -399,8 +420,10 @@ def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze,
         fast, ref = (SqsAdaptiveController(d, nominal, layout=layout, adaptation_gain=gain,
                                            trajectory=trajectory, acceleration_source=source,
                                            freeze_adaptation_on_saturation=freeze,
-                                           theta_bound_factor=bound) for _ in range(2))
-        n_saturated = 0
+                                           theta_bound_factor=bound, adaptation_update=update,
+                                           e_modification=e_mod, disturbance_adaptation=disturbance,
+                                           disturbance_gain=50.0) for _ in range(2))
+        n_saturated = n_at_bound = 0
         for k in range(150):
             t = float(rng.uniform(-1.0, 65.0))
             eta, nu = on_reference(trajectory, t)
@@ -409,15 +432,27 @@ def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze,
             eta[5] = float(wrap_angle(eta[5]))
             nu = nu + rng.normal(scale=scale, size=6)
             # The same state for both; a last nu one period ago for 'measured'.
-            fast.state = ref.state = LawState(fast.theta_hat,
-                                              nu_prev=nu - rng.normal(scale=1e-3, size=6))
+            fast.state = ref.state = dataclasses.replace(
+                fast.state, nu_prev=nu - rng.normal(scale=1e-3, size=6))
             out_fast, out_ref = fast.step(t, eta, nu), ref.step_reference(t, eta, nu)
             _assert_outputs_close(out_fast, out_ref)
             np.testing.assert_allclose(fast.theta_hat, ref.theta_hat, rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(fast.state.disturbance_hat, ref.state.disturbance_hat,
+                                       rtol=1e-12, atol=1e-13)
             np.testing.assert_array_equal(fast.state.nu_prev, nu)
             n_saturated += out_fast.saturated
+            n_at_bound += out_fast.n_at_bound > 0
         assert 0 < n_saturated < 150
         assert np.abs(fast.theta_hat).max() > 0.0
+        if bound is not None:
+            assert n_at_bound > 0  # the faces of the Theta box are reached (and counted alike)
+        elif not disturbance:
+            assert n_at_bound == 0  # no box at all
+        assert disturbance == bool(np.abs(fast.state.disturbance_hat).max() > 0.0)
+        gram_fast, gram_ref = fast._fast.gram, ref._fast.gram
+        assert float(np.abs(gram_fast - gram_ref).max()) <= 1e-12 * float(np.abs(gram_ref).max())
+        health = fast.adaptation_summary()["adaptation"]
+        assert health == ref.adaptation_summary()["adaptation"] or _close_health(health, ref)
 
 
 def test_fast_step_is_deterministic_and_accepts_lists(helix, nominal, design):

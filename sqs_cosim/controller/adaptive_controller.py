@@ -19,18 +19,26 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..trajectory import Trajectory, trajectory_from_spec
-from ..vehicle.params import VehicleParams
+from ..vehicle.params import VehicleParams, load_vehicle
 from ..vehicle.thrusters import allocation_matrix, installed_mask
-from .config import ControllerConfig
+from .config import ControllerConfig, beyond_paper, nominal_vehicle_path
 from .offline_design import Design, design_controller
-from .law import LawSettings, LawState, actuate, law_step
+from .law import LawSettings, LawState, actuate, count_at_bound, law_step
 from .fast import (
-    OUT_COMMANDS, OUT_ETA_DOT_ERR, OUT_ETA_ERR, OUT_INTERVAL, OUT_N_SATURATED, OUT_TAU_BODY,
-    OUT_TAU_BREVE, OUT_TAU_FB, OUT_TAU_FF, OUT_TAU_R, OUT_TAU_THETA, OUT_THETA_USED, OUT_THRUST,
-    OUT_V1, FastLaw,
+    OUT_COMMANDS, OUT_DIST_USED, OUT_ETA_DOT_ERR, OUT_ETA_ERR, OUT_INTERVAL, OUT_N_AT_BOUND,
+    OUT_N_SATURATED, OUT_SIZE, OUT_TAU_BODY, OUT_TAU_BREVE, OUT_TAU_DIST, OUT_TAU_FB, OUT_TAU_FF,
+    OUT_TAU_R, OUT_TAU_THETA, OUT_THETA_USED, OUT_THRUST, OUT_V1, FastLaw,
 )
 from .model import NominalModel
-from .regressor import N_THETA, theta_box
+from .regressor import N_DISTURBANCE, N_THETA, disturbance_box, theta_box, theta_scale
+
+# Adaptation health (`SqsAdaptiveController.adaptation_summary`): the excitation Gram is taken
+# over windows of PE_WINDOW_S, Theta_hat is sampled every SNAPSHOT_S for its drift, and a
+# direction of Theta counts as excited when a unit relative error along it makes at least
+# EXCITED_RMS_M_S2 of RMS acceleration.
+PE_WINDOW_S = 10.0
+SNAPSHOT_S = 1.0
+EXCITED_RMS_M_S2 = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +50,9 @@ class ControllerOutput:
     tau_r, tau_ff, tau_fb, tau_theta, tau_breve: the law's terms in acceleration units
     (tau_breve = J M0^-1 tau). theta_hat: the estimate used in this step's tau_theta.
     v1 = xi_err^T W^-1 xi_err. n_saturated: commands clipped to [-1, 1].
+    tau_disturbance: Y_d d_hat (zeros without disturbance adaptation); disturbance_hat: the
+    disturbance estimate used, [f_NED (N); m_body (N m)]; n_at_bound: estimates on a face of
+    their box after this step's update.
     """
 
     t_s: float
@@ -59,6 +70,9 @@ class ControllerOutput:
     eta_dot_err: np.ndarray
     v1: float
     n_saturated: int
+    tau_disturbance: np.ndarray
+    disturbance_hat: np.ndarray
+    n_at_bound: int
 
     @property
     def saturated(self) -> bool:
@@ -74,25 +88,33 @@ class SqsAdaptiveController:
     Gamma (scalar or 18 values); dt_s: the controller period used to integrate Theta_hat;
     theta_hat0: the initial estimate (default 0, the nominal model; inside the box below).
 
-    Two additions of ours, not in the paper, for the case its analysis leaves out: thrusters
-    that saturate, so that the wrench asked for is not delivered, the tracking error stays
-    large and the update (proportional to it) winds Theta_hat up.
+    Additions of ours, not in the paper (see `law` for the equations, docs/design.md for
+    the measurements that chose them); the defaults are the shipped experiment's:
 
-    theta_bound_factor (default 3.0; None or inf: off): parameter projection (Ioannou & Sun,
-    "Robust Adaptive Control", Sec. 8.5). Theta_hat is kept in the box of `regressor.theta_box`:
-    every true derivative has the nominal one's sign and at most theta_bound_factor times its
-    magnitude. The update is clipped to the box componentwise after each Euler step (the
-    discrete projection for a box and diagonal Gamma), which keeps the Lyapunov argument and
-    bounds Theta_hat whatever happens. Needs theta_bound_factor >= 1 / (nominal factor) for
-    the true Theta to be inside (2 for the 50 % model).
+    adaptation_update (default "normalized"; "euler": the paper's forward Euler of Eq. 42):
+    the update normalized by N = I + (4/gamma)^2 Y Gamma Y^T, stable at the controller step
+    whatever dt Gamma Phi^T Phi is.
+
+    e_modification (default 1e-4 m/s^2; 0: off): leakage of Theta_hat towards the nominal
+    model at a rate nu_e |s|, weighted by each derivative's nominal size: keeps Theta_hat
+    bounded under sensor noise without any box.
+
+    theta_bound_factor (default 50; None or inf: off): parameter projection (Ioannou & Sun,
+    Sec. 8.5) onto the box of `regressor.theta_box`: every true derivative has the nominal
+    one's sign (added mass and damping are dissipative) and at most theta_bound_factor times
+    its magnitude. Needs theta_bound_factor >= (true / nominal) for the true Theta to be
+    inside: 2 for the 50 % model, 20 for a vehicle with ten times the damping.
 
     freeze_adaptation_on_saturation (default True): in a step where any thruster command
-    saturates, Theta_hat is not updated (conditional integration). Helix, 50 % model, six
-    40 N thrusters, errors of +-(0.5 m, 0.1-0.2 rad), Gamma = 2e3 and 5e3, 60 s: without
-    projection the loop diverges without the freeze in every case and, with it, still settles
-    in saturation from some initial errors (up to 147 mm, 0.74 rad); with projection it ends
-    within 0.2-1.3 mm with or without the freeze, neither consistently better (the freeze is
-    kept as a second line of defence, e.g. for runs with projection off).
+    saturates, no estimate is updated (conditional integration). With the normalized update
+    neither the box nor the freeze is needed for convergence from large errors; both stay as
+    guards.
+
+    disturbance_adaptation (default False) with disturbance_gain k_d (1/s^2, default 30):
+    also estimates a constant force in NED and moment in body axes
+    (`regressor.disturbance_regressor`), gain Gamma_d = k_d diag(M0)^2 (so k_d is the same
+    integral gain in acceleration units on every axis), kept within what the thrusters can
+    hold (`regressor.disturbance_box`).
 
     `step` evaluates the law with `fast.FastLaw` (in C, precomputed constants);
     `step_reference` does the same step with the pure functions of `law`, the readable
@@ -110,7 +132,11 @@ class SqsAdaptiveController:
         acceleration_source: str = "reference",
         theta_hat0: np.ndarray | None = None,
         freeze_adaptation_on_saturation: bool = True,
-        theta_bound_factor: float | None = 3.0,
+        theta_bound_factor: float | None = 50.0,
+        adaptation_update: str = "normalized",
+        e_modification: float = 1e-4,
+        disturbance_adaptation: bool = False,
+        disturbance_gain: float = 30.0,
     ) -> None:
         if not design.matches(nominal):
             raise ConfigError(
@@ -137,12 +163,25 @@ class SqsAdaptiveController:
                     f"no projection), got {theta_bound_factor!r}"
                 ) from None
         self.theta_bound_factor = theta_bound_factor
+        self._allocation = allocation_matrix(nominal, layout)
+        self._installed = installed_mask(nominal, layout)
+        if not (isinstance(disturbance_gain, (int, float)) and math.isfinite(disturbance_gain)
+                and disturbance_gain >= 0):
+            raise ConfigError(f"controller: 'disturbance_gain' must be >= 0, got {disturbance_gain!r}")
+        self.disturbance_adaptation = bool(disturbance_adaptation)
+        self.disturbance_gain = float(disturbance_gain)
+        d_gain = d_lower = d_upper = None
+        if self.disturbance_adaptation:
+            d_gain = self.disturbance_gain * np.diag(self.model.mass) ** 2
+            d_lower, d_upper = disturbance_box(nominal, self._installed)
+        self._theta_scale = theta_scale(nominal)
         self.settings = LawSettings(
             gamma=design.gamma, adaptation_gain=adaptation_gain, dt_s=dt_s,
             acceleration_source=acceleration_source, theta_lower=lower, theta_upper=upper,
+            update=adaptation_update, e_modification=e_modification,
+            leakage_scale=self._theta_scale, disturbance_gain=d_gain,
+            disturbance_lower=d_lower, disturbance_upper=d_upper,
         )
-        self._allocation = allocation_matrix(nominal, layout)
-        self._installed = installed_mask(nominal, layout)
         initial = LawState.initial(theta_hat0)
         if lower is not None and (np.any(initial.theta_hat < lower)
                                   or np.any(initial.theta_hat > upper)):
@@ -153,8 +192,17 @@ class SqsAdaptiveController:
         self._theta_hat0 = initial.theta_hat.copy()
         self.freeze_adaptation_on_saturation = bool(freeze_adaptation_on_saturation)
         self._fast = FastLaw(design, self.model, nominal, self.settings, self._allocation,
-                             self._installed, self.freeze_adaptation_on_saturation)
+                             self._installed, self.freeze_adaptation_on_saturation, self._theta_scale)
+        self._snapshot_steps = max(1, int(round(SNAPSHOT_S / dt_s)))
+        self._window_steps = max(1, int(round(PE_WINDOW_S / dt_s)))
         self.reset()
+
+    @property
+    def beyond_paper(self) -> list[str]:
+        """What this controller uses that the paper's law does not have (empty: the paper's)."""
+        return beyond_paper(self.settings.update, self.settings.e_modification,
+                            self.theta_bound_factor, self.freeze_adaptation_on_saturation,
+                            self.disturbance_gain if self.disturbance_adaptation else None)
 
     @property
     def theta_box(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -164,15 +212,22 @@ class SqsAdaptiveController:
         return self.settings.theta_lower.copy(), self.settings.theta_upper.copy()
 
     def reset(self) -> None:
-        """Back to the initial estimate (and no last nu)."""
+        """Back to the initial estimate (no last nu, no disturbance estimate) and a fresh
+        adaptation record."""
         self._fast.set_state(self._theta_hat0, None)
+        self._fast.take_gram()
+        self._steps = 0
+        self._steps_at_bound = 0
+        self._snapshots = [self._theta_hat0.copy()]
+        self._pe_last: np.ndarray | None = None  # eigenvalues of the last complete window
 
     @property
     def state(self) -> LawState:
-        """The law's state (theta_hat, nu_prev) as a `LawState` (a snapshot)."""
+        """The law's state (theta_hat, nu_prev, disturbance_hat) as a `LawState` (a snapshot)."""
         nu_prev = self._fast.nu_prev
         return LawState(theta_hat=np.array(self._fast.theta_hat),
-                        nu_prev=None if nu_prev is None else np.array(nu_prev))
+                        nu_prev=None if nu_prev is None else np.array(nu_prev),
+                        disturbance_hat=np.array(self._fast.disturbance_hat))
 
     @state.setter
     def state(self, value: LawState) -> None:
@@ -182,17 +237,77 @@ class SqsAdaptiveController:
         nu_prev = None if value.nu_prev is None else np.asarray(value.nu_prev, float)
         if nu_prev is not None and nu_prev.shape != (6,):
             raise ConfigError("controller: nu_prev must have 6 values")
-        self._fast.set_state(theta, nu_prev)
+        d = np.asarray(value.disturbance_hat, dtype=float)
+        if d.shape != (N_DISTURBANCE,):
+            raise ConfigError(f"controller: disturbance_hat must have {N_DISTURBANCE} values")
+        self._fast.set_state(theta, nu_prev, d)
 
     @property
     def theta_hat(self) -> np.ndarray:
         return np.array(self._fast.theta_hat)
+
+    @property
+    def disturbance_hat(self) -> np.ndarray | None:
+        """[f_NED (N); m_body (N m)], or None without disturbance adaptation."""
+        return np.array(self._fast.disturbance_hat) if self.disturbance_adaptation else None
+
+    def _record(self, n_at_bound: int) -> None:
+        """The adaptation record after each step (both paths)."""
+        self._steps += 1
+        self._steps_at_bound += n_at_bound > 0
+        if self._steps % self._snapshot_steps == 0:
+            self._snapshots.append(self.theta_hat)
+        if self._steps % self._window_steps == 0:
+            window_s = self._window_steps * self.settings.dt_s
+            self._pe_last = np.maximum(np.linalg.eigvalsh(self._fast.take_gram() / window_s), 0.0)
+
+    def adaptation_summary(self) -> dict:
+        """summary.json's keys from the controller: theta_hat_final (18) and `adaptation`, the
+        health of the adaptation over the steps since the last reset:
+
+        update, beyond_paper (what the paper's law does not have); steps, steps_at_bound
+        (steps after which an estimate sat on a face of its box); theta_hat_norm_final and
+        theta_hat_drift_final_third (|Theta_hat(end) - Theta_hat at 2/3 of the steps|: near
+        0 once the estimate has settled, growing when it drifts); disturbance_hat_final
+        (None without disturbance adaptation); excitation over the last complete window of
+        pe_window_s (or the steps so far if shorter): the eigenvalues of the mean of
+        Ybar^T Ybar, Ybar = Y diag(|p0|) (the regressor of relative parameter errors, in
+        (m/s^2)^2), as pe_lambda_min, pe_lambda_max and pe_excited_directions (how many have
+        sqrt(lambda) >= EXCITED_RMS_M_S2): the directions of Theta the trajectory can identify.
+        """
+        theta = self.theta_hat
+        k = int(round(2 * self._steps / 3 / self._snapshot_steps))
+        then = self._snapshots[min(k, len(self._snapshots) - 1)]
+        eig = self._pe_last
+        if eig is None:
+            gram = self._fast.gram
+            elapsed = self._steps * self.settings.dt_s
+            eig = np.maximum(np.linalg.eigvalsh(gram / elapsed), 0.0) if elapsed > 0 else np.zeros(N_THETA)
+        disturbance = self.disturbance_hat
+        return {
+            "theta_hat_final": [float(x) for x in theta],
+            "adaptation": {
+                "update": self.settings.update,
+                "beyond_paper": self.beyond_paper,
+                "steps": self._steps,
+                "steps_at_bound": self._steps_at_bound,
+                "theta_hat_norm_final": float(np.linalg.norm(theta)),
+                "theta_hat_drift_final_third": float(np.linalg.norm(theta - then)),
+                "disturbance_hat_final": None if disturbance is None else [float(x) for x in disturbance],
+                "pe_window_s": self._window_steps * self.settings.dt_s,
+                "pe_lambda_min": float(eig[0]),
+                "pe_lambda_max": float(eig[-1]),
+                "pe_excited_directions": int(np.count_nonzero(eig >= EXCITED_RMS_M_S2**2)),
+            },
+        }
 
     def step(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> ControllerOutput:
         """Thruster commands for the state (eta, nu) measured at time t_s."""
         if len(eta) != 6 or len(nu) != 6:
             raise ConfigError("controller: eta and nu must have 6 values each")
         out = self._fast.step(t_s, eta, nu, self.trajectory)
+        n_at_bound = int(out[OUT_N_AT_BOUND])
+        self._record(n_at_bound)
         # Views of one fresh vector: each output owns its numbers, at one allocation a step.
         return ControllerOutput(
             float(t_s), int(out[OUT_INTERVAL]), out[OUT_COMMANDS:OUT_THRUST],
@@ -201,6 +316,7 @@ class SqsAdaptiveController:
             out[OUT_TAU_THETA:OUT_TAU_BREVE], out[OUT_TAU_BREVE:OUT_TAU_BODY],
             out[OUT_THETA_USED:OUT_V1], out[OUT_ETA_ERR:OUT_ETA_DOT_ERR],
             out[OUT_ETA_DOT_ERR:OUT_TAU_R], float(out[OUT_V1]), int(out[OUT_N_SATURATED]),
+            out[OUT_TAU_DIST:OUT_DIST_USED], out[OUT_DIST_USED:OUT_SIZE], n_at_bound,
         )
 
     def step_reference(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> ControllerOutput:
@@ -213,8 +329,16 @@ class SqsAdaptiveController:
         act = actuate(self.model, self.nominal, np.asarray(eta, dtype=float), terms.tau_breve,
                       self._allocation, self._installed)
         if act.n_saturated and self.freeze_adaptation_on_saturation:
-            new_state = dataclasses.replace(new_state, theta_hat=theta_used)
+            new_state = dataclasses.replace(new_state, theta_hat=theta_used,
+                                            disturbance_hat=state.disturbance_hat)
         self.state = new_state
+        y_bar = terms.Y * self._theta_scale
+        self._fast.add_gram(self.settings.dt_s * (y_bar.T @ y_bar))
+        lower, upper = self.settings.estimate_box()
+        estimate = np.concatenate([new_state.theta_hat, new_state.disturbance_hat]) \
+            if self.settings.estimates_disturbance else new_state.theta_hat
+        n_at_bound = count_at_bound(estimate, lower, upper)
+        self._record(n_at_bound)
         return ControllerOutput(
             t_s=float(t_s),
             interval=terms.interval,
@@ -231,11 +355,18 @@ class SqsAdaptiveController:
             eta_dot_err=terms.eta_dot_err,
             v1=terms.v1,
             n_saturated=act.n_saturated,
+            tau_disturbance=terms.tau_disturbance,
+            disturbance_hat=state.disturbance_hat.copy(),
+            n_at_bound=n_at_bound,
         )
 
 
 def nominal_params(config: ControllerConfig, vehicle: VehicleParams) -> VehicleParams:
-    """The controller's nominal model: the vehicle with the config's factors."""
+    """The controller's nominal model: the vehicle (or the config's `nominal_vehicle`, when
+    the plant is another vehicle than the one the controller was made for) with the
+    config's factors."""
+    if config.nominal_vehicle:
+        vehicle = load_vehicle(nominal_vehicle_path(config.nominal_vehicle, config.origin))
     return vehicle.scaled(config.nominal_added_mass_factor, config.nominal_damping_factor)
 
 
@@ -244,12 +375,15 @@ def controller_from_config(
     trajectory: Trajectory | None = None,
 ) -> SqsAdaptiveController:
     """The controller for an existing design, with every setting of `config` (gain, period,
-    layout, acceleration source, projection, freeze on saturation)."""
+    layout, acceleration source, update, e-modification, projection, freeze on saturation,
+    disturbance adaptation)."""
     return SqsAdaptiveController(
         design, nominal, layout=config.layout, adaptation_gain=config.gamma_vector(),
         dt_s=config.dt_s, trajectory=trajectory, acceleration_source=config.acceleration_source,
         freeze_adaptation_on_saturation=config.freeze_adaptation_on_saturation,
-        theta_bound_factor=config.theta_bound_factor,
+        theta_bound_factor=config.theta_bound_factor, adaptation_update=config.adaptation_update,
+        e_modification=config.e_modification, disturbance_adaptation=config.disturbance_adaptation,
+        disturbance_gain=config.disturbance_gain,
     )
 
 

@@ -6,19 +6,31 @@ Keys of the table (all optional; defaults in brackets):
     dt_s                  controller period, s                                     [0.01]
     nominal_added_mass_factor, nominal_damping_factor
                           nominal model = true added mass / damping times these    [0.5, 0.5]
+    nominal_vehicle       the vehicle file the nominal model is made from: a packaged
+                          vehicle name or a path; "" is the experiment's own vehicle
+                          (the plant's), the paper's setting                       [""]
     spacing_s             spacing of the nominal points t_i, s                     [5.0]
     gamma_margin          gamma = margin * max_i gamma_i, > 1                      [1.1]
     layout                thruster layout of the vehicle file                      ["heavy8"]
     acceleration_source   "reference" or "measured" (see `law`)                    ["reference"]
     F, Q0, R              SQS choices (scalar times I6 or 6x6): Hurwitz, negative
                           definite, positive definite                              [-1, -2, 1]
+    adaptation_update     how Eq. 42 is stepped at dt: "normalized" (N = I + (4/gamma)^2
+                          Y Gamma Y^T, stable whatever dt Gamma Phi^T Phi is) or "euler"
+                          (the paper's forward Euler); see `law`                  ["normalized"]
+    e_modification        nu_e >= 0 (m/s^2) of the e-modification: Theta_hat leaks towards
+                          the nominal model at nu_e |s|, weighted by 1 / p0_k^2; 0: off  [1e-4]
     theta_bound_factor    c >= 1 of the parameter projection: each true hydrodynamic
                           derivative is assumed to have the nominal one's sign and at most
                           c times its magnitude, which bounds Theta_hat to a box (see
-                          `regressor.theta_box`, `law`); inf turns projection off  [3.0]
+                          `regressor.theta_box`, `law`); inf turns projection off  [50.0]
     freeze_adaptation_on_saturation
-                          true: no Theta_hat update in a step where a thruster command
-                          saturates (see `controller.SqsAdaptiveController`)      [true]
+                          true: no update of the estimates in a step where a thruster
+                          command saturates (see `controller.SqsAdaptiveController`)  [true]
+    disturbance_adaptation
+                          true: also estimate a constant force (NED) and moment (body) on
+                          the vehicle, beyond the paper (see `regressor`)          [false]
+    disturbance_gain      k_d >= 0 (1/s^2): Gamma_d = k_d diag(M0)^2                [30.0]
 
 Every error is a ConfigError naming the key.
 """
@@ -27,6 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -34,9 +47,21 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..tomlfile import read_toml
-from .law import ACCELERATION_SOURCES
+from .law import ACCELERATION_SOURCES, ADAPTATION_UPDATES
 from .regressor import N_THETA
 from .quadratic_stabilization import SqsChoices
+
+
+def nominal_vehicle_path(value: str, origin: str = "controller") -> Path:
+    """The file of `nominal_vehicle`: a vehicle packaged with sqs-cosim, else a path."""
+    packaged = Path(str(resources.files("sqs_cosim.data") / "vehicles" / f"{value}.toml"))
+    if packaged.is_file():
+        return packaged
+    path = Path(value).expanduser()
+    if not path.is_file():
+        raise ConfigError(f"{origin}: 'nominal_vehicle' = {value!r} is neither a packaged vehicle "
+                          "(e.g. 'bluerov2_heavy') nor an existing file")
+    return path
 
 
 def _number(value: Any, key: str, origin: str) -> float:
@@ -53,6 +78,7 @@ class ControllerConfig:
     dt_s: float = 0.01
     nominal_added_mass_factor: float = 0.5
     nominal_damping_factor: float = 0.5
+    nominal_vehicle: str = ""
     spacing_s: float = 5.0
     gamma_margin: float = 1.1
     layout: str = "heavy8"
@@ -60,8 +86,12 @@ class ControllerConfig:
     F: Any = -1.0
     Q0: Any = -2.0
     R: Any = 1.0
-    theta_bound_factor: float = 3.0
+    adaptation_update: str = "normalized"
+    e_modification: float = 1e-4
+    theta_bound_factor: float = 50.0
     freeze_adaptation_on_saturation: bool = True
+    disturbance_adaptation: bool = False
+    disturbance_gain: float = 30.0
     origin: str = dataclasses.field(default="controller", compare=False)
 
     def __post_init__(self) -> None:
@@ -94,11 +124,26 @@ class ControllerConfig:
                 f"got {bound!r}"
             )
         object.__setattr__(self, "theta_bound_factor", float(bound))
-        if not isinstance(self.freeze_adaptation_on_saturation, bool):
+        for key in ("freeze_adaptation_on_saturation", "disturbance_adaptation"):
+            if not isinstance(getattr(self, key), bool):
+                raise ConfigError(f"{o}: '{key}' must be true or false, got {getattr(self, key)!r}")
+        if self.adaptation_update not in ADAPTATION_UPDATES:
             raise ConfigError(
-                f"{o}: 'freeze_adaptation_on_saturation' must be true or false, "
-                f"got {self.freeze_adaptation_on_saturation!r}"
+                f"{o}: 'adaptation_update' must be one of {', '.join(ADAPTATION_UPDATES)}, "
+                f"got {self.adaptation_update!r}"
             )
+        for key in ("e_modification", "disturbance_gain"):
+            value = _number(getattr(self, key), key, o)
+            if value < 0.0:
+                raise ConfigError(f"{o}: '{key}' must be >= 0, got {value!r}")
+            object.__setattr__(self, key, value)
+        if not isinstance(self.nominal_vehicle, str):
+            raise ConfigError(
+                f"{o}: 'nominal_vehicle' must be a vehicle name or a path (\"\": the "
+                f"experiment's vehicle), got {self.nominal_vehicle!r}"
+            )
+        if self.nominal_vehicle:
+            nominal_vehicle_path(self.nominal_vehicle, o)  # fails now, naming the key
         if not isinstance(self.layout, str) or not self.layout:
             raise ConfigError(f"{o}: 'layout' must be a layout name, got {self.layout!r}")
         if self.acceleration_source not in ACCELERATION_SOURCES:
@@ -119,6 +164,29 @@ class ControllerConfig:
 
     def choices(self) -> SqsChoices:
         return SqsChoices(F=self.F, Q0=self.Q0, R=self.R)
+
+    def beyond_paper(self) -> list[str]:
+        """What these settings add to the paper's law (empty: the paper's law)."""
+        return beyond_paper(self.adaptation_update, self.e_modification, self.theta_bound_factor,
+                            self.freeze_adaptation_on_saturation,
+                            self.disturbance_gain if self.disturbance_adaptation else None)
+
+
+def beyond_paper(update: str, e_modification: float, theta_bound_factor: float | None,
+                 freeze: bool, disturbance_gain: float | None) -> list[str]:
+    """Short labels of the additions to the paper's law, for figure titles and summary.json."""
+    labels = []
+    if update != "euler":
+        labels.append(f"{update} update")
+    if e_modification > 0.0:
+        labels.append(f"e-modification {e_modification:g}")
+    if theta_bound_factor is not None and math.isfinite(theta_bound_factor):
+        labels.append(f"projection c = {theta_bound_factor:g}")
+    if freeze:
+        labels.append("freeze on saturation")
+    if disturbance_gain is not None:
+        labels.append(f"disturbance adaptation k_d = {disturbance_gain:g}")
+    return labels
 
 
 _KEYS = tuple(f.name for f in dataclasses.fields(ControllerConfig) if f.name != "origin")

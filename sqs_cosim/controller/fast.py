@@ -7,8 +7,9 @@ evaluates the same equations in c_law/sqs_law.c, reordered for speed only:
 - constant data is laid out once in an `SqsLaw` struct: M0, M0^-1, the allocation, the
   design's per-interval data (xi_r, eta_ddot_r, tau_r, [A21 A22]) and W^-1;
 - J, J^-1 and J_dot nu come from one set of sines and cosines;
-- Y = J M0^-1 Phi is never formed: tau_Theta = J (M0^-1 (Phi Theta_hat)) and
-  Y^T s = Phi^T (M0^-T (J^T s)), with Phi's sparsity written out (see `regressor`).
+- Y = (J M0^-1) [Phi, Phi_d] is formed once (6 x 18, or 24 with the disturbance) and serves
+  tau_Theta, the update (its normalization N = I + alpha Y Gamma Y^T, 6 x 6, by Cholesky) and
+  the excitation Gram sum dt Ybar^T Ybar that `SqsAdaptiveController` reads per window.
 
 The reference trajectory stays a Python object (any `Trajectory`): its eta, eta_dot,
 eta_ddot at t go in with the state. Results equal the pure law's to rounding (a test
@@ -29,14 +30,16 @@ from .c_library import load_law_library
 from .offline_design import INTERVAL_TOLERANCE, Design
 from .law import LawSettings
 from .model import NominalModel
-from .regressor import N_THETA
+from .regressor import N_DISTURBANCE, N_THETA
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 
 # Offsets of sqs_law.h's output vector.
 OUT_ETA_ERR, OUT_ETA_DOT_ERR, OUT_TAU_R, OUT_TAU_FF, OUT_TAU_FB = 0, 6, 12, 18, 24
 OUT_TAU_THETA, OUT_TAU_BREVE, OUT_TAU_BODY, OUT_COMMANDS, OUT_THRUST = 30, 36, 42, 48, 56
-OUT_THETA_USED, OUT_V1, OUT_N_SATURATED, OUT_INTERVAL, OUT_SIZE = 64, 82, 83, 84, 85
+OUT_THETA_USED, OUT_V1, OUT_N_SATURATED, OUT_INTERVAL, OUT_N_AT_BOUND = 64, 82, 83, 84, 85
+OUT_TAU_DIST, OUT_DIST_USED, OUT_SIZE = 86, 92, 98
+N_EST = N_THETA + N_DISTURBANCE
 _SINGULAR_PITCH = 1
 
 
@@ -50,21 +53,26 @@ class SqsLaw(ctypes.Structure):
         ("measured_acceleration", ctypes.c_int),
         ("projects", ctypes.c_int),
         ("freeze_on_saturation", ctypes.c_int),
+        ("n_estimates", ctypes.c_int),
         ("t0_s", ctypes.c_double),
         ("spacing_s", ctypes.c_double),
         ("interval_tolerance", ctypes.c_double),
         ("sin_pitch_margin", ctypes.c_double),
         ("half_gamma", ctypes.c_double),
         ("dt_s", ctypes.c_double),
+        ("normalization", ctypes.c_double),
+        ("e_modification", ctypes.c_double),
         ("omega_max_rad_s", ctypes.c_double),
         ("c_th_n_s2", ctypes.c_double),
         ("max_thrust_n", ctypes.c_double),
         ("mass", ctypes.c_double * 36),
         ("mass_inv", ctypes.c_double * 36),
         ("alloc", ctypes.c_double * (N_THRUSTER_SLOTS * 6)),
-        ("dt_gain", ctypes.c_double * N_THETA),
-        ("theta_lower", ctypes.c_double * N_THETA),
-        ("theta_upper", ctypes.c_double * N_THETA),
+        ("gain", ctypes.c_double * N_EST),
+        ("leak_weight", ctypes.c_double * N_EST),
+        ("lower", ctypes.c_double * N_EST),
+        ("upper", ctypes.c_double * N_EST),
+        ("pe_scale", ctypes.c_double * N_THETA),
         ("w_inv", ctypes.c_double * 144),
         ("xi_r", _double_p),
         ("eta_ddot_r", _double_p),
@@ -77,9 +85,10 @@ class SqsLawState(ctypes.Structure):
     """sqs_law.h's SqsLawState: what the law carries from one step to the next."""
 
     _fields_ = [
-        ("theta_hat", ctypes.c_double * N_THETA),
+        ("theta_hat", ctypes.c_double * N_EST),
         ("nu_prev", ctypes.c_double * 6),
         ("has_nu_prev", ctypes.c_int),
+        ("gram", ctypes.c_double * (N_THETA * N_THETA)),
     ]
 
 
@@ -113,6 +122,7 @@ class FastLaw:
         allocation: np.ndarray,
         installed: np.ndarray,
         freeze_on_saturation: bool,
+        pe_scale: np.ndarray,
     ) -> None:
         self._step = _bind(load_law_library())
         # Per nominal point, contiguous (the struct points into these; they live with self).
@@ -126,24 +136,31 @@ class FastLaw:
         law.n_installed = len(slots)
         law.slots[: len(slots)] = [int(k) for k in slots]
         law.measured_acceleration = settings.acceleration_source == "measured"
-        law.projects = bool(settings.projects)
+        lower, upper = settings.estimate_box()
+        law.projects = lower is not None
         law.freeze_on_saturation = bool(freeze_on_saturation)
+        self.n_estimates = N_EST if settings.estimates_disturbance else N_THETA
+        law.n_estimates = self.n_estimates
         law.t0_s = float(design.t_nominal_s[0])
         law.spacing_s = float(design.spacing_s)
         law.interval_tolerance = INTERVAL_TOLERANCE
         law.sin_pitch_margin = math.sin(PITCH_SINGULARITY_MARGIN_RAD)
         law.half_gamma = 0.5 * float(settings.gamma)
         law.dt_s = float(settings.dt_s)
+        law.normalization = float(settings.normalization)
+        law.e_modification = float(settings.e_modification)
         law.omega_max_rad_s = float(params.omega_max_rad_s)
         law.c_th_n_s2 = float(params.c_th_n_s2)
         law.max_thrust_n = float(params.max_thrust_n)
         _fill(law.mass, model.mass)
         _fill(law.mass_inv, model.mass_inv)
         _fill(law.alloc, allocation)
-        _fill(law.dt_gain, settings.dt_s * settings.adaptation_gain)
-        if settings.projects:
-            _fill(law.theta_lower, settings.theta_lower)
-            _fill(law.theta_upper, settings.theta_upper)
+        _fill(law.gain, settings.estimate_gain())
+        _fill(law.leak_weight, settings.leakage_weights())
+        if lower is not None:
+            _fill(law.lower, lower)
+            _fill(law.upper, upper)
+        _fill(law.pe_scale, pe_scale)
         _fill(law.w_inv, design.W_inv)
         for name in ("xi_r", "eta_ddot_r", "tau_r", "a2"):
             setattr(law, name, getattr(self, "_" + name).ctypes.data_as(_double_p))
@@ -163,15 +180,38 @@ class FastLaw:
 
     @property
     def theta_hat(self) -> list[float]:
-        return list(self._state.theta_hat)
+        return list(self._state.theta_hat[:N_THETA])
+
+    @property
+    def disturbance_hat(self) -> list[float]:
+        """The disturbance estimate (zeros when the law estimates none)."""
+        return list(self._state.theta_hat[N_THETA:N_EST])
+
+    @property
+    def gram(self) -> np.ndarray:
+        """The excitation sum dt Ybar^T Ybar since the last `take_gram` (18 x 18, a copy)."""
+        return np.array(self._state.gram, dtype=float).reshape(N_THETA, N_THETA)
+
+    def take_gram(self) -> np.ndarray:
+        """The excitation sum dt Ybar^T Ybar since the last call (18 x 18), then zeroed."""
+        gram = self.gram
+        ctypes.memset(ctypes.addressof(self._state.gram), 0, ctypes.sizeof(self._state.gram))
+        return gram
+
+    def add_gram(self, gram: np.ndarray) -> None:
+        """Adds to the excitation sum (the pure law's path, `step_reference`)."""
+        total = np.array(self._state.gram, dtype=float) + np.asarray(gram, dtype=float).ravel()
+        self._state.gram[:] = total.tolist()
 
     @property
     def nu_prev(self) -> list[float] | None:
         return list(self._state.nu_prev) if self._state.has_nu_prev else None
 
-    def set_state(self, theta_hat, nu_prev) -> None:
-        """theta_hat: 18 floats; nu_prev: 6 floats or None (no last nu)."""
-        self._state.theta_hat[:] = [float(x) for x in theta_hat]
+    def set_state(self, theta_hat, nu_prev, disturbance_hat=None) -> None:
+        """theta_hat: 18 floats; nu_prev: 6 floats or None (no last nu); disturbance_hat: 6
+        floats (None: zeros). The excitation sum is kept."""
+        d = [0.0] * N_DISTURBANCE if disturbance_hat is None else [float(x) for x in disturbance_hat]
+        self._state.theta_hat[:] = [float(x) for x in theta_hat] + d
         self._state.has_nu_prev = nu_prev is not None
         self._state.nu_prev[:] = [0.0] * 6 if nu_prev is None else [float(x) for x in nu_prev]
 
@@ -179,7 +219,7 @@ class FastLaw:
 
     def step(self, t_s: float, eta, nu, trajectory) -> np.ndarray:
         """The law at (t_s, eta, nu): a fresh copy of the output vector (offsets OUT_*).
-        The state advances (Theta_hat unless frozen by saturation, and nu_prev)."""
+        The state advances (the estimates unless frozen by saturation, nu_prev, the Gram sum)."""
         inputs = self._inputs
         inputs[0:6] = eta
         inputs[6:12] = nu

@@ -4,14 +4,15 @@ At time t in the interval of nominal point i (t_i <= t < t_{i+1}), with errors
 eta_err = eta_r - eta (angles wrapped to the smallest signed angle: psi from a real vehicle is
 wrapped, the helix's psi_r is not) and eta_dot_err = eta_dot_r - J(eta) nu:
 
-    tau_breve = tau_r(t_i) + tau_ff + tau_fb + tau_Theta                     (Eqs. 32, 40)
+    tau_breve = tau_r(t_i) + tau_ff + tau_fb + tau_Theta [+ tau_d]           (Eqs. 32, 40)
     tau_r(t_i) = eta_ddot_r(t_i) - A2(xi_r(t_i))                              (Eq. 20, offline)
     tau_ff     = delta eta_ddot_r - [A21_i A22_i] delta xi_r                  (Eq. 24)
                  (deltas = reference at t minus reference at t_i)
     tau_fb     = (gamma/2) B^T W^-1 xi_err = (gamma/2)(eta_err + eta_dot_err) (paper's W)
     tau_Theta  = Y Theta_hat,  Y = J M0^-1 Phi                                (Eq. 44)
     Theta_hat_dot = Gamma Y^T B^T W^-1 xi_err                                  (Eq. 42)
-                 (optionally projected onto a box of Theta, see below)
+                 (stepped by Euler or normalized, with optional e-modification and
+                 projection onto a box of Theta, see below; tau_d: our disturbance term)
 
 Signs. The true vehicle is M0 nu_dot + n0 + Phi Theta = tau (see `regressor`), so
 eta_ddot = A2(xi) + tau_breve - Y Theta: adding +Y Theta_hat cancels the model error as
@@ -25,23 +26,60 @@ prototype stable at Gamma = 2e3 I, where a backward difference of the measured n
 ("measured", kept as an option) made the loop diverge (it feeds the controller's own
 high-frequency output back into Phi).
 
-Theta_hat is integrated by explicit Euler with the controller period dt: tau_Theta uses the
-estimate before the update. B^T W^-1 is taken from the design's W (= [I, I] for the paper's W).
+The discrete update (`adaptation_update`). The law runs at the controller period dt; tau_Theta
+uses the estimate before the update (as the paper's Eq. 44 does). Two ways to step Eq. 42:
+
+- "euler", the paper's: Theta_hat+ = Theta_hat + dt Gamma Y^T s (explicit Euler).
+- "normalized" (our default): Theta_hat+ = Theta_hat + dt Gamma Y^T (I6 + alpha Y Gamma Y^T)^-1 s,
+  alpha = (4 / gamma)^2: forward Euler of the normalized law
+  Theta_hat_dot = Gamma Y^T N^-1 s, N = I + alpha Y Gamma Y^T (a matrix normalizing signal, as in
+  the normalized and hybrid adaptive laws of Ioannou & Sun, "Robust Adaptive Control", Ch. 4).
+  Why it holds: near the reference the error obeys s_dot = -(gamma/2) s + Y Theta_tilde and
+  Theta_tilde_dot = -Gamma Y^T s, a second-order loop whose squared natural frequencies are the
+  eigenvalues of Y Gamma Y^T. They grow with the velocities in Phi (up to ~1e6 s^-2 in a
+  transient at Gamma = 2e3), and forward Euler at dt = 10 ms is unstable once
+  dt lambda_max(Y Gamma Y^T) exceeds about gamma / 2 (measured: it diverges from 1 m of
+  initial error). The normalization maps each eigenvalue l to l / (1 + alpha l) < (gamma/4)^2:
+  the adaptation loop is never faster than critically damped against the feedback's rate
+  gamma / 2, whatever dt Gamma Phi^T Phi is, and its forward Euler is stable whenever the
+  feedback's own is (dt gamma < 4). Where alpha Y Gamma Y^T << I (steady tracking at the
+  paper's gains) it is the paper's update. N is 6 x 6, solved by Cholesky.
+
+Robust modification, e-modification (Narendra & Annaswamy 1987; Ioannou & Sun Ch. 8), our
+addition: the update leaks Theta_hat towards the nominal model (Theta = 0) at a rate
+proportional to |s|,
+
+    Theta_hat_dot = Gamma (Y^T N^-1 s - nu_e |s| Sigma Theta_hat),  Sigma = diag(1 / p0_k^2),
+
+p0_k the k-th nominal derivative (`regressor.theta_scale`). In relative errors
+theta_k = Theta_k / |p0_k| it is the textbook e-modification, theta_dot = Gamma_theta (Ybar^T s -
+nu_e |s| theta) with Ybar = Y diag(|p0|) and Gamma_theta = Gamma / p0^2, so nu_e (m/s^2) compares
+with the acceleration a unit relative error makes: a direction whose regressor moves the
+vehicle by much less than nu_e per unit error is pulled back to the nominal model instead of
+drifting, one the trajectory excites (~3e-2 m/s^2 per unit error on the helix) hardly. The
+leakage is stepped implicitly (Theta_hat+ = (Theta_hat + increment) / (1 + dt Gamma_k nu_e
+|s| Sigma_k)), so it is stable at any rate. It is what keeps Theta_hat bounded under sensor
+noise, whose correlation between the measured nu in Phi and in s otherwise drives the
+unexcited damping estimates (roll, pitch) towards negative damping.
+
+Disturbance adaptation (our addition, off unless `disturbance_gain` is given): d = [f_NED;
+m_body] with Y_d = J M0^-1 Phi_d (`regressor.disturbance_regressor`) is estimated by the same
+update, stacked with Theta (one normalization N over both), gain Gamma_d, no leakage, and
+tau_d = Y_d d_hat is added to tau_breve.
 
 Parameter projection (our addition, not in the paper). If the settings hold a box
 [theta_lower, theta_upper] (from prior knowledge of the physics, see `regressor.theta_box`),
-each component of the Euler update is clipped to it:
+each component of the update is clipped to it:
 
-    Theta_hat+ = Pr( Theta_hat + dt Gamma Y^T s ),  Pr = componentwise clip to the box.
+    Theta_hat+ = Pr( Theta_hat + increment ),  Pr = componentwise clip to the box.
 
 This is the projection modification of Ioannou & Sun, "Robust Adaptive Control" (1996),
 Sec. 8.5: keep Theta_hat in a known convex set S that contains the true Theta. For a diagonal
 Gamma the projection onto a box in the Gamma^-1-weighted norm is the componentwise clip, and
 projecting onto a convex set that contains Theta is non-expansive in that norm: the projected
 step never has a larger Theta_tilde^T Gamma^-1 Theta_tilde than the unprojected one, so the
-Lyapunov argument above is kept, and Theta_hat is bounded whatever the tracking error does,
-e.g. while the thrusters saturate and the wrench asked for is not delivered (a case the
-paper's analysis leaves out).
+Lyapunov argument above is kept, and Theta_hat is bounded whatever the tracking error does.
+d_hat has its own box, what the thrusters can hold (`regressor.disturbance_box`).
 
 Actuation: tau = M0 J^-1 tau_breve, thrusts = allocation tau, commands = inverse thrust curve,
 saturated to [-1, 1].
@@ -66,16 +104,49 @@ from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from ..vehicle.thrusters import command_from_thrust, thrust_from_command
 from .offline_design import Design
 from .model import NominalModel
-from .regressor import N_THETA, regressor
+from .regressor import N_DISTURBANCE, N_THETA, disturbance_regressor, regressor
 
 ACCELERATION_SOURCES = ("reference", "measured")
+ADAPTATION_UPDATES = ("normalized", "euler")
+# The normalized update caps the adaptation loop's natural frequency at gamma / NORMALIZATION_RATIO.
+NORMALIZATION_RATIO = 4.0
+
+
+def _vector(value, n: int, name: str, allow_none: bool = False) -> np.ndarray | None:
+    if value is None and allow_none:
+        return None
+    array = np.array(value, dtype=float)
+    if array.ndim == 0:
+        array = np.full(n, float(array))
+    if array.shape != (n,) or np.any(np.isnan(array)):
+        raise ConfigError(f"controller: '{name}' must be a scalar or {n} values")
+    array.setflags(write=False)
+    return array
+
+
+def _box(lower, upper, n: int, what: str) -> tuple[np.ndarray | None, np.ndarray | None]:
+    if (lower is None) != (upper is None):
+        raise ConfigError(f"controller: give both lower and upper bounds of the {what} box, or neither")
+    if lower is None:
+        return None, None
+    lo = np.array(lower, dtype=float)
+    hi = np.array(upper, dtype=float)
+    if lo.shape != (n,) or hi.shape != (n,) or np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
+        raise ConfigError(f"controller: the {what} box must be {n} lower <= upper bounds")
+    lo.setflags(write=False)
+    hi.setflags(write=False)
+    return lo, hi
 
 
 @dataclasses.dataclass(frozen=True)
 class LawSettings:
     """gamma (feedback gain), adaptation_gain = diag(Gamma) (18), dt_s, acceleration_source;
     theta_lower, theta_upper (18 each, or both None): the projection box of Theta_hat
-    (None: no projection, the paper's law)."""
+    (None: no projection, the paper's law); update: "euler" (the paper's, the default here)
+    or "normalized"; e_modification: nu_e >= 0 (m/s^2, 0: none) with leakage_scale (18: the
+    a-priori size |p0_k| of each Theta_k, Sigma = diag(1 / scale^2); default ones);
+    disturbance_gain: diag(Gamma_d) (6), or None for no disturbance estimate, with its box
+    disturbance_lower, disturbance_upper (6 each, or None)."""
 
     gamma: float
     adaptation_gain: np.ndarray
@@ -83,16 +154,19 @@ class LawSettings:
     acceleration_source: str = "reference"
     theta_lower: np.ndarray | None = None
     theta_upper: np.ndarray | None = None
+    update: str = "euler"
+    e_modification: float = 0.0
+    leakage_scale: np.ndarray | None = None
+    disturbance_gain: np.ndarray | None = None
+    disturbance_lower: np.ndarray | None = None
+    disturbance_upper: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        gain = np.array(self.adaptation_gain, dtype=float)
-        if gain.ndim == 0:
-            gain = np.full(N_THETA, float(gain))
-        if gain.shape != (N_THETA,) or not np.all(np.isfinite(gain)) or np.any(gain < 0):
+        gain = _vector(self.adaptation_gain, N_THETA, "adaptation_gain")
+        if not np.all(np.isfinite(gain)) or np.any(gain < 0):
             raise ConfigError(
                 f"controller: 'adaptation_gain' must be a non-negative scalar or {N_THETA} values"
             )
-        gain.setflags(write=False)
         object.__setattr__(self, "adaptation_gain", gain)
         if not (np.isfinite(self.gamma) and self.gamma > 0):
             raise ConfigError(f"controller: 'gamma' must be positive, got {self.gamma!r}")
@@ -103,45 +177,96 @@ class LawSettings:
                 f"controller: 'acceleration_source' must be one of {ACCELERATION_SOURCES}, "
                 f"got {self.acceleration_source!r}"
             )
-        if (self.theta_lower is None) != (self.theta_upper is None):
-            raise ConfigError("controller: give both theta_lower and theta_upper, or neither")
-        if self.theta_lower is not None:
-            lower = np.array(self.theta_lower, dtype=float)
-            upper = np.array(self.theta_upper, dtype=float)
-            if (lower.shape != (N_THETA,) or upper.shape != (N_THETA,) or np.any(np.isnan(lower))
-                    or np.any(np.isnan(upper)) or np.any(lower > upper)):
-                raise ConfigError(
-                    f"controller: the Theta box must be {N_THETA} lower <= upper bounds"
-                )
-            lower.setflags(write=False)
-            upper.setflags(write=False)
-            object.__setattr__(self, "theta_lower", lower)
-            object.__setattr__(self, "theta_upper", upper)
+        if self.update not in ADAPTATION_UPDATES:
+            raise ConfigError(
+                f"controller: 'adaptation_update' must be one of {ADAPTATION_UPDATES}, got {self.update!r}"
+            )
+        if not (np.isfinite(self.e_modification) and self.e_modification >= 0):
+            raise ConfigError(f"controller: 'e_modification' must be >= 0, got {self.e_modification!r}")
+        scale = _vector(np.ones(N_THETA) if self.leakage_scale is None else self.leakage_scale,
+                        N_THETA, "leakage_scale")
+        if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise ConfigError("controller: the leakage scales must be positive")
+        object.__setattr__(self, "leakage_scale", scale)
+        lower, upper = _box(self.theta_lower, self.theta_upper, N_THETA, "Theta")
+        object.__setattr__(self, "theta_lower", lower)
+        object.__setattr__(self, "theta_upper", upper)
+        d_gain = _vector(self.disturbance_gain, N_DISTURBANCE, "disturbance_gain", allow_none=True)
+        if d_gain is not None and (not np.all(np.isfinite(d_gain)) or np.any(d_gain < 0)):
+            raise ConfigError("controller: 'disturbance_gain' must be >= 0")
+        object.__setattr__(self, "disturbance_gain", d_gain)
+        d_lower, d_upper = _box(self.disturbance_lower, self.disturbance_upper, N_DISTURBANCE, "disturbance")
+        object.__setattr__(self, "disturbance_lower", d_lower)
+        object.__setattr__(self, "disturbance_upper", d_upper)
 
     @property
     def projects(self) -> bool:
         """True if Theta_hat is projected onto a box."""
         return self.theta_lower is not None
 
+    @property
+    def estimates_disturbance(self) -> bool:
+        return self.disturbance_gain is not None
+
+    @property
+    def normalization(self) -> float:
+        """alpha of N = I + alpha Y Gamma Y^T: (4 / gamma)^2 for "normalized", 0 for "euler"."""
+        return (NORMALIZATION_RATIO / self.gamma) ** 2 if self.update == "normalized" else 0.0
+
+    def estimate_gain(self) -> np.ndarray:
+        """diag(Gamma) of every estimate: Theta's 18, then the disturbance's 6 if estimated."""
+        if not self.estimates_disturbance:
+            return self.adaptation_gain
+        return np.concatenate([self.adaptation_gain, self.disturbance_gain])
+
+    def leakage_weights(self) -> np.ndarray:
+        """Sigma of the e-modification for every estimate (0 for the disturbance's)."""
+        weights = 1.0 / self.leakage_scale**2
+        if self.estimates_disturbance:
+            weights = np.concatenate([weights, np.zeros(N_DISTURBANCE)])
+        return weights
+
+    def estimate_box(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(lower, upper) of every estimate (-inf / inf where unbounded), or (None, None)."""
+        lower, upper = self.theta_lower, self.theta_upper
+        if not self.estimates_disturbance:
+            return lower, upper
+        if lower is None and self.disturbance_lower is None:
+            return None, None
+        inf = np.full(N_THETA, np.inf)
+        d_inf = np.full(N_DISTURBANCE, np.inf)
+        return (np.concatenate([-inf if lower is None else lower,
+                                -d_inf if self.disturbance_lower is None else self.disturbance_lower]),
+                np.concatenate([inf if upper is None else upper,
+                                d_inf if self.disturbance_upper is None else self.disturbance_upper]))
+
 
 @dataclasses.dataclass(frozen=True)
 class LawState:
-    """theta_hat (18): the parameter-error estimate; nu_prev: last nu (for 'measured')."""
+    """theta_hat (18): the parameter-error estimate; nu_prev: last nu (for 'measured');
+    disturbance_hat (6): the disturbance estimate [f_NED (N); m_body (N m)] (zeros when the
+    law estimates none)."""
 
     theta_hat: np.ndarray
     nu_prev: np.ndarray | None = None
+    disturbance_hat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_DISTURBANCE))
 
     @classmethod
-    def initial(cls, theta_hat: np.ndarray | None = None) -> "LawState":
+    def initial(cls, theta_hat: np.ndarray | None = None,
+                disturbance_hat: np.ndarray | None = None) -> "LawState":
         th = np.zeros(N_THETA) if theta_hat is None else np.array(theta_hat, dtype=float)
         if th.shape != (N_THETA,):
             raise ConfigError(f"controller: initial theta_hat must have {N_THETA} values")
-        return cls(theta_hat=th)
+        d = np.zeros(N_DISTURBANCE) if disturbance_hat is None else np.array(disturbance_hat, dtype=float)
+        if d.shape != (N_DISTURBANCE,):
+            raise ConfigError(f"controller: initial disturbance_hat must have {N_DISTURBANCE} values")
+        return cls(theta_hat=th, disturbance_hat=d)
 
 
 @dataclasses.dataclass(frozen=True)
 class LawTerms:
-    """Every term of one evaluation of the law (accelerations in tau_breve units)."""
+    """Every term of one evaluation of the law (accelerations in tau_breve units), and the
+    regressor Y = J M0^-1 Phi (6 x 18) it used."""
 
     interval: int
     eta_err: np.ndarray
@@ -152,6 +277,8 @@ class LawTerms:
     tau_theta: np.ndarray
     tau_breve: np.ndarray
     v1: float
+    tau_disturbance: np.ndarray
+    Y: np.ndarray
 
 
 def tracking_errors(
@@ -185,6 +312,24 @@ def adaptation_update(
     return theta_hat + dt_s * adaptation_gain * (Y.T @ s)
 
 
+def adaptation_increment(
+    Y: np.ndarray, s: np.ndarray, gain: np.ndarray, dt_s: float, normalization: float
+) -> np.ndarray:
+    """dt Gamma Y^T N^-1 s, N = I + normalization Y Gamma Y^T (N = I: explicit Euler of Eq. 42)."""
+    if normalization == 0.0:
+        return dt_s * gain * (Y.T @ s)
+    N = np.eye(6) + normalization * ((Y * gain) @ Y.T)
+    return dt_s * gain * (Y.T @ np.linalg.solve(N, s))
+
+
+def leak(estimate: np.ndarray, gain: np.ndarray, weights: np.ndarray, e_modification: float,
+         s: np.ndarray, dt_s: float) -> np.ndarray:
+    """The e-modification, stepped implicitly: estimate / (1 + dt Gamma nu_e |s| Sigma)."""
+    if e_modification == 0.0:
+        return estimate
+    return estimate / (1.0 + dt_s * gain * (e_modification * float(np.linalg.norm(s))) * weights)
+
+
 def project_theta(
     theta_hat: np.ndarray, lower: np.ndarray | None, upper: np.ndarray | None
 ) -> np.ndarray:
@@ -193,6 +338,15 @@ def project_theta(
     if lower is None:
         return np.array(theta_hat, dtype=float)
     return np.minimum(np.maximum(theta_hat, lower), upper)
+
+
+def count_at_bound(estimate: np.ndarray, lower: np.ndarray | None, upper: np.ndarray | None) -> int:
+    """Components of `estimate` on a face of the box (a zero-width range, a pinned
+    component, does not count)."""
+    if lower is None:
+        return 0
+    free = lower < upper
+    return int(np.count_nonzero(free & ((estimate <= lower) | (estimate >= upper))))
 
 
 def law_step(
@@ -232,20 +386,35 @@ def law_step(
         nu_dot = J_inv @ (eta_ddot_r - jacobian_derivative(eta, nu) @ nu)
     Y = (J @ model.mass_inv) @ regressor(nu, nu_dot)
     tau_theta = Y @ state.theta_hat  # Eq. 44
-    tau_breve = tau_r + tau_ff + tau_fb + tau_theta
+    if settings.estimates_disturbance:
+        Y_d = (J @ model.mass_inv) @ disturbance_regressor(eta)
+        tau_d = Y_d @ state.disturbance_hat
+        Y_all = np.hstack([Y, Y_d])
+        estimate = np.concatenate([state.theta_hat, state.disturbance_hat])
+    else:
+        tau_d = np.zeros(6)
+        Y_all = Y
+        estimate = state.theta_hat
+    tau_breve = tau_r + tau_ff + tau_fb + tau_theta + tau_d
 
     xi_err = np.concatenate([eta_err, eta_dot_err])
     v1 = float(xi_err @ design.W_inv @ xi_err)
+    gain = settings.estimate_gain()
+    increment = adaptation_increment(Y_all, s, gain, settings.dt_s, settings.normalization)
+    lower, upper = settings.estimate_box()
+    estimate = project_theta(
+        leak(estimate + increment, gain, settings.leakage_weights(), settings.e_modification, s,
+             settings.dt_s),
+        lower, upper,
+    )
     new_state = LawState(
-        theta_hat=project_theta(
-            adaptation_update(state.theta_hat, Y, s, settings.adaptation_gain, settings.dt_s),
-            settings.theta_lower, settings.theta_upper,
-        ),
+        theta_hat=estimate[:N_THETA],
         nu_prev=nu.copy(),
+        disturbance_hat=estimate[N_THETA:] if settings.estimates_disturbance else np.zeros(N_DISTURBANCE),
     )
     terms = LawTerms(
         interval=i, eta_err=eta_err, eta_dot_err=eta_dot_err, tau_r=tau_r.copy(), tau_ff=tau_ff,
-        tau_fb=tau_fb, tau_theta=tau_theta, tau_breve=tau_breve, v1=v1,
+        tau_fb=tau_fb, tau_theta=tau_theta, tau_breve=tau_breve, v1=v1, tau_disturbance=tau_d, Y=Y,
     )
     return terms, new_state
 

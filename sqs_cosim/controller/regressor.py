@@ -14,6 +14,18 @@ so that the true vehicle M nu_dot + n(eta, nu) = tau reads M0 nu_dot + n0 + Phi 
 Rigid-body and restoring terms are assumed known, so Phi does not depend on eta (no current).
 For diagonal M_A = diag(m), C_A(nu) nu = [omega x (m_v . v); v x (m_v . v) + omega x (m_w . omega)]:
 column k of d(C_A nu)/dm is v_k [S(omega) e_k; S(v) e_k] (k < 3) or omega_j [0; S(omega) e_j].
+
+Disturbance (our addition, not in the paper; `[controller] disturbance_adaptation`). A
+constant force f in NED (N) and a constant moment m in the body frame (N m) act on the
+vehicle: M nu_dot + n = tau + [R^T f; m], R = R(phi, theta, psi) of Fossen Eq. 2.18. Moved
+to the left, they are one more term linear in unknown constants,
+
+    M0 nu_dot + n0 + Phi Theta + Phi_d(eta) d = tau,  Phi_d = -[[R^T, 0], [0, I3]],  d = [f; m],
+
+so the same law estimates d with Y_d = J M0^-1 Phi_d (see `law`). An ocean current and a
+buoyancy error make such a force: buoyancy exactly (its force is constant in NED), a current
+to first order (its damping force along the helix varies with the heading around a mean;
+the estimate follows the slow part).
 """
 
 from __future__ import annotations
@@ -22,7 +34,10 @@ import math
 
 import numpy as np
 
+from ..vehicle.kinematics import rotation_body_to_ned
+
 N_THETA = 18
+N_DISTURBANCE = 6
 _DIAG = np.arange(6)
 
 
@@ -46,6 +61,14 @@ def regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
     return Phi
 
 
+def disturbance_regressor(eta: np.ndarray) -> np.ndarray:
+    """Phi_d(eta) (6 x 6) = -blockdiag(R^T, I3): a NED force and a body moment on the left."""
+    Phi_d = np.zeros((6, N_DISTURBANCE))
+    Phi_d[:3, :3] = -rotation_body_to_ned(eta[3], eta[4], eta[5]).T
+    Phi_d[3:, 3:] = -np.eye(3)
+    return Phi_d
+
+
 def theta_error(true_params, nominal_params) -> np.ndarray:
     """Theta = true - nominal (18), the vector the adaptation estimates."""
     return np.concatenate(
@@ -62,6 +85,32 @@ def nominal_derivatives(nominal_params) -> np.ndarray:
     return np.concatenate(
         [nominal_params.added_mass, nominal_params.linear_damping, nominal_params.quadratic_damping]
     )
+
+
+def theta_scale(nominal_params) -> np.ndarray:
+    """The size of each component of Theta known a priori: |p0_k|, the nominal derivative's
+    magnitude (a zero one takes the mean magnitude of its group of six: added mass, linear
+    or quadratic damping). Weights the e-modification and the excitation figure."""
+    p0 = np.abs(nominal_derivatives(nominal_params))
+    scale = p0.copy()
+    for group in range(3):
+        block = p0[6 * group: 6 * group + 6]
+        fallback = block[block > 0].mean() if np.any(block > 0) else 1.0
+        scale[6 * group: 6 * group + 6] = np.where(block > 0, block, fallback)
+    return scale
+
+
+def disturbance_box(nominal_params, installed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of d = [f; m]: what the installed thrusters can push against, each
+    force component at most the sum of their full thrusts, each moment component at most
+    sum_j |T_kj| F_max (T the configuration matrix). A larger disturbance cannot be held
+    anyway, so an estimate beyond it can only be wind-up."""
+    T = np.asarray(nominal_params.configuration)[:, np.asarray(installed, dtype=bool)]
+    f_max = nominal_params.max_thrust_n
+    upper = np.empty(N_DISTURBANCE)
+    upper[:3] = T.shape[1] * f_max
+    upper[3:] = np.abs(T[3:]).sum(axis=1) * f_max
+    return -upper, upper
 
 
 def theta_box(nominal_params, bound_factor: float) -> tuple[np.ndarray, np.ndarray]:

@@ -33,14 +33,6 @@ static void mat6_vec(const double *a, const double x[6], double y[6]) {
     }
 }
 
-static void mat6_t_vec(const double *a, const double x[6], double y[6]) {
-    for (int i = 0; i < 6; ++i) {
-        double s = 0.0;
-        for (int j = 0; j < 6; ++j) s += a[6 * j + i] * x[j];
-        y[i] = s;
-    }
-}
-
 /* Euler-angle kinematics at one attitude, from one set of sines and cosines. */
 typedef struct {
     double cphi, sphi, cth, sth;
@@ -96,17 +88,6 @@ static void j_inv_times(const Kinematics *k, const double x[6], double y[6]) {
     y[5] = -k->sphi * x[4] + k->ti22 * x[5];
 }
 
-/* y = J^T x. */
-static void j_t_times(const Kinematics *k, const double x[6], double y[6]) {
-    const double *r = k->r;
-    y[0] = r[0] * x[0] + r[3] * x[1] + r[6] * x[2];
-    y[1] = r[1] * x[0] + r[4] * x[1] + r[7] * x[2];
-    y[2] = r[2] * x[0] + r[5] * x[1] + r[8] * x[2];
-    y[3] = x[3];
-    y[4] = k->t01 * x[3] + k->cphi * x[4] + k->t21 * x[5];
-    y[5] = k->t02 * x[3] - k->sphi * x[4] + k->t22 * x[5];
-}
-
 /* nu_dot = J^-1 (eta_ddot_r - J_dot nu), J_dot nu = [R (omega x v); T_dot omega]: the
  * regressor's acceleration from the reference (DESIGN choice, law.py's "reference"). */
 static void reference_acceleration(const Kinematics *k, const double nu[6], const double eta_dot[6],
@@ -134,32 +115,52 @@ static void reference_acceleration(const Kinematics *k, const double nu[6], cons
     j_inv_times(k, b, nu_dot);
 }
 
-/* f = Phi(nu, nu_dot) Theta (regressor.py's Phi, its sparsity written out). */
-static void regressor_times(const double nu[6], const double a[6], const double th[18], double f[6]) {
+/* phi = Phi(nu, nu_dot), 6 x 18 row-major (regressor.py's Phi, entry for entry). */
+static void regressor_matrix(const double nu[6], const double a[6], double phi[6 * SQS_N_THETA]) {
     double u = nu[0], v = nu[1], w = nu[2], p = nu[3], q = nu[4], r = nu[5];
-    const double *m = th, *l = th + 6, *kq = th + 12;
-    double au = u * m[0], av = v * m[1], aw = w * m[2];
-    double bp = p * m[3], bq = q * m[4], br = r * m[5];
-    f[0] = -(q * aw - r * av) - a[0] * m[0] - u * l[0] - fabs(u) * u * kq[0];
-    f[1] = -(r * au - p * aw) - a[1] * m[1] - v * l[1] - fabs(v) * v * kq[1];
-    f[2] = -(p * av - q * au) - a[2] * m[2] - w * l[2] - fabs(w) * w * kq[2];
-    f[3] = -(v * aw - w * av) - (q * br - r * bq) - a[3] * m[3] - p * l[3] - fabs(p) * p * kq[3];
-    f[4] = -(w * au - u * aw) - (r * bp - p * br) - a[4] * m[4] - q * l[4] - fabs(q) * q * kq[4];
-    f[5] = -(u * av - v * au) - (p * bq - q * bp) - a[5] * m[5] - r * l[5] - fabs(r) * r * kq[5];
+    for (int i = 0; i < 6 * SQS_N_THETA; ++i) phi[i] = 0.0;
+#define PHI(i, j) phi[SQS_N_THETA * (i) + (j)]
+    /* -S(omega) diag(v_lin), -S(v_lin) diag(v_lin), -S(omega) diag(omega): d(C_A nu)/dm. */
+    PHI(0, 1) = r * v;  PHI(0, 2) = -q * w;
+    PHI(1, 0) = -r * u; PHI(1, 2) = p * w;
+    PHI(2, 0) = q * u;  PHI(2, 1) = -p * v;
+    PHI(3, 1) = w * v;  PHI(3, 2) = -v * w;
+    PHI(4, 0) = -w * u; PHI(4, 2) = u * w;
+    PHI(5, 0) = v * u;  PHI(5, 1) = -u * v;
+    PHI(3, 4) = r * q;  PHI(3, 5) = -q * r;
+    PHI(4, 3) = -r * p; PHI(4, 5) = p * r;
+    PHI(5, 3) = q * p;  PHI(5, 4) = -p * q;
+    for (int i = 0; i < 6; ++i) {
+        PHI(i, i) -= a[i];                       /* added-mass inertia: -diag(nu_dot) */
+        PHI(i, 6 + i) = -nu[i];                  /* linear damping */
+        PHI(i, 12 + i) = -fabs(nu[i]) * nu[i];   /* quadratic damping */
+    }
+#undef PHI
 }
 
-/* y = Phi(nu, nu_dot)^T h (18). */
-static void regressor_t_times(const double nu[6], const double a[6], const double h[6], double y[18]) {
-    double u = nu[0], v = nu[1], w = nu[2], p = nu[3], q = nu[4], r = nu[5];
-    y[0] = u * ((q * h[2] - r * h[1]) + (v * h[5] - w * h[4])) - a[0] * h[0];
-    y[1] = v * ((r * h[0] - p * h[2]) + (w * h[3] - u * h[5])) - a[1] * h[1];
-    y[2] = w * ((p * h[1] - q * h[0]) + (u * h[4] - v * h[3])) - a[2] * h[2];
-    y[3] = p * (q * h[5] - r * h[4]) - a[3] * h[3];
-    y[4] = q * (r * h[3] - p * h[5]) - a[4] * h[4];
-    y[5] = r * (p * h[4] - q * h[3]) - a[5] * h[5];
+/* Solves N x = b for a symmetric positive definite 6 x 6 N (Cholesky, N overwritten). */
+static void solve_spd6(double n[36], const double b[6], double x[6]) {
+    for (int j = 0; j < 6; ++j) {
+        double d = n[6 * j + j];
+        for (int k = 0; k < j; ++k) d -= n[6 * j + k] * n[6 * j + k];
+        d = sqrt(d);
+        n[6 * j + j] = d;
+        for (int i = j + 1; i < 6; ++i) {
+            double t = n[6 * i + j];
+            for (int k = 0; k < j; ++k) t -= n[6 * i + k] * n[6 * j + k];
+            n[6 * i + j] = t / d;
+        }
+    }
+    double y[6];
     for (int i = 0; i < 6; ++i) {
-        y[6 + i] = -nu[i] * h[i];
-        y[12 + i] = -fabs(nu[i]) * nu[i] * h[i];
+        double t = b[i];
+        for (int k = 0; k < i; ++k) t -= n[6 * i + k] * y[k];
+        y[i] = t / n[6 * i + i];
+    }
+    for (int i = 5; i >= 0; --i) {
+        double t = y[i];
+        for (int k = i + 1; k < 6; ++k) t -= n[6 * k + i] * x[k];
+        x[i] = t / n[6 * i + i];
     }
 }
 
@@ -251,47 +252,128 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
         reference_acceleration(&k, nu, eta_dot, eta_ddot_r, nu_dot);
     }
 
-    /* tau_Theta = J M0^-1 Phi Theta_hat (Eq. 44, Y = J M0^-1 Phi). */
-    const double *theta = state->theta_hat;
-    double f[6], g[6];
-    regressor_times(nu, nu_dot, theta, f);
-    mat6_vec(law->mass_inv, f, g);
-    double *tau_theta = out + SQS_OUT_TAU_THETA;
-    j_times(&k, g, tau_theta);
+    /* Y = (J M0^-1) [Phi, Phi_d]: 6 x n_estimates, row-major with stride SQS_N_EST (law.py). */
+    double jm[36];  /* J M0^-1 */
+    {
+        const double *r = k.r;
+        for (int j = 0; j < 6; ++j) {
+            double c[6];
+            for (int i = 0; i < 6; ++i) c[i] = law->mass_inv[6 * i + j];
+            double y[6];
+            y[0] = r[0] * c[0] + r[1] * c[1] + r[2] * c[2];
+            y[1] = r[3] * c[0] + r[4] * c[1] + r[5] * c[2];
+            y[2] = r[6] * c[0] + r[7] * c[1] + r[8] * c[2];
+            y[3] = c[3] + k.t01 * c[4] + k.t02 * c[5];
+            y[4] = k.cphi * c[4] - k.sphi * c[5];
+            y[5] = k.t21 * c[4] + k.t22 * c[5];
+            for (int i = 0; i < 6; ++i) jm[6 * i + j] = y[i];
+        }
+    }
+    double phi[6 * SQS_N_THETA];
+    regressor_matrix(nu, nu_dot, phi);
+    int n_est = law->n_estimates;
+    double y_mat[6 * SQS_N_EST];
+    for (int i = 0; i < 6; ++i) {
+        for (int j = 0; j < SQS_N_THETA; ++j) {
+            double t = 0.0;
+            for (int m = 0; m < 6; ++m) t += jm[6 * i + m] * phi[SQS_N_THETA * m + j];
+            y_mat[SQS_N_EST * i + j] = t;
+        }
+        if (n_est > SQS_N_THETA) {  /* Phi_d = -blockdiag(R^T, I3) */
+            const double *r = k.r;
+            for (int j = 0; j < 3; ++j) {
+                double t = 0.0;
+                for (int m = 0; m < 3; ++m) t += jm[6 * i + m] * (-r[3 * j + m]);
+                y_mat[SQS_N_EST * i + SQS_N_THETA + j] = t;
+                y_mat[SQS_N_EST * i + SQS_N_THETA + 3 + j] = -jm[6 * i + 3 + j];
+            }
+        }
+    }
 
-    /* Eq. 40: tau_breve = tau_r + tau_ff + tau_fb + tau_Theta. */
+    /* tau_Theta = Y Theta_hat (Eq. 44); tau_d = Y_d d_hat (our disturbance term). */
+    const double *theta = state->theta_hat;
+    double *tau_theta = out + SQS_OUT_TAU_THETA, *tau_dist = out + SQS_OUT_TAU_DIST;
+    for (int i = 0; i < 6; ++i) {
+        double t = 0.0, d = 0.0;
+        for (int j = 0; j < SQS_N_THETA; ++j) t += y_mat[SQS_N_EST * i + j] * theta[j];
+        for (int j = SQS_N_THETA; j < n_est; ++j) d += y_mat[SQS_N_EST * i + j] * theta[j];
+        tau_theta[i] = t;
+        tau_dist[i] = d;
+    }
+
+    /* Eq. 40: tau_breve = tau_r + tau_ff + tau_fb + tau_Theta (+ tau_d). */
     const double *tau_r = law->tau_r + 6 * n;
     double *tau_breve = out + SQS_OUT_TAU_BREVE;
     for (int i = 0; i < 6; ++i) {
         out[SQS_OUT_TAU_R + i] = tau_r[i];
-        tau_breve[i] = tau_r[i] + tau_ff[i] + tau_fb[i] + tau_theta[i];
+        tau_breve[i] = tau_r[i] + tau_ff[i] + tau_fb[i] + tau_theta[i] + tau_dist[i];
     }
-
-    /* Eq. 42 by Euler over dt: Theta_hat += dt Gamma Y^T s, Y^T s = Phi^T M0^-T J^T s. */
-    double js[6], h[6], phi_t_h[18];
-    j_t_times(&k, s_vec, js);
-    mat6_t_vec(law->mass_inv, js, h);
-    regressor_t_times(nu, nu_dot, h, phi_t_h);
 
     int n_saturated = actuate(law, &k, tau_breve, out);
 
     for (int i = 0; i < 6; ++i) {
         out[SQS_OUT_ETA_ERR + i] = xi_err[i];
         out[SQS_OUT_ETA_DOT_ERR + i] = xi_err[6 + i];
+        out[SQS_OUT_DIST_USED + i] = n_est > SQS_N_THETA ? theta[SQS_N_THETA + i] : 0.0;
     }
     for (int i = 0; i < SQS_N_THETA; ++i) out[SQS_OUT_THETA_USED + i] = theta[i];
     out[SQS_OUT_V1] = v1;
     out[SQS_OUT_N_SATURATED] = (double)n_saturated;
     out[SQS_OUT_INTERVAL] = (double)n;
 
+    /* Eq. 42, one step (law.py): increment = dt Gamma Y^T N^-1 s with N = I + alpha Y Gamma Y^T
+     * (alpha = 0: explicit Euler), the e-modification stepped implicitly, then the box. */
     if (!(n_saturated && law->freeze_on_saturation)) {
-        for (int i = 0; i < SQS_N_THETA; ++i) {
-            double next = theta[i] + law->dt_gain[i] * phi_t_h[i];
-            if (law->projects) {  /* the box projection (controller.py's docstring) */
-                if (next < law->theta_lower[i]) next = law->theta_lower[i];
-                else if (next > law->theta_upper[i]) next = law->theta_upper[i];
+        double x[6];
+        if (law->normalization != 0.0) {
+            double nm[36];
+            for (int i = 0; i < 6; ++i) {
+                for (int j = 0; j <= i; ++j) {
+                    double t = 0.0;
+                    for (int m = 0; m < n_est; ++m)
+                        t += y_mat[SQS_N_EST * i + m] * law->gain[m] * y_mat[SQS_N_EST * j + m];
+                    t *= law->normalization;
+                    nm[6 * i + j] = nm[6 * j + i] = (i == j) ? 1.0 + t : t;
+                }
             }
-            state->theta_hat[i] = next;
+            solve_spd6(nm, s_vec, x);
+        } else {
+            for (int i = 0; i < 6; ++i) x[i] = s_vec[i];
+        }
+        double s_norm = 0.0;
+        for (int i = 0; i < 6; ++i) s_norm += s_vec[i] * s_vec[i];
+        s_norm = sqrt(s_norm);
+        double leak = law->e_modification * s_norm;
+        for (int m = 0; m < n_est; ++m) {
+            double yx = 0.0;
+            for (int i = 0; i < 6; ++i) yx += y_mat[SQS_N_EST * i + m] * x[i];
+            double next = theta[m] + law->dt_s * law->gain[m] * yx;
+            if (law->e_modification != 0.0)
+                next = next / (1.0 + law->dt_s * law->gain[m] * leak * law->leak_weight[m]);
+            if (law->projects) {
+                if (next < law->lower[m]) next = law->lower[m];
+                else if (next > law->upper[m]) next = law->upper[m];
+            }
+            state->theta_hat[m] = next;
+        }
+    }
+    int n_at_bound = 0;
+    if (law->projects) {
+        for (int m = 0; m < n_est; ++m) {
+            double lo = law->lower[m], hi = law->upper[m], v = state->theta_hat[m];
+            if (lo < hi && (v <= lo || v >= hi)) ++n_at_bound;
+        }
+    }
+    out[SQS_OUT_N_AT_BOUND] = (double)n_at_bound;
+
+    /* Excitation: gram += dt Ybar^T Ybar, Ybar = Y diag(pe_scale) over Theta's columns. */
+    for (int a = 0; a < SQS_N_THETA; ++a) {
+        for (int b = a; b < SQS_N_THETA; ++b) {
+            double t = 0.0;
+            for (int i = 0; i < 6; ++i) t += y_mat[SQS_N_EST * i + a] * y_mat[SQS_N_EST * i + b];
+            t *= law->dt_s * law->pe_scale[a] * law->pe_scale[b];
+            state->gram[SQS_N_THETA * a + b] += t;
+            if (b != a) state->gram[SQS_N_THETA * b + a] += t;
         }
     }
     for (int i = 0; i < 6; ++i) state->nu_prev[i] = nu[i];

@@ -7,6 +7,8 @@
 #define SQS_LAW_H
 
 #define SQS_N_THETA 18
+#define SQS_N_DISTURBANCE 6
+#define SQS_N_EST (SQS_N_THETA + SQS_N_DISTURBANCE)  /* Theta_hat, then the disturbance d_hat */
 #define SQS_N_SLOTS 8
 
 /* Offsets into the output vector of sqs_law_step (all doubles). */
@@ -25,7 +27,10 @@ enum {
     SQS_OUT_V1 = 82,           /* xi_err^T W^-1 xi_err */
     SQS_OUT_N_SATURATED = 83,
     SQS_OUT_INTERVAL = 84,
-    SQS_OUT_SIZE = 85
+    SQS_OUT_N_AT_BOUND = 85,   /* estimates on a face of their box after this step */
+    SQS_OUT_TAU_DIST = 86,     /* 6: Y_d d_hat, the disturbance term (0 without) */
+    SQS_OUT_DIST_USED = 92,    /* 6: the disturbance estimate this step used */
+    SQS_OUT_SIZE = 98
 };
 
 enum { SQS_LAW_OK = 0, SQS_LAW_SINGULAR_PITCH = 1 };
@@ -35,16 +40,21 @@ typedef struct {
     int n_installed;                 /* rows of alloc */
     int slots[SQS_N_SLOTS];          /* slot of each installed thruster */
     int measured_acceleration;       /* 1: nu_dot from the last nu; 0: from the reference */
-    int projects;                    /* 1: clip Theta_hat to [theta_lower, theta_upper] */
+    int projects;                    /* 1: clip the estimates to [lower, upper] */
     int freeze_on_saturation;        /* 1: no update in a step with a saturated command */
+    int n_estimates;                 /* SQS_N_THETA, or SQS_N_EST with the disturbance */
     double t0_s, spacing_s, interval_tolerance;
     double sin_pitch_margin;         /* |cos(theta)| below this is singular */
     double half_gamma, dt_s;
+    double normalization;            /* alpha of N = I + alpha Y Gamma Y^T; 0: explicit Euler */
+    double e_modification;           /* nu_e of the leakage nu_e |s| Gamma Sigma (0: none) */
     double omega_max_rad_s, c_th_n_s2, max_thrust_n;
     double mass[36], mass_inv[36];   /* M0 and M0^-1, row-major */
     double alloc[SQS_N_SLOTS * 6];   /* n_installed x 6, row-major */
-    double dt_gain[SQS_N_THETA];     /* dt_s * diag(Gamma) */
-    double theta_lower[SQS_N_THETA], theta_upper[SQS_N_THETA];
+    double gain[SQS_N_EST];          /* diag(Gamma), then diag(Gamma_d) */
+    double leak_weight[SQS_N_EST];   /* Sigma: 1 / scale^2, then 0 */
+    double lower[SQS_N_EST], upper[SQS_N_EST];
+    double pe_scale[SQS_N_THETA];    /* |p0_k|: the excitation Gram uses Y diag(pe_scale) */
     double w_inv[144];               /* W^-1, 12 x 12 row-major */
     const double *xi_r;              /* n_points x 12: [eta_r, eta_dot_r] at t_i */
     const double *eta_ddot_r;        /* n_points x 6 */
@@ -53,13 +63,14 @@ typedef struct {
 } SqsLaw;
 
 typedef struct {
-    double theta_hat[SQS_N_THETA];
+    double theta_hat[SQS_N_EST];     /* Theta_hat (18), then d_hat (6, unused without) */
     double nu_prev[6];
     int has_nu_prev;
+    double gram[SQS_N_THETA * SQS_N_THETA];  /* sum of dt Ybar^T Ybar since Python reset it */
 } SqsLawState;
 
-/* ref: eta_r, eta_dot_r, eta_ddot_r at t_s (18). Updates state (Theta_hat unless frozen,
- * nu_prev) and fills out; on SQS_LAW_SINGULAR_PITCH nothing is written. */
+/* ref: eta_r, eta_dot_r, eta_ddot_r at t_s (18). Updates state (the estimates unless frozen,
+ * nu_prev, gram) and fills out; on SQS_LAW_SINGULAR_PITCH nothing is written. */
 int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double eta[6],
                  const double nu[6], const double ref[18], double out[SQS_OUT_SIZE]);
 

@@ -1,0 +1,252 @@
+"""The adaptation beyond the paper's Euler step (issue 12), piece by piece: the normalized
+update, the e-modification, the disturbance estimate and its regressor, the settings that
+choose them, and the adaptation record that goes into summary.json."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from sqs_cosim.controller.adaptive_controller import (
+    EXCITED_RMS_M_S2, SqsAdaptiveController, nominal_params,
+)
+from sqs_cosim.controller.config import ControllerConfig, controller_config_from_dict, nominal_vehicle_path
+from sqs_cosim.controller.law import (
+    LawSettings, LawState, adaptation_increment, count_at_bound, law_step, leak,
+)
+from sqs_cosim.controller.model import NominalModel
+from sqs_cosim.controller.offline_design import design_controller
+from sqs_cosim.controller.regressor import (
+    disturbance_box, disturbance_regressor, nominal_derivatives, regressor, theta_error, theta_scale,
+)
+from sqs_cosim.errors import ConfigError
+from sqs_cosim.trajectory import Helix
+from sqs_cosim.vehicle import dynamics
+from sqs_cosim.vehicle.kinematics import (
+    jacobian, jacobian_derivative, jacobian_inverse, rotation_body_to_ned,
+)
+from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.thrusters import installed_mask
+
+DT_S = 0.01
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return load_vehicle()
+
+
+@pytest.fixture(scope="module")
+def helix():
+    return Helix(5.0, 0.05, 0.05)
+
+
+@pytest.fixture(scope="module")
+def nominal(vehicle):
+    return vehicle.scaled(0.5, 0.5)
+
+
+@pytest.fixture(scope="module")
+def design(helix, nominal):
+    return design_controller(helix, nominal, 60.0, 5.0)
+
+
+def on_reference(helix, t):
+    eta, eta_dot, _ = helix.evaluate(t)
+    return eta, jacobian_inverse(eta) @ eta_dot
+
+
+def transient_regressor(helix, nominal, t=3.0):
+    """Y = J M0^-1 Phi at a state far off the reference (fast rates, as in a transient)."""
+    eta, nu = on_reference(helix, t)
+    eta = eta + np.array([0.5, -0.4, 0.3, 0.2, -0.2, 0.3])
+    nu = nu + np.array([0.8, -0.6, 0.5, 1.0, -0.9, 1.2])
+    model = NominalModel.from_params(nominal)
+    nu_dot = jacobian_inverse(eta) @ (helix.eta_ddot(t) - jacobian_derivative(eta, nu) @ nu)
+    return jacobian(eta) @ model.mass_inv @ regressor(nu, nu_dot)
+
+
+# --- the normalized update -------------------------------------------------------------------
+
+def test_normalized_increment_caps_the_adaptation_loop_whatever_the_gain(helix, nominal, design):
+    """dt Y (increment) = (dt / alpha) G (I + G)^-1 s with G = alpha Y Gamma Y^T: its gain on s is
+    below dt / alpha = dt (gamma / 4)^2 for any Gamma and any regressor (Euler's grows without
+    bound), and it is Euler's where alpha Y Gamma Y^T << I."""
+    Y = transient_regressor(helix, nominal)
+    s = np.array([0.3, -0.2, 0.25, 0.1, -0.15, 0.2])
+    settings = LawSettings(gamma=design.gamma, adaptation_gain=2e3, dt_s=DT_S, update="normalized")
+    alpha = settings.normalization
+    assert alpha == pytest.approx((4.0 / design.gamma) ** 2)
+    cap = DT_S / alpha  # the per-step gain from s to the change of tau_Theta, at most
+    for gain in (2e3, 1e6, 1e12):
+        gains = np.full(18, gain)
+        euler = adaptation_increment(Y, s, gains, DT_S, 0.0)
+        normalized = adaptation_increment(Y, s, gains, DT_S, alpha)
+        assert np.linalg.norm(Y @ normalized) <= cap * np.linalg.norm(s) * (1 + 1e-12)
+        assert np.linalg.norm(Y @ euler) > np.linalg.norm(Y @ normalized)
+        # It is a step along Gamma Y^T (same span as Euler's), never against it.
+        assert float(s @ (Y @ normalized)) > 0.0
+    # Euler's step on this state is far beyond the cap at the paper's gain already...
+    euler = adaptation_increment(Y, s, np.full(18, 2e3), DT_S, 0.0)
+    assert np.linalg.norm(Y @ euler) > 100 * cap * np.linalg.norm(s)
+    # ... while in steady tracking (small regressor) the two agree to a few per cent.
+    eta, nu = on_reference(helix, 3.0)
+    model = NominalModel.from_params(nominal)
+    nu_dot = jacobian_inverse(eta) @ (helix.eta_ddot(3.0) - jacobian_derivative(eta, nu) @ nu)
+    Y_ss = jacobian(eta) @ model.mass_inv @ regressor(nu, nu_dot)
+    small_gain = np.full(18, 200.0)
+    np.testing.assert_allclose(adaptation_increment(Y_ss, s, small_gain, DT_S, alpha),
+                               adaptation_increment(Y_ss, s, small_gain, DT_S, 0.0), rtol=0.05)
+
+
+def test_euler_update_is_the_papers(helix, nominal, design):
+    """adaptation_update = "euler" without e-modification, box or disturbance: Eq. 42 by Euler."""
+    model = NominalModel.from_params(nominal)
+    settings = LawSettings(gamma=design.gamma, adaptation_gain=2e3, dt_s=DT_S, update="euler")
+    assert settings.normalization == 0.0
+    eta, nu = on_reference(helix, 7.0)
+    eta = eta + 0.02
+    terms, new = law_step(7.0, eta, nu, LawState.initial(), design, model, helix, settings)
+    s = terms.eta_err + terms.eta_dot_err
+    np.testing.assert_allclose(new.theta_hat, DT_S * 2e3 * (terms.Y.T @ s), rtol=1e-12)
+    np.testing.assert_array_equal(new.disturbance_hat, np.zeros(6))
+    with pytest.raises(ConfigError, match="adaptation_update"):
+        LawSettings(gamma=1.0, adaptation_gain=0.0, dt_s=DT_S, update="implicit")
+
+
+# --- e-modification --------------------------------------------------------------------------
+
+def test_e_modification_is_the_textbook_one_in_relative_errors(nominal):
+    """With theta = Theta / |p0| and Gamma_theta = Gamma / p0^2, Sigma = diag(1 / p0^2) makes
+    the leakage Gamma_theta nu_e |s| theta: the plain e-modification in relative errors."""
+    scale = theta_scale(nominal)
+    np.testing.assert_array_equal(scale, np.abs(nominal_derivatives(nominal)))
+    weights = 1.0 / scale**2
+    gain = np.full(18, 2e3)
+    estimate = 3.0 * scale  # a relative error of 3 on every derivative
+    s = np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
+    relative = leak(estimate, gain, weights, 3e-4, s, DT_S) / scale
+    gain_relative = gain / scale**2
+    np.testing.assert_allclose(relative, 3.0 / (1.0 + DT_S * gain_relative * 3e-4 * 0.05), rtol=1e-12)
+    assert np.all(0.0 < relative) and np.all(relative < 3.0)  # towards the nominal model, never past it
+    huge = leak(estimate, gain, weights, 1e6, s, DT_S)  # implicit: stable at any rate
+    assert np.all(huge > 0.0) and np.all(huge < 1e-3 * estimate)
+    np.testing.assert_array_equal(leak(estimate, gain, weights, 3e-4, np.zeros(6), DT_S), estimate)
+    np.testing.assert_array_equal(leak(estimate, gain, weights, 0.0, s, DT_S), estimate)
+    # A zero nominal derivative takes its group's mean size.
+    other = dataclasses.replace(nominal, linear_damping=np.array([0.0, -1.0, -3.0, -2.0, -2.0, -2.0]))
+    assert theta_scale(other)[6] == pytest.approx(2.0)
+
+
+# --- disturbance -----------------------------------------------------------------------------
+
+def test_disturbance_estimate_equal_to_the_disturbance_cancels_it(vehicle, helix, nominal, design):
+    """Sign check of Phi_d: d_hat = the true [f_NED; m_body] (with the true Theta) makes the
+    true vehicle, pushed by that disturbance, follow the reference acceleration."""
+    model = NominalModel.from_params(nominal)
+    settings = LawSettings(gamma=design.gamma, adaptation_gain=0.0, dt_s=DT_S,
+                           disturbance_gain=np.zeros(6))
+    f_ned, m_body = np.array([4.0, -2.5, -5.7]), np.array([0.3, -0.2, 0.1])
+    theta = theta_error(vehicle, nominal)
+    t = design.t_nominal_s[2]
+    eta, nu = on_reference(helix, t)
+    R = rotation_body_to_ned(*eta[3:])
+    disturbance = np.concatenate([R.T @ f_ned, m_body])  # what the vehicle feels, body frame
+    for d_hat, should_match in ((np.concatenate([f_ned, m_body]), True), (np.zeros(6), False)):
+        state = LawState.initial(theta, d_hat)
+        terms, _ = law_step(t, eta, nu, state, design, model, helix, settings)
+        tau_body = model.mass @ (jacobian_inverse(eta) @ terms.tau_breve)
+        nu_dot = dynamics.body_acceleration(vehicle, eta, nu, tau_body + disturbance)
+        eta_ddot = jacobian(eta) @ nu_dot + jacobian_derivative(eta, nu) @ nu
+        gap = np.abs(eta_ddot - helix.eta_ddot(t)).max()
+        assert (gap < 1e-9) if should_match else (gap > 0.05)
+    np.testing.assert_allclose(disturbance_regressor(eta)[:3, :3], -R.T)
+    np.testing.assert_array_equal(disturbance_regressor(eta)[3:, 3:], -np.eye(3))
+
+
+def test_disturbance_box_is_what_the_thrusters_hold(nominal):
+    lower, upper = disturbance_box(nominal, installed_mask(nominal, "heavy8"))
+    np.testing.assert_array_equal(lower, -upper)
+    assert upper[:3] == pytest.approx([320.0] * 3)  # eight 40 N thrusters
+    T = nominal.configuration
+    np.testing.assert_allclose(upper[3:], np.abs(T[3:]).sum(axis=1) * 40.0)
+    six = disturbance_box(nominal, installed_mask(nominal, "six"))[1]
+    assert six[0] == pytest.approx(240.0)
+
+
+# --- settings --------------------------------------------------------------------------------
+
+def test_new_controller_keys_are_validated_and_name_the_key():
+    config = ControllerConfig()
+    assert (config.adaptation_update, config.e_modification, config.theta_bound_factor) == ("normalized", 1e-4, 50.0)
+    assert (config.disturbance_adaptation, config.disturbance_gain, config.nominal_vehicle) == (False, 30.0, "")
+    assert config.beyond_paper() == ["normalized update", "e-modification 0.0001", "projection c = 50",
+                                     "freeze on saturation"]
+    paper = ControllerConfig(adaptation_update="euler", e_modification=0.0, theta_bound_factor=math.inf,
+                             freeze_adaptation_on_saturation=False)
+    assert paper.beyond_paper() == []
+    assert "disturbance adaptation k_d = 30" in ControllerConfig(disturbance_adaptation=True).beyond_paper()
+    for table, key in (({"adaptation_update": "implicit"}, "adaptation_update"),
+                       ({"e_modification": -1.0}, "e_modification"),
+                       ({"e_modification": "big"}, "e_modification"),
+                       ({"disturbance_adaptation": 1}, "disturbance_adaptation"),
+                       ({"disturbance_gain": -3.0}, "disturbance_gain"),
+                       ({"nominal_vehicle": "no_such_vehicle"}, "nominal_vehicle"),
+                       ({"nominal_vehicle": 3}, "nominal_vehicle")):
+        with pytest.raises(ConfigError, match=key):
+            controller_config_from_dict(table)
+
+
+def test_nominal_vehicle_separates_the_plant_from_the_controllers_model(vehicle):
+    damped = load_vehicle(nominal_vehicle_path("bluerov2_heavy_damped"))
+    np.testing.assert_allclose(damped.linear_damping, 10.0 * vehicle.linear_damping)
+    np.testing.assert_allclose(damped.quadratic_damping, 10.0 * vehicle.quadratic_damping)
+    assert damped.buoyancy_n == pytest.approx(1.05 * vehicle.buoyancy_n)
+    np.testing.assert_array_equal(damped.added_mass, vehicle.added_mass)
+    np.testing.assert_array_equal(damped.configuration, vehicle.configuration)
+    # The plant may be the damped vehicle while the nominal model stays the Heavy x 0.5 ...
+    nominal = nominal_params(ControllerConfig(nominal_vehicle="bluerov2_heavy"), damped)
+    np.testing.assert_allclose(nominal.linear_damping, 0.5 * vehicle.linear_damping)
+    assert nominal.buoyancy_n == vehicle.buoyancy_n
+    # ... which puts the true Theta 19 nominal sizes away: inside the default box (c = 50).
+    theta = theta_error(damped, nominal)
+    np.testing.assert_allclose(theta[6:] / np.abs(nominal_derivatives(nominal))[6:], -19.0)
+    # Without nominal_vehicle the nominal model is the plant's own vehicle, scaled.
+    np.testing.assert_allclose(nominal_params(ControllerConfig(), damped).linear_damping,
+                               5.0 * vehicle.linear_damping)
+
+
+# --- the adaptation record -------------------------------------------------------------------
+
+def test_adaptation_summary_counts_bounds_drift_and_excitation(helix, nominal, design):
+    """Near the helix: the record counts every step, finds a constant estimate to have no
+    drift, the helix to excite some directions of Theta but not all 18 (its body velocity is
+    nearly constant), and steps with an estimate on a face of a tight box."""
+    frozen = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=0.0)
+    boxed = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e4,
+                                  theta_bound_factor=1.0, e_modification=0.0)
+    n = 1500  # 15 s: one complete excitation window of 10 s
+    for k in range(n):
+        t = k * DT_S
+        eta, nu = on_reference(helix, t)
+        eta = eta + 0.01 * np.array([1.0, -1.0, 1.0, 0.1, 0.1, 0.1])
+        frozen.step(t, eta, nu)
+        boxed.step(t, eta, nu)
+    a = frozen.adaptation_summary()
+    health = a["adaptation"]
+    assert a["theta_hat_final"] == [0.0] * 18
+    assert health["steps"] == n and health["steps_at_bound"] == 0
+    assert health["theta_hat_drift_final_third"] == 0.0 and health["theta_hat_norm_final"] == 0.0
+    assert health["pe_window_s"] == 10.0
+    assert 0.0 <= health["pe_lambda_min"] < EXCITED_RMS_M_S2**2 < health["pe_lambda_max"]
+    assert 0 < health["pe_excited_directions"] < 18
+    assert health["disturbance_hat_final"] is None and health["update"] == "normalized"
+    assert health["beyond_paper"] == frozen.beyond_paper
+    b = boxed.adaptation_summary()["adaptation"]
+    assert b["steps_at_bound"] > n // 2  # c = 1: every true derivative at most the nominal one
+    assert b["theta_hat_drift_final_third"] > 0.0
+    boxed.reset()
+    assert boxed.adaptation_summary()["adaptation"]["steps"] == 0
