@@ -91,6 +91,7 @@ def run(rounds: int, steps: int) -> int:
         cpu["writer"].append(writer_cpu)
         return elapsed
 
+    cluster_cpu: dict = {}  # client -> CPU seconds per case, per round
     load_before = os.getloadavg()[0]
     samples: dict[str, list[float]] = {"in process, one after the other": [], "sweep, 1 worker": [],
                                        "sweep, 2 workers": []}
@@ -100,13 +101,22 @@ def run(rounds: int, steps: int) -> int:
         clients = {"sweep, 1 worker": one, "sweep, 2 workers": two}
 
         def on_cluster(client) -> float:
+            workers_before, own_before = client.run(_cpu_s), _cpu_s()["run"]
             start = time.perf_counter()
             results = run_cases(client, cases, progress=False)
             elapsed = time.perf_counter() - start
+            workers_after, own_after = client.run(_cpu_s), _cpu_s()["run"]
             assert all(r.complete for r in results.values()), "a benchmark case failed"
+            # CPU of the whole path per case: worker processes (and their writers), and this
+            # process (client and schedulers). Unlike wall time, the load from elsewhere
+            # hardly moves it.
+            used = own_after - own_before + sum(
+                workers_after[w][part] - workers_before[w][part] for w in workers_after for part in ("run", "writer"))
+            cluster_cpu.setdefault(client, []).append(used / CASES)
             return elapsed
 
         warm = {name: on_cluster(client) for name, client in clients.items()}
+        cluster_cpu.clear()  # the warm-up batches do not count
         in_process()
         for _ in range(rounds):
             samples["in process, one after the other"].append(in_process())
@@ -131,6 +141,11 @@ def run(rounds: int, steps: int) -> int:
     bound = min(1.0, (os.cpu_count() or 1) * run_cpu / (2 * (run_cpu + writer_cpu)))
     print(f"  CPU per case: {run_cpu * 1e3:.0f} ms in the run, {writer_cpu * 1e3:.0f} ms in its result.csv writer "
           f"process; so 2 workers on {os.cpu_count()} cores reach an efficiency of at most {bound:.2f}")
+    in_process_cpu = run_cpu + writer_cpu
+    print("  CPU per case of the whole path: in process " f"{in_process_cpu * 1e3:.0f} ms; "
+          + "; ".join(f"{name} {statistics.median(cluster_cpu[client]) * 1e3:.0f} ms "
+                      f"({statistics.median(cluster_cpu[client]) / in_process_cpu - 1:+.1%})"
+                      for name, client in clients.items()))
     ok_efficiency = efficiency >= EFFICIENCY_TARGET
     ok_overhead = overhead <= OVERHEAD_TARGET
     print(f"  parallel efficiency, 2 workers: {efficiency:.2f} (target >= {EFFICIENCY_TARGET}: "
