@@ -173,10 +173,10 @@ def test_killing_the_plant_side_result_writer_ends_a_mavlink_run_with_the_truth(
 @pytest.mark.processes
 def test_nothing_outside_the_results_folder_outlives_a_sigkilled_launcher(tmp_path):
     out = tmp_path / "run"
-    tmp = Path(os.environ.get("TMPDIR", "/tmp"))
-    before = set(tmp.iterdir())
+    tmp = tmp_path / "tmp"  # the run's own temporary folder, which nothing else on the machine uses
+    tmp.mkdir()
     launcher = subprocess.Popen(PYTHON + ["run", "--realtime", "--duration", "30", "--no-plots", "--out", str(out)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ | {"TMPDIR": str(tmp)})
     try:
         pids = json.loads(wait_for_file(out / "processes.json", 60, launcher))
         launcher.kill()
@@ -189,7 +189,7 @@ def test_nothing_outside_the_results_folder_outlives_a_sigkilled_launcher(tmp_pa
     finally:
         if launcher.poll() is None:
             launcher.kill()
-    assert not [p for p in set(tmp.iterdir()) - before if p.name.startswith("sqs-cosim")]
+    assert list(tmp.iterdir()) == []  # the FMU's extraction folder went with the plant
     assert not (out / ".plant.port").exists()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False  # the plant, stopped with its launcher, said so
