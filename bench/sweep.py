@@ -134,13 +134,14 @@ def run(rounds: int, steps: int) -> int:
     print(f"  clusters started in {start_s:.2f} s; first batch (workers warming up): "
           + ", ".join(f"{name} {seconds:.2f} s" for name, seconds in warm.items()))
     run_cpu, writer_cpu = statistics.median(cpu["run"]), statistics.median(cpu["writer"])
-    # A case's wall time is about its run's CPU time (the writer keeps up on another core),
-    # and two workers cannot go faster than the CPU of run and writer together allows:
-    # T2 >= CASES (run + writer) / cores. So on a machine otherwise idle the efficiency is
-    # at most cores x run / (2 (run + writer)), whatever the engine does.
-    bound = min(1.0, (os.cpu_count() or 1) * run_cpu / (2 * (run_cpu + writer_cpu)))
+    # One case alone keeps `busy` cores busy (the run, and its writer on another core). Two
+    # workers have the machine's cores for twice that, so their speed-up is at most
+    # cores / busy, whatever the engine does.
+    busy = (run_cpu + writer_cpu) / (base / CASES)
+    bound = min(1.0, (os.cpu_count() or 1) / (2 * busy))
     print(f"  CPU per case: {run_cpu * 1e3:.0f} ms in the run, {writer_cpu * 1e3:.0f} ms in its result.csv writer "
-          f"process; so 2 workers on {os.cpu_count()} cores reach an efficiency of at most {bound:.2f}")
+          f"process: a case keeps {busy:.2f} cores busy, so 2 workers on {os.cpu_count()} cores reach an "
+          f"efficiency of at most {bound:.2f}")
     in_process_cpu = run_cpu + writer_cpu
     print("  CPU per case of the whole path: in process " f"{in_process_cpu * 1e3:.0f} ms; "
           + "; ".join(f"{name} {statistics.median(cluster_cpu[client]) * 1e3:.0f} ms "
