@@ -6,6 +6,7 @@ import argparse
 import importlib
 
 BENCHMARKS = {
+    "adaptation": "bench.adaptation",
     "controller": "bench.controller",
     "fmu": "bench.fmu",
     "master": "bench.master",

@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-ERROR_PANELS = (("e_x", "x error (m)"), ("e_y", "y error (m)"), ("e_z", "z error (m)"),
-                ("e_phi", "phi error (rad)"), ("e_theta", "theta error (rad)"), ("e_psi", "psi error (rad)"))
+ERROR_PANELS = (("e_x", "x"), ("e_y", "y"), ("e_z", "z"), ("e_phi", "phi"), ("e_theta", "theta"), ("e_psi", "psi"))
+ERROR_UNITS = {"e_x": "m", "e_y": "m", "e_z": "m", "e_phi": "rad", "e_theta": "rad", "e_psi": "rad"}
+# The paper's figures draw their three runs dotted, dashed and solid; so do ours, in curve order.
+LINE_STYLES = (":", "--", "-")
+ERROR_FLOOR = 1e-7  # |error| below this is drawn at it (a log axis has no zero)
+
+
+class ResultColumns(dict):
+    """result.csv's columns by name, and `summary`: the summary.json next to it (None if
+    there is none), so a plot can say what the run was."""
+
+    summary: dict | None = None
 
 
 def _pyplot():
@@ -20,14 +31,38 @@ def _pyplot():
     return plt
 
 
-def read_result(path: Path) -> dict[str, np.ndarray]:
-    """result.csv as a dict of columns (empty arrays when no step was recorded)."""
+def read_result(path: Path) -> ResultColumns:
+    """result.csv as a dict of columns (empty arrays when no step was recorded), with the
+    run's summary.json, if its folder holds one, as `.summary`."""
+    path = Path(path)
     with open(path, encoding="utf-8") as handle:
         header = handle.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     if data.size == 0:
         data = np.zeros((0, len(header)))
-    return {name: data[:, i] for i, name in enumerate(header)}
+    columns = ResultColumns((name, data[:, i]) for i, name in enumerate(header))
+    try:
+        columns.summary = json.loads((path.parent / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        columns.summary = None
+    return columns
+
+
+def beyond_paper(curves: Sequence[tuple[np.ndarray, dict, str | None]]) -> list[str]:
+    """What the runs used that the paper's law does not have, from their summaries
+    (`adaptation.beyond_paper`, written by the controller), in first-seen order."""
+    labels: list[str] = []
+    for _, r, _ in curves:
+        summary = getattr(r, "summary", None) or {}
+        for label in (summary.get("adaptation") or {}).get("beyond_paper", []):
+            if label not in labels:
+                labels.append(label)
+    return labels
+
+
+def titled(title: str, additions: Sequence[str]) -> str:
+    """The title, with a second line naming what the run adds to the paper's law."""
+    return f"{title}\nnot in the paper's law: {', '.join(additions)}" if additions else title
 
 
 def plot_run(result_csv: Path, out_dir: Path, title: str) -> list[Path]:
@@ -58,7 +93,7 @@ def plot_run(result_csv: Path, out_dir: Path, title: str) -> list[Path]:
             ax.plot(t, r[f"thruster_cmd_{k}"], lw=0.8, label=f"{k}")
     ax.set_ylim(-1.05, 1.05); ax.set_xlabel("time (s)"); ax.set_ylabel("command")
     ax.set_title("thruster commands"); ax.legend(ncol=4, fontsize=8)
-    fig.suptitle(title)
+    fig.suptitle(titled(title, beyond_paper([(t, r, None)])))
     fig.tight_layout()
     paths.append(out_dir / "tracking.png")
     fig.savefig(paths[-1], dpi=110)
@@ -70,21 +105,28 @@ def plot_run(result_csv: Path, out_dir: Path, title: str) -> list[Path]:
 
 
 def plot_error_panels(curves: Sequence[tuple[np.ndarray, dict[str, np.ndarray], str | None]],
-                      path: Path, title: str) -> Path:
-    """Six panels (error in x, y, z, phi, theta, psi against time), one curve per run."""
+                      path: Path, title: str, beyond_paper_law: Sequence[str] | None = None) -> Path:
+    """Six panels (a)-(f), |error| in x, y, z, phi, theta, psi against time on a log axis (a
+    transient of metres and a steady error of tenths of a millimetre in one view), one curve
+    per run, dotted, dashed, solid in curve order as in the paper's figures.
+
+    beyond_paper_law: what the runs add to the paper's law, for the title's second line;
+    None takes it from the runs' summaries (`read_result`'s `.summary`)."""
     plt = _pyplot()
-    fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex=True)
-    for ax, (column, label) in zip(axes.T.ravel(), ERROR_PANELS):
-        for t, r, name in curves:
-            ax.plot(t, r[column], lw=1.0, label=name)
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+    additions = beyond_paper(curves) if beyond_paper_law is None else list(beyond_paper_law)
+    fig, axes = plt.subplots(3, 2, figsize=(11, 9.5), sharex=True)
+    for index, (ax, (column, name)) in enumerate(zip(axes.T.ravel(), ERROR_PANELS)):
+        for k, (t, r, label) in enumerate(curves):
+            ax.semilogy(t, np.maximum(np.abs(r[column]), ERROR_FLOOR), LINE_STYLES[k % len(LINE_STYLES)],
+                        lw=1.0, label=label)
+        ax.set_ylabel(f"|{name} error| ({ERROR_UNITS[column]})")
+        ax.set_title(f"({'abcdef'[index]}) {name}", loc="left", fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
-    if any(name for _, _, name in curves):
+    if any(label for _, _, label in curves):
         axes[0, 0].legend(fontsize=9)
-    fig.suptitle(title)
+    fig.suptitle(titled(title, additions))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

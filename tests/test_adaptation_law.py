@@ -250,3 +250,35 @@ def test_adaptation_summary_counts_bounds_drift_and_excitation(helix, nominal, d
     assert b["theta_hat_drift_final_third"] > 0.0
     boxed.reset()
     assert boxed.adaptation_summary()["adaptation"]["steps"] == 0
+
+
+# --- what the figures say --------------------------------------------------------------------
+
+def test_error_figure_names_what_the_runs_add_to_the_papers_law(tmp_path):
+    """plot_error_panels takes the additions from the runs' summary.json (read_result's
+    `.summary`) unless told; the paper's own law gives a one-line title."""
+    import json
+
+    from sqs_cosim.plots import beyond_paper, plot_error_panels, read_result, titled
+
+    header = "time,e_x,e_y,e_z,e_phi,e_theta,e_psi"
+    rows = "\n".join(f"{0.01 * k},{0.5 * 0.9**k},0,-1e-3,0.1,0,0" for k in range(50))
+    runs = []
+    for name, additions in (("paper", []), ("ours", ["normalized update", "projection c = 50"])):
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "result.csv").write_text(f"{header}\n{rows}\n")
+        (folder / "summary.json").write_text(json.dumps({"adaptation": {"beyond_paper": additions}}))
+        result = read_result(folder / "result.csv")
+        assert result.summary["adaptation"]["beyond_paper"] == additions
+        runs.append((result["time"], result, name))
+    assert beyond_paper(runs[:1]) == [] and titled("Fig. 6", []) == "Fig. 6"
+    assert beyond_paper(runs) == ["normalized update", "projection c = 50"]
+    assert titled("Fig. 6", beyond_paper(runs)).splitlines() == [
+        "Fig. 6", "not in the paper's law: normalized update, projection c = 50"]
+    (tmp_path / "alone").mkdir()
+    (tmp_path / "alone" / "result.csv").write_text(f"{header}\n{rows}\n")
+    assert read_result(tmp_path / "alone" / "result.csv").summary is None  # no summary: nothing said
+    path = plot_error_panels(runs, tmp_path / "fig.png", "Fig. 6")
+    assert path.stat().st_size > 10_000
+    assert plot_error_panels(runs, tmp_path / "told.png", "Fig. 6", beyond_paper_law=["x"]).is_file()

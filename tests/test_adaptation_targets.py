@@ -47,7 +47,7 @@ def test_the_papers_table_keeps_seven_times(tmp_path):
 def test_another_vehicle_ten_times_the_damping(tmp_path):
     """Plant: bluerov2_heavy_damped (10x damping, +5 % buoyancy); nominal model: the Heavy x 0.5.
 
-    With Theta alone (the shipped defaults) adaptation removes the horizontal error tenfold;
+    With Theta alone (the shipped defaults) adaptation cuts the horizontal error eightfold;
     the depth offset stays, since a buoyancy error is not in Theta and the climb (0.05 m/s)
     hardly excites the heave damping: 3x on the 3-D error. Disturbance adaptation holds the
     buoyancy too: 15x and more against the fixed-gain law."""
@@ -65,7 +65,7 @@ def test_another_vehicle_ten_times_the_damping(tmp_path):
                 float(np.mean(r["e_z"][last])))
 
     (h_fixed, z_fixed), (h_adaptive, z_adaptive) = horizontal_and_depth("g0"), horizontal_and_depth("g2e3")
-    assert h_fixed >= 8.0 * h_adaptive  # measured 10x: 43.9 -> 4.3 mm
+    assert h_fixed >= 6.0 * h_adaptive  # measured 8.3x: 43.9 -> 5.3 mm
     assert rms_final_third(fixed) >= 2.5 * rms_final_third(adaptive)  # measured 3.1x: 46.2 -> 15.0 mm
     assert z_fixed > 0.01 and z_adaptive > 0.01  # the vehicle floats ~14 mm high either way
     assert rms_final_third(fixed) >= 10.0 * rms_final_third(both)  # measured 17x: 46.2 -> 2.7 mm

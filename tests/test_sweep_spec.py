@@ -174,6 +174,14 @@ def test_bad_cluster_flags_are_refused(tmp_path, capsys, flags, message):
     assert capsys.readouterr().err == f"sqs-cosim: error: {message}\n"
 
 
+def test_an_out_that_is_a_file_is_refused(tmp_path, capsys):
+    path = write(tmp_path, grid("controller.adaptation_gain", "[0.0]"))
+    (tmp_path / "taken").write_text("")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "taken")]) == 2
+    assert capsys.readouterr().err == (f"sqs-cosim: error: --out {tmp_path / 'taken'} is a file, not a folder: "
+                                       "give a folder for the results\n")
+
+
 def test_an_existing_cases_csv_needs_resume(tmp_path, capsys):
     path = write(tmp_path, grid("controller.adaptation_gain", "[0.0]"))
     out = tmp_path / "out"

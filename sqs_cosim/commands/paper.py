@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from . import flags
@@ -18,9 +19,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _paper(args: argparse.Namespace) -> int:
+    from ..output_paths import check_output_folder
     from ..paper import run_paper
 
     experiment = flags.experiment_from(args)
+    check_output_folder(args.out)
     cases = run_paper(experiment, args.out, cluster=cluster_options_from(args))
     print(f"{'Gamma':>8}  {'initial error':>13}  {'RMS final third (m)':>19}  {'max (m)':>9}  {'final (m)':>9}  saturated")
     for case in cases:
@@ -31,5 +34,5 @@ def _paper(args: argparse.Namespace) -> int:
     incomplete = [c for c in cases if not c["complete"]]
     for case in incomplete:
         print(f"sqs-cosim: case Gamma = {case['Gamma']:g} ({'nonzero' if case['initial_error'] else 'zero'} initial "
-              f"error) incomplete: {case.get('reason')}", file=__import__("sys").stderr)
+              f"error) incomplete: {case.get('reason')}", file=sys.stderr)
     return 1 if incomplete else 0

@@ -35,11 +35,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from ..output_paths import check_output_folder
     from ..sweep.study import prepare, run_sweep
 
     cluster = cluster_options_from(args)  # every check before the cluster starts
-    sweep, cases = prepare(args.file)
     out = args.out if args.out is not None else Path("results") / f"sweep-{args.file.stem}"
+    check_output_folder(out)
+    sweep, cases = prepare(args.file)
     report = run_sweep(sweep, cases, out, cluster, keep_results=args.keep_results, resume=args.resume)
     earlier = f" ({report.failed_before} of them failed)" if report.failed_before else ""
     print(f"{report.cases} cases: {report.ran} run, {len(report.failed)} failed, {report.skipped} already done{earlier}; "

@@ -8,13 +8,14 @@ the client submits a case only when one has finished.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import shutil
 import uuid
 import zipfile
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterator, Sequence
 
 from .cases import Case
 from .task import CaseResult, CaseTask, failed_figures, run_case
@@ -75,7 +76,7 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
 
     threads = sum(client.nthreads().values()) or 1
     token = uuid.uuid4().hex[:8]  # our keys stay unique on a cluster shared with other sweeps
-    queue: Iterable[Case] = iter(cases)
+    queue: Iterator[Case] = iter(cases)
     in_flight: dict = {}
 
     def submit_next():
@@ -105,6 +106,7 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
                 finished.add(following)
             if keep_dir is not None and result.folder_zip is not None:
                 unpack_folder(case, result, keep_dir)
+                result = dataclasses.replace(result, folder_zip=None)  # on disk now: not held for the whole sweep
             results[case.id] = result
             failed += not result.complete
             if on_result is not None:
