@@ -6,7 +6,8 @@
     out.commands                        # 8 thruster commands in [-1, 1], 0 where uninstalled
 
 `build_controller(config, vehicle, trajectory, duration_s)` makes the nominal model from the
-true vehicle and the config's factors, runs the offline design and builds the controller;
+true vehicle (or the config's `nominal_vehicle`) and the config's factors, runs the offline
+design and builds the controller; `ctrl.adaptation_summary()` gives summary.json's keys;
 `controller_from_config(config, design, nominal, trajectory)` builds it for a given design.
 """
 
