@@ -234,6 +234,15 @@ def test_the_id_hashes_the_resolved_experiment_and_the_files_bytes(tmp_path):
     assert prepare(write(tmp_path, grid("experiment.vehicle", '["rov.toml"]'), "d.toml"))[1][0].id != one.id
 
 
+def test_a_nominal_vehicle_file_travels_with_its_case(tmp_path):
+    (tmp_path / "nominal.toml").write_bytes(load_vehicle_bytes())
+    case = prepare(write(tmp_path, grid("controller.nominal_vehicle", '["nominal.toml"]')))[1][0]
+    assert case.data["controller"]["nominal_vehicle"] == str(tmp_path / "nominal.toml")  # the sweep file's folder
+    assert case.nominal_vehicle.data == load_vehicle_bytes()
+    (tmp_path / "nominal.toml").write_bytes(load_vehicle_bytes() + b"\n# edited\n")
+    assert prepare(write(tmp_path, grid("controller.nominal_vehicle", '["nominal.toml"]'), "b.toml"))[1][0].id != case.id
+
+
 def load_vehicle_bytes() -> bytes:
     from sqs_cosim.vehicle.params import default_vehicle_path
 

@@ -18,6 +18,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..controller.config import nominal_vehicle_path
 from ..controller.offline_design import nominal_times
 from ..cosim.mapping import PlantMapping, load_mapping
 from ..cosim.timebase import Timebase
@@ -40,6 +41,7 @@ class Case:
     values: tuple[tuple[str, Any], ...]  # (key, value as written) of every swept key
     data: dict                           # the resolved experiment; experiment.vehicle = the vehicle file
     vehicle: FilePayload
+    nominal_vehicle: FilePayload | None  # controller.nominal_vehicle, when set
     fmu: FilePayload
     mapping: FilePayload | None
     fmu_path: Path                       # where the client found them (for the kept experiment.toml)
@@ -93,10 +95,13 @@ def experiment_dict(experiment: Experiment) -> dict[str, Any]:
     return data
 
 
-def case_id(data: dict, vehicle: FilePayload, fmu: FilePayload, mapping: FilePayload | None) -> str:
+def case_id(data: dict, vehicle: FilePayload, fmu: FilePayload, mapping: FilePayload | None,
+            nominal_vehicle: FilePayload | None = None) -> str:
     """The hash of a resolved experiment: its dict with each file named by its content."""
     named = json.loads(json.dumps(data))
     named["experiment"]["vehicle"] = f"sha256:{vehicle.digest}"
+    if nominal_vehicle is not None:
+        named["controller"]["nominal_vehicle"] = f"sha256:{nominal_vehicle.digest}"
     named["plant"] = {"fmu": f"sha256:{fmu.digest}", "mapping": f"sha256:{mapping.digest}" if mapping else None}
     text = json.dumps(named, sort_keys=True, allow_nan=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:ID_LENGTH]
@@ -155,11 +160,16 @@ class CaseResolver:
             self._check_plant(fmu_path, mapping_path, where)
         data = experiment_dict(experiment)
         vehicle = self.files.payload(Path(data["experiment"]["vehicle"]), "vehicle file")
+        nominal = None
+        if data["controller"].get("nominal_vehicle"):  # a second vehicle file, for the nominal model
+            path = nominal_vehicle_path(data["controller"]["nominal_vehicle"], where).resolve()
+            data["controller"]["nominal_vehicle"] = str(path)
+            nominal = self.files.payload(path, "nominal vehicle file")
         fmu_payload = self.files.payload(fmu_path, "plant FMU")
         mapping_payload = self.files.payload(mapping_path, "mapping file") if mapping_path else None
-        return Case(number=number, values=values, data=data, vehicle=vehicle, fmu=fmu_payload,
-                    mapping=mapping_payload, fmu_path=fmu_path, mapping_path=mapping_path,
-                    user_fmu=fmu is not None, id=case_id(data, vehicle, fmu_payload, mapping_payload),
+        return Case(number=number, values=values, data=data, vehicle=vehicle, nominal_vehicle=nominal,
+                    fmu=fmu_payload, mapping=mapping_payload, fmu_path=fmu_path, mapping_path=mapping_path,
+                    user_fmu=fmu is not None, id=case_id(data, vehicle, fmu_payload, mapping_payload, nominal),
                     folder=folder)
 
     def _check_run(self, experiment: Experiment, where: str) -> None:

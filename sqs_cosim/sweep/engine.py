@@ -28,7 +28,8 @@ EXPERIMENT_FILE = "experiment.toml"
 def task_of(case: Case, keep_dir: Path | None, plots: bool, timeout_s: float | None) -> CaseTask:
     origin = str(keep_dir / case.folder_name / EXPERIMENT_FILE) if keep_dir is not None else f"sweep case {case.id}"
     return CaseTask(case_id=case.id, experiment=case.data, origin=origin, vehicle=case.vehicle, fmu=case.fmu,
-                    mapping=case.mapping, keep=keep_dir is not None, plots=plots, timeout_s=timeout_s)
+                    mapping=case.mapping, nominal_vehicle=case.nominal_vehicle, keep=keep_dir is not None,
+                    plots=plots, timeout_s=timeout_s)
 
 
 def rerun_command(case: Case) -> str:

@@ -17,7 +17,7 @@ from ..errors import ConfigError
 EXPERIMENT_TABLES = ("experiment", "trajectory", "controller")
 PLANT_KEYS = ("fmu", "mapping")
 # Keys whose values are files: relative paths in a sweep file are relative to the sweep file.
-FILE_KEYS = ("experiment.vehicle", "plant.fmu", "plant.mapping")
+FILE_KEYS = ("experiment.vehicle", "controller.nominal_vehicle", "plant.fmu", "plant.mapping")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -42,11 +42,12 @@ _ONE_CASE = threading.Lock()
 @dataclasses.dataclass(frozen=True)
 class CaseTask:
     case_id: str
-    experiment: dict            # the resolved experiment; experiment.vehicle is replaced by `vehicle`
+    experiment: dict            # the resolved experiment; its files' paths are replaced by the payloads
     origin: str                 # the experiment's name in messages and in summary.json
     vehicle: FilePayload
     fmu: FilePayload
     mapping: FilePayload | None
+    nominal_vehicle: FilePayload | None = None  # replaces controller.nominal_vehicle
     keep: bool = False          # send the case's folder back
     plots: bool = False         # draw tracking.png and errors.png in it (as `run` does)
     timeout_s: float | None = None
@@ -119,6 +120,8 @@ def _zip_folder(folder: Path) -> bytes:
 def _run(task: CaseTask, out_dir: Path) -> dict[str, Any]:
     data = dict(task.experiment)
     data["experiment"] = dict(data["experiment"], vehicle=str(materialize(task.vehicle)))
+    if task.nominal_vehicle is not None:
+        data["controller"] = dict(data["controller"], nominal_vehicle=str(materialize(task.nominal_vehicle)))
     experiment = experiment_from_dict(data, origin=task.origin)
     fmu_path = materialize(task.fmu)
     mapping = load_mapping(materialize(task.mapping)) if task.mapping is not None else None
