@@ -1,5 +1,5 @@
 """The result.csv writer process: rows arrive as raw float64 records on stdin and leave as
-CSV lines, each flushed to the file as it is formatted.
+CSV lines, flushed to the file as soon as they are formatted.
 
 Formatting floats as their shortest exact decimal costs more than a whole plant step, so a
 second process does it, in parallel on another core, while the run goes on. It also makes
@@ -16,19 +16,33 @@ import signal
 import struct
 import sys
 
+CHUNK_BYTES = 1 << 16  # at most one pipe buffer of rows per burst
+
 
 def write_rows(source, path: str, n_columns: int) -> int:
-    """Copy the header line, then format fixed-size float64 records until end of input."""
+    """Copy the header line, then format fixed-size float64 records until end of input.
+
+    Whatever has arrived is formatted and written in one go, then flushed: one write call
+    per burst of rows rather than per row, and the file never lags what was received by
+    more than the burst being formatted."""
     record = struct.Struct(f"<{n_columns}d")
-    with open(path, "w", encoding="utf-8", newline="", buffering=1) as out:
+    with open(path, "w", encoding="utf-8", newline="") as out:
         out.write(source.readline().decode("utf-8"))
+        out.flush()
         rows = 0
+        pending = b""
         while True:
-            data = source.read(record.size)
-            if len(data) < record.size:
-                return rows  # end of input (a partial record means the sender died mid-write)
-            out.write(",".join(map(repr, record.unpack(data))) + "\n")
-            rows += 1
+            chunk = source.read1(CHUNK_BYTES)
+            if not chunk:
+                return rows  # end of input (a partial record left means the sender died mid-write)
+            data = pending + chunk
+            whole = len(data) - len(data) % record.size
+            if whole:
+                lines = [",".join(map(repr, values)) for values in record.iter_unpack(data[:whole])]
+                out.write("\n".join(lines) + "\n")
+                out.flush()
+                rows += len(lines)
+            pending = data[whole:]
 
 
 def main(argv: list[str]) -> int:
