@@ -27,3 +27,13 @@ class FmuBuildError(NativeBuildError):
 
 class SingularityError(SqsCosimError, ArithmeticError):
     """Euler-angle kinematics at (or too near) pitch = +-90 degrees."""
+
+
+class NonFiniteError(SqsCosimError, ArithmeticError):
+    """A state the controller was given, or an estimate its update would make, is NaN or
+    infinite: refused, the message names which; the controller's estimates stay as they were."""
+
+
+class AutopilotError(SqsCosimError, RuntimeError):
+    """A real (or emulated) autopilot refused what the controller needs, or is not set up
+    for it: the message names what and, where there is one, the fix (a parameter to set)."""

@@ -28,7 +28,8 @@ from ..vehicle.kinematics import PITCH_SINGULARITY_MARGIN_RAD, check_pitch, pitc
 from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from .c_library import load_law_library
 from .offline_design import INTERVAL_TOLERANCE, Design
-from .law import LawSettings
+from ..errors import NonFiniteError
+from .law import NON_FINITE_ESTIMATE, LawSettings, non_finite_state_error
 from .model import NominalModel
 from .regressor import N_DISTURBANCE, N_THETA
 
@@ -40,7 +41,9 @@ OUT_TAU_THETA, OUT_TAU_BREVE, OUT_TAU_BODY, OUT_COMMANDS, OUT_THRUST = 30, 36, 4
 OUT_THETA_USED, OUT_V1, OUT_N_SATURATED, OUT_INTERVAL, OUT_N_AT_BOUND = 64, 82, 83, 84, 85
 OUT_TAU_DIST, OUT_DIST_USED, OUT_SIZE = 86, 92, 98
 N_EST = N_THETA + N_DISTURBANCE
-_SINGULAR_PITCH = 1
+_SINGULAR_PITCH = 1      # the statuses of sqs_law_step (sqs_law.h)
+_NON_FINITE_STATE = 2
+_NON_FINITE_ESTIMATE = 3
 
 
 class SqsLaw(ctypes.Structure):
@@ -227,9 +230,14 @@ class FastLaw:
         inputs[12:18] = eta_r
         inputs[18:24] = eta_dot_r
         inputs[24:30] = eta_ddot_r
-        if self._step(self._law_address, self._state_address, t_s, self._eta_address,
-                      self._nu_address, self._ref_address, self._out_address) == _SINGULAR_PITCH:
+        status = self._step(self._law_address, self._state_address, t_s, self._eta_address,
+                            self._nu_address, self._ref_address, self._out_address)
+        if status == _SINGULAR_PITCH:
             theta = float(inputs[4])
             check_pitch(theta)
             raise pitch_singularity_error(theta)  # C and Python disagreed at the boundary itself
+        if status == _NON_FINITE_STATE:
+            raise non_finite_state_error(t_s, inputs[0:6], inputs[6:12])
+        if status == _NON_FINITE_ESTIMATE:
+            raise NonFiniteError(NON_FINITE_ESTIMATE.format(t_s=t_s))
         return self._out.copy()

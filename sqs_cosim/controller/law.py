@@ -88,10 +88,11 @@ saturated to [-1, 1].
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, NonFiniteError
 from ..trajectory import Trajectory
 from ..vehicle.kinematics import (
     euler_rate_matrix,
@@ -349,6 +350,19 @@ def count_at_bound(estimate: np.ndarray, lower: np.ndarray | None, upper: np.nda
     return int(np.count_nonzero(free & ((estimate <= lower) | (estimate >= upper))))
 
 
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+NON_FINITE_ESTIMATE = ("the adaptation update at t = {t_s:g} s would make an estimate non-finite; "
+                       "refused, the estimates keep their last finite values")
+
+
+def non_finite_state_error(t_s: float, eta, nu) -> NonFiniteError:
+    """The error for a state with a NaN or infinite component, naming the first such."""
+    values = [float(v) for v in (*eta, *nu)]
+    name, value = next((n, v) for n, v in zip(STATE_NAMES, values) if not math.isfinite(v))
+    return NonFiniteError(f"the controller was given a non-finite state at t = {t_s:g} s: {name} = {value}; "
+                          "refused, the estimates keep their last finite values")
+
+
 def law_step(
     t_s: float,
     eta: np.ndarray,
@@ -362,6 +376,8 @@ def law_step(
     """One evaluation of the law at (t_s, eta, nu); returns the terms and the next state."""
     eta = np.asarray(eta, dtype=float)
     nu = np.asarray(nu, dtype=float)
+    if not (np.isfinite(eta).all() and np.isfinite(nu).all()):
+        raise non_finite_state_error(t_s, eta, nu)
     phi, theta, psi = eta[3], eta[4], eta[5]
     R = rotation_body_to_ned(phi, theta, psi)
     T = euler_rate_matrix(phi, theta)  # SingularityError near theta = +-90 deg
@@ -407,6 +423,8 @@ def law_step(
              settings.dt_s),
         lower, upper,
     )
+    if not np.isfinite(estimate).all():
+        raise NonFiniteError(NON_FINITE_ESTIMATE.format(t_s=t_s))
     new_state = LawState(
         theta_hat=estimate[:N_THETA],
         nu_prev=nu.copy(),

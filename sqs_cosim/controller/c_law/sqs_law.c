@@ -203,6 +203,8 @@ static int actuate(const SqsLaw *law, const Kinematics *k, const double tau_brev
 __attribute__((visibility("default")))
 int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double eta[6],
                  const double nu[6], const double ref[18], double out[SQS_OUT_SIZE]) {
+    for (int i = 0; i < 6; ++i)
+        if (!isfinite(eta[i]) || !isfinite(nu[i])) return SQS_LAW_NON_FINITE_STATE;
     if (fabs(cos(eta[4])) < law->sin_pitch_margin) return SQS_LAW_SINGULAR_PITCH;
     Kinematics k;
     kinematics(eta[3], eta[4], eta[5], &k);
@@ -344,6 +346,7 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
         for (int i = 0; i < 6; ++i) s_norm += s_vec[i] * s_vec[i];
         s_norm = sqrt(s_norm);
         double leak = law->e_modification * s_norm;
+        double next_estimate[SQS_N_EST];
         for (int m = 0; m < n_est; ++m) {
             double yx = 0.0;
             for (int i = 0; i < 6; ++i) yx += y_mat[SQS_N_EST * i + m] * x[i];
@@ -354,8 +357,10 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
                 if (next < law->lower[m]) next = law->lower[m];
                 else if (next > law->upper[m]) next = law->upper[m];
             }
-            state->theta_hat[m] = next;
+            if (!isfinite(next)) return SQS_LAW_NON_FINITE_ESTIMATE;  /* nothing of the state written yet */
+            next_estimate[m] = next;
         }
+        for (int m = 0; m < n_est; ++m) state->theta_hat[m] = next_estimate[m];
     }
     int n_at_bound = 0;
     if (law->projects) {

@@ -33,7 +33,8 @@ enum {
     SQS_OUT_SIZE = 98
 };
 
-enum { SQS_LAW_OK = 0, SQS_LAW_SINGULAR_PITCH = 1 };
+/* A refused step leaves the state as it was (the outputs are then meaningless). */
+enum { SQS_LAW_OK = 0, SQS_LAW_SINGULAR_PITCH = 1, SQS_LAW_NON_FINITE_STATE = 2, SQS_LAW_NON_FINITE_ESTIMATE = 3 };
 
 typedef struct {
     int n_points;
