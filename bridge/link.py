@@ -20,6 +20,7 @@ setpoint, a stale stamp) can steer the replies.
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -36,6 +37,10 @@ MAX_DATAGRAM = 4096  # a MAVLink 2 frame is at most 280 bytes; bigger datagrams 
 PEER_SILENCE_S = 2.0
 HEARTBEAT_PERIOD_S = 1.0
 _V2, _V1 = 0xFD, 0xFE
+
+
+REFUSAL_KINDS = ("oversize_datagrams", "truncated", "bad_crc", "bad_header", "unknown_msgid", "wrong_ids",
+                 "unsigned_refused", "mavlink1_refused", "bad_signature", "replayed")
 
 
 @dataclasses.dataclass
@@ -65,6 +70,9 @@ class LinkCounters:
                 + self.unknown_msgid + self.wrong_ids + self.unsigned_refused + self.mavlink1_refused
                 + self.bad_signature + self.replayed)
 
+    def refusals(self) -> dict[str, int]:
+        return {name: getattr(self, name) for name in REFUSAL_KINDS}
+
     def as_dict(self) -> dict[str, int]:
         return dataclasses.asdict(self) | {"dropped": self.dropped()}
 
@@ -72,9 +80,14 @@ class LinkCounters:
 class Link:
     def __init__(self, transport: Transport, system_id: int, component_id: int,
                  peers: set[tuple[int, int]] | None, signing_key: bytes | None = None,
-                 link_id: int = 0, tlog: TlogWriter | None = None, heartbeat=None):
-        """peers: the (system, component) ids accepted; None accepts every sender (a GCS port)."""
+                 link_id: int = 0, tlog: TlogWriter | None = None, heartbeat=None, log=None):
+        """peers: the (system, component) ids accepted; None accepts every sender (a GCS port).
+        log: where refusals are reported (default stderr): the first of each kind, then at
+        10, 100, 1000, ... of it, so a flood is logged but cannot flood the log."""
         self.transport = transport
+        self._log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
+        self._dropped_logged = 0
+        self._logged_counts: dict[str, int] = {}
         self.peers = peers
         self.tlog = tlog
         self.counters = LinkCounters()
@@ -137,7 +150,18 @@ class Link:
                     continue
                 self._parse(data, messages_, stream=False)
             out += [(message, source) for message in messages_]
+            if counters.dropped() != self._dropped_logged:
+                self._log_refusals(source)
         return out
+
+    def _log_refusals(self, source) -> None:
+        for kind, count in self.counters.refusals().items():
+            logged = self._logged_counts.get(kind, 0)
+            if count != logged:
+                self._logged_counts[kind] = count
+                if logged == 0 or len(str(count)) > len(str(logged)):  # the 1st, the 10th, the 100th, ...
+                    self._log(f"link {self.transport.endpoint.url}: refused {kind} (from {source}), {count} so far")
+        self._dropped_logged = self.counters.dropped()
 
     def _parse(self, data, out: list, stream: bool) -> int:
         """Frames of `data` into `out`; returns how many bytes were consumed."""

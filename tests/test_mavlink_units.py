@@ -181,6 +181,25 @@ def test_a_truncated_datagram_does_not_swallow_the_next_and_everything_bad_is_co
         b.close()
 
 
+def test_refusals_are_logged_at_the_first_the_tenth_and_the_hundredth_of_a_kind():
+    lines = []
+    a = Link(open_transport("udp:127.0.0.1:0"), 1, 1, {(1, 191)}, log=lines.append)
+    sender = Link(open_transport(f"udpout:127.0.0.1:{a.transport.local_address[1]}"), 7, 7, {(1, 1)})
+    try:
+        wrong_ids = sender.pack(messages.actuator_controls(10_000, [0.1] * 8, True))
+        for _ in range(120):
+            sender.send_bytes(wrong_ids)
+        deadline = time.monotonic() + 5
+        while a.counters.wrong_ids < 120 and time.monotonic() < deadline:
+            a.receive(0.05)
+    finally:
+        a.close()
+        sender.close()
+    assert a.counters.wrong_ids == 120
+    assert [line.rsplit(", ", 1)[1] for line in lines] == ["1 so far", "10 so far", "100 so far"]
+    assert all(line.startswith(f"link udp:127.0.0.1:0: refused wrong_ids (from ('127.0.0.1', ") for line in lines)
+
+
 def test_signed_link_refuses_unsigned_mavlink1_forged_and_replayed_and_is_not_locked_out():
     a, b = pair(KEY)
     try:
