@@ -33,7 +33,10 @@ _SCHEMA: dict[str, tuple[str, ...]] = {
     "linear_damping": LINEAR_DAMPING_KEYS,
     "quadratic_damping": QUADRATIC_DAMPING_KEYS,
     "thrusters": ("omega_max_rad_s", "c_th_n_s2", "configuration", "layouts"),
+    "ardusub": ("frame_config", "motor_thruster", "motor_direction"),
 }
+_OPTIONAL_TABLES = frozenset({"ardusub"})  # a vehicle that ArduSub does not drive has no [ardusub]
+ARDUSUB_FRAMES = {2: "vectored_6dof"}      # FRAME_CONFIG values whose factor table sqs-cosim knows
 
 
 def _frozen(values: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -59,6 +62,7 @@ class VehicleParams:
         omega_max_rad_s, c_th_n_s2: thrust curve F = c_th Omega|Omega|, Omega = cmd omega_max.
         configuration: 6 x 8 thruster configuration matrix (rows X, Y, Z, K, M, N).
         layouts: named sets of installed thrusters (1-based numbers).
+        ardusub: how ArduSub drives the thrusters ([ardusub]; None without one).
     """
 
     name: str
@@ -76,6 +80,7 @@ class VehicleParams:
     c_th_n_s2: float
     configuration: np.ndarray
     layouts: dict[str, tuple[int, ...]]
+    ardusub: "ArduSubMotors | None" = None
 
     @property
     def max_thrust_n(self) -> float:
@@ -90,6 +95,24 @@ class VehicleParams:
             linear_damping=_frozen(self.linear_damping * damping_factor, (6,)),
             quadratic_damping=_frozen(self.quadratic_damping * damping_factor, (6,)),
         )
+
+
+@dataclasses.dataclass(frozen=True)
+class ArduSubMotors:
+    """ArduSub's motors on this vehicle (the vehicle file's [ardusub] table).
+
+    frame_config: ArduSub's FRAME_CONFIG (2 = vectored 6DOF, the Heavy's frame).
+    motor_thruster[n - 1]: the thruster (1-based, a column of the configuration matrix) that
+        ArduSub's motor n (SERVO n output) drives: the one that sits where ArduSub's factor
+        table puts motor n.
+    motor_direction[n - 1]: MOT_n_DIRECTION (+1 or -1) that makes that thruster push the way
+        ArduSub's factor table expects of motor n (the vehicle's setup, as a BlueROV2's
+        parameter file sets it).
+    """
+
+    frame_config: int
+    motor_thruster: tuple[int, ...]
+    motor_direction: tuple[int, ...]
 
 
 def default_vehicle_path() -> Path:
@@ -111,6 +134,8 @@ def _check_keys(data: dict, origin: str) -> None:
             )
     for table, keys in _SCHEMA.items():
         section = data.get(table)
+        if section is None and table in _OPTIONAL_TABLES:
+            continue
         if not isinstance(section, dict):
             raise ConfigError(f"{origin}: missing table [{table}]")
         for key in section:
@@ -240,6 +265,7 @@ def vehicle_from_dict(data: dict, origin: str = "vehicle") -> VehicleParams:
         c_th_n_s2=c_th,
         configuration=_frozen(matrix, (6, N_THRUSTER_SLOTS)),
         layouts=layouts,
+        ardusub=_ardusub_motors(data, origin) if "ardusub" in data else None,
     )
     # Deferred import: dynamics depends on this module's dataclass.
     from .dynamics import mass_matrix
@@ -259,3 +285,23 @@ def vehicle_from_dict(data: dict, origin: str = "vehicle") -> VehicleParams:
                 "(its configuration columns have rank < 6)"
             )
     return params
+
+
+def _ardusub_motors(data: dict, origin: str) -> ArduSubMotors:
+    """The [ardusub] table: a known frame, each thruster driven by exactly one motor, directions +-1."""
+    table = data["ardusub"]
+    frame = table["frame_config"]
+    if isinstance(frame, bool) or frame not in ARDUSUB_FRAMES:
+        raise ConfigError(f"{origin}: 'ardusub.frame_config' = {frame!r}; sqs-cosim knows ArduSub's "
+                          f"factor table of FRAME_CONFIG {', '.join(f'{k} ({v})' for k, v in ARDUSUB_FRAMES.items())}")
+    thrusters, directions = table["motor_thruster"], table["motor_direction"]
+    if (not isinstance(thrusters, list) or len(thrusters) != N_THRUSTER_SLOTS
+            or any(isinstance(n, bool) or not isinstance(n, int) for n in thrusters)
+            or sorted(thrusters) != list(range(1, N_THRUSTER_SLOTS + 1))):
+        raise ConfigError(f"{origin}: 'ardusub.motor_thruster' must list each thruster 1..{N_THRUSTER_SLOTS} "
+                          "once (entry n: the thruster ArduSub's motor n drives)")
+    if (not isinstance(directions, list) or len(directions) != N_THRUSTER_SLOTS
+            or any(isinstance(d, bool) or d not in (1, -1) for d in directions)):
+        raise ConfigError(f"{origin}: 'ardusub.motor_direction' must hold {N_THRUSTER_SLOTS} values, "
+                          "each 1 or -1 (MOT_n_DIRECTION)")
+    return ArduSubMotors(int(frame), tuple(thrusters), tuple(int(d) for d in directions))
