@@ -15,16 +15,19 @@ from __future__ import annotations
 import signal
 import struct
 import sys
+import time
 
-CHUNK_BYTES = 1 << 16  # at most one pipe buffer of rows per burst
+CHUNK_BYTES = 1 << 20  # at most this much of the pipe per burst
+BURST_PAUSE_S = 0.002  # a 100 Hz run sends about 50 rows in it: far below the pipe's capacity
 
 
 def write_rows(source, path: str, n_columns: int) -> int:
     """Copy the header line, then format fixed-size float64 records until end of input.
 
-    Whatever has arrived is formatted and written in one go, then flushed: one write call
-    per burst of rows rather than per row, and the file never lags what was received by
-    more than the burst being formatted."""
+    Whatever has arrived is formatted and written in one go, then flushed; then the writer
+    pauses for BURST_PAUSE_S, so that rows gather in the pipe and it wakes once per burst,
+    not once per row (a wake-up costs both processes more than formatting a row). The file
+    lags the run by at most a pause and a burst, and rows in the pipe outlive the run."""
     record = struct.Struct(f"<{n_columns}d")
     with open(path, "w", encoding="utf-8", newline="") as out:
         out.write(source.readline().decode("utf-8"))
@@ -43,6 +46,7 @@ def write_rows(source, path: str, n_columns: int) -> int:
                 out.flush()
                 rows += len(lines)
             pending = data[whole:]
+            time.sleep(BURST_PAUSE_S)
 
 
 def main(argv: list[str]) -> int:

@@ -8,6 +8,7 @@ repr), so two runs can be compared bit for bit. The formatting happens in a writ
 
 from __future__ import annotations
 
+import fcntl
 import os
 import subprocess
 import sys
@@ -26,6 +27,20 @@ class RecorderError(SqsCosimError, OSError):
     with this reason, keeping every row the writer had written."""
 
 
+PIPE_BYTES = 1 << 20  # Linux's default limit for an unprivileged F_SETPIPE_SZ
+_F_SETPIPE_SZ = 1031  # fcntl.F_SETPIPE_SZ (named in the fcntl module from Python 3.10 on Linux)
+
+
+def _widen_pipe(fd: int) -> None:
+    """A 1 MiB pipe (about 3000 rows) instead of 64 KiB: the run goes on while the writer is
+    descheduled for a while, rather than blocking on a full pipe. Where the system refuses,
+    the default pipe serves, only slower."""
+    try:
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", _F_SETPIPE_SZ), PIPE_BYTES)
+    except OSError:
+        pass
+
+
 class CsvRecorder:
     def __init__(self, path: Path, columns: Sequence[str]):
         self.path = Path(path)
@@ -36,6 +51,7 @@ class CsvRecorder:
             stdin=subprocess.PIPE, stderr=subprocess.PIPE,
         )
         self._fd = self._writer.stdin.fileno()
+        _widen_pipe(self._fd)
         self.failure: str | None = None  # set once the writer has failed (said once, kept)
         self._send((",".join(self.columns) + "\n").encode("utf-8"))
 
