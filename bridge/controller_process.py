@@ -52,3 +52,58 @@ def run_controller(experiment: Experiment, link_options: LinkOptions, design: De
             Path(tmp).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
             os.replace(tmp, report)
     return result
+
+
+def run_ardusub_controller(experiment: Experiment, link_options: LinkOptions, station_options, *,
+                           design: Design | None = None, report: str | None = None,
+                           port_file: str | None = None) -> dict:
+    """The controller on a (real or emulated) ArduSub's terms: `ardusub.station`. However the
+    run ends the watchdog runs (neutral, release, disarm) and the report is written (also to
+    `report`); an error is raised again after that."""
+    from ..errors import ConfigError
+    from .ardusub.station import ArduSubStation, StationStopped
+
+    design = design if design is not None else make_design(experiment)
+    vehicle = experiment.vehicle()
+    if vehicle.ardusub is None:
+        raise ConfigError("the experiment's vehicle file has no [ardusub] table: ArduSub's motor numbering on "
+                          "it is unknown (docs/ardusub.md)")
+    controller = make_controller(experiment, design)
+    link = link_options.open(None)
+    stop = {"why": ""}
+
+    def on_signal(signum, frame):
+        stop["why"] = f"terminated ({signal.Signals(signum).name})"
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    period_us = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s).controller_period_us
+    station = ArduSubStation(link, controller, vehicle, station_options, link_options.peer_system_id, period_us,
+                             experiment.duration_s, signed=link_options.signing_key_file is not None,
+                             should_stop=lambda: bool(stop["why"]))
+    try:
+        if port_file:
+            write_port_file(port_file, link)
+        station.setup()
+        station.arm()
+        station.drive()
+        if stop["why"]:
+            station.reason = stop["why"]
+    except StationStopped:
+        station.reason = stop["why"]
+    except BaseException as exc:
+        station.reason = str(exc) or type(exc).__name__
+        raise
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        try:
+            watchdog = station.safe_stop()
+        except OSError as exc:  # the link itself failed: nothing more can be sent
+            watchdog = {"error": str(exc)}
+        result = station.report() | {"watchdog": watchdog}
+        link.close()
+        if report:
+            tmp = f"{report}.tmp"
+            Path(tmp).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+            os.replace(tmp, report)
+    return result

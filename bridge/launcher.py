@@ -25,11 +25,12 @@ from pathlib import Path
 from typing import Any
 
 from ..controller.offline_design import Design
+from ..errors import ConfigError
 from ..cosim.summary import write_summary
 from ..experiment import Experiment
 from ..output_paths import check_output_file, check_output_folder, make_output_folder
 from ..run_setup import check_design, check_plant, check_system, make_design
-from .options import VehicleOptions
+from .options import StationOptions, VehicleOptions
 from .signing import STDIN, load_key, new_key
 from .transport import parse_endpoint
 
@@ -124,6 +125,7 @@ class LaunchOptions:
     signing_key_file: Path | None = None  # None: a fresh random key for this run, unless not signing
     signing: bool = True                  # False: an unsigned link (--no-signing)
     plots: bool = True
+    station: StationOptions | None = None  # the controller's, with vehicle.autopilot "ardusub"
 
 
 def _absolute(path) -> str:
@@ -143,7 +145,34 @@ def _common_argv(options: LaunchOptions, design_path: Path) -> list[str]:
         argv += ["--signing-key-file", STDIN]  # the run's own key, on each child's stdin
     if options.vehicle.realtime:
         argv += ["--realtime", repr(float(options.vehicle.realtime_factor))]
+    if options.vehicle.autopilot != "generic":
+        argv += ["--autopilot", options.vehicle.autopilot]
     return argv
+
+
+ARDUSUB_PARAMS_NAME = "ardusub_params.toml"  # the emulated vehicle's setup for the run, in its folder
+
+
+def _ardusub_params(options: LaunchOptions, out: Path) -> Path | None:
+    """The emulated ArduSub's parameter file for the run: the user's, and for rc_passthrough
+    SERVO1..8_FUNCTION = RCIN9..16 unless the user's file sets them (the setup a user makes
+    on a real vehicle before passthrough)."""
+    from ..tomlfile import read_toml
+    from .ardusub.constants import servo_rcin
+
+    user = options.vehicle.ardusub_params
+    if options.station is None or options.station.input != "rc_passthrough":
+        return Path(user) if user else None
+    data = read_toml(user, "ArduSub parameter file") if user else {}
+    params = {f"SERVO{n}_FUNCTION": servo_rcin(8 + n) for n in range(1, 9)} | dict(data.get("params") or {})
+    lines = ["# written by sqs-cosim run --ardusub-input rc_passthrough: outputs 1..8 follow RCIN9..RCIN16",
+             "[params]"] + [f"{name} = {value!r}" for name, value in params.items()]
+    emulation = data.get("emulation") or {}
+    if emulation:
+        lines += ["", "[emulation]"] + [f"{key} = {'true' if value else 'false'}" for key, value in emulation.items()]
+    path = out / ARDUSUB_PARAMS_NAME
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
 
 
 def _plant_argv(options: LaunchOptions, port_file: Path) -> list[str]:
@@ -158,7 +187,17 @@ def _plant_argv(options: LaunchOptions, port_file: Path) -> list[str]:
                        ("--mapping", options.mapping)):
         if path is not None:
             argv += [flag, _absolute(path)]
+    if vehicle.origin is not None:
+        argv += ["--origin", ",".join(repr(float(v)) for v in vehicle.origin)]
     return argv
+
+
+def _controller_argv(options: LaunchOptions) -> list[str]:
+    station = options.station
+    if options.vehicle.autopilot != "ardusub" or station is None:
+        return []
+    return ["--ardusub-input", station.input, "--ardusub-gain", repr(station.gain),
+            "--ardusub-stale-ms", repr(station.stale_ms)]
 
 
 def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict[str, Any]:
@@ -172,6 +211,16 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
         load_key(options.signing_key_file)
     if options.vehicle.gcs is not None:
         parse_endpoint(options.vehicle.gcs)
+    if options.vehicle.autopilot == "ardusub":
+        if options.vehicle.gcs is not None:
+            raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground stations on "
+                              "its own link (route it with MAVProxy: docs/ardusub.md)")
+        if experiment.vehicle().ardusub is None:
+            raise ConfigError("the experiment's vehicle file has no [ardusub] table: ArduSub's motor numbering on it "
+                              "is unknown (docs/ardusub.md)")
+        if options.vehicle.ardusub_params is not None:
+            from .ardusub.params import load_parameters
+            load_parameters(experiment.vehicle().ardusub, options.vehicle.ardusub_params)
     if options.fmu is not None:
         check_plant(options.fmu, mapping)
     if options.ssp is not None:
@@ -195,6 +244,10 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
     port_file = out / PORT_FILE_NAME
     port_file.unlink(missing_ok=True)
     plant_argv = python + _plant_argv(options, port_file) + common
+    if options.vehicle.autopilot == "ardusub":
+        params_file = _ardusub_params(options, out)
+        if params_file is not None:
+            plant_argv += ["--ardusub-params", _absolute(params_file)]
     # A fresh key per run, handed to both children on their stdin: never on disk or in argv.
     key_line = new_key().hex().encode() if options.signing and options.signing_key_file is None else None
 
@@ -220,7 +273,7 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
             host, port = port_file.read_text().split()[0].rsplit(":", 1)
             port_file.unlink()
             controller_argv = python + ["controller", "--link", f"udpout:{host}:{port}",
-                                        "--report", str(out / "controller.json")] + common
+                                        "--report", str(out / "controller.json")] + common + _controller_argv(options)
             children["controller"] = controller = Child("controller", controller_argv, out / "controller.log",
                                                         key_line)
             (out / "processes.json").write_text(json.dumps(
@@ -269,7 +322,7 @@ def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interru
     try:
         summary = json.loads(summary_path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        summary = {"mode": "mavlink-realtime" if options.vehicle.realtime else "mavlink-lockstep",
+        summary = {"mode": _mode_name(options),
                    "complete": False, "reason": "the plant wrote no summary"}
     report = out / "controller.json"
     if report.exists():
@@ -278,6 +331,8 @@ def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interru
             for key in ("theta_hat_final", "adaptation"):  # the controller's summary keys
                 if key in controller:
                     summary[key] = controller.pop(key)
+            if "ardusub" in summary and "quantization" in controller:  # the station's half of the counters
+                summary["ardusub"].setdefault("quantization", {})["controller"] = controller["quantization"]
             summary.setdefault("link", {})["controller"] = controller
         except ValueError:
             pass
@@ -293,3 +348,10 @@ def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interru
         summary["reason"] = interrupted
     write_summary(summary_path, summary)
     return summary
+
+
+def _mode_name(options: LaunchOptions) -> str:
+    """summary.json's mode when the plant wrote none."""
+    if options.vehicle.autopilot == "ardusub":
+        return f"ardusub-{options.station.input}" if options.station is not None else "ardusub"
+    return "mavlink-realtime" if options.vehicle.realtime else "mavlink-lockstep"

@@ -174,3 +174,125 @@ def local_position_ned(time_boot_ms: int, state: StateMessage, euler: np.ndarray
 
 def command_ack(command: int, result: int, target_system: int, target_component: int):
     return mavlink2.MAVLink_command_ack_message(command, result, 0, 0, target_system, target_component)
+
+
+# -- geodesy and the messages ground stations place a vehicle by ---------------------------
+
+# Metres per 1e-7 degree of latitude, ArduPilot's LOCATION_SCALING_FACTOR
+# (libraries/AP_Common/Location.h), so that positions agree with what ArduPilot reports.
+LOCATION_SCALING_FACTOR = 0.011131884502145034
+
+
+class GeoOrigin(NamedTuple):
+    """Where the local NED frame's origin is on Earth (and home): degrees, metres above mean
+    sea level (the water surface for a submarine)."""
+
+    latitude_deg: float
+    longitude_deg: float
+    altitude_m: float = 0.0
+
+    @property
+    def lat_e7(self) -> int:
+        return int(round(self.latitude_deg * 1e7))
+
+    @property
+    def lon_e7(self) -> int:
+        return int(round(self.longitude_deg * 1e7))
+
+    def offset_e7(self, north_m: float, east_m: float) -> tuple[int, int]:
+        """lat, lon in 1e-7 degrees of the point north_m, east_m from the origin (the flat-Earth
+        offset ArduPilot's Location::offset makes)."""
+        scale = max(math.cos(math.radians(self.latitude_deg)), 0.01)
+        return (int(round(self.lat_e7 + north_m / LOCATION_SCALING_FACTOR)),
+                int(round(self.lon_e7 + east_m / (LOCATION_SCALING_FACTOR * scale))))
+
+
+# ArduPilot SITL's default home (Canberra Model Aircraft Club), the origin unless one is given,
+# so that this run and an ArduSub SITL show up at the same place; altitude 0: the water surface.
+DEFAULT_ORIGIN = GeoOrigin(-35.363261, 149.165230, 0.0)
+
+
+def parse_origin(text: str) -> GeoOrigin:
+    """'LAT,LON' or 'LAT,LON,ALT' (degrees, metres): a ConfigError naming the text otherwise."""
+    from ..errors import ConfigError
+
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all_finite(values) or not -90 <= values[0] <= 90 \
+            or not -180 <= values[1] <= 180:
+        raise ConfigError(f"bad origin {text!r}: expected LAT,LON[,ALT] in degrees and metres, "
+                          "latitude within +-90 and longitude within +-180")
+    return GeoOrigin(*values)
+
+
+def wrap_2pi(angle: float) -> float:
+    return angle % (2 * math.pi)
+
+
+def attitude(time_boot_ms: int, euler, rates):
+    """ATTITUDE (#30): roll, pitch, yaw (rad, yaw in [-pi, pi]) and body rates (rad/s)."""
+    yaw = math.remainder(float(euler[2]), 2 * math.pi)
+    return mavlink2.MAVLink_attitude_message(time_boot_ms, float(euler[0]), float(euler[1]), yaw,
+                                             float(rates[0]), float(rates[1]), float(rates[2]))
+
+
+def local_position(time_boot_ms: int, position_ned, velocity_ned):
+    """LOCAL_POSITION_NED (#32) from the position and the NED velocity."""
+    p, v = position_ned, velocity_ned
+    return mavlink2.MAVLink_local_position_ned_message(time_boot_ms, float(p[0]), float(p[1]), float(p[2]),
+                                                       float(v[0]), float(v[1]), float(v[2]))
+
+
+def _int16(value: float) -> int:
+    return max(-32768, min(32767, int(round(value))))
+
+
+def global_position_int(time_boot_ms: int, origin: GeoOrigin, position_ned, velocity_ned, yaw_rad: float):
+    """GLOBAL_POSITION_INT (#33): lat/lon (1e-7 deg) of the NED position from `origin`, alt
+    above mean sea level and relative to home (mm, = -depth), NED velocity (cm/s), heading
+    (cdeg, 0..35999)."""
+    lat, lon = origin.offset_e7(float(position_ned[0]), float(position_ned[1]))
+    down = float(position_ned[2])
+    hdg = int(math.degrees(wrap_2pi(float(yaw_rad))) * 100) % 36000
+    return mavlink2.MAVLink_global_position_int_message(
+        time_boot_ms, lat, lon, int(round((origin.altitude_m - down) * 1000)), int(round(-down * 1000)),
+        _int16(velocity_ned[0] * 100), _int16(velocity_ned[1] * 100), _int16(velocity_ned[2] * 100), hdg)
+
+
+def home_position(origin: GeoOrigin, time_usec: int = 0):
+    """HOME_POSITION (#242): home at the origin, local position 0, level."""
+    return mavlink2.MAVLink_home_position_message(origin.lat_e7, origin.lon_e7, int(round(origin.altitude_m * 1000)),
+                                                  0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, time_usec)
+
+
+def gps_global_origin(origin: GeoOrigin, time_usec: int = 0):
+    """GPS_GLOBAL_ORIGIN (#49): the local frame's origin."""
+    return mavlink2.MAVLink_gps_global_origin_message(origin.lat_e7, origin.lon_e7,
+                                                      int(round(origin.altitude_m * 1000)), time_usec)
+
+
+def vfr_hud(groundspeed: float, heading_deg: float, throttle_percent: int, altitude_m: float, climb_m_s: float):
+    """VFR_HUD (#74): speed over ground also as airspeed (water speed: no separate sensor)."""
+    return mavlink2.MAVLink_vfr_hud_message(float(groundspeed), float(groundspeed), int(heading_deg) % 360,
+                                            int(throttle_percent), float(altitude_m), float(climb_m_s))
+
+
+# SYS_STATUS sensor bits of a vehicle with an IMU, compass, pressure sensor, attitude and
+# position estimate and motor outputs (MAV_SYS_STATUS_SENSOR).
+SENSORS = (mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink2.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+           | mavlink2.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+           | mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | mavlink2.MAV_SYS_STATUS_AHRS)
+
+
+def sys_status(sensors: int = SENSORS, load_permille: int = 0):
+    """SYS_STATUS (#1): every sensor present, enabled and healthy; no battery monitor (voltage
+    UINT16_MAX, current and remaining -1: unknown)."""
+    return mavlink2.MAVLink_sys_status_message(sensors, sensors, sensors, load_permille, 0xFFFF, -1, -1,
+                                               0, 0, 0, 0, 0, 0)
+
+
+def statustext(severity: int, text: str):
+    """STATUSTEXT (#253): one chunk of at most 50 characters."""
+    return mavlink2.MAVLink_statustext_message(severity, text.encode("utf-8")[:50])

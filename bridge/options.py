@@ -9,6 +9,7 @@ import os
 
 from ..errors import ConfigError
 from .link import Link
+from .messages import GeoOrigin
 from .signing import load_key
 from .tlog import TlogWriter
 from .transport import open_transport
@@ -48,8 +49,15 @@ class VehicleOptions:
     gcs: str | None = None
     gcs_rate_hz: float = 10.0
     port_file: str | None = None
+    origin: GeoOrigin | None = None       # the local frame's place on Earth (None: messages.DEFAULT_ORIGIN)
+    autopilot: str = "generic"            # "generic": the sqs-cosim profile; "ardusub": an emulated ArduSub
+    ardusub_params: str | None = None     # ardusub: a TOML file of parameters over ArduSub's defaults
 
     def __post_init__(self) -> None:
+        if self.autopilot not in AUTOPILOTS:
+            raise ConfigError(f"--autopilot must be one of {', '.join(AUTOPILOTS)}, got {self.autopilot!r}")
+        if self.ardusub_params is not None and self.autopilot != "ardusub":
+            raise ConfigError("--ardusub-params needs --autopilot ardusub")
         for name in ("retry_ms", "timeout_ms", "loss_s", "connect_timeout_s", "gcs_rate_hz", "realtime_factor"):
             value = getattr(self, name)
             if value is not None and not value > 0:
@@ -61,6 +69,30 @@ class VehicleOptions:
     @property
     def realtime(self) -> bool:
         return self.realtime_factor is not None
+
+
+AUTOPILOTS = ("generic", "ardusub")
+ARDUSUB_INPUTS = ("manual_control", "rc_passthrough")
+
+
+@dataclasses.dataclass(frozen=True)
+class StationOptions:
+    """The controller side on ArduSub's terms (`sqs-cosim controller --autopilot ardusub`)."""
+
+    input: str = "manual_control"        # or "rc_passthrough"
+    gain: float = 0.5                    # the joystick gain the vehicle is expected to report (PilotGain)
+    stale_ms: float = 300.0              # vehicle time a state may age (and wall time / factor it may be silent)
+    connect_timeout_s: float = 30.0      # for the vehicle's heartbeat, parameters, streams
+    realtime_factor: float = 1.0         # the vehicle's pace: heartbeats and silence are judged at it
+
+    def __post_init__(self) -> None:
+        if self.input not in ARDUSUB_INPUTS:
+            raise ConfigError(f"--ardusub-input must be one of {', '.join(ARDUSUB_INPUTS)}, got {self.input!r}")
+        if not 0.1 <= self.gain <= 1.0:
+            raise ConfigError(f"--ardusub-gain must be within ArduSub's 0.1..1, got {self.gain}")
+        for name in ("stale_ms", "connect_timeout_s", "realtime_factor"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
 
 
 def write_port_file(path: str, link: Link) -> None:

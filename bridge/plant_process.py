@@ -46,7 +46,7 @@ class VehicleLinkMode:
         if self.options.gcs:
             gcs_link = Link(open_transport(self.options.gcs), self.link_options.system_id,
                             self.link_options.component_id, None, heartbeat=messages.vehicle_heartbeat)
-            self._gcs = GcsStream(gcs_link, self.options.gcs_rate_hz)
+            self._gcs = GcsStream(gcs_link, self.options.gcs_rate_hz, self.options.origin)
         self._vehicle = VehicleLink(self._link, self._gcs)
 
     def connect(self, experiment: Experiment, design: Design, timebase: Timebase):
@@ -83,7 +83,15 @@ def run_plant(experiment: Experiment, out_dir: Path, link_options: LinkOptions, 
               design: Design | None = None, fmu_path: Path | None = None, mapping: PlantMapping | None = None,
               ssp_path: Path | None = None,
               plots: bool = True, progress: bool = False) -> dict[str, Any]:
-    """The vehicle side of a MAVLink run; returns the summary (also in summary.json)."""
-    return run_tracking(experiment, out_dir, VehicleLinkMode(link_options, options), design=design,
-                        fmu_path=fmu_path, mapping=mapping, ssp_path=ssp_path, realtime_factor=options.realtime_factor,
-                        plots=plots, progress=progress)
+    """The vehicle side of a MAVLink run; returns the summary (also in summary.json). With
+    options.autopilot "ardusub" the vehicle is an emulated ArduSub (`ardusub.vehicle`), paced
+    on the wall clock (x realtime_factor, 1 by default: ArduSub is never lockstepped)."""
+    if options.autopilot == "ardusub":
+        from .ardusub.vehicle import ArduSubMode
+
+        mode = ArduSubMode(link_options, options, experiment.vehicle().ardusub)
+        factor = options.realtime_factor if options.realtime_factor is not None else 1.0
+    else:
+        mode, factor = VehicleLinkMode(link_options, options), options.realtime_factor
+    return run_tracking(experiment, out_dir, mode, design=design, fmu_path=fmu_path, mapping=mapping,
+                        ssp_path=ssp_path, realtime_factor=factor, plots=plots, progress=progress)

@@ -54,6 +54,35 @@ def add_vehicle_link_flags(parser: argparse.ArgumentParser) -> None:
                         help="lockstep: re-sends of one state before the run stops (default 100)")
     parser.add_argument("--gcs", metavar="URL", help="stream telemetry to a ground station, e.g. udpout:127.0.0.1:14550")
     parser.add_argument("--gcs-rate-hz", type=float, default=10.0, help="GCS telemetry rate (default 10 Hz)")
+    parser.add_argument("--origin", metavar="LAT,LON[,ALT]",
+                        help="where the local NED origin (home) is on Earth, for GLOBAL_POSITION_INT: degrees and "
+                             "metres above sea level (default: ArduPilot SITL's home, -35.363261,149.165230,0)")
+
+
+def add_autopilot_flag(parser: argparse.ArgumentParser) -> None:
+    """`--autopilot`: whose MAVLink the side speaks (`plant`, `controller`, `run`)."""
+    parser.add_argument("--autopilot", choices=("generic", "ardusub"), default="generic",
+                        help="generic: sqs-cosim's own profile (ODOMETRY / HIL_ACTUATOR_CONTROLS); ardusub: ArduSub's "
+                             "(the plant emulates ArduSub, the controller drives one: docs/ardusub.md)")
+
+
+def add_ardusub_vehicle_flags(parser: argparse.ArgumentParser) -> None:
+    """The emulated ArduSub's flags (`plant`, `run`)."""
+    parser.add_argument("--ardusub-params", type=Path, metavar="FILE",
+                        help="ardusub: a TOML file of ArduSub parameters ([params]) and emulation settings "
+                             "([emulation]) over ArduSub's defaults")
+
+
+def add_ardusub_station_flags(parser: argparse.ArgumentParser) -> None:
+    """The controller's flags on ArduSub's terms (`controller`, `run`)."""
+    parser.add_argument("--ardusub-input", choices=("manual_control", "rc_passthrough"), default="manual_control",
+                        help="ardusub: drive through MANUAL_CONTROL and ArduSub's mixer (default), or one PWM per "
+                             "thruster by RC_CHANNELS_OVERRIDE 9-16 (SERVO1..8_FUNCTION = 59..66)")
+    parser.add_argument("--ardusub-gain", type=float, default=0.5,
+                        help="ardusub: the joystick gain the vehicle reports (PilotGain; ArduSub's default 0.5)")
+    parser.add_argument("--ardusub-stale-ms", type=float, default=300.0,
+                        help="ardusub: a state older than this (vehicle time) stops the controller: neutral, "
+                             "release, disarm (default 300 ms)")
 
 
 def check_outputs(args: argparse.Namespace) -> None:
@@ -107,12 +136,25 @@ def realtime_factor_from(args: argparse.Namespace) -> float | None:
 
 
 def vehicle_options_from(args: argparse.Namespace, port_file: str | None = None, connect_timeout_s: float = 60.0):
+    from ..bridge.messages import parse_origin
     from ..bridge.options import VehicleOptions
 
+    params = getattr(args, "ardusub_params", None)
     return VehicleOptions(realtime_factor=realtime_factor_from(args), retry_ms=args.retry_ms,
                           max_retries=args.max_retries, timeout_ms=args.timeout_ms, loss_s=args.loss_s,
                           connect_timeout_s=connect_timeout_s, gcs=args.gcs, gcs_rate_hz=args.gcs_rate_hz,
-                          port_file=port_file)
+                          port_file=port_file, origin=parse_origin(args.origin) if args.origin else None,
+                          autopilot=getattr(args, "autopilot", "generic"),
+                          ardusub_params=str(params) if params is not None else None)
+
+
+def station_options_from(args: argparse.Namespace, connect_timeout_s: float = 30.0):
+    """The controller's options on ArduSub's terms (the vehicle's pace from --realtime)."""
+    from ..bridge.options import StationOptions
+
+    factor = realtime_factor_from(args)
+    return StationOptions(input=args.ardusub_input, gain=args.ardusub_gain, stale_ms=args.ardusub_stale_ms,
+                          connect_timeout_s=connect_timeout_s, realtime_factor=factor if factor is not None else 1.0)
 
 
 def report_run(summary: dict[str, Any], out: Path) -> int:

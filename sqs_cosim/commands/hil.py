@@ -6,10 +6,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..errors import ConfigError
 from . import flags
 
 DEFAULT_PLANT_IDS = (1, 1)          # MAV_COMP_ID_AUTOPILOT1: the vehicle
 DEFAULT_CONTROLLER_IDS = (1, 191)   # MAV_COMP_ID_ONBOARD_COMPUTER
+ARDUSUB_STATION_IDS = (255, 190)    # ArduSub's SYSID_MYGCS default; MAV_COMP_ID_MISSIONPLANNER
+ARDUSUB_VEHICLE_IDS = (1, 1)        # SYSID_THISMAV, the autopilot component
 
 
 def _ids(text: str) -> tuple[int, int]:
@@ -28,10 +31,15 @@ def _add_side_flags(parser: argparse.ArgumentParser, own: tuple[int, int], peer:
     flags.add_experiment_flags(parser)
     flags.add_realtime_flag(parser)
     flags.add_link_record_flags(parser)
-    parser.add_argument("--ids", type=_ids, default=own, metavar="SYS,COMP",
-                        help=f"this side's MAVLink system and component id (default {own[0]},{own[1]})")
-    parser.add_argument("--peer-ids", type=_ids, default=peer, metavar="SYS,COMP",
-                        help=f"the only sender accepted (default {peer[0]},{peer[1]})")
+    parser.add_argument("--ids", type=_ids, default=None, metavar="SYS,COMP",
+                        help=f"this side's MAVLink system and component id (default {own[0]},{own[1]}"
+                             + ("; with --autopilot ardusub the GCS's, 255,190)" if own == DEFAULT_CONTROLLER_IDS else
+                                "; the emulated ArduSub is SYSID_THISMAV, component 1)"))
+    parser.add_argument("--peer-ids", type=_ids, default=None, metavar="SYS,COMP",
+                        help=f"the only sender accepted (default {peer[0]},{peer[1]}"
+                             + ("; with --autopilot ardusub the vehicle, 1,1)" if own == DEFAULT_CONTROLLER_IDS else
+                                "; the emulated ArduSub hears everyone)"))
+    flags.add_autopilot_flag(parser)
     parser.add_argument("--link-id", type=int, default=None, help="signing link id (default: plant 1, controller 2)")
     parser.add_argument("--port-file", help=argparse.SUPPRESS)  # the launcher learns the bound port here
 
@@ -41,6 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_side_flags(plant, DEFAULT_PLANT_IDS, DEFAULT_CONTROLLER_IDS)
     flags.add_plant_fmu_flags(plant)
     flags.add_vehicle_link_flags(plant)
+    flags.add_ardusub_vehicle_flags(plant)
     plant.add_argument("--out", type=Path, default=Path("results") / "plant", help="results folder (default results/plant)")
     plant.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     plant.add_argument("--connect-timeout-s", type=float, default=60.0,
@@ -52,14 +61,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     controller.add_argument("--idle-s", type=float, default=10.0,
                             help="exit after this long without a state, once states have come (default 10 s)")
     controller.add_argument("--report", help="write this side's link figures to a JSON file at exit")
+    flags.add_ardusub_station_flags(controller)
     controller.set_defaults(handler=_controller)
 
 
-def _link_options(args: argparse.Namespace, default_link_id: int):
+def _link_options(args: argparse.Namespace, default_link_id: int, own: tuple[int, int], peer: tuple[int, int]):
     from ..bridge.options import LinkOptions
 
-    return LinkOptions(url=args.link, system_id=args.ids[0], component_id=args.ids[1],
-                       peer_system_id=args.peer_ids[0], peer_component_id=args.peer_ids[1],
+    ids = args.ids if args.ids is not None else own
+    peer_ids = args.peer_ids if args.peer_ids is not None else peer
+    return LinkOptions(url=args.link, system_id=ids[0], component_id=ids[1],
+                       peer_system_id=peer_ids[0], peer_component_id=peer_ids[1],
                        signing_key_file=str(args.signing_key_file) if args.signing_key_file else None,
                        link_id=default_link_id if args.link_id is None else args.link_id,
                        tlog=str(args.tlog) if args.tlog else None)
@@ -72,19 +84,32 @@ def _plant(args: argparse.Namespace) -> int:
     experiment = flags.experiment_from(args)
     mapping = flags.mapping_from(args)
     options = flags.vehicle_options_from(args, port_file=args.port_file, connect_timeout_s=args.connect_timeout_s)
-    summary = run_plant(experiment, args.out, _link_options(args, 1), options, design=flags.design_from(args),
+    if options.autopilot == "ardusub" and (args.ids is not None or args.peer_ids is not None):
+        raise ConfigError("--ids and --peer-ids are not the emulated ArduSub's: it is SYSID_THISMAV, component 1, and "
+                          "hears everyone (set SYSID_THISMAV / SYSID_MYGCS in --ardusub-params)")
+    link_options = _link_options(args, 1, DEFAULT_PLANT_IDS, DEFAULT_CONTROLLER_IDS)
+    summary = run_plant(experiment, args.out, link_options, options, design=flags.design_from(args),
                         fmu_path=args.fmu, mapping=mapping, plots=not args.no_plots, progress=True,
                         ssp_path=args.ssp)
     return flags.report_run(summary, args.out)
 
 
 def _controller(args: argparse.Namespace) -> int:
-    from ..bridge.controller_process import run_controller
+    from ..bridge.controller_process import run_ardusub_controller, run_controller
 
     flags.check_outputs(args)
     experiment = flags.experiment_from(args)
     flags.realtime_factor_from(args)  # the factor is the vehicle's to keep; the controller only answers
-    report = run_controller(experiment, _link_options(args, 2), design=flags.design_from(args),
+    if args.autopilot == "ardusub":
+        station = flags.station_options_from(args)
+        link_options = _link_options(args, 2, ARDUSUB_STATION_IDS, ARDUSUB_VEHICLE_IDS)
+        report = run_ardusub_controller(experiment, link_options, station, design=flags.design_from(args),
+                                        report=args.report, port_file=args.port_file)
+        print(f"controller (ArduSub, {station.input}): {report['steps']} steps driven, {report['dropped']} packets "
+              f"refused; ended: {report['reason']}")
+        return 0
+    report = run_controller(experiment, _link_options(args, 2, DEFAULT_CONTROLLER_IDS, DEFAULT_PLANT_IDS),
+                            design=flags.design_from(args),
                             lockstep=args.realtime is None, idle_s=args.idle_s, report=args.report,
                             port_file=args.port_file)
     print(f"controller: {report['steps']} steps answered, {report['dropped']} packets refused; "

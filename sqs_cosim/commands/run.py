@@ -28,6 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     flags.add_realtime_flag(run)
     flags.add_vehicle_link_flags(run)  # MAVLink only: failsafe, lockstep retries, --gcs
     flags.add_link_record_flags(run)
+    flags.add_autopilot_flag(run)
+    flags.add_ardusub_vehicle_flags(run)
+    flags.add_ardusub_station_flags(run)
     run.add_argument("--no-signing", action="store_true",
                      help="an unsigned link (default: signed with a fresh random key per run, or --signing-key-file)")
     run.set_defaults(handler=_run)
@@ -56,9 +59,11 @@ def _run(args: argparse.Namespace) -> int:
     experiment = flags.experiment_from(args)
     mapping = flags.mapping_from(args)
     if args.in_process:
-        for flag in ("gcs", "tlog", "signing_key_file", "timeout_ms"):
+        for flag in ("gcs", "tlog", "signing_key_file", "timeout_ms", "ardusub_params"):
             if getattr(args, flag) is not None:
                 raise ConfigError(f"--{flag.replace('_', '-')} is a MAVLink flag; drop it or drop --in-process")
+        if args.autopilot != "generic":
+            raise ConfigError("--autopilot ardusub is a MAVLink profile; drop it or drop --in-process")
         from ..tracking_run import run_in_process
 
         summary = run_in_process(experiment, args.out, design=flags.design_from(args), plots=not args.no_plots,
@@ -73,6 +78,7 @@ def _run(args: argparse.Namespace) -> int:
                                 experiment_file=args.config, duration_s=args.duration, design_file=args.design,
                                 fmu=args.fmu, mapping=args.mapping, ssp=args.ssp, tlog=args.tlog,
                                 signing_key_file=args.signing_key_file, signing=not args.no_signing,
-                                plots=not args.no_plots)
+                                plots=not args.no_plots,
+                                station=flags.station_options_from(args) if args.autopilot == "ardusub" else None)
         summary = launch(experiment, options, mapping)  # two processes over MAVLink on loopback
     return flags.report_run(summary, args.out)

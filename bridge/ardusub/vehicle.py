@@ -1,0 +1,177 @@
+"""`sqs-cosim plant --autopilot ardusub`: the plant FMU behind an emulated ArduSub, as the run
+skeleton's controller slave (`ArduSubMode`).
+
+ArduSub is never lockstepped with its ground station, so the skeleton paces the run on the
+wall clock (x `--realtime FACTOR`, 1 by default), and the emulation's clock (millis(), every
+time_boot_ms it sends) runs with it: before the run on the wall clock x factor from `open`,
+during the run at the run's simulated time. The run (t = 0 of result.csv) starts when a
+ground station arms the vehicle; until then the plant holds the experiment's start state and
+the emulation answers on the wire all the same (heartbeat, parameters, streams, modes), so a
+controller can set everything up first. The controller's clock is the vehicle's: the first
+state after the arming ACK is stamped with the run's t = 0.
+
+The results folder is the other modes' (result.csv, summary.json), with `mode` naming the
+profile and the input that drove it ("ardusub-manual_control", "ardusub-rc_passthrough"),
+and the summary adds `ardusub`: armed time, failsafe events, mode changes, the input's
+sampling and quantization counters, what the link carried.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from ...controller.offline_design import Design
+from ...cosim.execution import Outcome
+from ...cosim.timebase import Timebase
+from ...errors import ConfigError
+from ...experiment import Experiment
+from ...run_setup import initial_state
+from ...vehicle.params import ArduSubMotors
+from ..link import Link
+from ..messages import DEFAULT_ORIGIN
+from ..options import LinkOptions, VehicleOptions, write_port_file
+from ..signing import STDIN, load_key
+from ..tlog import TlogWriter
+from ..transport import open_transport
+from ..vehicle_link import LinkError
+from .autopilot import EmulatedArduSub, VehicleState, velocity_ned
+from .params import load_parameters
+
+PROFILE = "ardusub"
+PRE_RUN_PERIOD_S = 0.01
+POWEROFF_HEARTBEATS = 3
+
+
+class VehicleClock:
+    """millis() of the emulated autopilot."""
+
+    def __init__(self, factor: float):
+        self.factor = factor
+        self._boot = time.monotonic()
+        self.offset_ms = 0
+
+    def pre_run_ms(self) -> int:
+        return int((time.monotonic() - self._boot) * 1000.0 * self.factor)
+
+    def run_ms(self, time_us: int) -> int:
+        return self.offset_ms + time_us // 1000
+
+
+def _state_of(eta, nu) -> VehicleState:
+    euler = tuple(float(v) for v in eta[3:6])
+    return VehicleState(tuple(float(v) for v in eta[:3]), euler, velocity_ned(euler, nu[:3]),
+                        tuple(float(v) for v in nu[3:6]))
+
+
+class ArduSubMode:
+    """The controller slave of the ArduSub profile: the emulated ArduSub, whose outputs drive the plant."""
+
+    name = PROFILE
+
+    def __init__(self, link_options: LinkOptions, options: VehicleOptions, motors: ArduSubMotors | None, log=None):
+        """motors: the experiment vehicle's [ardusub] table (None: a vehicle ArduSub cannot drive)."""
+        if motors is None:
+            raise ConfigError("the vehicle file has no [ardusub] table: which thruster each of ArduSub's motors "
+                              "drives is not known (docs/ardusub.md says how to write one)")
+        if options.gcs:
+            raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground "
+                              "stations on its own link (route it to them, e.g. with MAVProxy)")
+        self.link_options = link_options
+        self.options = options
+        self._motors = motors
+        self.factor = options.realtime_factor if options.realtime_factor is not None else 1.0
+        self.log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
+        self.autopilot: EmulatedArduSub | None = None
+        self._link: Link | None = None
+        self._clock: VehicleClock | None = None
+        self._timebase: Timebase | None = None
+        self._armed_us = 0
+
+    def open(self) -> None:
+        """Parameters first (a bad file opens nothing), then the link: the vehicle is booted."""
+        options, link_options = self.options, self.link_options
+        params, settings = load_parameters(self._motors, options.ardusub_params)
+        key = load_key(link_options.signing_key_file) if link_options.signing_key_file else None
+        tlog = TlogWriter(link_options.tlog) if link_options.tlog else None
+        # ArduSub listens to everyone (peers None); what it accepts from whom is its own rule.
+        self._link = Link(open_transport(link_options.url), params.integer("SYSID_THISMAV"), 1, None,
+                          signing_key=key, link_id=link_options.link_id, tlog=tlog)
+        self._clock = VehicleClock(self.factor)
+        self.autopilot = EmulatedArduSub(self._link, params, settings, self._motors,
+                                         options.origin or DEFAULT_ORIGIN, self.log)
+
+    def connect(self, experiment: Experiment, design: Design, timebase: Timebase):
+        """Serve the ground station with the vehicle at its start state until it arms the vehicle."""
+        if self.options.port_file:
+            write_port_file(self.options.port_file, self._link)
+        self._timebase = timebase
+        eta0, nu0 = initial_state(experiment)
+        state = _state_of(eta0, nu0)
+        autopilot, clock = self.autopilot, self._clock
+        deadline = time.monotonic() + self.options.connect_timeout_s
+        while not autopilot.armed:
+            if time.monotonic() > deadline:
+                raise LinkError(f"no ground station armed the emulated ArduSub within "
+                                f"{self.options.connect_timeout_s:g} s on {self._link.transport.endpoint.url}")
+            autopilot.tick(clock.pre_run_ms(), state, until_armed=True)
+            if not autopilot.armed:
+                time.sleep(PRE_RUN_PERIOD_S / self.factor)
+        # The run starts at the arming instant; every stream starts afresh, so the first state
+        # after the ACK is the run's t = 0, stamped later than any state before it.
+        clock.offset_ms = max(clock.pre_run_ms(), autopilot.last_stream_ms + 1)
+        autopilot.streams.restart()
+        self.log(f"sqs-cosim plant: armed by the ground station at {clock.offset_ms} ms; the run starts")
+        return self
+
+    # -- the controller slave --------------------------------------------------------
+
+    last_output = None  # no controller diagnostics on this link
+
+    def commands(self, step: int, time_us: int, plant) -> np.ndarray:
+        autopilot = self.autopilot
+        commands = autopilot.tick(self._clock.run_ms(time_us), _state_of(plant.eta, plant.nu))
+        if autopilot.armed:  # armed over this period
+            self._armed_us += self._timebase.controller_period_us
+        return np.array(commands)
+
+    # -- the end ---------------------------------------------------------------------
+
+    def finish(self, outcome: Outcome) -> dict[str, Any]:
+        autopilot = self.autopilot
+        summary: dict[str, Any] = {}
+        if autopilot is None:
+            return summary
+        for _ in range(POWEROFF_HEARTBEATS):  # the emulation's own word that the run is over
+            self._link.send(autopilot.heartbeat(system_status=mavlink2.MAV_STATE_POWEROFF))
+        offset = self._clock.offset_ms
+        events = [dict(event, t_s=round((event.pop("ms") - offset) / 1000.0, 3)) for event in autopilot.events]
+        counters = autopilot.report()
+        driven_by = ("rc_passthrough" if counters["passthrough_overrides"] else
+                     "manual_control" if counters["manual_control"] else None)
+        key = self.link_options.signing_key_file
+        summary["mode"] = f"{PROFILE}-{driven_by}" if driven_by else PROFILE
+        summary["ardusub"] = {
+            "input": driven_by,
+            "armed_time_s": self._armed_us / 1e6,
+            "failsafe_events": [e for e in events if e["event"] == "failsafe"],
+            "mode_changes": [e for e in events if e["event"] == "mode"],
+            "arming": [e for e in events if e["event"] in ("armed", "disarmed")],
+            "quantization": {k: counters[k] for k in ("inputs_sampled", "inputs_superseded", "mixer_normalized",
+                                                      "motors_clipped")},
+            "vehicle": counters,
+            "sitl": autopilot.settings.sitl,
+        }
+        summary["link"] = {"url": self.link_options.url, "signing": key is not None,
+                           "signing_key": None if key is None else ("per run, on stdin" if key == STDIN else key),
+                           **self._link.counters_dict()}
+        summary["theta_hat_final"] = None
+        return summary
+
+    def close(self) -> None:
+        if self._link is not None:
+            self._link.close()

@@ -1,0 +1,270 @@
+"""The ArduSub profile over real sockets on loopback: the emulated ArduSub driven by a test
+ground station (MANUAL_CONTROL in, SERVO_OUTPUT_RAW out), the SQS controller tracking the helix
+through it with both inputs, its failsafes and the controller's watchdog, and the refusals.
+Every process binds 127.0.0.1 port 0 and reports its port; every wait is bounded."""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from sqs_cosim.experiment import load_experiment
+from sqs_cosim.plots import read_result
+from sqs_cosim.run_setup import make_design
+from sqs_cosim.tracking_run import run_in_process
+
+from mavlink_tools import PYTHON, Processes, launched_run, start_controller, start_plant, wait_for_file
+
+pytestmark = [pytest.mark.slow, pytest.mark.processes]
+
+FACTOR = 4  # vehicle time runs 4x the wall clock: short waits
+PASSTHROUGH_PARAMS = "[params]\n" + "".join(f"SERVO{n}_FUNCTION = {58 + n}\n" for n in range(1, 9))
+
+
+@pytest.fixture
+def procs():
+    processes = Processes()
+    yield processes
+    processes.close()
+
+
+GCS_HEARTBEAT = mavlink2.MAVLink_heartbeat_message(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)
+
+
+class Station:
+    """A bare ground station on a UDP socket (sysid 255, component 190): pack, send, collect;
+    its HEARTBEAT every 0.25 s of wall time (1 s of vehicle time at x4), as a GCS keeps it up."""
+
+    def __init__(self, port: int, ids=(255, 190)):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.vehicle = ("127.0.0.1", port)
+        self.mav = {ids: mavlink2.MAVLink(None, *ids)}
+        self.ids = ids
+        self.received: list = []
+        self._next_heartbeat = 0.0
+
+    def send(self, message, ids=None):
+        ids = ids or self.ids
+        mav = self.mav.setdefault(ids, mavlink2.MAVLink(None, *ids))
+        self.sock.sendto(message.pack(mav), self.vehicle)
+
+    def pump(self, seconds: float, every=()):
+        """Receive for `seconds` (wall); `every`, a list of (message, ids), sent each 10 ms."""
+        end = time.monotonic() + seconds
+        next_send = 0.0
+        while (now := time.monotonic()) < end:
+            if now >= self._next_heartbeat:
+                self._next_heartbeat = now + 0.25
+                self.send(GCS_HEARTBEAT)
+            if every and now >= next_send:
+                next_send = now + 0.01
+                for message, ids in every:
+                    self.send(message, ids)
+            if select.select([self.sock], [], [], 0.005)[0]:
+                data = self.sock.recv(65536)
+                parser = mavlink2.MAVLink(None)
+                self.received += [m for m in (parser.parse_buffer(data) or [])]
+
+    def wait(self, predicate, timeout_s: float, what: str, every=()):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            found = [m for m in self.received if predicate(m)]
+            if found:
+                return found
+            self.pump(0.02, every)
+        raise AssertionError(f"no {what} within {timeout_s} s")
+
+    def of(self, kind: str) -> list:
+        return [m for m in self.received if m.get_type() == kind]
+
+    def command(self, command, *params):
+        self.received = [m for m in self.received if m.get_type() != "COMMAND_ACK"]
+        self.send(mavlink2.MAVLink_command_long_message(1, 1, command, 0, *(list(params) + [0.0] * (7 - len(params)))))
+        return self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command, 5, f"ACK {command}")[0].result
+
+    def close(self):
+        self.sock.close()
+
+
+def _manual_control(x=0, z=500, target=1):
+    return mavlink2.MAVLink_manual_control_message(target, x, 0, z, 0, 0, 0, 3, 0, 0, 0, 0, 0, 0, 0, 0)
+
+
+def test_emulated_ardusub_on_the_wire_manual_control_in_servo_output_raw_out(tmp_path, procs):
+    params = tmp_path / "directions.toml"  # ArduSub's default directions, as in the worked examples
+    params.write_text("[params]\n" + "".join(f"MOT_{n}_DIRECTION = 1\n" for n in range(1, 9)))
+    out = tmp_path / "wire"
+    plant, port = start_plant(procs, out, "--autopilot", "ardusub", "--realtime", str(FACTOR), "--duration", "14",
+                              "--ardusub-params", str(params))
+    gcs = Station(port)
+    try:
+        hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT", 30, "vehicle HEARTBEAT")[-1]
+        assert (hb.type, hb.autopilot, hb.base_mode, hb.custom_mode) == (12, 3, 81, 19)
+        assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 1
+        gcs.send(mavlink2.MAVLink_param_request_read_message(1, 1, b"SYSID_MYGCS", -1))
+        value = gcs.wait(lambda m: m.get_type() == "PARAM_VALUE", 5, "PARAM_VALUE")[0]
+        assert (value.param_id, value.param_value) == ("SYSID_MYGCS", 255.0)
+        assert gcs.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 36, 20000) == mavlink2.MAV_RESULT_ACCEPTED
+        assert gcs.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, 0) == mavlink2.MAV_RESULT_FAILED   # STABILIZE
+        assert gcs.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, 19) == mavlink2.MAV_RESULT_ACCEPTED
+        assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink2.MAV_RESULT_ACCEPTED
+        gcs.wait(lambda m: m.get_type() == "HEARTBEAT" and m.base_mode == 209, 3, "armed heartbeat")
+        # Neutral input from the GCS; full forward from another system id changes nothing (all 1500 past the spool-up)
+        gcs.received.clear()
+        gcs.pump(0.5, every=[(_manual_control(), None), (_manual_control(x=1000), (254, 190))])
+        assert gcs.of("SERVO_OUTPUT_RAW") and all(
+            [getattr(s, f"servo{n}_raw") for n in range(1, 9)] == [1500] * 8 for s in gcs.of("SERVO_OUTPUT_RAW"))
+        # From the GCS: full forward at gain 0.5
+        gcs.received.clear()
+        gcs.pump(0.4, every=[(_manual_control(x=1000), None)])
+        servo = gcs.of("SERVO_OUTPUT_RAW")[-1]
+        assert [getattr(servo, f"servo{n}_raw") for n in range(1, 9)] == [1300, 1300, 1700, 1700] + [1500] * 4
+        last_driven_us = servo.time_usec
+        # Input stops: 3 s later, "Lost manual control", neutral, disarmed (heartbeats go on)
+        gcs.received.clear()
+        text = gcs.wait(lambda m: m.get_type() == "STATUSTEXT", 2.5, "STATUSTEXT")[0]
+        assert (text.severity, text.text) == (mavlink2.MAV_SEVERITY_CRITICAL, "Lost manual control")
+        gcs.pump(0.3)
+        first_neutral = next(s for s in gcs.of("SERVO_OUTPUT_RAW") if s.servo1_raw == 1500)
+        assert 2.95 <= (first_neutral.time_usec - last_driven_us) / 1e6 <= 3.1
+        hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT" and m.base_mode == 81, 2, "disarmed heartbeat")[-1]
+        assert hb.system_status == mavlink2.MAV_STATE_CRITICAL
+        assert plant.wait(60) == 0, (out.parent / "wire.plant.log").read_text()
+    finally:
+        gcs.close()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["mode"] == "ardusub-manual_control" and summary["complete"]
+    a = summary["ardusub"]
+    assert a["vehicle"]["manual_control_ignored"] >= 10 and a["vehicle"]["manual_control"] >= 10
+    assert [e["failsafe"] for e in a["failsafe_events"] if e["t_s"] >= 0] == ["pilot_input"]
+    assert [e["event"] for e in a["arming"]] == ["armed", "disarmed"]
+
+
+def _final_third(summary) -> float:
+    return summary["rms_position_error_final_third_m"]
+
+
+@pytest.fixture(scope="module")
+def generic_15s(tmp_path_factory):
+    """The generic profile on the same experiment (in process = MAVLink lockstep, bit for bit)."""
+    return run_in_process(load_experiment().with_changes(duration_s=15.0), tmp_path_factory.mktemp("generic") / "run",
+                          plots=False, progress=False)
+
+
+@pytest.mark.parametrize("ardusub_input, aim", [("manual_control", 3.0), ("rc_passthrough", 1.5)])
+def test_sqs_tracks_the_helix_through_emulated_ardusub(tmp_path, generic_15s, ardusub_input, aim):
+    out = tmp_path / ardusub_input
+    with launched_run(out, "--autopilot", "ardusub", "--ardusub-input", ardusub_input, "--duration", "15",
+                      "--realtime", str(FACTOR)) as (launcher, pids):
+        stdout, stderr = launcher.communicate(timeout=120)
+    assert launcher.returncode == 0, stderr + (out / "plant.log").read_text() + (out / "controller.log").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["mode"] == f"ardusub-{ardusub_input}" and summary["complete"] and summary["steps"] == 1500
+    assert summary["link"]["signing"] and summary["link"]["dropped"] == 0  # signed by default, as ArduSub can be
+    a = summary["ardusub"]
+    assert a["input"] == ardusub_input and a["armed_time_s"] == pytest.approx(15.0, abs=0.02)
+    assert [e for e in a["failsafe_events"] if e["t_s"] >= 0] == [] and a["mode_changes"] == []
+    controller = summary["link"]["controller"]
+    assert controller["t0_ms"] is not None and controller["reason"] == "the experiment's duration is over"
+    assert a["quantization"]["controller"]["quantization_max_us"] <= 0.5 + 1e-9
+    ratio = _final_third(summary) / _final_third(generic_15s)
+    print(f"{ardusub_input}: final-third RMS {_final_third(summary):.3e} m, generic {_final_third(generic_15s):.3e} m, "
+          f"ratio {ratio:.2f}")
+    assert ratio <= aim
+    if ardusub_input == "rc_passthrough":
+        assert controller["watchdog"] == {"neutral": 3, "release": 3, "disarm": controller["watchdog"]["disarm"]}
+
+
+def _rows_until(csv: Path, rows: int, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not (csv.exists() and csv.read_text().count("\n") > rows):
+        assert time.monotonic() < deadline, f"{csv} did not reach {rows} rows"
+        time.sleep(0.02)
+
+
+def _commands(out: Path) -> tuple[np.ndarray, np.ndarray]:
+    r = read_result(out / "result.csv")
+    return r["time"], np.stack([r[f"thruster_cmd_{k}"] for k in range(1, 9)], axis=1)
+
+
+def test_controller_killed_the_vehicle_holds_its_input_then_neutral_and_disarm_after_3_s(tmp_path, procs):
+    out = tmp_path / "killed"
+    plant, port = start_plant(procs, out, "--autopilot", "ardusub", "--realtime", str(FACTOR), "--duration", "10")
+    controller = start_controller(procs, port, tmp_path / "controller.log", "--autopilot", "ardusub",
+                                  "--realtime", str(FACTOR), "--duration", "10")
+    _rows_until(out / "result.csv", 250)
+    controller.kill()  # no watchdog: only the vehicle's own failsafe is left
+    assert plant.wait(60) == 0
+    times, commands = _commands(out)
+    zero = np.all(commands == 0.0, axis=1)
+    first_zero = int(np.argmax(zero[100:])) + 100  # past the spool-up
+    assert zero[first_zero:].all()
+    changed = np.flatnonzero(np.any(np.diff(commands[:first_zero], axis=0) != 0.0, axis=1))
+    held_s = times[first_zero] - times[changed[-1] + 1]
+    assert 2.95 <= held_s <= 3.1, held_s  # the last input held for FS_PILOT_TIMEOUT, then neutral
+    a = json.loads((out / "summary.json").read_text())["ardusub"]
+    event = next(e for e in a["failsafe_events"] if e["t_s"] >= 0)
+    assert event["failsafe"] == "pilot_input" and event["action"] == "disarm"
+    assert a["arming"][-1]["event"] == "disarmed" and a["arming"][-1]["why"] == "pilot_input failsafe"
+    assert abs(a["arming"][-1]["t_s"] - times[first_zero]) <= 0.03
+
+
+def test_passthrough_watchdog_sends_neutral_then_releases_and_disarms(tmp_path, procs):
+    params = tmp_path / "passthrough.toml"
+    params.write_text(PASSTHROUGH_PARAMS)
+    out = tmp_path / "watchdog"
+    plant, port = start_plant(procs, out, "--autopilot", "ardusub", "--realtime", str(FACTOR), "--duration", "8",
+                              "--ardusub-params", str(params))
+    report = tmp_path / "controller.json"
+    controller = start_controller(procs, port, tmp_path / "controller.log", "--autopilot", "ardusub", "--realtime",
+                                  str(FACTOR), "--duration", "8", "--ardusub-input", "rc_passthrough",
+                                  "--report", str(report))
+    _rows_until(out / "result.csv", 250)
+    controller.send_signal(signal.SIGTERM)
+    assert controller.wait(30) == 0, (tmp_path / "controller.log").read_text()
+    assert plant.wait(60) == 0
+    watchdog = json.loads(report.read_text())["watchdog"]
+    assert watchdog == {"neutral": 3, "release": 3, "disarm": "MAV_RESULT_ACCEPTED"}
+    times, commands = _commands(out)
+    zero = np.all(commands == 0.0, axis=1)
+    first_zero = int(np.argmax(zero[10:])) + 10
+    assert first_zero > 100 and zero[first_zero:].all()  # neutral from then on: released at 1500
+    a = json.loads((out / "summary.json").read_text())["ardusub"]
+    assert a["vehicle"]["passthrough_released"] >= 1
+    assert a["arming"][-1] == {"event": "disarmed", "why": "command", "t_s": a["arming"][-1]["t_s"]}
+    assert 0 < a["arming"][-1]["t_s"] - times[first_zero] < 0.3  # neutral first, the disarm after the release
+
+
+def test_the_controller_refuses_with_the_fix_when_the_vehicle_is_not_set_up(tmp_path, procs):
+    design = tmp_path / "design.npz"
+    make_design(load_experiment().with_changes(duration_s=10.0)).save(design)
+    common = ("--autopilot", "ardusub", "--realtime", str(FACTOR), "--duration", "10", "--design", str(design))
+    no_dvl = tmp_path / "no_dvl.toml"
+    no_dvl.write_text("[emulation]\nposition_estimate = false\n")
+    cases = [
+        ((), ("--ardusub-input", "rc_passthrough"), "PARAM_SET SERVO1_FUNCTION=59, SERVO2_FUNCTION=60, "
+                                                    "SERVO3_FUNCTION=61, SERVO4_FUNCTION=62, SERVO5_FUNCTION=63, "
+                                                    "SERVO6_FUNCTION=64, SERVO7_FUNCTION=65, SERVO8_FUNCTION=66"),
+        ((), ("--ardusub-gain", "0.75"), "pilot gain is 0.5 (PilotGain), this station maps for 0.75"),
+        ((), ("--ids", "254,190"), "SYSID_MYGCS = 255; this station is system 254"),
+        (("--ardusub-params", str(no_dvl)), (), "no LOCAL_POSITION_NED from the vehicle"),
+    ]
+    # one emulated vehicle per station: a vehicle answers the one ground station it follows
+    ports = [start_plant(procs, tmp_path / f"vehicle{i}", *common, *plant_extra)[1]
+             for i, (plant_extra, _, _) in enumerate(cases)]
+    started = [(start_controller(procs, port, tmp_path / f"c{i}.log", *common, *extra), i, message)
+               for i, (port, (_, extra, message)) in enumerate(zip(ports, cases))]
+    for controller, i, message in started:
+        assert controller.wait(60) == 2
+        lines = (tmp_path / f"c{i}.log").read_text().strip().splitlines()
+        assert lines[-1].startswith("sqs-cosim: error: ") and message in lines[-1], lines[-1]
