@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sqs_cosim.bridge.messages import LOCATION_SCALING_FACTOR, GeoOrigin
 from sqs_cosim.cli import main
 from sqs_cosim.plots import read_result
 from sqs_cosim.vehicle.kinematics import euler_to_quaternion
@@ -24,6 +25,8 @@ from mavlink_tools import PYTHON, Processes, assert_same_trajectory, wait_for_fi
 HERE = Path(__file__).resolve().parent
 
 pytestmark = pytest.mark.processes
+GENERIC_STREAMS = ("odometry", "attitude_quaternion", "position_velocity_ned", "position", "heading", "attitude_euler")
+ORIGIN = (47.3769, 8.5417, 406.0)  # a place and altitude of our choice (not the default)
 
 
 @pytest.fixture
@@ -90,13 +93,15 @@ def test_mavsdk_ground_station_sees_a_submarine_and_its_telemetry_matches_result
     samples, timeout_s = 10, 60
     log = tmp_path / "mavsdk.log"  # a file, not a pipe: the library's logging cannot fill it and block
     with open(log, "wb") as handle:
-        client = subprocess.Popen([sys.executable, str(HERE / "mavsdk_gcs_client.py"), str(samples), str(timeout_s)],
+        client = subprocess.Popen([sys.executable, str(HERE / "mavsdk_gcs_client.py"), str(samples), str(timeout_s),
+                                   "--streams", ",".join(GENERIC_STREAMS)],
                                   stdout=subprocess.PIPE, stderr=handle, stdin=subprocess.DEVNULL, text=True)
     try:
         gcs_port = json.loads(_first_line(client, 60, log))["port"]
         out = tmp_path / "gcs"
         run = subprocess.run(PYTHON + ["run", "--duration", "30", "--no-plots", "--out", str(out),
-                                       "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--gcs-rate-hz", "20"],
+                                       "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--gcs-rate-hz", "20",
+                                       "--origin", ",".join(map(str, ORIGIN))],
                              capture_output=True, text=True, timeout=120)
         assert run.returncode == 0, run.stderr
         stdout, _ = client.communicate(timeout=timeout_s + 30)
@@ -109,7 +114,7 @@ def test_mavsdk_ground_station_sees_a_submarine_and_its_telemetry_matches_result
     assert seen["vehicle_type"] == "SUBMARINE" and seen["system_id"] == 1
     rows = read_result(out / "result.csv")
     index = {round(t * 1e6): i for i, t in enumerate(rows["time"])}
-    assert all(len(seen[name]) == samples for name in ("odometry", "attitude_quaternion", "position_velocity_ned"))
+    assert all(len(seen[name]) == samples for name in GENERIC_STREAMS)
     for time_usec, x, y, z, *q in seen["odometry"]:
         i = index[time_usec]
         np.testing.assert_allclose([x, y, z], [rows["x"][i], rows["y"][i], rows["z"][i]], atol=2e-6)
@@ -121,6 +126,21 @@ def test_mavsdk_ground_station_sees_a_submarine_and_its_telemetry_matches_result
     positions = np.stack([rows["x"], rows["y"], rows["z"]], axis=1)
     for north, east, down in seen["position_velocity_ned"]:  # no stamp: it is one of the rows
         assert np.min(np.linalg.norm(positions - [north, east, down], axis=1)) < 2e-6
+    # GLOBAL_POSITION_INT from the origin (1e-7 degree and millimetre steps), its heading, and ATTITUDE
+    origin = GeoOrigin(*ORIGIN)
+    for latitude, longitude, altitude, relative in seen["position"]:
+        north = (latitude - origin.latitude_deg) * 1e7 * LOCATION_SCALING_FACTOR
+        east = (longitude - origin.longitude_deg) * 1e7 * LOCATION_SCALING_FACTOR * np.cos(np.radians(ORIGIN[0]))
+        i = int(np.argmin(np.hypot(rows["x"] - north, rows["y"] - east)))
+        assert np.hypot(rows["x"][i] - north, rows["y"][i] - east) < 0.02
+        assert abs(relative + rows["z"][i]) < 0.002 and abs(altitude - (ORIGIN[2] - rows["z"][i])) < 0.002
+    headings = np.degrees(np.mod(rows["psi"], 2 * np.pi))
+    for heading in seen["heading"]:
+        assert np.min(np.abs(headings - heading)) < 0.011  # centidegrees
+    for time_us, roll, pitch, yaw in seen["attitude_euler"]:
+        i = index[time_us]
+        expected = np.degrees([rows["phi"][i], rows["theta"][i], np.remainder(rows["psi"][i] + np.pi, 2 * np.pi) - np.pi])
+        np.testing.assert_allclose([roll, pitch, yaw], expected, atol=1e-3)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["link"]["gcs"]["samples_sent"] >= 5
     assert summary["real_time_factor"] > 2  # the stream did not hold the lockstep loop to wall time
