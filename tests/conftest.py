@@ -48,6 +48,16 @@ def third_party_fmus(tmp_path_factory) -> dict[str, Path]:
     }
 
 
+@pytest.fixture
+def procs():
+    """Processes a test starts (`mavlink_tools.Processes`), each killed at teardown if alive."""
+    from mavlink_tools import Processes
+
+    processes = Processes()
+    yield processes
+    processes.close()
+
+
 @pytest.fixture(scope="session")
 def plant_fmus(tmp_path_factory) -> dict[int, Path]:
     """{2: FMI 2 FMU, 3: FMI 3 FMU}, built from the checkout's sources into a temp dir."""

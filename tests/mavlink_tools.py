@@ -233,3 +233,12 @@ def frame(msg, system_id, component_id, mav1=False, key=None, timestamp=None, li
         mav.signing.link_id = link_id
         mav.signing.timestamp = timestamp
     return msg.pack(mav, force_mavlink1=mav1)
+
+
+def in_process_reference(tmp_path_factory, duration: str) -> Path:
+    """The results folder of the in-process run that MAVLink runs of `duration` s must reproduce."""
+    from sqs_cosim.cli import main
+
+    out = tmp_path_factory.mktemp("reference") / "in_process"
+    assert main(["run", "--in-process", "--duration", duration, "--no-plots", "--out", str(out)]) == 0
+    return out

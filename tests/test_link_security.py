@@ -18,8 +18,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from sqs_cosim.bridge.signing import Verifier, wall_timestamp
 
-from mavlink_tools import (PYTHON, Processes, Relay, assert_same_trajectory, frame, launched_run, start_controller,
-                           start_plant)
+from mavlink_tools import (PYTHON, Relay, assert_same_trajectory, frame, in_process_reference, launched_run,
+                           start_controller, start_plant)
 
 pytestmark = pytest.mark.processes
 
@@ -29,18 +29,7 @@ KEY = bytes(range(100, 132))
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    from sqs_cosim.cli import main
-
-    out = tmp_path_factory.mktemp("reference") / "in_process"
-    assert main(["run", "--in-process", "--duration", DURATION, "--no-plots", "--out", str(out)]) == 0
-    return out
-
-
-@pytest.fixture
-def procs():
-    processes = Processes()
-    yield processes
-    processes.close()
+    return in_process_reference(tmp_path_factory, DURATION)
 
 
 def _frames(data: bytes, stamped: bool = False) -> list[bytes]:

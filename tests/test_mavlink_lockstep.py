@@ -16,10 +16,9 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sqs_cosim.cli import main
 from sqs_cosim.plots import read_result
 
-from mavlink_tools import (PYTHON, Processes, Relay, assert_same_trajectory, children_of, frame,
+from mavlink_tools import (PYTHON, Relay, assert_same_trajectory, children_of, frame, in_process_reference,
                             launched_run, port_is_free, start_controller, start_plant)
 
 pytestmark = pytest.mark.processes
@@ -32,17 +31,7 @@ SUMMARY_KEYS = {"mode", "complete", "steps", "sim_time_s", "wall_time_s", "real_
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    """The in-process run the MAVLink runs must reproduce."""
-    out = tmp_path_factory.mktemp("reference") / "in_process"
-    assert main(["run", "--in-process", "--duration", DURATION, "--no-plots", "--out", str(out)]) == 0
-    return out
-
-
-@pytest.fixture
-def procs():
-    processes = Processes()
-    yield processes
-    processes.close()
+    return in_process_reference(tmp_path_factory, DURATION)
 
 
 def test_run_over_mavlink_equals_in_process_and_leaves_nothing_behind(tmp_path, reference):

@@ -20,20 +20,13 @@ from sqs_cosim.cli import main
 from sqs_cosim.plots import read_result
 from sqs_cosim.vehicle.kinematics import euler_to_quaternion
 
-from mavlink_tools import PYTHON, Processes, assert_same_trajectory, wait_for_file
+from mavlink_tools import PYTHON, assert_same_trajectory, wait_for_file
 
 HERE = Path(__file__).resolve().parent
 
 pytestmark = pytest.mark.processes
 GENERIC_STREAMS = ("odometry", "attitude_quaternion", "position_velocity_ned", "position", "heading", "attitude_euler")
 ORIGIN = (47.3769, 8.5417, 406.0)  # a place and altitude of our choice (not the default)
-
-
-@pytest.fixture
-def procs():
-    processes = Processes()
-    yield processes
-    processes.close()
 
 
 def _reported_port(port_file: Path, process: subprocess.Popen) -> int:

@@ -14,16 +14,9 @@ import pytest
 
 from sqs_cosim.plots import read_result
 
-from mavlink_tools import Processes, children_of, launched_run, start_controller, start_plant
+from mavlink_tools import children_of, launched_run, start_controller, start_plant
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes]  # paced on the wall clock, two processes each
-
-
-@pytest.fixture
-def procs():
-    processes = Processes()
-    yield processes
-    processes.close()
 
 
 def _wait_rows(csv, rows: int, timeout_s: float = 60.0) -> None:

@@ -197,7 +197,7 @@ def test_refusals_are_logged_at_the_first_the_tenth_and_the_hundredth_of_a_kind(
         sender.close()
     assert a.counters.wrong_ids == 120
     assert [line.rsplit(", ", 1)[1] for line in lines] == ["1 so far", "10 so far", "100 so far"]
-    assert all(line.startswith(f"link udp:127.0.0.1:0: refused wrong_ids (from ('127.0.0.1', ") for line in lines)
+    assert all(line.startswith("link udp:127.0.0.1:0: refused wrong_ids (from ('127.0.0.1', ") for line in lines)
 
 
 def test_signed_link_refuses_unsigned_mavlink1_forged_and_replayed_and_is_not_locked_out():
