@@ -14,6 +14,7 @@ so a run that dies says so), design.npz and, unless disabled, the plots.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -126,20 +127,38 @@ def _clamped_steps(plant) -> int | None:
         return None
 
 
+@dataclasses.dataclass(frozen=True)
+class _RunPlan:
+    """What `run_tracking` settled before anything was opened or written."""
+
+    experiment: Experiment
+    out_dir: Path
+    mode: ControllerMode
+    design: Design | None
+    fmu_path: Path | None
+    ssp_path: Path | None
+    mapping: PlantMapping | None
+    user_plant: bool
+    timebase: Timebase
+    plant_steps: int
+    pacer: RealTimePacer | None
+    progress: bool
+    result_csv: bool
+
+
 def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *, design: Design | None = None,
                  fmu_path: Path | None = None, mapping: PlantMapping | None = None,
                  realtime_factor: float | None = None, plots: bool = True, progress: bool = True,
-                 ssp_path: Path | None = None) -> dict[str, Any]:
+                 ssp_path: Path | None = None, result_csv: bool = True) -> dict[str, Any]:
     """Run the experiment with `mode`'s controller; return the summary (also in summary.json).
 
     `fmu_path` and `mapping` swap in another plant FMU (default: our FMU of the experiment's
     FMI version, built-in mapping), `ssp_path` and `mapping` an SSP system of FMUs;
-    `realtime_factor` paces the run to wall time x factor."""
+    `realtime_factor` paces the run to wall time x factor; `result_csv` False keeps the
+    figures but writes no result.csv (nor plots)."""
     check_output_folder(out_dir)
     timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
-    plant_steps = timebase.steps_for(experiment.duration_s)
-    pacer = RealTimePacer(realtime_factor) if realtime_factor is not None else None
-    user_fmu = fmu_path is not None or ssp_path is not None
+    user_plant = fmu_path is not None or ssp_path is not None  # held to its mapping first
     if ssp_path is not None:
         ssp_path = Path(ssp_path).resolve()
     elif fmu_path is not None:
@@ -148,33 +167,36 @@ def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *,
         fmu_path = ensure_plant_fmu(experiment.fmi_version)
     if design is not None:
         check_design(experiment, design)  # a wrong design file fails before any file is written
+    plan = _RunPlan(experiment, out_dir, mode, design, fmu_path, ssp_path, mapping,
+                    user_plant=user_plant,
+                    timebase=timebase, plant_steps=timebase.steps_for(experiment.duration_s),
+                    pacer=RealTimePacer(realtime_factor) if realtime_factor is not None else None,
+                    progress=progress, result_csv=result_csv)
     with stop_on_sigterm():  # from here a SIGTERM unwinds (FMU freed, summary written once there is one)
-        summary = _run_with_files(experiment, out_dir, mode, design, fmu_path, mapping,
-                                  user_fmu, timebase, plant_steps, pacer, progress, ssp_path)
-    if plots and summary["steps"]:
+        summary = _run_with_files(plan)
+    if plots and result_csv and summary["steps"]:
         from .plots import plot_run
 
         plot_run(out_dir / "result.csv", out_dir, title=f"{experiment.name}: {mode.name}")
     return summary
 
 
-def _run_with_files(experiment: Experiment, out_dir: Path, mode: ControllerMode, design: Design | None,
-                    fmu_path: Path, mapping: PlantMapping | None, user_fmu: bool, timebase: Timebase,
-                    plant_steps: int, pacer: RealTimePacer | None, progress: bool,
-                    ssp_path: Path | None = None) -> dict[str, Any]:
+def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
     """Open the mode and the plant (either may refuse, before any file), then write the
     results folder and run the periods; the summary."""
+    experiment, out_dir, mode, pacer = plan.experiment, plan.out_dir, plan.mode, plan.pacer
     mode.open()
     try:
-        plant = make_plant(experiment, fmu_path, mapping, checked=user_fmu, ssp_path=ssp_path)  # and a bad FMU
+        plant = make_plant(experiment, plan.fmu_path, plan.mapping, checked=plan.user_plant,
+                           ssp_path=plan.ssp_path)  # and a bad FMU
         with plant:
             make_output_folder(out_dir)
-            design = design if design is not None else make_design(experiment)
+            design = plan.design if plan.design is not None else make_design(experiment)
             design.save(out_dir / "design.npz")
             summary = base_summary(experiment, design, mode.name)
-            summary["fmu"] = str(fmu_path) if fmu_path is not None else None
-            summary["ssp"] = plant.slave.summary() if ssp_path is not None else None  # the system, its scheme
-            summary["mapping"] = mapping.origin if mapping is not None else "built-in"
+            summary["fmu"] = str(plan.fmu_path) if plan.fmu_path is not None else None
+            summary["ssp"] = plant.slave.summary() if plan.ssp_path is not None else None  # the system, its scheme
+            summary["mapping"] = plan.mapping.origin if plan.mapping is not None else "built-in"
             summary["manipulators"] = list(experiment.manipulators)
             summary["plant_start"] = plant.initial_state.summary()  # the state t = 0 starts from
             summary["warnings"] = list(plant.initial_state.warnings)
@@ -183,8 +205,7 @@ def _run_with_files(experiment: Experiment, out_dir: Path, mode: ControllerMode,
             summary_path = out_dir / "summary.json"
             write_summary(summary_path, summary)  # complete: false until the run says otherwise
             try:
-                _run_periods(experiment, design, mode, plant, timebase, plant_steps, pacer, out_dir,
-                             summary, progress)
+                _run_periods(plan, design, plant, summary)
             finally:
                 write_summary(summary_path, summary)
     finally:
@@ -192,19 +213,18 @@ def _run_with_files(experiment: Experiment, out_dir: Path, mode: ControllerMode,
     return summary
 
 
-def _run_periods(experiment: Experiment, design: Design, mode: ControllerMode, plant, timebase: Timebase,
-                 plant_steps: int, pacer: RealTimePacer | None, out_dir: Path, summary: dict[str, Any],
-                 progress: bool) -> None:
+def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any]) -> None:
     """Connect the mode's controller, run the periods, and put the outcome into `summary`."""
-    recorder = TrackingRecorder(out_dir / "result.csv", experiment.trajectory())
-    observers = [recorder] + ([ProgressObserver(plant_steps // timebase.decimation)] if progress else [])
+    experiment, mode, timebase = plan.experiment, plan.mode, plan.timebase
+    recorder = TrackingRecorder(plan.out_dir / "result.csv" if plan.result_csv else None, experiment.trajectory())
+    observers = [recorder] + ([ProgressObserver(plan.plant_steps // timebase.decimation)] if plan.progress else [])
     try:
         slave = mode.connect(experiment, design, timebase)
     except (SqsCosimError, RunStopped, KeyboardInterrupt) as exc:
         outcome = Outcome.not_started("interrupted (SIGINT)" if isinstance(exc, KeyboardInterrupt) else str(exc))
         recorder.on_finish(outcome)
     else:
-        outcome = run_execution(plant, slave, timebase, plant_steps, observers, pacer=pacer,
+        outcome = run_execution(plant, slave, timebase, plan.plant_steps, observers, pacer=plan.pacer,
                                 manipulators=make_manipulators(experiment.manipulators))
     summary["clamped_steps"] = _clamped_steps(plant)
     summary.update(outcome_summary(outcome))
@@ -214,7 +234,9 @@ def _run_periods(experiment: Experiment, design: Design, mode: ControllerMode, p
 
 def run_in_process(experiment: Experiment, out_dir: Path, design: Design | None = None, plots: bool = True,
                    progress: bool = True, *, fmu_path: Path | None = None, mapping: PlantMapping | None = None,
-                   realtime_factor: float | None = None, ssp_path: Path | None = None) -> dict[str, Any]:
+                   realtime_factor: float | None = None, ssp_path: Path | None = None,
+                   result_csv: bool = True) -> dict[str, Any]:
     """`run_tracking` with the controller in this process."""
     return run_tracking(experiment, out_dir, InProcessMode(), design=design, fmu_path=fmu_path, mapping=mapping,
-                        realtime_factor=realtime_factor, plots=plots, progress=progress, ssp_path=ssp_path)
+                        realtime_factor=realtime_factor, plots=plots, progress=progress, ssp_path=ssp_path,
+                        result_csv=result_csv)

@@ -193,3 +193,14 @@ def test_paper_command_draws_both_figures_and_the_table(tmp_path, capsys):
     for name in ("fig5.png", "fig6.png"):
         assert (out / name).stat().st_size > 10_000
     assert "Gamma" in capsys.readouterr().out
+
+
+def test_a_run_without_result_csv_gives_the_same_figures(tmp_path):
+    """What a sweep asks for a case whose folder it does not keep: the figures, no file."""
+    with_file = run_in_process(experiment(3.0, gamma=2e3), tmp_path / "file", plots=False, progress=False)
+    without = run_in_process(experiment(3.0, gamma=2e3), tmp_path / "none", plots=False, progress=False,
+                             result_csv=False)
+    assert not (tmp_path / "none" / "result.csv").exists() and (tmp_path / "file" / "result.csv").exists()
+    for key in ("steps", "rms_position_error_m", "rms_position_error_final_third_m", "max_position_error_m",
+                "final_position_error_m", "rms_attitude_error_rad", "saturated_steps", "theta_hat_final"):
+        assert np.array_equal(without[key], with_file[key]), key

@@ -41,11 +41,12 @@ def tracking_error(eta_ref: np.ndarray, eta: np.ndarray) -> np.ndarray:
 
 class TrackingRecorder:
     """Writes result.csv (one row per controller period, the state and the reference at the
-    same instant) and keeps the errors for `metrics()`."""
+    same instant) and keeps the errors for `metrics()`. With `path` None it keeps the errors
+    only (a sweep's case whose folder is not kept: no writer process, same figures)."""
 
-    def __init__(self, path: Path, trajectory: Trajectory):
+    def __init__(self, path: Path | None, trajectory: Trajectory):
         self.trajectory = trajectory
-        self.csv = CsvRecorder(path, RESULT_COLUMNS)
+        self.csv = CsvRecorder(path, RESULT_COLUMNS) if path is not None else None
         self._row = np.zeros(len(RESULT_COLUMNS))
         self._times: list[float] = []
         self._errors: list[np.ndarray] = []
@@ -55,6 +56,12 @@ class TrackingRecorder:
         eta_ref = self.trajectory.evaluate(record.time_s)[0]
         error = tracking_error(eta_ref, record.eta)
         output = record.controller_output
+        self._times.append(record.time_s)
+        self._errors.append(error)
+        if output is not None:
+            self._saturated_steps += output.n_saturated > 0
+        if self.csv is None:
+            return
         row = self._row  # one preallocated row, filled by slices (cheaper than concatenating)
         row[0] = record.time_s
         row[1:7] = record.eta
@@ -66,15 +73,13 @@ class TrackingRecorder:
         if output is not None:
             row[41] = math.sqrt(float(output.theta_hat @ output.theta_hat))
             row[42] = output.n_saturated
-            self._saturated_steps += output.n_saturated > 0
         else:
             row[41], row[42] = math.nan, 0.0
-        self._times.append(record.time_s)
-        self._errors.append(error)
         self.csv.write(row)
 
     def on_finish(self, outcome: Outcome) -> None:
-        self.csv.close()
+        if self.csv is not None:
+            self.csv.close()
 
     def metrics(self) -> dict[str, float | int]:
         """The summary's tracking figures (NaN where no step was recorded)."""

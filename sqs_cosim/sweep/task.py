@@ -125,7 +125,8 @@ def _run(task: CaseTask, out_dir: Path) -> dict[str, Any]:
     experiment = experiment_from_dict(data, origin=task.origin)
     fmu_path = materialize(task.fmu)
     mapping = load_mapping(materialize(task.mapping)) if task.mapping is not None else None
-    options = dict(fmu_path=fmu_path, mapping=mapping, plots=task.plots, progress=False)
+    # A case whose folder is not kept needs its figures only: no result.csv, no writer process.
+    options = dict(fmu_path=fmu_path, mapping=mapping, plots=task.plots, progress=False, result_csv=task.keep)
     if task.timeout_s is None:
         return run_in_process(experiment, out_dir, **options)
     return run_tracking(experiment, out_dir, DeadlineMode(task.timeout_s), **options)
