@@ -467,3 +467,13 @@ def test_the_state_from_attitude_and_local_position_ned():
     assert assembler.counters.stale == 1
     assembler.add(arriving(messages.attitude(300, (0, 0, 0), (0, 0, 0)), (1, 1))[0])
     assert assembler.take() is None and assembler.counters.skewed == 1 and assembler.age_ms() == 190
+
+
+def test_a_release_before_the_50_hz_read_took_the_neutral_leaves_the_last_pwm():
+    """Why the station holds its neutral for a while before it releases the channels."""
+    v = Vehicle(PASSTHROUGH)
+    v.run(100, every=override({8 + n: 1700 for n in range(1, 9)}))
+    v.send(override({8 + n: 1500 for n in range(1, 9)}))
+    v.send(override({8 + n: 65534 for n in range(1, 9)}))  # in the same pass: no read in between
+    v.run(100)
+    assert v.commands == [0.5] * 8

@@ -182,7 +182,7 @@ def test_sqs_tracks_the_helix_through_emulated_ardusub(tmp_path, generic_15s, ar
           f"ratio {ratio:.2f}")
     assert ratio <= aim
     if ardusub_input == "rc_passthrough":
-        assert controller["watchdog"] == {"neutral": 3, "release": 3, "disarm": controller["watchdog"]["disarm"]}
+        assert controller["watchdog"] == {"neutral": 5, "release": 5, "disarm": controller["watchdog"]["disarm"]}
 
 
 def _rows_until(csv: Path, rows: int, timeout_s: float = 60.0) -> None:
@@ -234,7 +234,7 @@ def test_passthrough_watchdog_sends_neutral_then_releases_and_disarms(tmp_path, 
     assert controller.wait(30) == 0, (tmp_path / "controller.log").read_text()
     assert plant.wait(60) == 0
     watchdog = json.loads(report.read_text())["watchdog"]
-    assert watchdog == {"neutral": 3, "release": 3, "disarm": "MAV_RESULT_ACCEPTED"}
+    assert watchdog == {"neutral": 5, "release": 5, "disarm": "MAV_RESULT_ACCEPTED"}
     times, commands = _commands(out)
     zero = np.all(commands == 0.0, axis=1)
     first_zero = int(np.argmax(zero[10:])) + 10

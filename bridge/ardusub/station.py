@@ -26,7 +26,8 @@ The run ends at the experiment's duration, on the vehicle's POWEROFF heartbeats,
 signal; a state older than --ardusub-stale-ms, a vehicle that disarms or leaves MANUAL, or a
 changed pilot gain ends it with an error. However it ends (the watchdog, in `finally`):
 neutral input (MANUAL_CONTROL centred; passthrough 1500 on channels 9..16, then 65534,
-which releases them), then a disarm.
+which releases them), each sent for 100 ms of vehicle time so that ArduSub's 50 Hz RC read
+takes the neutral before the release, then a disarm.
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ PARAM_TRIES, PARAM_WAIT_S = 3, 0.5
 COMMAND_TRIES, COMMAND_WAIT_S = 3, 1.0
 STREAM_WAIT_S = 5.0
 ARMED_HEARTBEAT_S = 3.0
-WATCHDOG_REPEATS = 3
+WATCHDOG_REPEATS = 5
+WATCHDOG_PERIOD_S = 0.02   # of vehicle time: ArduSub's 50 Hz RC read
 GAIN_TOLERANCE = 1e-4
 NAMED_VALUE_RATE_HZ = 2
 
@@ -376,19 +378,21 @@ class ArduSubStation:
         sent = {"neutral": 0, "release": 0, "disarm": None}
         if not self._armed_sent:
             return sent
-        pause = 0.02 / max(1.0, self.factor)
+        # Each for WATCHDOG_REPEATS x 20 ms of vehicle time: ArduSub reads its RC input at 50 Hz, and a
+        # release that came before any read took the neutral would leave the last PWM held.
+        pause = WATCHDOG_PERIOD_S / self.factor
         for _ in range(WATCHDOG_REPEATS):
             if self.passthrough:
                 self._override(PassthroughMapper.neutral())
             else:
                 self._manual_control(0, 0, 500, 0)
             sent["neutral"] += 1
-            time.sleep(pause)
+            self._poll(pause)
         if self.passthrough:
             for _ in range(WATCHDOG_REPEATS):
                 self._override(PassthroughMapper.release())
                 sent["release"] += 1
-                time.sleep(pause)
+                self._poll(pause)
         self._acks.clear()
         self.link.send(mavlink2.MAVLink_command_long_message(self.vehicle_id, c.AUTOPILOT_COMPONENT,
                                                              mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0,
