@@ -75,12 +75,12 @@ def add_ardusub_vehicle_flags(parser: argparse.ArgumentParser) -> None:
 
 def add_ardusub_station_flags(parser: argparse.ArgumentParser) -> None:
     """The controller's flags on ArduSub's terms (`controller`, `run`)."""
-    parser.add_argument("--ardusub-input", choices=("manual_control", "rc_passthrough"), default="manual_control",
+    parser.add_argument("--ardusub-input", choices=("manual_control", "rc_passthrough"), default=None,
                         help="ardusub: drive through MANUAL_CONTROL and ArduSub's mixer (default), or one PWM per "
                              "thruster by RC_CHANNELS_OVERRIDE 9-16 (SERVO1..8_FUNCTION = 59..66)")
-    parser.add_argument("--ardusub-gain", type=float, default=0.5,
+    parser.add_argument("--ardusub-gain", type=float, default=None,
                         help="ardusub: the joystick gain the vehicle reports (PilotGain; ArduSub's default 0.5)")
-    parser.add_argument("--ardusub-stale-ms", type=float, default=300.0,
+    parser.add_argument("--ardusub-stale-ms", type=float, default=None,
                         help="ardusub: a state older than this (vehicle time) stops the controller: neutral, "
                              "release, disarm (default 300 ms)")
 
@@ -148,13 +148,27 @@ def vehicle_options_from(args: argparse.Namespace, port_file: str | None = None,
                           ardusub_params=str(params) if params is not None else None)
 
 
+ARDUSUB_FLAGS = ("ardusub_params", "ardusub_input", "ardusub_gain", "ardusub_stale_ms")
+
+
+def check_autopilot_flags(args: argparse.Namespace) -> None:
+    """The --ardusub-* flags only go with --autopilot ardusub."""
+    if getattr(args, "autopilot", "generic") == "ardusub":
+        return
+    for flag in ARDUSUB_FLAGS:
+        if getattr(args, flag, None) is not None:
+            raise ConfigError(f"--{flag.replace('_', '-')} needs --autopilot ardusub")
+
+
 def station_options_from(args: argparse.Namespace, connect_timeout_s: float = 30.0):
     """The controller's options on ArduSub's terms (the vehicle's pace from --realtime)."""
     from ..bridge.options import StationOptions
 
     factor = realtime_factor_from(args)
-    return StationOptions(input=args.ardusub_input, gain=args.ardusub_gain, stale_ms=args.ardusub_stale_ms,
-                          connect_timeout_s=connect_timeout_s, realtime_factor=factor if factor is not None else 1.0)
+    given = {name: value for name, value in (("input", args.ardusub_input), ("gain", args.ardusub_gain),
+                                             ("stale_ms", args.ardusub_stale_ms)) if value is not None}
+    return StationOptions(connect_timeout_s=connect_timeout_s, realtime_factor=factor if factor is not None else 1.0,
+                          **given)
 
 
 def report_run(summary: dict[str, Any], out: Path) -> int:

@@ -81,6 +81,7 @@ def _plant(args: argparse.Namespace) -> int:
     from ..bridge.plant_process import run_plant
 
     flags.check_outputs(args)
+    flags.check_autopilot_flags(args)
     experiment = flags.experiment_from(args)
     mapping = flags.mapping_from(args)
     options = flags.vehicle_options_from(args, port_file=args.port_file, connect_timeout_s=args.connect_timeout_s)
@@ -98,6 +99,7 @@ def _controller(args: argparse.Namespace) -> int:
     from ..bridge.controller_process import run_ardusub_controller, run_controller
 
     flags.check_outputs(args)
+    flags.check_autopilot_flags(args)
     experiment = flags.experiment_from(args)
     flags.realtime_factor_from(args)  # the factor is the vehicle's to keep; the controller only answers
     if args.autopilot == "ardusub":

@@ -56,6 +56,7 @@ def _design(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     flags.check_outputs(args)  # every check before any file or process
+    flags.check_autopilot_flags(args)
     experiment = flags.experiment_from(args)
     mapping = flags.mapping_from(args)
     if args.in_process:
