@@ -13,19 +13,12 @@ from pathlib import Path
 
 import pytest
 
-from mavlink_tools import PYTHON, Processes, wait_for_file
+from mavlink_tools import PYTHON, wait_for_file
 from test_mavlink_peers import _first_line
 
 HERE = Path(__file__).resolve().parent
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes]
-
-
-@pytest.fixture
-def procs():
-    processes = Processes()
-    yield processes
-    processes.close()
 
 
 def test_ardusub_through_mavproxy_with_a_mavsdk_ground_station_on_the_router(tmp_path, procs):

@@ -6,7 +6,6 @@ Every process binds 127.0.0.1 port 0 and reports its port; every wait is bounded
 from __future__ import annotations
 
 import json
-import os
 import select
 import signal
 import socket
@@ -22,19 +21,12 @@ from sqs_cosim.plots import read_result
 from sqs_cosim.run_setup import make_design
 from sqs_cosim.tracking_run import run_in_process
 
-from mavlink_tools import PYTHON, Processes, launched_run, start_controller, start_plant, wait_for_file
+from mavlink_tools import launched_run, start_controller, start_plant
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes]
 
 FACTOR = 4  # vehicle time runs 4x the wall clock: short waits
 PASSTHROUGH_PARAMS = "[params]\n" + "".join(f"SERVO{n}_FUNCTION = {58 + n}\n" for n in range(1, 9))
-
-
-@pytest.fixture
-def procs():
-    processes = Processes()
-    yield processes
-    processes.close()
 
 
 GCS_HEARTBEAT = mavlink2.MAVLink_heartbeat_message(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)

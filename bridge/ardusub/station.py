@@ -33,7 +33,6 @@ takes the neutral before the release, then a disarm.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import time
 
@@ -305,7 +304,7 @@ class ArduSubStation:
     # -- driving -----------------------------------------------------------------------
 
     def drive(self) -> str:
-        link, options, stats = self.link, self.options, self.stats
+        options, stats = self.options, self.stats
         armed_by = time.monotonic() + ARMED_HEARTBEAT_S / min(1.0, self.factor)
         armed_seen = False
         last_state_at = time.monotonic()
