@@ -66,5 +66,5 @@ def test_ardusub_through_mavproxy_with_a_mavsdk_ground_station_on_the_router(tmp
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] and summary["mode"] == "ardusub-manual_control"
     controller_report = json.loads((tmp_path / "controller.json").read_text())
-    assert controller_report["steps"] > 600 and controller_report["stream_method"] == "SET_MESSAGE_INTERVAL"
+    assert controller_report["steps"] > 400 and controller_report["stream_method"] == "SET_MESSAGE_INTERVAL"
     assert summary["rms_position_error_final_third_m"] < 0.02

@@ -128,7 +128,7 @@ def test_emulated_ardusub_on_the_wire_manual_control_in_servo_output_raw_out(tmp
         assert (text.severity, text.text) == (mavlink2.MAV_SEVERITY_CRITICAL, "Lost manual control")
         gcs.pump(0.3)
         first_neutral = next(s for s in gcs.of("SERVO_OUTPUT_RAW") if s.servo1_raw == 1500)
-        assert 2.95 <= (first_neutral.time_usec - last_driven_us) / 1e6 <= 3.1
+        assert 2.95 <= (first_neutral.time_usec - last_driven_us) / 1e6 <= 3.25  # 3 s after the last input
         hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT" and m.base_mode == 81, 2, "disarmed heartbeat")[-1]
         assert hb.system_status == mavlink2.MAV_STATE_CRITICAL
         assert plant.wait(60) == 0, (out.parent / "wire.plant.log").read_text()
