@@ -21,18 +21,36 @@ from .controller_link import ControllerLink
 from .options import LinkOptions, write_port_file
 
 
+def _stop_on_signals():
+    """SIGTERM and SIGINT only note why the controller should stop (it then leaves cleanly,
+    with its report); returns that note and the handlers to restore."""
+    stop = {"why": ""}
+
+    def on_signal(signum, frame):
+        stop["why"] = f"terminated ({signal.Signals(signum).name})"
+
+    return stop, {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+
+
+def _restore(previous) -> None:
+    for s, handler in previous.items():
+        signal.signal(s, handler)
+
+
+def _write_report(path: str, result: dict) -> None:
+    """This side's figures as JSON, written atomically (the launcher merges them)."""
+    tmp = f"{path}.tmp"
+    Path(tmp).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
 def run_controller(experiment: Experiment, link_options: LinkOptions, design: Design | None = None,
                    lockstep: bool = True, idle_s: float = 10.0, report: str | None = None,
                    port_file: str | None = None) -> dict:
     design = design if design is not None else make_design(experiment)
     controller = make_controller(experiment, design)
     link = link_options.open(messages.controller_heartbeat)
-    stop = {"why": ""}
-
-    def on_signal(signum, frame):
-        stop["why"] = f"terminated ({signal.Signals(signum).name})"
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    stop, previous = _stop_on_signals()
     period_us = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s).controller_period_us
     served = ControllerLink(link, controller, period_us, lockstep=lockstep, idle_s=idle_s,
                             signed=link_options.signing_key_file is not None)
@@ -43,14 +61,11 @@ def run_controller(experiment: Experiment, link_options: LinkOptions, design: De
         if stop["why"]:
             served.reason = stop["why"]
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        _restore(previous)
         result = served.report()
         link.close()
         if report:
-            tmp = f"{report}.tmp"
-            Path(tmp).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-            os.replace(tmp, report)
+            _write_report(report, result)
     return result
 
 
@@ -70,12 +85,7 @@ def run_ardusub_controller(experiment: Experiment, link_options: LinkOptions, st
                           "it is unknown (docs/ardusub.md)")
     controller = make_controller(experiment, design)
     link = link_options.open(None)
-    stop = {"why": ""}
-
-    def on_signal(signum, frame):
-        stop["why"] = f"terminated ({signal.Signals(signum).name})"
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    stop, previous = _stop_on_signals()
     period_us = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s).controller_period_us
     station = ArduSubStation(link, controller, vehicle, station_options, link_options.peer_system_id, period_us,
                              experiment.duration_s, signed=link_options.signing_key_file is not None,
@@ -94,8 +104,7 @@ def run_ardusub_controller(experiment: Experiment, link_options: LinkOptions, st
         station.reason = str(exc) or type(exc).__name__
         raise
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        _restore(previous)
         try:
             watchdog = station.safe_stop()
         except OSError as exc:  # the link itself failed: nothing more can be sent
@@ -103,7 +112,5 @@ def run_ardusub_controller(experiment: Experiment, link_options: LinkOptions, st
         result = station.report() | {"watchdog": watchdog}
         link.close()
         if report:
-            tmp = f"{report}.tmp"
-            Path(tmp).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-            os.replace(tmp, report)
+            _write_report(report, result)
     return result

@@ -111,11 +111,14 @@ def test_emulated_ardusub_on_the_wire_manual_control_in_servo_output_raw_out(tmp
         assert gcs.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, 19) == mavlink2.MAV_RESULT_ACCEPTED
         assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink2.MAV_RESULT_ACCEPTED
         gcs.wait(lambda m: m.get_type() == "HEARTBEAT" and m.base_mode == 209, 3, "armed heartbeat")
-        # Neutral input from the GCS; full forward from another system id changes nothing (all 1500 past the spool-up)
+        # Neutral input from the GCS first: until a pilot input arrives, an armed ArduSub's throttle
+        # is not at neutral (docs/ardusub.md), and a loaded machine may delay the first one.
+        gcs.pump(0.3, every=[(_manual_control(), None)])
+        # Then full forward from another system id beside it changes nothing (all 1500 past the spool-up)
         gcs.received.clear()
         gcs.pump(0.5, every=[(_manual_control(), None), (_manual_control(x=1000), (254, 190))])
-        assert gcs.of("SERVO_OUTPUT_RAW") and all(
-            [getattr(s, f"servo{n}_raw") for n in range(1, 9)] == [1500] * 8 for s in gcs.of("SERVO_OUTPUT_RAW"))
+        outputs = [(s.time_usec, [getattr(s, f"servo{n}_raw") for n in range(1, 9)]) for s in gcs.of("SERVO_OUTPUT_RAW")]
+        assert outputs and all(pwm == [1500] * 8 for _, pwm in outputs), [o for o in outputs if o[1] != [1500] * 8]
         # From the GCS: full forward at gain 0.5
         gcs.received.clear()
         gcs.pump(0.4, every=[(_manual_control(x=1000), None)])
