@@ -48,6 +48,34 @@ def third_party_fmus(tmp_path_factory) -> dict[str, Path]:
     }
 
 
+# The controller's test setting: the BlueROV2 Heavy, the paper's helix (our r, a, b), the
+# 50 % nominal model, and its design over 60 s with nominal points every 5 s (our choices).
+@pytest.fixture(scope="session")
+def vehicle():
+    from sqs_cosim.vehicle.params import load_vehicle
+
+    return load_vehicle()
+
+
+@pytest.fixture(scope="session")
+def helix():
+    from sqs_cosim.trajectory import Helix
+
+    return Helix(5.0, 0.05, 0.05)
+
+
+@pytest.fixture(scope="session")
+def nominal(vehicle):
+    return vehicle.scaled(0.5, 0.5)
+
+
+@pytest.fixture(scope="session")
+def design(helix, nominal):
+    from sqs_cosim.controller.offline_design import design_controller
+
+    return design_controller(helix, nominal, 60.0, 5.0)
+
+
 @pytest.fixture
 def procs():
     """Processes a test starts (`mavlink_tools.Processes`), each killed at teardown if alive."""

@@ -15,15 +15,13 @@ from sqs_cosim.controller.adaptive_controller import (
 )
 from sqs_cosim.controller.config import ControllerConfig, controller_config_from_dict, nominal_vehicle_path
 from sqs_cosim.controller.law import (
-    LawSettings, LawState, adaptation_increment, count_at_bound, law_step, leak,
+    LawSettings, LawState, adaptation_increment, law_step, leak,
 )
 from sqs_cosim.controller.model import NominalModel
-from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.controller.regressor import (
     disturbance_box, disturbance_regressor, nominal_derivatives, regressor, theta_error, theta_scale,
 )
 from sqs_cosim.errors import ConfigError
-from sqs_cosim.trajectory import Helix
 from sqs_cosim.vehicle import dynamics
 from sqs_cosim.vehicle.kinematics import (
     jacobian, jacobian_derivative, jacobian_inverse, rotation_body_to_ned,
@@ -32,26 +30,6 @@ from sqs_cosim.vehicle.params import load_vehicle
 from sqs_cosim.vehicle.thrusters import installed_mask
 
 DT_S = 0.01
-
-
-@pytest.fixture(scope="module")
-def vehicle():
-    return load_vehicle()
-
-
-@pytest.fixture(scope="module")
-def helix():
-    return Helix(5.0, 0.05, 0.05)
-
-
-@pytest.fixture(scope="module")
-def nominal(vehicle):
-    return vehicle.scaled(0.5, 0.5)
-
-
-@pytest.fixture(scope="module")
-def design(helix, nominal):
-    return design_controller(helix, nominal, 60.0, 5.0)
 
 
 def on_reference(helix, t):

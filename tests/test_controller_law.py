@@ -31,31 +31,10 @@ from sqs_cosim.errors import ConfigError, SingularityError
 from sqs_cosim.trajectory import Helix
 from sqs_cosim.vehicle import dynamics
 from sqs_cosim.vehicle.kinematics import jacobian, jacobian_derivative, jacobian_inverse, wrap_angle
-from sqs_cosim.vehicle.params import load_vehicle
 from sqs_cosim.vehicle.thrusters import allocation_matrix, configuration_matrix, installed_mask
 
 SPACING_S = 5.0  # our choice of nominal-point spacing
 DT_S = 0.01
-
-
-@pytest.fixture(scope="module")
-def vehicle():
-    return load_vehicle()
-
-
-@pytest.fixture(scope="module")
-def helix():
-    return Helix(5.0, 0.05, 0.05)
-
-
-@pytest.fixture(scope="module")
-def nominal(vehicle):
-    return vehicle.scaled(0.5, 0.5)
-
-
-@pytest.fixture(scope="module")
-def design(helix, nominal):
-    return design_controller(helix, nominal, 60.0, SPACING_S)
 
 
 def on_reference(helix, t):
