@@ -1,7 +1,8 @@
 """python -m bench link: the cost of one MAVLink lockstep step between two processes
 (state out as ODOMETRY, setpoint back as HIL_ACTUATOR_CONTROLS, one plant FMU step),
 against a raw pymavlink ping-pong of the same two messages between two processes (raw
-UDP sockets, the dialect's packer and `parse_buffer`), in the same run, alternating.
+UDP sockets, the dialect's packer and `parse_buffer`), and against the wire alone (raw UDP
+datagrams of the lockstep's sizes, no MAVLink at all), in the same run, alternating.
 
 The lockstep side is the bridge's own path: `VehicleLink` + `LockstepControllerProxy` in this
 process with the plant FMU, `ControllerLink` in a child process answering with a constant
@@ -63,6 +64,59 @@ class RawPingPong:
                 _COVARIANCE, _COVARIANCE, 0, 8, 100).pack(mav), peer)
             while not parser.parse_buffer(sock.recvfrom(4096)[0]):
                 pass
+
+    def close(self) -> None:
+        self.sock.sendto(b"bye", self.peer)
+        self.child.wait(10)
+        self.sock.close()
+
+
+# -- the floor: raw UDP datagrams of the lockstep sizes ------------------------------
+
+def lockstep_datagram_sizes() -> tuple[int, int]:
+    """(state datagram, answer datagram) in bytes, as the bridge sends them unsigned: one
+    ODOMETRY frame; DEBUG_FLOAT_ARRAY + HIL_ACTUATOR_CONTROLS in one datagram."""
+    from sqs_cosim.bridge import messages
+    from sqs_cosim.bridge.fastpath import Packer
+    from sqs_cosim.cosim.state_codec import encode_state
+
+    state = encode_state(10_000, [1.0, 2.0, 3.0], [0.9, 0.1, 0.2, 0.3], [0.1] * 6)
+    vehicle, controller = Packer(1, 1), Packer(1, 191)
+    answer = controller.pack(messages.diagnostics(10_000, 0, [0.1] * 18)) + controller.pack(
+        messages.actuator_controls(10_000, [0.1] * 8, True))
+    return len(vehicle.pack(messages.odometry(state))), len(answer)
+
+
+def _udp_echo(port: int, answer_bytes: int) -> None:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.sendto(b"hello", ("127.0.0.1", port))
+    answer = bytes(answer_bytes)
+    while True:
+        data, peer = sock.recvfrom(4096)
+        if data == b"bye":
+            return
+        sock.sendto(answer, peer)
+
+
+class RawUdpPingPong:
+    """The wire alone: a datagram of the state's size out, one of the answer's size back."""
+
+    def __init__(self):
+        state_bytes, answer_bytes = lockstep_datagram_sizes()
+        self.state = bytes(state_bytes)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.child = subprocess.Popen([sys.executable, "-m", "bench.link", "udp-echo",
+                                       str(self.sock.getsockname()[1]), str(answer_bytes)])
+        self.sock.settimeout(30)
+        _, self.peer = self.sock.recvfrom(100)
+
+    def __call__(self, steps: int) -> None:
+        sock, state, peer = self.sock, self.state, self.peer
+        for _ in range(steps):
+            sock.sendto(state, peer)
+            sock.recvfrom(4096)
 
     def close(self) -> None:
         self.sock.sendto(b"bye", self.peer)
@@ -145,15 +199,19 @@ def run(rounds: int, steps: int) -> int:
     from .timing import alternate
 
     steps = min(steps, 2000)
-    raw, bridge = RawPingPong(), BridgeLockstep()
+    floor, raw, bridge = RawUdpPingPong(), RawPingPong(), BridgeLockstep()
     try:
-        figures = alternate({"raw pymavlink ping-pong (same 2 messages)": raw,
+        figures = alternate({"raw UDP ping-pong (lockstep datagram sizes)": floor,
+                             "raw pymavlink ping-pong (same 2 messages)": raw,
                              "bridge lockstep step (+ plant FMU step)": bridge}, rounds, steps)
     finally:
+        floor.close()
         raw.close()
         bridge.close()
-    ok = report(f"per step, median of {rounds} rounds of {steps} steps, two processes over UDP loopback",
-                figures, "raw pymavlink ping-pong (same 2 messages)", TARGET_RATIO)
+    title = f"per step, median of {rounds} rounds of {steps} steps, two processes over UDP loopback"
+    ok = report(title, {k: v for k, v in figures.items() if k != "raw UDP ping-pong (lockstep datagram sizes)"},
+                "raw pymavlink ping-pong (same 2 messages)", TARGET_RATIO)
+    report("against the wire alone (no target)", figures, "raw UDP ping-pong (lockstep datagram sizes)")
     summary = full_run_real_time_factor()
     per_step = summary["wall_time_s"] / summary["steps"] * 1e6
     print(f"sqs-cosim run (MAVLink lockstep, SQS controller, result.csv), {summary['sim_time_s']:g} s at "
@@ -164,5 +222,7 @@ def run(rounds: int, steps: int) -> int:
 if __name__ == "__main__":
     if sys.argv[1] == "raw-echo":
         _raw_echo(int(sys.argv[2]))
+    elif sys.argv[1] == "udp-echo":
+        _udp_echo(int(sys.argv[2]), int(sys.argv[3]))
     elif sys.argv[1] == "bridge-controller":
         _bridge_controller(int(sys.argv[2]))
