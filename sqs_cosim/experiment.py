@@ -21,7 +21,7 @@ from .cosim.manipulators import validate_manipulators
 from .errors import ConfigError
 from .tomlfile import read_toml
 from .trajectory import Trajectory, trajectory_from_spec
-from .vehicle.params import VehicleParams, load_vehicle
+from .vehicle.params import VehicleParams, load_vehicle, vehicle_file
 
 DEFAULT_EXPERIMENT = "helix"
 _EXPERIMENT_KEYS = ("name", "duration_s", "plant_step_s", "fmi_version", "vehicle", "initial_error")
@@ -81,14 +81,7 @@ def default_experiment_path() -> Path:
 def _vehicle_path(value: Any, origin: str) -> Path:
     if not isinstance(value, str) or not value:
         raise ConfigError(f"{origin}: 'experiment.vehicle' must be a vehicle name or a path")
-    packaged = Path(str(resources.files("sqs_cosim.data") / "vehicles" / f"{value}.toml"))
-    if packaged.is_file():
-        return packaged
-    path = Path(value).expanduser()
-    if not path.is_file():
-        raise ConfigError(f"{origin}: 'experiment.vehicle' = {value!r} is neither a packaged vehicle "
-                          "(e.g. 'bluerov2_heavy') nor an existing file")
-    return path
+    return vehicle_file(value, "experiment.vehicle", origin)
 
 
 def experiment_from_dict(data: dict, origin: str) -> Experiment:

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +46,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..tomlfile import read_toml
+from ..vehicle.params import vehicle_file
 from .law import ACCELERATION_SOURCES, ADAPTATION_UPDATES
 from .regressor import N_THETA
 from .quadratic_stabilization import SqsChoices
@@ -54,14 +54,7 @@ from .quadratic_stabilization import SqsChoices
 
 def nominal_vehicle_path(value: str, origin: str = "controller") -> Path:
     """The file of `nominal_vehicle`: a vehicle packaged with sqs-cosim, else a path."""
-    packaged = Path(str(resources.files("sqs_cosim.data") / "vehicles" / f"{value}.toml"))
-    if packaged.is_file():
-        return packaged
-    path = Path(value).expanduser()
-    if not path.is_file():
-        raise ConfigError(f"{origin}: 'nominal_vehicle' = {value!r} is neither a packaged vehicle "
-                          "(e.g. 'bluerov2_heavy') nor an existing file")
-    return path
+    return vehicle_file(value, "nominal_vehicle", origin)
 
 
 def _number(value: Any, key: str, origin: str) -> float:

@@ -119,6 +119,19 @@ def default_vehicle_path() -> Path:
     return Path(str(resources.files("sqs_cosim.data") / "vehicles" / f"{DEFAULT_VEHICLE}.toml"))
 
 
+def vehicle_file(value: str, key: str, origin: str) -> Path:
+    """The vehicle file a key names: a vehicle packaged with sqs-cosim (e.g. 'bluerov2_heavy'),
+    else a path; a ConfigError naming `key` when it is neither."""
+    packaged = Path(str(resources.files("sqs_cosim.data") / "vehicles" / f"{value}.toml"))
+    if packaged.is_file():
+        return packaged
+    path = Path(value).expanduser()
+    if not path.is_file():
+        raise ConfigError(f"{origin}: '{key}' = {value!r} is neither a packaged vehicle "
+                          "(e.g. 'bluerov2_heavy') nor an existing file")
+    return path
+
+
 def load_vehicle(path: str | Path | None = None) -> VehicleParams:
     """Load and validate a vehicle TOML file (the BlueROV2 Heavy when `path` is None)."""
     file = Path(path) if path is not None else default_vehicle_path()
