@@ -193,3 +193,18 @@ def test_nothing_outside_the_results_folder_outlives_a_sigkilled_launcher(tmp_pa
     assert not (out / ".plant.port").exists()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False  # the plant, stopped with its launcher, said so
+
+
+@pytest.mark.parametrize("edit, message", [
+    (('vehicle = "bluerov2_heavy"', 'vehicle = "no_such_vehicle"'),
+     "'experiment.vehicle' = 'no_such_vehicle' is neither a packaged vehicle (e.g. 'bluerov2_heavy') nor an existing file"),
+    (('nominal_vehicle = ""', 'nominal_vehicle = "no_such_model"'),
+     "'nominal_vehicle' = 'no_such_model' is neither a packaged vehicle (e.g. 'bluerov2_heavy') nor an existing file"),
+])
+def test_a_vehicle_that_is_neither_packaged_nor_a_file_is_named(edit, message, tmp_path, capsys):
+    config = tmp_path / "experiment.toml"
+    text = default_experiment_path().read_text()
+    assert edit[0] in text
+    config.write_text(text.replace(edit[0], edit[1], 1))
+    _refused(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "out")], message, capsys)
+    assert not (tmp_path / "out").exists()
