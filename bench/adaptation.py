@@ -3,16 +3,20 @@
 
 Each scenario runs the helix in-process on the plant FMU (no sockets) and prints one row per
 run: the final-third RMS position error, the final error, the steps that saturated, whether
-the run completed, |Theta_hat| at the end and the adaptation loop gain
+the run completed, |Theta_hat| and the buoyancy estimate delta_B_hat (N, '-' without buoyancy
+adaptation) at the end, and the adaptation loop gain
 dt lambda_max(Y Gamma Y^T) over the run (Y = J M0^-1 Phi at the true state, the largest
 value over the run and its median, in 1/s; forward Euler of Eq. 42 is unstable once it
 passes about gamma / 2 = 33 1/s, see docs/design.md).
 
 Scenarios (all from the shipped helix.toml unless said):
 
-- paper: six thrusters, Gamma in {0, 2e3, 5e3}, zero and 0.87 m initial error (Figs. 5, 6);
+- paper: six thrusters, Gamma in {0, 2e3, 5e3}, zero and 0.87 m initial error (Figs. 5, 6):
+  the shipped defaults, the same with Theta alone (no buoyancy adaptation), the paper's law,
+  and the code before issue 12 (Euler, box factor 3, freeze);
 - damped: the plant is bluerov2_heavy_damped (10x damping, +5 % buoyancy), the controller's
-  nominal model the BlueROV2 Heavy x 0.5; Gamma = 0 against 2e3;
+  nominal model the BlueROV2 Heavy x 0.5; Gamma = 0 against 2e3, with and without buoyancy
+  adaptation;
 - initial: 1 m and 0.3 rad of initial error on every axis (both signs), and 0.5 m and 2 m,
   no projection box, no freeze on saturation, 100 Hz: the normalized update against the
   paper's law;
@@ -82,6 +86,7 @@ def one_run(label: str, experiment, work: Path) -> dict[str, Any]:
     result = read_result(out / "result.csv")
     gain_max, gain_median = loop_gain(experiment, result)
     theta = summary.get("theta_hat_final")
+    restoring = (summary.get("adaptation") or {}).get("restoring_hat_final")
     row = {
         "label": label,
         "rms_final_third_mm": summary["rms_position_error_final_third_m"] * 1e3,
@@ -90,24 +95,30 @@ def one_run(label: str, experiment, work: Path) -> dict[str, Any]:
         "complete": summary["complete"],
         "reason": summary.get("reason", ""),
         "theta_norm": float(np.linalg.norm(theta)) if theta is not None else math.nan,
+        "restoring_hat": restoring,
         "loop_gain_max": gain_max,
         "loop_gain_median": gain_median,
         "adaptation": summary.get("adaptation"),
         "dir": out,
     }
     print(f"{label:58s} {row['rms_final_third_mm']:10.3f} {row['final_mm']:10.3f} {row['saturated']:6d} "
-          f"{'yes' if row['complete'] else 'NO':>4} {row['theta_norm']:9.2f} {gain_max:10.3g} {gain_median:9.3g}"
+          f"{'yes' if row['complete'] else 'NO':>4} {row['theta_norm']:9.2f} "
+          f"{'-' if restoring is None else format(restoring, '.3f'):>7} {gain_max:10.3g} {gain_median:9.3g}"
           + ("" if row["complete"] else f"  ({row['reason']})"), flush=True)
     return row
 
 
 def header(title: str) -> None:
     print(f"\n{title}\n{'run':58s} {'rms 1/3 mm':>10} {'final mm':>10} {'sat':>6} {'ok':>4} "
-          f"{'|Theta^|':>9} {'dtλmax':>10} {'median':>9}", flush=True)
+          f"{'|Theta^|':>9} {'dB^ N':>7} {'dtλmax':>10} {'median':>9}", flush=True)
 
 
 PAPER_LAW = {"adaptation_update": "euler", "e_modification": 0.0, "theta_bound_factor": math.inf,
-             "freeze_adaptation_on_saturation": False}
+             "freeze_adaptation_on_saturation": False, "restoring_adaptation": False}
+# The code before issue 12: the paper's Euler step with the box (c = 3) and the freeze.
+OLD_DEFAULTS = {"adaptation_update": "euler", "e_modification": 0.0, "theta_bound_factor": 3.0,
+                "restoring_adaptation": False}
+NO_BUOYANCY = {"restoring_adaptation": False}
 NO_GUARDS = {"theta_bound_factor": math.inf, "freeze_adaptation_on_saturation": False}
 
 
@@ -122,10 +133,9 @@ def runs(base, work: Path, title: str, cases: list[tuple[str, dict, dict]]) -> l
 
 def scenario_paper(base, work: Path) -> list[dict]:
     cases = []
-    for law, extra in (("defaults", {}), ("paper's law (euler, no guards)", PAPER_LAW),
-                       ("euler + the old guards (c = 3, freeze)", {"adaptation_update": "euler",
-                                                                   "e_modification": 0.0,
-                                                                   "theta_bound_factor": 3.0})):
+    for law, extra in (("defaults", {}), ("defaults, no buoyancy adaptation", NO_BUOYANCY),
+                       ("paper's law (euler, no guards)", PAPER_LAW),
+                       ("euler + the old guards (c = 3, freeze)", OLD_DEFAULTS)):
         for error in ((0.0,) * 6, PAPER_ERROR):
             for gain in (0.0, 2e3, 5e3):
                 cases.append((f"paper {law} Gamma={gain:g} e0={'0.87 m' if any(error) else '0'}",
@@ -137,11 +147,12 @@ def scenario_paper(base, work: Path) -> list[dict]:
 def scenario_damped(base, work: Path) -> list[dict]:
     plant = {"vehicle_path": _packaged_vehicle(DAMPED)}
     cases = []
-    for law, extra in (("defaults", {}), ("disturbance", {"disturbance_adaptation": True}),
+    for law, extra in (("defaults", {}), ("no buoyancy adaptation", NO_BUOYANCY),
+                       ("disturbance", {"disturbance_adaptation": True}),
+                       ("disturbance, no buoyancy adaptation", {"disturbance_adaptation": True, **NO_BUOYANCY}),
                        ("c = 3", {"theta_bound_factor": 3.0}), ("c = 20", {"theta_bound_factor": 20.0}),
                        ("no box", {"theta_bound_factor": math.inf}),
-                       ("euler, c = 3 (old defaults)", {"adaptation_update": "euler", "e_modification": 0.0,
-                                                        "theta_bound_factor": 3.0})):
+                       ("euler, c = 3 (old defaults)", OLD_DEFAULTS)):
         for gain in (0.0, 2e3):
             cases.append((f"damped {law} Gamma={gain:g}", plant,
                           {"nominal_vehicle": "bluerov2_heavy", "adaptation_gain": gain, **extra}))
@@ -169,8 +180,8 @@ def scenario_noise(base, work: Path) -> list[dict]:
                        ("no e-mod, no box", {"theta_bound_factor": math.inf, "e_modification": 0.0}),
                        ("no e-mod, c = 50", {"e_modification": 0.0}),
                        ("e-mod 1e-3, no box", {"theta_bound_factor": math.inf, "e_modification": 1e-3}),
-                       ("euler, c = 3 (old defaults)", {"adaptation_update": "euler", "e_modification": 0.0,
-                                                        "theta_bound_factor": 3.0}),
+                       ("no buoyancy adaptation, no box", {"theta_bound_factor": math.inf, **NO_BUOYANCY}),
+                       ("euler, c = 3 (old defaults)", OLD_DEFAULTS),
                        ("disturbance, no box", {"theta_bound_factor": math.inf, "disturbance_adaptation": True})):
         cases.append((f"noise {law} Gamma=2000", noisy, {"adaptation_gain": 2e3, **extra}))
     return runs(base, work, "noise: 0.02 m, 0.01 rad, 0.02 m/s, 0.01 rad/s, heavy8, 600 s", cases)
@@ -179,7 +190,8 @@ def scenario_noise(base, work: Path) -> list[dict]:
 def scenario_current(base, work: Path) -> list[dict]:
     flowing = {"manipulators": (validate_manipulator(CURRENT, "current"),)}
     cases = []
-    for law, extra in (("defaults", {}), ("disturbance", {"disturbance_adaptation": True}),
+    for law, extra in (("defaults", {}), ("no buoyancy adaptation", NO_BUOYANCY),
+                       ("disturbance", {"disturbance_adaptation": True}),
                        ("disturbance k_d = 10", {"disturbance_adaptation": True, "disturbance_gain": 10.0}),
                        ("disturbance k_d = 100", {"disturbance_adaptation": True, "disturbance_gain": 100.0})):
         for gain in (0.0, 2e3):
@@ -257,7 +269,8 @@ def draw_figures(rows: dict[str, list[dict]], out: Path) -> list[Path]:
         plt.close(fig)
     if "damped" in rows or "current" in rows:
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
-        panels = (("damped", ("damped defaults Gamma=0", "damped defaults Gamma=2000", "damped disturbance Gamma=2000"),
+        panels = (("damped", ("damped defaults Gamma=0", "damped no buoyancy adaptation Gamma=2000",
+                              "damped defaults Gamma=2000", "damped disturbance Gamma=2000"),
                    "(a) plant: 10x damping, +5 % buoyancy"),
                   ("current", ("current defaults Gamma=0", "current defaults Gamma=2000",
                                "current disturbance Gamma=2000"), "(b) current 0.5 m/s north"))
@@ -269,8 +282,8 @@ def draw_figures(rows: dict[str, list[dict]], out: Path) -> list[Path]:
             ax.set_title(title); ax.set_xlabel("time (s)"); ax.set_ylabel("|position error| (m)")
             ax.set_ylim(bottom=1e-4)  # from zero initial error: the first step's 0 off the axis
             ax.grid(True, which="both", alpha=0.3); ax.legend(fontsize=8)
-        fig.suptitle("Another vehicle and a current (heavy8, shipped defaults; 'disturbance': "
-                     "disturbance_adaptation = true)")
+        fig.suptitle("Another vehicle and a current (heavy8, shipped defaults; 'no buoyancy adaptation': "
+                     "restoring_adaptation = false;\n'disturbance': disturbance_adaptation = true)")
         fig.tight_layout()
         paths.append(out / "adaptation_vehicle.png")
         fig.savefig(paths[-1], dpi=110)

@@ -1,6 +1,7 @@
 """The adaptation beyond the paper's Euler step (issue 12), piece by piece: the normalized
-update, the e-modification, the disturbance estimate and its regressor, the settings that
-choose them, and the adaptation record that goes into summary.json."""
+update, the e-modification, the restoring (buoyancy) parameter and its regressor, the
+disturbance estimate and its regressor, the settings that choose them, and the adaptation
+record that goes into summary.json."""
 
 from __future__ import annotations
 
@@ -18,8 +19,10 @@ from sqs_cosim.controller.law import (
     LawSettings, LawState, adaptation_increment, law_step, leak,
 )
 from sqs_cosim.controller.model import NominalModel
+from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.controller.regressor import (
-    disturbance_box, disturbance_regressor, nominal_derivatives, regressor, theta_error, theta_scale,
+    disturbance_box, disturbance_regressor, nominal_derivatives, regressor, restoring_box,
+    restoring_error, restoring_regressor, theta_error, theta_scale,
 )
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.vehicle import dynamics
@@ -119,6 +122,105 @@ def test_e_modification_is_the_textbook_one_in_relative_errors(nominal):
     assert theta_scale(other)[6] == pytest.approx(2.0)
 
 
+# --- restoring (buoyancy) --------------------------------------------------------------------
+
+def test_restoring_column_is_the_derivative_of_the_vehicles_restoring_force(vehicle):
+    """phi_B = dg/dB against a central difference of `dynamics.restoring` (Fossen Eq. 4.6) in
+    the buoyancy, at random attitudes, with the centre of buoyancy off the CO (the moment
+    rows); g is linear in B, so the difference is exact to rounding."""
+    rng = np.random.default_rng(5)
+    shifted = dataclasses.replace(vehicle, r_b_m=np.array([0.03, -0.02, -0.05]))
+    h = 1e-2 * shifted.buoyancy_n
+    for _ in range(20):
+        eta = np.concatenate([rng.normal(size=3), rng.uniform(-1.3, 1.3, 3)])
+        up = dynamics.restoring(dataclasses.replace(shifted, buoyancy_n=shifted.buoyancy_n + h), eta)
+        down = dynamics.restoring(dataclasses.replace(shifted, buoyancy_n=shifted.buoyancy_n - h), eta)
+        np.testing.assert_allclose(restoring_regressor(eta, shifted.r_b_m), (up - down) / (2 * h),
+                                   rtol=1e-9, atol=1e-12)
+    # Level: more buoyancy is a force up (-z, on the right-hand side) at r_b.
+    level = restoring_regressor(np.zeros(6), shifted.r_b_m)
+    np.testing.assert_allclose(level, [0.0, 0.0, 1.0, -0.02, -0.03, 0.0], atol=1e-15)
+    assert restoring_error(dataclasses.replace(vehicle, buoyancy_n=120.0), vehicle) == pytest.approx(5.2)
+
+
+def test_restoring_estimate_equal_to_the_buoyancy_error_cancels_it(vehicle, helix):
+    """Sign check of phi_B in the law: with Theta_hat = Theta and delta_B_hat = B - B0 the
+    true vehicle (5 % more buoyant, centre of buoyancy off the CO) follows the reference
+    acceleration at a nominal point; without delta_B_hat it does not, and the law without
+    restoring adaptation ignores any delta_B_hat."""
+    r_b = np.array([0.01, -0.01, -0.03])
+    nominal = dataclasses.replace(vehicle, r_b_m=r_b).scaled(0.5, 0.5)
+    true = dataclasses.replace(vehicle, r_b_m=r_b, buoyancy_n=1.05 * vehicle.buoyancy_n)
+    design = design_controller(helix, nominal, 15.0, 5.0)
+    model = NominalModel.from_params(nominal)
+    on = LawSettings(gamma=design.gamma, adaptation_gain=0.0, dt_s=DT_S, restoring_gain=0.0,
+                     buoyancy_centre_m=nominal.r_b_m, restoring_scale=nominal.buoyancy_n)
+    off = LawSettings(gamma=design.gamma, adaptation_gain=0.0, dt_s=DT_S)
+    t = design.t_nominal_s[2]
+    eta, nu = on_reference(helix, t)
+    delta_b = restoring_error(true, nominal)
+    assert delta_b == pytest.approx(0.05 * vehicle.buoyancy_n)
+    gaps = {}
+    for name, settings, b_hat in (("matched", on, delta_b), ("none", on, 0.0), ("off", off, delta_b)):
+        state = LawState.initial(theta_error(true, nominal), restoring_hat=b_hat)
+        terms, new = law_step(t, eta, nu, state, design, model, helix, settings)
+        tau_body = model.mass @ (jacobian_inverse(eta) @ terms.tau_breve)
+        nu_dot = dynamics.body_acceleration(true, eta, nu, tau_body)
+        eta_ddot = jacobian(eta) @ nu_dot + jacobian_derivative(eta, nu) @ nu
+        gaps[name] = np.abs(eta_ddot - helix.eta_ddot(t)).max()
+        if settings is on:
+            assert new.restoring_hat == b_hat  # zero gain: unchanged
+            np.testing.assert_allclose(terms.Y_restoring,
+                                       jacobian(eta) @ model.mass_inv @ restoring_regressor(eta, r_b))
+        else:
+            assert terms.Y_restoring is None and new.restoring_hat == 0.0
+    assert gaps["matched"] < 1e-9
+    assert gaps["none"] > 0.1 and gaps["off"] == pytest.approx(gaps["none"], rel=1e-9)
+
+
+def test_restoring_estimate_joins_the_update_box_and_leakage(helix, nominal, design):
+    """delta_B is stacked after Theta in one normalized update (the increment of the 19 is
+    the one of adaptation_increment on [Y, Y_B]), clipped to 0 <= B <= c B0 and leaked with
+    the weight 1 / B0^2; the controller adapts it with Gamma (the mean of the 18 gains)."""
+    b0 = nominal.buoyancy_n
+    assert restoring_box(nominal, 50.0) == (-b0, 49.0 * b0)
+    with pytest.raises(ValueError):
+        restoring_box(nominal, 0.5)
+    ctrl = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=np.linspace(1e3, 3e3, 18))
+    settings = ctrl.settings
+    assert settings.restoring_gain == pytest.approx(2e3) and settings.restoring_scale == b0
+    np.testing.assert_array_equal(settings.buoyancy_centre_m, nominal.r_b_m)
+    assert settings.leakage_weights()[18] == pytest.approx(1.0 / b0**2)
+    lower, upper = settings.estimate_box()
+    assert (lower[18], upper[18]) == (-b0, 49.0 * b0) and len(lower) == 19
+    model = NominalModel.from_params(nominal)
+    t = 7.0
+    eta, nu = on_reference(helix, t)
+    eta = eta - np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0])  # the vehicle above its reference (z down)
+    plain = dataclasses.replace(settings, e_modification=0.0, theta_lower=None, theta_upper=None,
+                                restoring_lower=None, restoring_upper=None)
+    terms, new = law_step(t, eta, nu, LawState.initial(), design, model, helix, plain)
+    s = terms.eta_err + terms.eta_dot_err
+    Y_all = np.column_stack([terms.Y, terms.Y_restoring])
+    expected = adaptation_increment(Y_all, s, plain.estimate_gain(), DT_S, plain.normalization)
+    np.testing.assert_allclose(np.append(new.theta_hat, new.restoring_hat), expected, rtol=1e-12)
+    assert new.restoring_hat > 0.0  # floating high reads as more buoyancy than the model's
+    boxed = dataclasses.replace(plain, restoring_lower=-b0, restoring_upper=1e-9)
+    assert law_step(t, eta, nu, LawState.initial(), design, model, helix, boxed)[1].restoring_hat == 1e-9
+    leaky = dataclasses.replace(plain, e_modification=1e3)
+    leaked = law_step(t, eta, nu, LawState.initial(), design, model, helix, leaky)[1].restoring_hat
+    weight = plain.restoring_gain * 1e3 * float(np.linalg.norm(s)) / b0**2
+    assert leaked == pytest.approx(new.restoring_hat / (1.0 + DT_S * weight), rel=1e-12)
+    # Gamma = 0 is the fixed-gain law: no estimate moves, delta_B_hat included.
+    fixed = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=0.0)
+    fixed.step(t, eta, nu)
+    assert fixed.restoring_hat == 0.0 and fixed.settings.restoring_gain == 0.0
+    off = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3, restoring_adaptation=False)
+    off.step(t, eta, nu)
+    assert off.restoring_hat is None and off.settings.estimate_gain().shape == (18,)
+    assert off.adaptation_summary()["adaptation"]["restoring_hat_final"] is None
+
+
 # --- disturbance -----------------------------------------------------------------------------
 
 def test_disturbance_estimate_equal_to_the_disturbance_cancels_it(vehicle, helix, nominal, design):
@@ -161,21 +263,45 @@ def test_new_controller_keys_are_validated_and_name_the_key():
     config = ControllerConfig()
     assert (config.adaptation_update, config.e_modification, config.theta_bound_factor) == ("normalized", 1e-4, 50.0)
     assert (config.disturbance_adaptation, config.disturbance_gain, config.nominal_vehicle) == (False, 30.0, "")
+    assert config.restoring_adaptation is True
     assert config.beyond_paper() == ["normalized update", "e-modification 0.0001", "projection c = 50",
-                                     "freeze on saturation"]
+                                     "freeze on saturation", "buoyancy adaptation"]
     paper = ControllerConfig(adaptation_update="euler", e_modification=0.0, theta_bound_factor=math.inf,
-                             freeze_adaptation_on_saturation=False)
+                             freeze_adaptation_on_saturation=False, restoring_adaptation=False)
     assert paper.beyond_paper() == []
     assert "disturbance adaptation k_d = 30" in ControllerConfig(disturbance_adaptation=True).beyond_paper()
     for table, key in (({"adaptation_update": "implicit"}, "adaptation_update"),
                        ({"e_modification": -1.0}, "e_modification"),
                        ({"e_modification": "big"}, "e_modification"),
                        ({"disturbance_adaptation": 1}, "disturbance_adaptation"),
+                       ({"restoring_adaptation": "yes"}, "restoring_adaptation"),
                        ({"disturbance_gain": -3.0}, "disturbance_gain"),
                        ({"nominal_vehicle": "no_such_vehicle"}, "nominal_vehicle"),
                        ({"nominal_vehicle": 3}, "nominal_vehicle")):
         with pytest.raises(ConfigError, match=key):
             controller_config_from_dict(table)
+
+
+def test_a_bad_restoring_setting_is_refused_in_one_line(tmp_path, capsys, design, nominal):
+    """restoring_adaptation = "yes" in an experiment file: one line naming the key, exit 2,
+    no results folder; a negative restoring gain or a malformed Gamma (whose mean would be
+    the restoring gain) is a ConfigError naming what is wrong."""
+    from sqs_cosim.cli import main
+    from sqs_cosim.experiment import default_experiment_path
+
+    shipped = default_experiment_path().read_text()
+    assert "restoring_adaptation = true" in shipped
+    config = tmp_path / "yes.toml"
+    config.write_text(shipped.replace("restoring_adaptation = true", 'restoring_adaptation = "yes"'))
+    assert main(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("sqs-cosim: error: ") and "\n" not in err, err
+    assert err.endswith("[controller]: 'restoring_adaptation' must be true or false, got 'yes'"), err
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(ConfigError, match=r"^controller: the restoring gain must be a number >= 0, got -1\.0$"):
+        SqsAdaptiveController(design, nominal, restoring_gain=-1.0)
+    with pytest.raises(ConfigError, match=r"^controller: 'adaptation_gain' must be a scalar or 18 values$"):
+        SqsAdaptiveController(design, nominal, adaptation_gain=[1.0, 2.0, 3.0])
 
 
 def test_nominal_vehicle_separates_the_plant_from_the_controllers_model(vehicle):
@@ -213,6 +339,8 @@ def test_adaptation_summary_counts_bounds_drift_and_excitation(helix, nominal, d
         eta = eta + 0.01 * np.array([1.0, -1.0, 1.0, 0.1, 0.1, 0.1])
         frozen.step(t, eta, nu)
         boxed.step(t, eta, nu)
+        if k + 1 == 2 * n // 3:  # the snapshot (every 1 s) the drift is taken from
+            restoring_then = boxed.restoring_hat
     a = frozen.adaptation_summary()
     health = a["adaptation"]
     assert a["theta_hat_final"] == [0.0] * 18
@@ -222,10 +350,14 @@ def test_adaptation_summary_counts_bounds_drift_and_excitation(helix, nominal, d
     assert 0.0 <= health["pe_lambda_min"] < EXCITED_RMS_M_S2**2 < health["pe_lambda_max"]
     assert 0 < health["pe_excited_directions"] < 18
     assert health["disturbance_hat_final"] is None and health["update"] == "normalized"
+    assert health["restoring_hat_final"] == 0.0 and health["restoring_hat_drift_final_third"] == 0.0
     assert health["beyond_paper"] == frozen.beyond_paper
     b = boxed.adaptation_summary()["adaptation"]
     assert b["steps_at_bound"] > n // 2  # c = 1: every true derivative at most the nominal one
     assert b["theta_hat_drift_final_third"] > 0.0
+    assert b["restoring_hat_final"] == boxed.restoring_hat < 0.0  # 1 cm below the reference: less buoyant
+    assert b["restoring_hat_drift_final_third"] == pytest.approx(abs(boxed.restoring_hat - restoring_then), rel=1e-12)
+    assert b["restoring_hat_drift_final_third"] > 0.0
     boxed.reset()
     assert boxed.adaptation_summary()["adaptation"]["steps"] == 0
 

@@ -135,6 +135,8 @@ class Run:
     theta_lowest: np.ndarray  # (18,) smallest Theta_hat used over the run, per component
     theta_highest: np.ndarray
     box: tuple[np.ndarray, np.ndarray] | None  # the controller's projection box
+    restoring_hat: float | None  # delta_B_hat at the end (None without restoring adaptation)
+    restoring_used: np.ndarray  # (n,) delta_B_hat used at each step (0 without)
 
     def rms_final_third_m(self) -> float:
         k = int(math.ceil(2 * len(self.t_s) / 3))
@@ -144,10 +146,11 @@ class Run:
         return np.linalg.norm(self.pos_err_m, axis=1)
 
 
-def simulate(factor, adaptation_gain, duration_s, initial_error=None, **controller_kw) -> Run:
-    """Helix tracking: controller at 10 ms, RK4 plant at 1 ms, commands held in between."""
-    true = load_vehicle()
-    nominal = true.scaled(factor, factor)
+def simulate(factor, adaptation_gain, duration_s, initial_error=None, plant=None, **controller_kw) -> Run:
+    """Helix tracking: controller at 10 ms, RK4 plant at 1 ms, commands held in between. The
+    plant is `plant` (default the BlueROV2 Heavy), the nominal model the Heavy x factor."""
+    nominal = load_vehicle().scaled(factor, factor)
+    true = load_vehicle() if plant is None else plant
     helix = Helix(**HELIX)
     design = design_controller(helix, nominal, duration_s, SPACING_S)
     ctrl = SqsAdaptiveController(design, nominal, layout=LAYOUT, adaptation_gain=adaptation_gain,
@@ -165,6 +168,7 @@ def simulate(factor, adaptation_gain, duration_s, initial_error=None, **controll
     pos_err = np.empty((n + 1, 3))
     ang_err = np.empty((n + 1, 3))
     saturated = 0
+    restoring_used = np.zeros(n)
     lowest = highest = ctrl.theta_hat
     for k in range(n + 1):
         x = np.array(state)
@@ -177,13 +181,14 @@ def simulate(factor, adaptation_gain, duration_s, initial_error=None, **controll
         eta[3:] = wrap_angle(eta[3:])  # as a real vehicle reports its attitude
         out = ctrl.step(t[k], eta, x[6:])
         saturated += out.saturated
+        restoring_used[k] = out.restoring_hat
         lowest, highest = np.minimum(lowest, out.theta_hat), np.maximum(highest, out.theta_hat)
         tau = T @ thrust_from_command(true, out.commands[mask])
         state = rk4(state, tuple(tau.tolist()), PLANT_DT_S, SUBSTEPS)
     theta = ctrl.theta_hat
     lowest, highest = np.minimum(lowest, theta), np.maximum(highest, theta)
     return Run(design.gamma, design.gamma_i.copy(), t, pos_err, ang_err, saturated, theta,
-               lowest, highest, ctrl.theta_box)
+               lowest, highest, ctrl.theta_box, ctrl.restoring_hat, restoring_used)
 
 
 def test_exact_model_without_adaptation_tracks_to_sub_millimetre():
@@ -345,3 +350,40 @@ def test_projection_alone_is_enough():
     run = simulate(0.5, 2e3, PROJECTED_DURATION_S, initial_error=INITIAL_ERROR,
                    freeze_adaptation_on_saturation=False)
     _check_converged_in_box(run, "50 %, Gamma=2000, error=+E0, projection, no freeze")
+
+
+def test_buoyancy_error_alone_is_learnt_at_the_closed_form_rate():
+    """The exact hydrodynamic model, a plant 5 % more buoyant (delta_B = 5.74 N), Theta frozen
+    (Gamma = 0) and delta_B adapted alone (Gamma_B = 2e3).
+
+    Without restoring adaptation the vehicle floats high by what the feedback's stiffness
+    leaves: in steady state (gamma / 2) e_z = b delta_B, b = (M0^-1)_zz (the heave row of
+    J M0^-1 phi_B at level). With it, near level the heave error e and the estimate's error
+    d = delta_B - delta_B_hat obey e'' = -(gamma / 2)(e + e') + b d and d' = -g' b (e + e')
+    with g' = Gamma_B / (1 + alpha Gamma_B b^2) (the normalized update, alpha = (4 / gamma)^2):
+    lambda^3 + (gamma/2) lambda^2 + (gamma/2 + g' b^2) lambda + g' b^2 = 0. d = 0 is its only
+    equilibrium, and d decays at the slowest root (about 2 g' b^2 / gamma = 0.093 1/s, 11 s):
+    the run is held to that rate, and the depth offset goes with d."""
+    buoyant = dataclasses.replace(load_vehicle(), buoyancy_n=1.05 * load_vehicle().buoyancy_n)
+    delta_b = buoyant.buoyancy_n - load_vehicle().buoyancy_n
+    gain = 2e3
+    learnt = simulate(1.0, 0.0, 40.0, plant=buoyant, restoring_gain=gain)
+    fixed = simulate(1.0, 0.0, 40.0, plant=buoyant, restoring_adaptation=False)
+    assert fixed.restoring_hat is None and np.all(fixed.theta_hat == 0.0) and np.all(learnt.theta_hat == 0.0)
+    last = slice(-500, None)  # the last 5 s
+    b = np.linalg.inv(mass_matrix(load_vehicle()))[2, 2]
+    offset = b * delta_b / (0.5 * fixed.gamma)  # e_z > 0: above the reference (z down)
+    assert np.mean(fixed.pos_err_m[last, 2]) == pytest.approx(offset, rel=0.05)  # measured 7.04 mm
+    g = gain / (1.0 + (4.0 / learnt.gamma) ** 2 * gain * b**2)
+    roots = np.roots([1.0, 0.5 * learnt.gamma, 0.5 * learnt.gamma + g * b**2, g * b**2])
+    rate = -max(roots.real)
+    assert rate == pytest.approx(2.0 * g * b**2 / learnt.gamma, rel=0.05)
+    remaining = (delta_b - learnt.restoring_used) / delta_b
+    print(f"\n+5 % buoyancy: delta_B_hat = {learnt.restoring_hat:.4f} N (true {delta_b:.4f}), rate "
+          f"{rate:.4f} 1/s; remaining at 10 / 20 / 40 s: "
+          + " / ".join(f"{remaining[int(t / CONTROL_DT_S) - 1]:.4f} ({math.exp(-rate * t):.4f})" for t in (10, 20, 40))
+          + f"; mean e_z {np.mean(learnt.pos_err_m[last, 2]) * 1e3:.4f} mm against {offset * 1e3:.3f}")
+    assert np.all(np.diff(learnt.restoring_used) >= 0.0) and learnt.restoring_hat < delta_b  # from below
+    for t in (10.0, 20.0, 40.0):
+        assert remaining[int(t / CONTROL_DT_S) - 1] == pytest.approx(math.exp(-rate * t), rel=0.03)
+    assert abs(np.mean(learnt.pos_err_m[last, 2])) < 0.05 * offset  # measured 0.034 x

@@ -377,23 +377,27 @@ def _assert_outputs_close(fast, ref, rtol=1e-12):
 
 
 @pytest.mark.parametrize(
-    "layout, source, freeze, bound, update, e_mod, disturbance",
-    [("six", "reference", True, 3.0, "euler", 0.0, False),
-     ("six", "measured", False, None, "normalized", 3e-4, False),
-     ("heavy8", "reference", False, 3.0, "normalized", 1e-2, True),
-     ("heavy8", "measured", True, 2.5, "euler", 3e-4, True),
-     ("six", "reference", False, None, "normalized", 0.0, True)],
+    "layout, source, freeze, bound, update, e_mod, disturbance, restoring",
+    [("six", "reference", True, 3.0, "euler", 0.0, False, False),
+     ("six", "measured", False, None, "normalized", 3e-4, False, True),
+     ("heavy8", "reference", False, 3.0, "normalized", 1e-2, True, True),
+     ("heavy8", "measured", True, 2.5, "euler", 3e-4, True, False),
+     ("six", "reference", False, None, "normalized", 0.0, True, False),
+     ("heavy8", "reference", True, 3.0, "normalized", 1e-4, False, True)],
 )
 def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze, bound, update, e_mod,
-                                       disturbance):
+                                       disturbance, restoring):
     """`step` (plain floats) against `step_reference` (law_step + actuate) from the same state,
     over random states near and far from a helix and a lawnmower (some saturating), for each
-    update, with and without e-modification, projection and disturbance estimate: the
-    outputs, the estimates and the excitation sums agree."""
+    update, with and without e-modification, projection, the restoring parameter and the
+    disturbance estimate: the outputs, the estimates and the excitation sums agree. The
+    nominal vehicle's centre of buoyancy is moved off the CO, so the moment rows of the
+    restoring column count."""
     from sqs_cosim.trajectory import Lawnmower
 
     rng = np.random.default_rng(11)
     gain = np.linspace(500.0, 5000.0, 18)
+    nominal = dataclasses.replace(nominal, r_b_m=np.array([0.01, -0.02, -0.03]))
     for trajectory in (Helix(5.0, 0.05, 0.05), Lawnmower(20.0, 5.0, 3, 0.5)):
         d = design_controller(trajectory, nominal, 60.0, SPACING_S)
         fast, ref = (SqsAdaptiveController(d, nominal, layout=layout, adaptation_gain=gain,
@@ -401,7 +405,8 @@ def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze,
                                            freeze_adaptation_on_saturation=freeze,
                                            theta_bound_factor=bound, adaptation_update=update,
                                            e_modification=e_mod, disturbance_adaptation=disturbance,
-                                           disturbance_gain=50.0) for _ in range(2))
+                                           disturbance_gain=50.0, restoring_adaptation=restoring,
+                                           restoring_gain=3e4) for _ in range(2))
         n_saturated = n_at_bound = 0
         for k in range(150):
             t = float(rng.uniform(-1.0, 65.0))
@@ -418,6 +423,7 @@ def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze,
             np.testing.assert_allclose(fast.theta_hat, ref.theta_hat, rtol=1e-12, atol=1e-13)
             np.testing.assert_allclose(fast.state.disturbance_hat, ref.state.disturbance_hat,
                                        rtol=1e-12, atol=1e-13)
+            assert fast.state.restoring_hat == pytest.approx(ref.state.restoring_hat, rel=1e-12, abs=1e-13)
             np.testing.assert_array_equal(fast.state.nu_prev, nu)
             n_saturated += out_fast.saturated
             n_at_bound += out_fast.n_at_bound > 0
@@ -428,6 +434,7 @@ def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze,
         elif not disturbance:
             assert n_at_bound == 0  # no box at all
         assert disturbance == bool(np.abs(fast.state.disturbance_hat).max() > 0.0)
+        assert restoring == (fast.state.restoring_hat != 0.0) == (fast.restoring_hat is not None)
         gram_fast, gram_ref = fast._fast.gram, ref._fast.gram
         assert float(np.abs(gram_fast - gram_ref).max()) <= 1e-12 * float(np.abs(gram_ref).max())
         health = fast.adaptation_summary()["adaptation"]

@@ -1,7 +1,13 @@
 """The paper's setting on the plant FMU reproduces the prototype's figures (a plain numpy
 prototype that applied the forces directly; thrust allocation and saturation may shift them
 a little, a large gap would mean a bug): helix r = 5 m, a = 0.05 rad/s, b = 0.05 m/s,
-150 s, nominal points every 5 s, 50 % model, six thrusters, zero initial error."""
+150 s, nominal points every 5 s, 50 % model, six thrusters, zero initial error.
+
+The prototype estimated Theta alone, as the paper does: the runs here turn the shipped
+buoyancy adaptation off (`restoring_adaptation`). With it, delta_B_hat also takes up the
+constant heave force of the 50 % heave damping on the climb (0.18 N), which the prototype
+left as a 0.27 mm depth offset: 0.21 and 0.11 mm for Gamma = 2e3 and 5e3
+(tests/test_adaptation_targets.py, docs/benchmarks.md)."""
 
 import pytest
 
@@ -16,9 +22,11 @@ PROTOTYPE = {0.0: 2.5e-3, 2e3: 0.35e-3, 5e3: 0.28e-3}
 
 @pytest.mark.parametrize("gamma", sorted(PROTOTYPE))
 def test_final_third_error_matches_the_prototype(tmp_path, gamma):
-    experiment = load_experiment().with_changes(controller={"adaptation_gain": gamma, "layout": "six"})
+    controller = {"adaptation_gain": gamma, "layout": "six", "restoring_adaptation": False}
+    experiment = load_experiment().with_changes(controller=controller)
     assert experiment.duration_s == 150.0 and experiment.controller.spacing_s == 5.0
     summary = run_in_process(experiment, tmp_path / "run", plots=False, progress=False)
     assert summary["complete"] and summary["saturated_steps"] == 0
+    assert "buoyancy adaptation" not in summary["adaptation"]["beyond_paper"]
     assert summary["rms_position_error_final_third_m"] == pytest.approx(PROTOTYPE[gamma], rel=0.15)
     assert 62.0 < summary["gamma"] < 68.0  # 1.1 x gamma_i = 59.27 (prototype, without margin: 63.3)

@@ -7,11 +7,12 @@ One job per module:
 - `linearize`: A21, A22 = d A2 / d xi at a nominal point (analytic, and central differences).
 - `quadratic_stabilization`: simultaneous quadratic stabilization (Eqs. 4, 6-9): W and gamma_i.
 - `offline_design`: the offline design along a trajectory (`Design`, save/load).
-- `regressor`: Phi, linear in the 18 hydrodynamic parameter errors Theta; Phi_d of the
-  optional disturbance estimate; the physical boxes and scales of both.
+- `regressor`: Phi, linear in the 18 hydrodynamic parameter errors Theta; phi_B of the
+  buoyancy error (Fossen Eq. 4.6) and Phi_d of the optional disturbance estimate; the
+  physical boxes and scales of all three.
 - `law`: the online law (Eqs. 20, 24, 32, 40, 42, 44), one pure step: Eq. 42 stepped by the
   paper's Euler or normalized, with optional e-modification, projection of Theta_hat onto a
-  box (`regressor.theta_box`) and disturbance estimate.
+  box (`regressor.theta_box`), buoyancy and disturbance estimates.
 - `fast`: the same step in C (`c_law/sqs_law.c`) with precomputed constants (what `step` runs).
 - `c_library`: builds that C step with gcc on first use and loads it.
 - `adaptive_controller`: `SqsAdaptiveController`, the stateful object around the law.

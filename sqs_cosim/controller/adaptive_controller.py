@@ -28,10 +28,10 @@ from .law import LawSettings, LawState, actuate, count_at_bound, law_step
 from .fast import (
     OUT_COMMANDS, OUT_DIST_USED, OUT_ETA_DOT_ERR, OUT_ETA_ERR, OUT_INTERVAL, OUT_N_AT_BOUND,
     OUT_N_SATURATED, OUT_SIZE, OUT_TAU_BODY, OUT_TAU_BREVE, OUT_TAU_DIST, OUT_TAU_FB, OUT_TAU_FF,
-    OUT_TAU_R, OUT_TAU_THETA, OUT_THETA_USED, OUT_THRUST, OUT_V1, FastLaw,
+    OUT_RESTORING_USED, OUT_TAU_R, OUT_TAU_THETA, OUT_THETA_USED, OUT_THRUST, OUT_V1, FastLaw,
 )
 from .model import NominalModel
-from .regressor import N_DISTURBANCE, N_THETA, disturbance_box, theta_box, theta_scale
+from .regressor import N_DISTURBANCE, N_THETA, disturbance_box, restoring_box, theta_box, theta_scale
 
 # Adaptation health (`SqsAdaptiveController.adaptation_summary`): the excitation Gram is taken
 # over windows of PE_WINDOW_S, Theta_hat is sampled every SNAPSHOT_S for its drift, and a
@@ -49,11 +49,14 @@ class ControllerOutput:
     commands, thrust_n: 8 slots (zeros for uninstalled thrusters); thrust_n is what the
     saturated commands produce. tau_body: the requested body wrench (N, N m).
     tau_r, tau_ff, tau_fb, tau_theta, tau_breve: the law's terms in acceleration units
-    (tau_breve = J M0^-1 tau). theta_hat: the estimate used in this step's tau_theta.
+    (tau_breve = J M0^-1 tau); tau_theta includes the restoring term Y_B delta_B_hat.
+    theta_hat: the estimate of the 18 hydrodynamic derivatives used in this step's tau_theta
+    (delta_B_hat is `restoring_hat`).
     v1 = xi_err^T W^-1 xi_err. n_saturated: commands clipped to [-1, 1].
     tau_disturbance: Y_d d_hat (zeros without disturbance adaptation); disturbance_hat: the
     disturbance estimate used, [f_NED (N); m_body (N m)]; n_at_bound: estimates on a face of
-    their box after this step's update.
+    their box after this step's update; restoring_hat: the buoyancy-error estimate delta_B_hat
+    used in this step's tau_theta (N; 0 without restoring adaptation).
     """
 
     t_s: float
@@ -74,6 +77,7 @@ class ControllerOutput:
     tau_disturbance: np.ndarray
     disturbance_hat: np.ndarray
     n_at_bound: int
+    restoring_hat: float = 0.0
 
     @property
     def saturated(self) -> bool:
@@ -111,6 +115,13 @@ class SqsAdaptiveController:
     neither the box nor the freeze is needed for convergence from large errors; both stay as
     guards.
 
+    restoring_adaptation (default True) with restoring_gain Gamma_B (default None: the mean
+    of diag(Gamma), Gamma itself for a scalar gain): also estimates the buoyancy error
+    delta_B = B - B0 as one more vehicle parameter (`regressor.restoring_regressor`, Fossen
+    Eq. 4.6, the centre of buoyancy the nominal vehicle's), in the box 0 <= B <= c B0 of the
+    same prior when theta_bound_factor is finite. Adapted by Gamma like Theta, so Gamma = 0 is
+    still the fixed-gain law.
+
     disturbance_adaptation (default False) with disturbance_gain k_d (1/s^2, default 30):
     also estimates a constant force in NED and moment in body axes
     (`regressor.disturbance_regressor`), gain Gamma_d = k_d diag(M0)^2 (so k_d is the same
@@ -138,6 +149,8 @@ class SqsAdaptiveController:
         e_modification: float = 1e-4,
         disturbance_adaptation: bool = False,
         disturbance_gain: float = 30.0,
+        restoring_adaptation: bool = True,
+        restoring_gain: float | None = None,
     ) -> None:
         if not design.matches(nominal):
             raise ConfigError(
@@ -154,10 +167,11 @@ class SqsAdaptiveController:
         self.trajectory = trajectory
         self.layout = layout
         if theta_bound_factor is None or theta_bound_factor == math.inf:
-            lower = upper = None
+            lower = upper = b_lower = b_upper = None
         else:
             try:
                 lower, upper = theta_box(nominal, theta_bound_factor)
+                b_lower, b_upper = restoring_box(nominal, theta_bound_factor)
             except (TypeError, ValueError):
                 raise ConfigError(
                     f"controller: 'theta_bound_factor' must be a number >= 1 (or None / inf for "
@@ -175,6 +189,16 @@ class SqsAdaptiveController:
         if self.disturbance_adaptation:
             d_gain = self.disturbance_gain * np.diag(self.model.mass) ** 2
             d_lower, d_upper = disturbance_box(nominal, self._installed)
+        self.restoring_adaptation = bool(restoring_adaptation)
+        b_gain = None
+        if self.restoring_adaptation:
+            if restoring_gain is None:  # Gamma_B: the mean of diag(Gamma), as LawSettings checks it
+                b_gain = float(np.mean(LawSettings(gamma=design.gamma, adaptation_gain=adaptation_gain,
+                                                   dt_s=dt_s).adaptation_gain))
+            elif isinstance(restoring_gain, (int, float)) and math.isfinite(restoring_gain) and restoring_gain >= 0:
+                b_gain = float(restoring_gain)
+            else:
+                raise ConfigError(f"controller: the restoring gain must be a number >= 0, got {restoring_gain!r}")
         self._theta_scale = theta_scale(nominal)
         self.settings = LawSettings(
             gamma=design.gamma, adaptation_gain=adaptation_gain, dt_s=dt_s,
@@ -182,6 +206,9 @@ class SqsAdaptiveController:
             update=adaptation_update, e_modification=e_modification,
             leakage_scale=self._theta_scale, disturbance_gain=d_gain,
             disturbance_lower=d_lower, disturbance_upper=d_upper,
+            restoring_gain=b_gain, buoyancy_centre_m=nominal.r_b_m, restoring_scale=nominal.buoyancy_n,
+            restoring_lower=b_lower if b_gain is not None else None,
+            restoring_upper=b_upper if b_gain is not None else None,
         )
         initial = LawState.initial(theta_hat0)
         if lower is not None and (np.any(initial.theta_hat < lower)
@@ -203,7 +230,8 @@ class SqsAdaptiveController:
         """What this controller uses that the paper's law does not have (empty: the paper's)."""
         return beyond_paper(self.settings.update, self.settings.e_modification,
                             self.theta_bound_factor, self.freeze_adaptation_on_saturation,
-                            self.disturbance_gain if self.disturbance_adaptation else None)
+                            self.disturbance_gain if self.disturbance_adaptation else None,
+                            self.restoring_adaptation)
 
     @property
     def theta_box(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -220,15 +248,18 @@ class SqsAdaptiveController:
         self._steps = 0
         self._steps_at_bound = 0
         self._snapshots = [self._theta_hat0.copy()]
+        self._restoring_snapshots = [0.0]
         self._pe_last: np.ndarray | None = None  # eigenvalues of the last complete window
 
     @property
     def state(self) -> LawState:
-        """The law's state (theta_hat, nu_prev, disturbance_hat) as a `LawState` (a snapshot)."""
+        """The law's state (theta_hat, nu_prev, disturbance_hat, restoring_hat) as a `LawState`
+        (a snapshot)."""
         nu_prev = self._fast.nu_prev
         return LawState(theta_hat=np.array(self._fast.theta_hat),
                         nu_prev=None if nu_prev is None else np.array(nu_prev),
-                        disturbance_hat=np.array(self._fast.disturbance_hat))
+                        disturbance_hat=np.array(self._fast.disturbance_hat),
+                        restoring_hat=self._fast.restoring_hat)
 
     @state.setter
     def state(self, value: LawState) -> None:
@@ -241,7 +272,10 @@ class SqsAdaptiveController:
         d = np.asarray(value.disturbance_hat, dtype=float)
         if d.shape != (N_DISTURBANCE,):
             raise ConfigError(f"controller: disturbance_hat must have {N_DISTURBANCE} values")
-        self._fast.set_state(theta, nu_prev, d)
+        b = float(value.restoring_hat)
+        if not math.isfinite(b):
+            raise ConfigError("controller: restoring_hat must be finite")
+        self._fast.set_state(theta, nu_prev, d, b)
 
     @property
     def theta_hat(self) -> np.ndarray:
@@ -252,12 +286,19 @@ class SqsAdaptiveController:
         """[f_NED (N); m_body (N m)], or None without disturbance adaptation."""
         return np.array(self._fast.disturbance_hat) if self.disturbance_adaptation else None
 
+    @property
+    def restoring_hat(self) -> float | None:
+        """delta_B_hat, the buoyancy-error estimate (N, positive: more buoyant than the
+        nominal vehicle), or None without restoring adaptation."""
+        return self._fast.restoring_hat if self.restoring_adaptation else None
+
     def _record(self, n_at_bound: int) -> None:
         """The adaptation record after each step (both paths)."""
         self._steps += 1
         self._steps_at_bound += n_at_bound > 0
         if self._steps % self._snapshot_steps == 0:
             self._snapshots.append(self.theta_hat)
+            self._restoring_snapshots.append(self._fast.restoring_hat)
         if self._steps % self._window_steps == 0:
             window_s = self._window_steps * self.settings.dt_s
             self._pe_last = np.maximum(np.linalg.eigvalsh(self._fast.take_gram() / window_s), 0.0)
@@ -269,8 +310,11 @@ class SqsAdaptiveController:
         update, beyond_paper (what the paper's law does not have); steps, steps_at_bound
         (steps after which an estimate sat on a face of its box); theta_hat_norm_final and
         theta_hat_drift_final_third (|Theta_hat(end) - Theta_hat at 2/3 of the steps|: near
-        0 once the estimate has settled, growing when it drifts); disturbance_hat_final
-        (None without disturbance adaptation); excitation over the last complete window of
+        0 once the estimate has settled, growing when it drifts; both over the 18
+        hydrodynamic derivatives); restoring_hat_final and restoring_hat_drift_final_third
+        (delta_B_hat in N and its change over the final third, both None without restoring
+        adaptation); disturbance_hat_final (None without disturbance adaptation);
+        excitation over the last complete window of
         pe_window_s (or the steps so far if shorter): the eigenvalues of the mean of
         Ybar^T Ybar, Ybar = Y diag(|p0|) (the regressor of relative parameter errors, in
         (m/s^2)^2), as pe_lambda_min, pe_lambda_max and pe_excited_directions (how many have
@@ -279,12 +323,14 @@ class SqsAdaptiveController:
         theta = self.theta_hat
         k = int(round(2 * self._steps / 3 / self._snapshot_steps))
         then = self._snapshots[min(k, len(self._snapshots) - 1)]
+        restoring_then = self._restoring_snapshots[min(k, len(self._restoring_snapshots) - 1)]
         eig = self._pe_last
         if eig is None:
             gram = self._fast.gram
             elapsed = self._steps * self.settings.dt_s
             eig = np.maximum(np.linalg.eigvalsh(gram / elapsed), 0.0) if elapsed > 0 else np.zeros(N_THETA)
         disturbance = self.disturbance_hat
+        restoring = self.restoring_hat
         return {
             "theta_hat_final": [float(x) for x in theta],
             "adaptation": {
@@ -294,6 +340,8 @@ class SqsAdaptiveController:
                 "steps_at_bound": self._steps_at_bound,
                 "theta_hat_norm_final": float(np.linalg.norm(theta)),
                 "theta_hat_drift_final_third": float(np.linalg.norm(theta - then)),
+                "restoring_hat_final": restoring,
+                "restoring_hat_drift_final_third": None if restoring is None else abs(restoring - restoring_then),
                 "disturbance_hat_final": None if disturbance is None else [float(x) for x in disturbance],
                 "pe_window_s": self._window_steps * self.settings.dt_s,
                 "pe_lambda_min": float(eig[0]),
@@ -317,7 +365,8 @@ class SqsAdaptiveController:
             out[OUT_TAU_THETA:OUT_TAU_BREVE], out[OUT_TAU_BREVE:OUT_TAU_BODY],
             out[OUT_THETA_USED:OUT_V1], out[OUT_ETA_ERR:OUT_ETA_DOT_ERR],
             out[OUT_ETA_DOT_ERR:OUT_TAU_R], float(out[OUT_V1]), int(out[OUT_N_SATURATED]),
-            out[OUT_TAU_DIST:OUT_DIST_USED], out[OUT_DIST_USED:OUT_SIZE], n_at_bound,
+            out[OUT_TAU_DIST:OUT_DIST_USED], out[OUT_DIST_USED:OUT_RESTORING_USED], n_at_bound,
+            float(out[OUT_RESTORING_USED]),
         )
 
     def step_reference(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> ControllerOutput:
@@ -331,13 +380,16 @@ class SqsAdaptiveController:
                       self._allocation, self._installed)
         if act.n_saturated and self.freeze_adaptation_on_saturation:
             new_state = dataclasses.replace(new_state, theta_hat=theta_used,
-                                            disturbance_hat=state.disturbance_hat)
+                                            disturbance_hat=state.disturbance_hat,
+                                            restoring_hat=state.restoring_hat)
         self.state = new_state
         y_bar = terms.Y * self._theta_scale
         self._fast.add_gram(self.settings.dt_s * (y_bar.T @ y_bar))
         lower, upper = self.settings.estimate_box()
-        estimate = np.concatenate([new_state.theta_hat, new_state.disturbance_hat]) \
-            if self.settings.estimates_disturbance else new_state.theta_hat
+        estimate = np.concatenate(
+            [new_state.theta_hat]
+            + ([np.array([new_state.restoring_hat])] if self.settings.estimates_restoring else [])
+            + ([new_state.disturbance_hat] if self.settings.estimates_disturbance else []))
         n_at_bound = count_at_bound(estimate, lower, upper)
         self._record(n_at_bound)
         return ControllerOutput(
@@ -359,6 +411,7 @@ class SqsAdaptiveController:
             tau_disturbance=terms.tau_disturbance,
             disturbance_hat=state.disturbance_hat.copy(),
             n_at_bound=n_at_bound,
+            restoring_hat=state.restoring_hat,
         )
 
 
@@ -377,14 +430,14 @@ def controller_from_config(
 ) -> SqsAdaptiveController:
     """The controller for an existing design, with every setting of `config` (gain, period,
     layout, acceleration source, update, e-modification, projection, freeze on saturation,
-    disturbance adaptation)."""
+    restoring and disturbance adaptation)."""
     return SqsAdaptiveController(
         design, nominal, layout=config.layout, adaptation_gain=config.gamma_vector(),
         dt_s=config.dt_s, trajectory=trajectory, acceleration_source=config.acceleration_source,
         freeze_adaptation_on_saturation=config.freeze_adaptation_on_saturation,
         theta_bound_factor=config.theta_bound_factor, adaptation_update=config.adaptation_update,
         e_modification=config.e_modification, disturbance_adaptation=config.disturbance_adaptation,
-        disturbance_gain=config.disturbance_gain,
+        disturbance_gain=config.disturbance_gain, restoring_adaptation=config.restoring_adaptation,
     )
 
 

@@ -31,6 +31,9 @@ Keys of the table (all optional; defaults in brackets):
                           true: also estimate a constant force (NED) and moment (body) on
                           the vehicle, beyond the paper (see `regressor`)          [false]
     disturbance_gain      k_d >= 0 (1/s^2): Gamma_d = k_d diag(M0)^2                [30.0]
+    restoring_adaptation  true: also estimate the buoyancy error delta_B = B - B0 (N), one
+                          more parameter beside Theta, adapted by the mean of the 18 gains;
+                          beyond the paper, which takes g(eta) as known (see `regressor`)  [true]
 
 Every error is a ConfigError naming the key.
 """
@@ -85,6 +88,7 @@ class ControllerConfig:
     freeze_adaptation_on_saturation: bool = True
     disturbance_adaptation: bool = False
     disturbance_gain: float = 30.0
+    restoring_adaptation: bool = True
     origin: str = dataclasses.field(default="controller", compare=False)
 
     def __post_init__(self) -> None:
@@ -117,7 +121,7 @@ class ControllerConfig:
                 f"got {bound!r}"
             )
         object.__setattr__(self, "theta_bound_factor", float(bound))
-        for key in ("freeze_adaptation_on_saturation", "disturbance_adaptation"):
+        for key in ("freeze_adaptation_on_saturation", "disturbance_adaptation", "restoring_adaptation"):
             if not isinstance(getattr(self, key), bool):
                 raise ConfigError(f"{o}: '{key}' must be true or false, got {getattr(self, key)!r}")
         if self.adaptation_update not in ADAPTATION_UPDATES:
@@ -162,11 +166,12 @@ class ControllerConfig:
         """What these settings add to the paper's law (empty: the paper's law)."""
         return beyond_paper(self.adaptation_update, self.e_modification, self.theta_bound_factor,
                             self.freeze_adaptation_on_saturation,
-                            self.disturbance_gain if self.disturbance_adaptation else None)
+                            self.disturbance_gain if self.disturbance_adaptation else None,
+                            self.restoring_adaptation)
 
 
 def beyond_paper(update: str, e_modification: float, theta_bound_factor: float | None,
-                 freeze: bool, disturbance_gain: float | None) -> list[str]:
+                 freeze: bool, disturbance_gain: float | None, restoring: bool = False) -> list[str]:
     """Short labels of the additions to the paper's law, for figure titles and summary.json."""
     labels = []
     if update != "euler":
@@ -177,6 +182,8 @@ def beyond_paper(update: str, e_modification: float, theta_bound_factor: float |
         labels.append(f"projection c = {theta_bound_factor:g}")
     if freeze:
         labels.append("freeze on saturation")
+    if restoring:
+        labels.append("buoyancy adaptation")
     if disturbance_gain is not None:
         labels.append(f"disturbance adaptation k_d = {disturbance_gain:g}")
     return labels

@@ -7,7 +7,8 @@ evaluates the same equations in c_law/sqs_law.c, reordered for speed only:
 - constant data is laid out once in an `SqsLaw` struct: M0, M0^-1, the allocation, the
   design's per-interval data (xi_r, eta_ddot_r, tau_r, [A21 A22]) and W^-1;
 - J, J^-1 and J_dot nu come from one set of sines and cosines;
-- Y = (J M0^-1) [Phi, Phi_d] is formed once (6 x 18, or 24 with the disturbance) and serves
+- Y = (J M0^-1) [Phi, phi_B, Phi_d] is formed once (6 x 18, 19 with the restoring
+  parameter, 25 with the disturbance) and serves
   tau_Theta, the update (its normalization N = I + alpha Y Gamma Y^T, 6 x 6, by Cholesky) and
   the excitation Gram sum dt Ybar^T Ybar that `SqsAdaptiveController` reads per window.
 
@@ -31,7 +32,7 @@ from .offline_design import INTERVAL_TOLERANCE, Design
 from ..errors import NonFiniteError
 from .law import NON_FINITE_ESTIMATE, LawSettings, non_finite_state_error
 from .model import NominalModel
-from .regressor import N_DISTURBANCE, N_THETA
+from .regressor import N_DISTURBANCE, N_RESTORING, N_THETA
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 
@@ -39,8 +40,11 @@ _double_p = ctypes.POINTER(ctypes.c_double)
 OUT_ETA_ERR, OUT_ETA_DOT_ERR, OUT_TAU_R, OUT_TAU_FF, OUT_TAU_FB = 0, 6, 12, 18, 24
 OUT_TAU_THETA, OUT_TAU_BREVE, OUT_TAU_BODY, OUT_COMMANDS, OUT_THRUST = 30, 36, 42, 48, 56
 OUT_THETA_USED, OUT_V1, OUT_N_SATURATED, OUT_INTERVAL, OUT_N_AT_BOUND = 64, 82, 83, 84, 85
-OUT_TAU_DIST, OUT_DIST_USED, OUT_SIZE = 86, 92, 98
-N_EST = N_THETA + N_DISTURBANCE
+OUT_TAU_DIST, OUT_DIST_USED, OUT_RESTORING_USED, OUT_SIZE = 86, 92, 98, 99
+# The estimates' slots (sqs_law.h): Theta (18), delta_B (1), d (6).
+I_RESTORING = N_THETA
+I_DISTURBANCE = N_THETA + N_RESTORING
+N_EST = I_DISTURBANCE + N_DISTURBANCE
 _SINGULAR_PITCH = 1      # the statuses of sqs_law_step (sqs_law.h)
 _NON_FINITE_STATE = 2
 _NON_FINITE_ESTIMATE = 3
@@ -57,6 +61,7 @@ class SqsLaw(ctypes.Structure):
         ("projects", ctypes.c_int),
         ("freeze_on_saturation", ctypes.c_int),
         ("n_estimates", ctypes.c_int),
+        ("restoring", ctypes.c_int),
         ("t0_s", ctypes.c_double),
         ("spacing_s", ctypes.c_double),
         ("interval_tolerance", ctypes.c_double),
@@ -68,6 +73,7 @@ class SqsLaw(ctypes.Structure):
         ("omega_max_rad_s", ctypes.c_double),
         ("c_th_n_s2", ctypes.c_double),
         ("max_thrust_n", ctypes.c_double),
+        ("r_b", ctypes.c_double * 3),
         ("mass", ctypes.c_double * 36),
         ("mass_inv", ctypes.c_double * 36),
         ("alloc", ctypes.c_double * (N_THRUSTER_SLOTS * 6)),
@@ -113,6 +119,20 @@ def _fill(array, values) -> None:
     array[: len(flat)] = flat
 
 
+def _slots(values: np.ndarray, settings: LawSettings, unused: float) -> np.ndarray:
+    """A vector over the stacked estimates of `settings` laid out in the C slots (N_EST),
+    `unused` in the slots of estimates the law does not make."""
+    out = np.full(N_EST, unused)
+    out[:N_THETA] = values[:N_THETA]
+    k = N_THETA
+    if settings.estimates_restoring:
+        out[I_RESTORING] = values[k]
+        k += N_RESTORING
+    if settings.estimates_disturbance:
+        out[I_DISTURBANCE:] = values[k:k + N_DISTURBANCE]
+    return out
+
+
 class FastLaw:
     """The constant data laid out for C, the law's state, and one `step`."""
 
@@ -142,8 +162,10 @@ class FastLaw:
         lower, upper = settings.estimate_box()
         law.projects = lower is not None
         law.freeze_on_saturation = bool(freeze_on_saturation)
-        self.n_estimates = N_EST if settings.estimates_disturbance else N_THETA
+        self.n_estimates = (N_EST if settings.estimates_disturbance else
+                            I_DISTURBANCE if settings.estimates_restoring else N_THETA)
         law.n_estimates = self.n_estimates
+        law.restoring = settings.estimates_restoring
         law.t0_s = float(design.t_nominal_s[0])
         law.spacing_s = float(design.spacing_s)
         law.interval_tolerance = INTERVAL_TOLERANCE
@@ -155,14 +177,15 @@ class FastLaw:
         law.omega_max_rad_s = float(params.omega_max_rad_s)
         law.c_th_n_s2 = float(params.c_th_n_s2)
         law.max_thrust_n = float(params.max_thrust_n)
+        _fill(law.r_b, settings.buoyancy_centre_m)
         _fill(law.mass, model.mass)
         _fill(law.mass_inv, model.mass_inv)
         _fill(law.alloc, allocation)
-        _fill(law.gain, settings.estimate_gain())
-        _fill(law.leak_weight, settings.leakage_weights())
-        if lower is not None:
-            _fill(law.lower, lower)
-            _fill(law.upper, upper)
+        _fill(law.gain, _slots(settings.estimate_gain(), settings, 0.0))
+        _fill(law.leak_weight, _slots(settings.leakage_weights(), settings, 0.0))
+        if lower is not None:  # an unused slot is pinned at 0 (and not counted at a bound)
+            _fill(law.lower, _slots(lower, settings, 0.0))
+            _fill(law.upper, _slots(upper, settings, 0.0))
         _fill(law.pe_scale, pe_scale)
         _fill(law.w_inv, design.W_inv)
         for name in ("xi_r", "eta_ddot_r", "tau_r", "a2"):
@@ -188,7 +211,12 @@ class FastLaw:
     @property
     def disturbance_hat(self) -> list[float]:
         """The disturbance estimate (zeros when the law estimates none)."""
-        return list(self._state.theta_hat[N_THETA:N_EST])
+        return list(self._state.theta_hat[I_DISTURBANCE:N_EST])
+
+    @property
+    def restoring_hat(self) -> float:
+        """The buoyancy-error estimate delta_B_hat, N (0 when the law estimates none)."""
+        return float(self._state.theta_hat[I_RESTORING])
 
     @property
     def gram(self) -> np.ndarray:
@@ -210,11 +238,13 @@ class FastLaw:
     def nu_prev(self) -> list[float] | None:
         return list(self._state.nu_prev) if self._state.has_nu_prev else None
 
-    def set_state(self, theta_hat, nu_prev, disturbance_hat=None) -> None:
+    def set_state(self, theta_hat, nu_prev, disturbance_hat=None, restoring_hat=0.0) -> None:
         """theta_hat: 18 floats; nu_prev: 6 floats or None (no last nu); disturbance_hat: 6
-        floats (None: zeros). The excitation sum is kept."""
+        floats (None: zeros); restoring_hat: delta_B_hat (N; kept 0 when the law estimates
+        none). The excitation sum is kept."""
         d = [0.0] * N_DISTURBANCE if disturbance_hat is None else [float(x) for x in disturbance_hat]
-        self._state.theta_hat[:] = [float(x) for x in theta_hat] + d
+        b = float(restoring_hat) if self._law.restoring else 0.0
+        self._state.theta_hat[:] = [float(x) for x in theta_hat] + [b] + d
         self._state.has_nu_prev = nu_prev is not None
         self._state.nu_prev[:] = [0.0] * 6 if nu_prev is None else [float(x) for x in nu_prev]
 

@@ -9,10 +9,11 @@ wrapped, the helix's psi_r is not) and eta_dot_err = eta_dot_r - J(eta) nu:
     tau_ff     = delta eta_ddot_r - [A21_i A22_i] delta xi_r                  (Eq. 24)
                  (deltas = reference at t minus reference at t_i)
     tau_fb     = (gamma/2) B^T W^-1 xi_err = (gamma/2)(eta_err + eta_dot_err) (paper's W)
-    tau_Theta  = Y Theta_hat,  Y = J M0^-1 Phi                                (Eq. 44)
+    tau_Theta  = Y Theta_hat [+ Y_B delta_B_hat],  Y = J M0^-1 Phi            (Eq. 44)
     Theta_hat_dot = Gamma Y^T B^T W^-1 xi_err                                  (Eq. 42)
                  (stepped by Euler or normalized, with optional e-modification and
-                 projection onto a box of Theta, see below; tau_d: our disturbance term)
+                 projection onto a box of Theta, see below; delta_B_hat: our restoring
+                 parameter, tau_d: our disturbance term)
 
 Signs. The true vehicle is M0 nu_dot + n0 + Phi Theta = tau (see `regressor`), so
 eta_ddot = A2(xi) + tau_breve - Y Theta: adding +Y Theta_hat cancels the model error as
@@ -62,6 +63,13 @@ leakage is stepped implicitly (Theta_hat+ = (Theta_hat + increment) / (1 + dt Ga
 noise, whose correlation between the measured nu in Phi and in s otherwise drives the
 unexcited damping estimates (roll, pitch) towards negative damping.
 
+Restoring adaptation (our addition, off unless `restoring_gain` is given): the buoyancy
+error delta_B = B - B0 (N) is one more parameter of the vehicle, linear in the model through
+phi_B(eta) = dg/dB (`regressor.restoring_regressor`, Fossen Eq. 4.6). With Y_B = J M0^-1 phi_B
+it joins Theta in everything: tau_Theta = Y Theta_hat + Y_B delta_B_hat, the same Lyapunov
+cross term, hence the same update (stacked, one normalization N), its own gain Gamma_B, the
+e-modification with the weight 1 / B0^2 and a box 0 <= B <= c B0 from the same prior.
+
 Disturbance adaptation (our addition, off unless `disturbance_gain` is given): d = [f_NED;
 m_body] with Y_d = J M0^-1 Phi_d (`regressor.disturbance_regressor`) is estimated by the same
 update, stacked with Theta (one normalization N over both), gain Gamma_d, no leakage, and
@@ -105,7 +113,9 @@ from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from ..vehicle.thrusters import command_from_thrust, thrust_from_command
 from .offline_design import Design
 from .model import NominalModel
-from .regressor import N_DISTURBANCE, N_THETA, disturbance_regressor, regressor
+from .regressor import (
+    N_DISTURBANCE, N_RESTORING, N_THETA, disturbance_regressor, regressor, restoring_regressor,
+)
 
 ACCELERATION_SOURCES = ("reference", "measured")
 ADAPTATION_UPDATES = ("normalized", "euler")
@@ -146,8 +156,12 @@ class LawSettings:
     (None: no projection, the paper's law); update: "euler" (the paper's, the default here)
     or "normalized"; e_modification: nu_e >= 0 (m/s^2, 0: none) with leakage_scale (18: the
     a-priori size |p0_k| of each Theta_k, Sigma = diag(1 / scale^2); default ones);
+    restoring_gain: Gamma_B of the buoyancy error delta_B, or None for no restoring estimate,
+    with buoyancy_centre_m (r_b, 3; default the CO), restoring_scale (|B0|: Sigma = 1 /
+    B0^2) and its box restoring_lower, restoring_upper (floats, or None);
     disturbance_gain: diag(Gamma_d) (6), or None for no disturbance estimate, with its box
-    disturbance_lower, disturbance_upper (6 each, or None)."""
+    disturbance_lower, disturbance_upper (6 each, or None). The estimates are stacked in this
+    order: Theta (18), delta_B (1, if estimated), d (6, if estimated)."""
 
     gamma: float
     adaptation_gain: np.ndarray
@@ -161,6 +175,11 @@ class LawSettings:
     disturbance_gain: np.ndarray | None = None
     disturbance_lower: np.ndarray | None = None
     disturbance_upper: np.ndarray | None = None
+    restoring_gain: float | None = None
+    buoyancy_centre_m: np.ndarray | None = None
+    restoring_scale: float = 1.0
+    restoring_lower: float | None = None
+    restoring_upper: float | None = None
 
     def __post_init__(self) -> None:
         gain = _vector(self.adaptation_gain, N_THETA, "adaptation_gain")
@@ -199,6 +218,23 @@ class LawSettings:
         d_lower, d_upper = _box(self.disturbance_lower, self.disturbance_upper, N_DISTURBANCE, "disturbance")
         object.__setattr__(self, "disturbance_lower", d_lower)
         object.__setattr__(self, "disturbance_upper", d_upper)
+        if self.restoring_gain is not None:
+            b_gain = float(self.restoring_gain)
+            if not (math.isfinite(b_gain) and b_gain >= 0):
+                raise ConfigError("controller: the restoring gain must be >= 0")
+            object.__setattr__(self, "restoring_gain", b_gain)
+        r_b = _vector(np.zeros(3) if self.buoyancy_centre_m is None else self.buoyancy_centre_m, 3,
+                      "buoyancy_centre_m")
+        if not np.all(np.isfinite(r_b)):
+            raise ConfigError("controller: the centre of buoyancy must be finite")
+        object.__setattr__(self, "buoyancy_centre_m", r_b)
+        if not (math.isfinite(self.restoring_scale) and self.restoring_scale > 0):
+            raise ConfigError("controller: the restoring scale must be positive")
+        b_lower, b_upper = _box(None if self.restoring_lower is None else [self.restoring_lower],
+                                None if self.restoring_upper is None else [self.restoring_upper],
+                                N_RESTORING, "restoring")
+        object.__setattr__(self, "restoring_lower", None if b_lower is None else float(b_lower[0]))
+        object.__setattr__(self, "restoring_upper", None if b_upper is None else float(b_upper[0]))
 
     @property
     def projects(self) -> bool:
@@ -210,64 +246,78 @@ class LawSettings:
         return self.disturbance_gain is not None
 
     @property
+    def estimates_restoring(self) -> bool:
+        return self.restoring_gain is not None
+
+    @property
     def normalization(self) -> float:
         """alpha of N = I + alpha Y Gamma Y^T: (4 / gamma)^2 for "normalized", 0 for "euler"."""
         return (NORMALIZATION_RATIO / self.gamma) ** 2 if self.update == "normalized" else 0.0
 
+    def _groups(self) -> list[tuple[int, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray]]:
+        """(size, gain, lower, upper, leakage weight) of each estimated group, in stack order."""
+        groups = [(N_THETA, self.adaptation_gain, self.theta_lower, self.theta_upper,
+                   1.0 / self.leakage_scale**2)]
+        if self.estimates_restoring:
+            box = (None, None) if self.restoring_lower is None else \
+                (np.array([self.restoring_lower]), np.array([self.restoring_upper]))
+            groups.append((N_RESTORING, np.array([self.restoring_gain]), *box,
+                           np.array([1.0 / self.restoring_scale**2])))
+        if self.estimates_disturbance:
+            groups.append((N_DISTURBANCE, self.disturbance_gain, self.disturbance_lower,
+                           self.disturbance_upper, np.zeros(N_DISTURBANCE)))
+        return groups
+
     def estimate_gain(self) -> np.ndarray:
-        """diag(Gamma) of every estimate: Theta's 18, then the disturbance's 6 if estimated."""
-        if not self.estimates_disturbance:
-            return self.adaptation_gain
-        return np.concatenate([self.adaptation_gain, self.disturbance_gain])
+        """diag(Gamma) of every estimate: Theta's 18, then Gamma_B and the disturbance's 6 if
+        estimated."""
+        return np.concatenate([g[1] for g in self._groups()])
 
     def leakage_weights(self) -> np.ndarray:
-        """Sigma of the e-modification for every estimate (0 for the disturbance's)."""
-        weights = 1.0 / self.leakage_scale**2
-        if self.estimates_disturbance:
-            weights = np.concatenate([weights, np.zeros(N_DISTURBANCE)])
-        return weights
+        """Sigma of the e-modification for every estimate (1 / B0^2 for delta_B, 0 for the
+        disturbance's)."""
+        return np.concatenate([g[4] for g in self._groups()])
 
     def estimate_box(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         """(lower, upper) of every estimate (-inf / inf where unbounded), or (None, None)."""
-        lower, upper = self.theta_lower, self.theta_upper
-        if not self.estimates_disturbance:
-            return lower, upper
-        if lower is None and self.disturbance_lower is None:
+        groups = self._groups()
+        if all(g[2] is None for g in groups):
             return None, None
-        inf = np.full(N_THETA, np.inf)
-        d_inf = np.full(N_DISTURBANCE, np.inf)
-        return (np.concatenate([-inf if lower is None else lower,
-                                -d_inf if self.disturbance_lower is None else self.disturbance_lower]),
-                np.concatenate([inf if upper is None else upper,
-                                d_inf if self.disturbance_upper is None else self.disturbance_upper]))
+        return (np.concatenate([np.full(g[0], -np.inf) if g[2] is None else g[2] for g in groups]),
+                np.concatenate([np.full(g[0], np.inf) if g[3] is None else g[3] for g in groups]))
 
 
 @dataclasses.dataclass(frozen=True)
 class LawState:
     """theta_hat (18): the parameter-error estimate; nu_prev: last nu (for 'measured');
     disturbance_hat (6): the disturbance estimate [f_NED (N); m_body (N m)] (zeros when the
-    law estimates none)."""
+    law estimates none); restoring_hat: the buoyancy-error estimate delta_B_hat (N; 0 when
+    the law estimates none)."""
 
     theta_hat: np.ndarray
     nu_prev: np.ndarray | None = None
     disturbance_hat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_DISTURBANCE))
+    restoring_hat: float = 0.0
 
     @classmethod
     def initial(cls, theta_hat: np.ndarray | None = None,
-                disturbance_hat: np.ndarray | None = None) -> "LawState":
+                disturbance_hat: np.ndarray | None = None, restoring_hat: float = 0.0) -> "LawState":
         th = np.zeros(N_THETA) if theta_hat is None else np.array(theta_hat, dtype=float)
         if th.shape != (N_THETA,):
             raise ConfigError(f"controller: initial theta_hat must have {N_THETA} values")
         d = np.zeros(N_DISTURBANCE) if disturbance_hat is None else np.array(disturbance_hat, dtype=float)
         if d.shape != (N_DISTURBANCE,):
             raise ConfigError(f"controller: initial disturbance_hat must have {N_DISTURBANCE} values")
-        return cls(theta_hat=th, disturbance_hat=d)
+        if not math.isfinite(restoring_hat):
+            raise ConfigError("controller: the initial restoring estimate must be finite")
+        return cls(theta_hat=th, disturbance_hat=d, restoring_hat=float(restoring_hat))
 
 
 @dataclasses.dataclass(frozen=True)
 class LawTerms:
     """Every term of one evaluation of the law (accelerations in tau_breve units), and the
-    regressor Y = J M0^-1 Phi (6 x 18) it used."""
+    regressor Y = J M0^-1 Phi (6 x 18) it used; tau_theta includes the restoring term
+    Y_B delta_B_hat, whose column Y_B (6) is Y_restoring (None without restoring adaptation)."""
 
     interval: int
     eta_err: np.ndarray
@@ -280,6 +330,7 @@ class LawTerms:
     v1: float
     tau_disturbance: np.ndarray
     Y: np.ndarray
+    Y_restoring: np.ndarray | None = None
 
 
 def tracking_errors(
@@ -400,17 +451,25 @@ def law_step(
         nu_dot = (nu - state.nu_prev) / settings.dt_s
     else:
         nu_dot = J_inv @ (eta_ddot_r - jacobian_derivative(eta, nu) @ nu)
-    Y = (J @ model.mass_inv) @ regressor(nu, nu_dot)
+    J_M0_inv = J @ model.mass_inv
+    Y = J_M0_inv @ regressor(nu, nu_dot)
     tau_theta = Y @ state.theta_hat  # Eq. 44
+    columns, estimates = [Y], [state.theta_hat]
+    Y_B = None
+    if settings.estimates_restoring:  # the buoyancy error, one more parameter of Theta
+        Y_B = J_M0_inv @ restoring_regressor(eta, settings.buoyancy_centre_m)
+        tau_theta = tau_theta + Y_B * state.restoring_hat
+        columns.append(Y_B[:, None])
+        estimates.append(np.array([state.restoring_hat]))
     if settings.estimates_disturbance:
-        Y_d = (J @ model.mass_inv) @ disturbance_regressor(eta)
+        Y_d = J_M0_inv @ disturbance_regressor(eta)
         tau_d = Y_d @ state.disturbance_hat
-        Y_all = np.hstack([Y, Y_d])
-        estimate = np.concatenate([state.theta_hat, state.disturbance_hat])
+        columns.append(Y_d)
+        estimates.append(state.disturbance_hat)
     else:
         tau_d = np.zeros(6)
-        Y_all = Y
-        estimate = state.theta_hat
+    Y_all = np.hstack(columns)
+    estimate = np.concatenate(estimates)
     tau_breve = tau_r + tau_ff + tau_fb + tau_theta + tau_d
 
     xi_err = np.concatenate([eta_err, eta_dot_err])
@@ -425,14 +484,17 @@ def law_step(
     )
     if not np.isfinite(estimate).all():
         raise NonFiniteError(NON_FINITE_ESTIMATE.format(t_s=t_s))
+    n_b = N_RESTORING if settings.estimates_restoring else 0
     new_state = LawState(
         theta_hat=estimate[:N_THETA],
         nu_prev=nu.copy(),
-        disturbance_hat=estimate[N_THETA:] if settings.estimates_disturbance else np.zeros(N_DISTURBANCE),
+        disturbance_hat=estimate[N_THETA + n_b:] if settings.estimates_disturbance else np.zeros(N_DISTURBANCE),
+        restoring_hat=float(estimate[N_THETA]) if n_b else 0.0,
     )
     terms = LawTerms(
         interval=i, eta_err=eta_err, eta_dot_err=eta_dot_err, tau_r=tau_r.copy(), tau_ff=tau_ff,
         tau_fb=tau_fb, tau_theta=tau_theta, tau_breve=tau_breve, v1=v1, tau_disturbance=tau_d, Y=Y,
+        Y_restoring=Y_B,
     )
     return terms, new_state
 

@@ -11,9 +11,31 @@ With M_A = -diag(added mass) (Fossen Eq. 6.88), C_A(nu) its skew-symmetric Corio
     (M - M0) nu_dot + (C_A - C_A0)(nu) nu + (D - D0)(nu) nu = Phi(nu, nu_dot) Theta,
 
 so that the true vehicle M nu_dot + n(eta, nu) = tau reads M0 nu_dot + n0 + Phi Theta = tau.
-Rigid-body and restoring terms are assumed known, so Phi does not depend on eta (no current).
+The rigid-body terms are assumed known, so Phi does not depend on eta (no current); the
+weight and the geometry of the restoring terms too, the buoyancy below.
 For diagonal M_A = diag(m), C_A(nu) nu = [omega x (m_v . v); v x (m_v . v) + omega x (m_w . omega)]:
 column k of d(C_A nu)/dm is v_k [S(omega) e_k; S(v) e_k] (k < 3) or omega_j [0; S(omega) e_j].
+
+Restoring (our addition, not in the paper; `[controller] restoring_adaptation`, on by default).
+The paper takes g(eta) as known. The buoyancy B is a vehicle parameter as uncertain as the
+hydrodynamic derivatives (a payload, a foam block, fresh against salt water change it by
+per cents), and g(eta) is linear in it. With the weight W at r_g and the buoyancy at r_b
+(Fossen Eq. 4.6; the forces are constant in NED, f_W = W e_z, f_B = -B e_z with z down),
+
+    g(eta) = -[R^T (f_W + f_B); r_g x R^T f_W + r_b x R^T f_B],   R^T e_z = [-s_th, c_th s_phi, c_th c_phi],
+
+so with delta_B = B - B0 (N), the true minus the nominal buoyancy,
+
+    g(eta) = g0(eta) + phi_B(eta) delta_B,   phi_B = dg/dB = [k; r_b x k],  k = R^T e_z,
+
+componentwise phi_B = [-s_th, c_th s_phi, c_th c_phi, y_b c_th c_phi - z_b c_th s_phi,
+-z_b s_th - x_b c_th c_phi, x_b c_th s_phi + y_b s_th]. The centre of buoyancy r_b is the
+nominal vehicle's (the geometry is known; only the size of B is not). The true vehicle then
+reads M0 nu_dot + n0 + Phi Theta + phi_B delta_B = tau: one more column of the regressor,
+and the law estimates delta_B with Y_B = J M0^-1 phi_B as it estimates Theta (see `law`).
+It depends on the attitude alone and never vanishes (|k| = 1), so unlike most directions of
+Theta it is excited on any trajectory; on the helix's steady climb it is nearly collinear
+with the heave damping (both a constant heave force), so the two share what they hold.
 
 Disturbance (our addition, not in the paper; `[controller] disturbance_adaptation`). A
 constant force f in NED (N) and a constant moment m in the body frame (N m) act on the
@@ -37,6 +59,7 @@ import numpy as np
 from ..vehicle.kinematics import rotation_body_to_ned
 
 N_THETA = 18
+N_RESTORING = 1
 N_DISTURBANCE = 6
 _DIAG = np.arange(6)
 
@@ -59,6 +82,29 @@ def regressor(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
     Phi[_DIAG, _DIAG + 6] = -nu
     Phi[_DIAG, _DIAG + 12] = -np.abs(nu) * nu
     return Phi
+
+
+def restoring_regressor(eta: np.ndarray, r_b: np.ndarray) -> np.ndarray:
+    """phi_B(eta) (6) = dg/dB of Fossen Eq. 4.6: [k; r_b x k], k = R(eta)^T e_z (the unit
+    downward NED axis in body axes; the buoyancy force -B e_z acts at r_b)."""
+    cphi, sphi = math.cos(eta[3]), math.sin(eta[3])
+    cth, sth = math.cos(eta[4]), math.sin(eta[4])
+    k = np.array([-sth, cth * sphi, cth * cphi])
+    return np.concatenate([k, np.cross(np.asarray(r_b, dtype=float), k)])
+
+
+def restoring_error(true_params, nominal_params) -> float:
+    """delta_B = B - B0 (N), the restoring parameter the adaptation estimates."""
+    return float(true_params.buoyancy_n - nominal_params.buoyancy_n)
+
+
+def restoring_box(nominal_params, bound_factor: float) -> tuple[float, float]:
+    """(lower, upper) of delta_B by `theta_box`'s prior applied to B: 0 <= B <= c B0."""
+    c = float(bound_factor)
+    if not c >= 1.0 or math.isinf(c):
+        raise ValueError(f"restoring box: bound factor must be finite and >= 1, got {bound_factor!r}")
+    b0 = float(nominal_params.buoyancy_n)
+    return -b0, (c - 1.0) * b0
 
 
 def disturbance_regressor(eta: np.ndarray) -> np.ndarray:

@@ -254,7 +254,8 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
         reference_acceleration(&k, nu, eta_dot, eta_ddot_r, nu_dot);
     }
 
-    /* Y = (J M0^-1) [Phi, Phi_d]: 6 x n_estimates, row-major with stride SQS_N_EST (law.py). */
+    /* Y = (J M0^-1) [Phi, phi_B, Phi_d]: 6 x n_estimates, row-major with stride SQS_N_EST
+     * (law.py); phi_B = dg/dB = [k; r_b x k], k = R^T e_z (Fossen Eq. 4.6, regressor.py). */
     double jm[36];  /* J M0^-1 */
     {
         const double *r = k.r;
@@ -275,30 +276,48 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
     regressor_matrix(nu, nu_dot, phi);
     int n_est = law->n_estimates;
     double y_mat[6 * SQS_N_EST];
+    double phi_b[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    if (law->restoring) {
+        const double *r = k.r, *rb = law->r_b;
+        double kz[3] = {r[6], r[7], r[8]};  /* R^T e_z: R's third row */
+        phi_b[0] = kz[0];
+        phi_b[1] = kz[1];
+        phi_b[2] = kz[2];
+        phi_b[3] = rb[1] * kz[2] - rb[2] * kz[1];
+        phi_b[4] = rb[2] * kz[0] - rb[0] * kz[2];
+        phi_b[5] = rb[0] * kz[1] - rb[1] * kz[0];
+    }
     for (int i = 0; i < 6; ++i) {
         for (int j = 0; j < SQS_N_THETA; ++j) {
             double t = 0.0;
             for (int m = 0; m < 6; ++m) t += jm[6 * i + m] * phi[SQS_N_THETA * m + j];
             y_mat[SQS_N_EST * i + j] = t;
         }
-        if (n_est > SQS_N_THETA) {  /* Phi_d = -blockdiag(R^T, I3) */
+        if (n_est > SQS_I_RESTORING) {  /* zero when the restoring slot is unused */
+            double t = 0.0;
+            for (int m = 0; m < 6; ++m) t += jm[6 * i + m] * phi_b[m];
+            y_mat[SQS_N_EST * i + SQS_I_RESTORING] = t;
+        }
+        if (n_est > SQS_I_DISTURBANCE) {  /* Phi_d = -blockdiag(R^T, I3) */
             const double *r = k.r;
             for (int j = 0; j < 3; ++j) {
                 double t = 0.0;
                 for (int m = 0; m < 3; ++m) t += jm[6 * i + m] * (-r[3 * j + m]);
-                y_mat[SQS_N_EST * i + SQS_N_THETA + j] = t;
-                y_mat[SQS_N_EST * i + SQS_N_THETA + 3 + j] = -jm[6 * i + 3 + j];
+                y_mat[SQS_N_EST * i + SQS_I_DISTURBANCE + j] = t;
+                y_mat[SQS_N_EST * i + SQS_I_DISTURBANCE + 3 + j] = -jm[6 * i + 3 + j];
             }
         }
     }
 
-    /* tau_Theta = Y Theta_hat (Eq. 44); tau_d = Y_d d_hat (our disturbance term). */
+    /* tau_Theta = Y Theta_hat (Eq. 44) + Y_B delta_B_hat (our restoring parameter);
+     * tau_d = Y_d d_hat (our disturbance term). */
     const double *theta = state->theta_hat;
     double *tau_theta = out + SQS_OUT_TAU_THETA, *tau_dist = out + SQS_OUT_TAU_DIST;
     for (int i = 0; i < 6; ++i) {
         double t = 0.0, d = 0.0;
         for (int j = 0; j < SQS_N_THETA; ++j) t += y_mat[SQS_N_EST * i + j] * theta[j];
-        for (int j = SQS_N_THETA; j < n_est; ++j) d += y_mat[SQS_N_EST * i + j] * theta[j];
+        if (law->restoring) t += y_mat[SQS_N_EST * i + SQS_I_RESTORING] * theta[SQS_I_RESTORING];
+        for (int j = SQS_I_DISTURBANCE; j < n_est; ++j) d += y_mat[SQS_N_EST * i + j] * theta[j];
         tau_theta[i] = t;
         tau_dist[i] = d;
     }
@@ -316,8 +335,9 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
     for (int i = 0; i < 6; ++i) {
         out[SQS_OUT_ETA_ERR + i] = xi_err[i];
         out[SQS_OUT_ETA_DOT_ERR + i] = xi_err[6 + i];
-        out[SQS_OUT_DIST_USED + i] = n_est > SQS_N_THETA ? theta[SQS_N_THETA + i] : 0.0;
+        out[SQS_OUT_DIST_USED + i] = n_est > SQS_I_DISTURBANCE ? theta[SQS_I_DISTURBANCE + i] : 0.0;
     }
+    out[SQS_OUT_RESTORING_USED] = law->restoring ? theta[SQS_I_RESTORING] : 0.0;
     for (int i = 0; i < SQS_N_THETA; ++i) out[SQS_OUT_THETA_USED + i] = theta[i];
     out[SQS_OUT_V1] = v1;
     out[SQS_OUT_N_SATURATED] = (double)n_saturated;

@@ -7,8 +7,12 @@
 #define SQS_LAW_H
 
 #define SQS_N_THETA 18
+#define SQS_N_RESTORING 1
 #define SQS_N_DISTURBANCE 6
-#define SQS_N_EST (SQS_N_THETA + SQS_N_DISTURBANCE)  /* Theta_hat, then the disturbance d_hat */
+/* The estimates' slots: Theta_hat (18), the buoyancy error delta_B_hat, the disturbance d_hat. */
+#define SQS_I_RESTORING SQS_N_THETA
+#define SQS_I_DISTURBANCE (SQS_N_THETA + SQS_N_RESTORING)
+#define SQS_N_EST (SQS_I_DISTURBANCE + SQS_N_DISTURBANCE)
 #define SQS_N_SLOTS 8
 
 /* Offsets into the output vector of sqs_law_step (all doubles). */
@@ -18,7 +22,7 @@ enum {
     SQS_OUT_TAU_R = 12,        /* 6: the interval's nominal input (Eq. 20) */
     SQS_OUT_TAU_FF = 18,       /* 6: Eq. 24 */
     SQS_OUT_TAU_FB = 24,       /* 6: (gamma / 2) B^T W^-1 xi_err */
-    SQS_OUT_TAU_THETA = 30,    /* 6: Y Theta_hat (Eq. 44) */
+    SQS_OUT_TAU_THETA = 30,    /* 6: Y Theta_hat (Eq. 44), + Y_B delta_B_hat with the restoring estimate */
     SQS_OUT_TAU_BREVE = 36,    /* 6: the sum (Eq. 40) */
     SQS_OUT_TAU_BODY = 42,     /* 6: M0 J^-1 tau_breve, N and N m */
     SQS_OUT_COMMANDS = 48,     /* 8 slots, saturated to [-1, 1] */
@@ -30,7 +34,8 @@ enum {
     SQS_OUT_N_AT_BOUND = 85,   /* estimates on a face of their box after this step */
     SQS_OUT_TAU_DIST = 86,     /* 6: Y_d d_hat, the disturbance term (0 without) */
     SQS_OUT_DIST_USED = 92,    /* 6: the disturbance estimate this step used */
-    SQS_OUT_SIZE = 98
+    SQS_OUT_RESTORING_USED = 98, /* delta_B_hat this step used (0 without) */
+    SQS_OUT_SIZE = 99
 };
 
 /* A refused step leaves the state as it was (the outputs are then meaningless). */
@@ -43,17 +48,21 @@ typedef struct {
     int measured_acceleration;       /* 1: nu_dot from the last nu; 0: from the reference */
     int projects;                    /* 1: clip the estimates to [lower, upper] */
     int freeze_on_saturation;        /* 1: no update in a step with a saturated command */
-    int n_estimates;                 /* SQS_N_THETA, or SQS_N_EST with the disturbance */
+    int n_estimates;                 /* slots in use: SQS_N_THETA, SQS_I_DISTURBANCE (with the
+                                        restoring estimate) or SQS_N_EST (with the disturbance;
+                                        the restoring slot then has zero gain if unused) */
+    int restoring;                   /* 1: the buoyancy error is estimated (slot SQS_I_RESTORING) */
     double t0_s, spacing_s, interval_tolerance;
     double sin_pitch_margin;         /* |cos(theta)| below this is singular */
     double half_gamma, dt_s;
     double normalization;            /* alpha of N = I + alpha Y Gamma Y^T; 0: explicit Euler */
     double e_modification;           /* nu_e of the leakage nu_e |s| Gamma Sigma (0: none) */
     double omega_max_rad_s, c_th_n_s2, max_thrust_n;
+    double r_b[3];                   /* the nominal centre of buoyancy, body axes from the CO */
     double mass[36], mass_inv[36];   /* M0 and M0^-1, row-major */
     double alloc[SQS_N_SLOTS * 6];   /* n_installed x 6, row-major */
-    double gain[SQS_N_EST];          /* diag(Gamma), then diag(Gamma_d) */
-    double leak_weight[SQS_N_EST];   /* Sigma: 1 / scale^2, then 0 */
+    double gain[SQS_N_EST];          /* diag(Gamma), Gamma_B, then diag(Gamma_d) */
+    double leak_weight[SQS_N_EST];   /* Sigma: 1 / scale^2, 1 / B0^2, then 0 */
     double lower[SQS_N_EST], upper[SQS_N_EST];
     double pe_scale[SQS_N_THETA];    /* |p0_k|: the excitation Gram uses Y diag(pe_scale) */
     double w_inv[144];               /* W^-1, 12 x 12 row-major */
@@ -64,7 +73,7 @@ typedef struct {
 } SqsLaw;
 
 typedef struct {
-    double theta_hat[SQS_N_EST];     /* Theta_hat (18), then d_hat (6, unused without) */
+    double theta_hat[SQS_N_EST];     /* Theta_hat (18), delta_B_hat, d_hat (6); unused slots 0 */
     double nu_prev[6];
     int has_nu_prev;
     double gram[SQS_N_THETA * SQS_N_THETA];  /* sum of dt Ybar^T Ybar since Python reset it */
