@@ -9,6 +9,7 @@ BENCHMARKS = {
     "adaptation": "bench.adaptation",
     "controller": "bench.controller",
     "fmu": "bench.fmu",
+    "hil": "bench.hil",
     "master": "bench.master",
     "link": "bench.link",
     "sweep": "bench.sweep",

@@ -1,0 +1,104 @@
+"""python -m bench hil: the whole run per controller step, the way users start it, against
+the in-process run and fmpy's `simulate_fmu`, in the same run, alternating.
+
+Cases (150 s helix at 100 Hz unless --steps says otherwise; each a fresh process):
+  - fmpy `simulate_fmu` of our plant FMU, same 10 ms step, constant inputs (the floor);
+  - `sqs-cosim run --in-process` (plant FMU + SQS controller + result.csv, one process);
+  - `sqs-cosim run` (MAVLink lockstep: plant and controller processes, signed by default);
+  - `sqs-cosim run --no-signing` (the same, unsigned), for what signing costs.
+
+Each run's figure is the slope of its stepping loop's wall time (summary.json's
+`wall_time_s`) between a short and a long run, per controller step: start-up (imports, the
+offline design, process launch, the FMU's extraction) is not counted, nor a constant warm-up.
+Targets (issue #15): in-process at most 2.0x simulate_fmu; lockstep at most 2.0x in-process.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+STEP_S = 0.01
+SHORT_S = 10.0
+IN_PROCESS_TARGET = 2.0
+LOCKSTEP_TARGET = 2.0
+
+FMPY = "fmpy simulate_fmu (constant inputs)"
+IN_PROCESS = "sqs-cosim run --in-process"
+LOCKSTEP = "sqs-cosim run (MAVLink lockstep, signed)"
+UNSIGNED = "sqs-cosim run --no-signing"
+
+_FMPY_SCRIPT = """
+import sys, time
+from fmpy import simulate_fmu
+path, duration = sys.argv[1], float(sys.argv[2])
+commands = {f"thruster_cmd_{k}": 0.1 for k in range(1, 9)}
+start = time.perf_counter()
+simulate_fmu(path, stop_time=duration, step_size=0.01, output_interval=0.01, start_values=commands,
+             fmi_type="CoSimulation")
+print(time.perf_counter() - start)
+"""
+
+
+def _fmpy_loop_s(fmu: Path, duration_s: float) -> float:
+    """simulate_fmu's wall time in a fresh process (its extraction included; the slope removes it)."""
+    done = subprocess.run([sys.executable, "-c", _FMPY_SCRIPT, str(fmu), str(duration_s)],
+                          check=True, capture_output=True, text=True, timeout=600)
+    return float(done.stdout.strip().splitlines()[-1])
+
+
+def _run_loop_s(work: Path, duration_s: float, flags: list[str]) -> float:
+    """The stepping loop's wall time of one `sqs-cosim run`, as its summary.json says."""
+    out = work / "run"
+    shutil.rmtree(out, ignore_errors=True)
+    done = subprocess.run([sys.executable, "-m", "sqs_cosim", "run", "--duration", str(duration_s),
+                           "--no-plots", "--out", str(out), *flags], capture_output=True, text=True, timeout=600)
+    if done.returncode != 0:
+        raise RuntimeError(f"sqs-cosim run {' '.join(flags)} failed: {done.stderr.strip()[-400:]}")
+    summary = json.loads((out / "summary.json").read_text())
+    if not summary["complete"]:
+        raise RuntimeError(f"sqs-cosim run {' '.join(flags)} ended incomplete: {summary.get('reason')}")
+    return summary["wall_time_s"]
+
+
+def run(rounds: int, steps: int) -> int:
+    from sqs_cosim.plant.build import ensure_plant_fmu
+
+    rounds = min(rounds, 5)  # each case is a pair of fresh processes: 5 rounds take minutes
+    long_s = max(SHORT_S + 10.0, steps * STEP_S if steps != 5000 else 150.0)
+    fmu = ensure_plant_fmu(2)
+    work = Path(tempfile.mkdtemp(prefix="bench-hil-"))
+    cases = {
+        FMPY: lambda d: _fmpy_loop_s(fmu, d),
+        IN_PROCESS: lambda d: _run_loop_s(work, d, ["--in-process"]),
+        LOCKSTEP: lambda d: _run_loop_s(work, d, []),
+        UNSIGNED: lambda d: _run_loop_s(work, d, ["--no-signing"]),
+    }
+    slopes: dict[str, list[float]] = {name: [] for name in cases}
+    started = time.perf_counter()
+    try:
+        for _ in range(rounds):
+            for name, case in cases.items():
+                short, long = case(SHORT_S), case(long_s)
+                slopes[name].append((long - short) / ((long_s - SHORT_S) / STEP_S) * 1e6)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    us = {name: statistics.median(values) for name, values in slopes.items()}
+    print(f"bench hil: per 10 ms controller step, slope of the stepping loop between {SHORT_S:g} s and "
+          f"{long_s:g} s runs, median of {rounds} alternating rounds ({time.perf_counter() - started:.0f} s)")
+    for name, value in us.items():
+        print(f"  {name:<44} {value:8.2f} us/step   real-time factor {STEP_S * 1e6 / value:6.0f}")
+    in_process_ratio = us[IN_PROCESS] / us[FMPY]
+    lockstep_ratio = us[LOCKSTEP] / us[IN_PROCESS]
+    print(f"  in-process / simulate_fmu:  {in_process_ratio:5.2f}x   target at most {IN_PROCESS_TARGET}x: "
+          f"{'met' if in_process_ratio <= IN_PROCESS_TARGET else 'NOT met'}")
+    print(f"  lockstep / in-process:      {lockstep_ratio:5.2f}x   target at most {LOCKSTEP_TARGET}x: "
+          f"{'met' if lockstep_ratio <= LOCKSTEP_TARGET else 'NOT met'}")
+    print(f"  unsigned lockstep / in-process: {us[UNSIGNED] / us[IN_PROCESS]:5.2f}x (no target)")
+    return 0 if in_process_ratio <= IN_PROCESS_TARGET and lockstep_ratio <= LOCKSTEP_TARGET else 1
