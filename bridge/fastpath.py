@@ -22,7 +22,6 @@ Messages not listed for fast decoding go to the dialect's own `decode`.
 
 from __future__ import annotations
 
-import hashlib
 import operator
 import re
 import struct
@@ -236,7 +235,7 @@ class Packer:
         frame = head + _CRC.pack(checksum(head[1:], _BYTE[crc_extra]))
         if signer is not None:
             frame += _SIGN.pack(signer.link_id, signer.next_timestamp())[:7]
-            frame += hashlib.sha256(signer.key + frame).digest()[:6]
+            frame += signer.signature(frame)
         return frame
 
 

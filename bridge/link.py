@@ -86,6 +86,7 @@ class Link:
         10, 100, 1000, ... of it, so a flood is logged but cannot flood the log."""
         self.transport = transport
         self._log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
+        self._refused = 0  # refusals counted so far (= counters.dropped()), and those logged
         self._dropped_logged = 0
         self._logged_counts: dict[str, int] = {}
         self.peers = peers
@@ -146,11 +147,11 @@ class Link:
             else:
                 counters.datagrams += 1
                 if len(data) > MAX_DATAGRAM:
-                    counters.oversize_datagrams += 1
+                    self._refuse("oversize_datagrams")
                     continue
                 self._parse(data, messages_, stream=False)
             out += [(message, source) for message in messages_]
-            if counters.dropped() != self._dropped_logged:
+            if self._refused != self._dropped_logged:
                 self._log_refusals(source)
         return out
 
@@ -161,7 +162,12 @@ class Link:
                 self._logged_counts[kind] = count
                 if logged == 0 or len(str(count)) > len(str(logged)):  # the 1st, the 10th, the 100th, ...
                     self._log(f"link {self.transport.endpoint.url}: refused {kind} (from {source}), {count} so far")
-        self._dropped_logged = self.counters.dropped()
+        self._dropped_logged = self._refused
+
+    def _refuse(self, kind: str) -> None:
+        """Count one refusal of `kind` (one of REFUSAL_KINDS)."""
+        setattr(self.counters, kind, getattr(self.counters, kind) + 1)
+        self._refused += 1
 
     def _parse(self, data, out: list, stream: bool) -> int:
         """Frames of `data` into `out`; returns how many bytes were consumed."""
@@ -179,11 +185,11 @@ class Link:
                 if n - i < 10:
                     if stream:
                         return i
-                    counters.truncated += 1
+                    self._refuse("truncated")
                     break
                 flags = data[i + 2]
                 if flags & ~1:
-                    counters.bad_header += 1
+                    self._refuse("bad_header")
                     i += 1
                     continue
                 total = 12 + data[i + 1] + (SIGNATURE_BLOCK if flags & 1 else 0)
@@ -191,14 +197,14 @@ class Link:
                 if n - i < 6:
                     if stream:
                         return i
-                    counters.truncated += 1
+                    self._refuse("truncated")
                     break
                 flags = 0
                 total = 8 + data[i + 1]
             if i + total > n:
                 if stream:
                     return i
-                counters.truncated += 1
+                self._refuse("truncated")
                 i += 1
                 continue
             frame = data[i:i + total]
@@ -206,7 +212,7 @@ class Link:
             if message is None:
                 message = self._decode(frame)
             elif message is False:
-                counters.bad_crc += 1
+                self._refuse("bad_crc")
                 message = None
             if message is None:
                 i += 1  # not a frame after all: look for the next magic byte inside it
@@ -224,15 +230,15 @@ class Link:
             message = self._decoder.decode(bytearray(frame))
         except mavlink2.MAVError as exc:
             if "CRC" in str(exc):
-                self.counters.bad_crc += 1
+                self._refuse("bad_crc")
             else:
-                self.counters.bad_header += 1
+                self._refuse("bad_header")
             return None
         except Exception:  # a malformed payload the dialect cannot unpack
-            self.counters.bad_header += 1
+            self._refuse("bad_header")
             return None
         if isinstance(message, mavlink2.MAVLink_unknown):
-            self.counters.unknown_msgid += 1
+            self._refuse("unknown_msgid")
             return None
         return message
 
@@ -241,18 +247,18 @@ class Link:
         ids = (frame[5], frame[6]) if magic == _V2 else (frame[3], frame[4])
         if self._signed:
             if magic == _V1:
-                counters.mavlink1_refused += 1
+                self._refuse("mavlink1_refused")
                 return False
             if not flags & 1:
-                counters.unsigned_refused += 1
+                self._refuse("unsigned_refused")
                 return False
         if self.peers is not None and ids not in self.peers:
-            counters.wrong_ids += 1
+            self._refuse("wrong_ids")
             return False
         if self._signed:
             verdict = self._verifier.check(frame, *ids)
             if verdict != "ok":
-                setattr(counters, verdict, getattr(counters, verdict) + 1)
+                self._refuse(verdict)
                 return False
         counters.packets += 1
         return True

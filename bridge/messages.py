@@ -32,7 +32,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from ..vehicle.kinematics import rotation_body_to_ned
 
 from .fastpath import FastMessage, Payload, Template
-from ..cosim.state_codec import StateMessage, to_float32
+from ..cosim.state_codec import StateMessage, float32_layout, to_float32
 
 N_CONTROLS = 16
 NAN_COVARIANCE = [math.nan] + [0.0] * 20
@@ -127,9 +127,15 @@ def diagnostics(time_usec: int, n_saturated: int, theta_hat) -> Payload:
 
 
 def output_from_diagnostics(msg, n_theta: int) -> RemoteOutput | None:
-    if msg.name not in _DIAGNOSTICS_NAMES:
-        return None
-    data = msg.data[: 1 + n_theta]
+    if isinstance(msg, FastMessage):  # the name and the data as received: unpack only what is read
+        (name,), (packed,) = msg.span("name", "name"), msg.span("data", "data")
+        if name.partition(b"\0")[0] != DIAGNOSTICS_NAME:  # a C string, as the dialect reads it
+            return None
+        data = float32_layout(min(1 + n_theta, DEBUG_FLOAT_ARRAY_LENGTH)).unpack_from(packed)
+    else:
+        if msg.name not in _DIAGNOSTICS_NAMES:
+            return None
+        data = msg.data[: 1 + n_theta]
     if not all_finite(data):
         return None
     return tuple.__new__(RemoteOutput, (np.array(data[1:]), int(data[0])))  # without NamedTuple's slow __new__

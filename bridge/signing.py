@@ -83,8 +83,15 @@ class Signer:
         if not 0 <= link_id <= 255:
             raise ConfigError(f"signing link id {link_id} must be 0..255")
         self.key = key
+        self.keyed = hashlib.sha256(key)  # copied per packet: cheaper than hashing key + packet
         self.link_id = link_id
         self.timestamp = wall_timestamp()
+
+    def signature(self, packet: bytes) -> bytes:
+        """The 6 signature bytes of the packet up to and including its timestamp."""
+        digest = self.keyed.copy()
+        digest.update(packet)
+        return digest.digest()[:6]
 
     def next_timestamp(self) -> int:
         now = wall_timestamp()
@@ -97,6 +104,7 @@ class Verifier:
 
     def __init__(self, key: bytes):
         self.key = key
+        self._keyed = hashlib.sha256(key)
         self.streams: dict[tuple[int, int, int], int] = {}
         self.started = wall_timestamp()  # a new stream older than this is a recording
 
@@ -105,8 +113,9 @@ class Verifier:
         return int.from_bytes(frame[-12:-6], "little")
 
     def signature_ok(self, frame: bytes) -> bool:
-        expected = hashlib.sha256(self.key + frame[:-6]).digest()[:6]
-        return hmac.compare_digest(expected, frame[-6:])
+        digest = self._keyed.copy()
+        digest.update(frame[:-6])
+        return hmac.compare_digest(digest.digest()[:6], frame[-6:])
 
     def check(self, frame: bytes, system_id: int, component_id: int) -> str:
         """'ok', 'bad_signature' or 'replayed'. Only an 'ok' frame updates the stream."""

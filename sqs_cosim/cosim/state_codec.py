@@ -31,7 +31,7 @@ def to_float32(values) -> tuple[float, ...]:
     beyond float32's range."""
     if isinstance(values, np.ndarray):  # struct takes Python floats faster than numpy scalars
         values = values.tolist()
-    layout = _float32_struct(len(values))
+    layout = float32_layout(len(values))
     try:
         return layout.unpack(layout.pack(*values))
     except OverflowError:  # only when a value rounds beyond float32's range: per value, then
@@ -39,7 +39,8 @@ def to_float32(values) -> tuple[float, ...]:
 
 
 @functools.lru_cache(maxsize=None)
-def _float32_struct(n: int) -> struct.Struct:
+def float32_layout(n: int) -> struct.Struct:
+    """The struct of n little-endian float32 (one per n, made once)."""
     return struct.Struct(f"<{n}f")
 
 
