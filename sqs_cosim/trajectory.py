@@ -122,11 +122,20 @@ class Helix(_Derivatives):
     def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r, a, b = self.radius_m, self.omega_rad_s, self.climb_m_s
         c, s = math.cos(a * t_s), math.sin(a * t_s)
-        x0, y0, z0 = self.center_m
-        eta = np.array([x0 + r * c, y0 + r * s, z0 + b * t_s, 0.0, 0.0, self.psi0_rad + a * t_s])
         eta_dot = np.array([-r * a * s, r * a * c, b, 0.0, 0.0, a])
         eta_ddot = np.array([-r * a * a * c, -r * a * a * s, 0.0, 0.0, 0.0, 0.0])
-        return eta, eta_dot, eta_ddot
+        return self._pose(t_s, c, s), eta_dot, eta_ddot
+
+    def eta(self, t_s: float) -> np.ndarray:
+        """eta_r alone (what the recorder needs each step), without the derivatives."""
+        a = self.omega_rad_s
+        return self._pose(t_s, math.cos(a * t_s), math.sin(a * t_s))
+
+    def _pose(self, t_s: float, c: float, s: float) -> np.ndarray:
+        """eta_r at t_s, given c, s = cos, sin(omega t_s)."""
+        r, a, b = self.radius_m, self.omega_rad_s, self.climb_m_s
+        x0, y0, z0 = self.center_m
+        return np.array([x0 + r * c, y0 + r * s, z0 + b * t_s, 0.0, 0.0, self.psi0_rad + a * t_s])
 
     def spec(self) -> dict[str, Any]:
         return {

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 
 from ..trajectory import Trajectory
-from ..vehicle.kinematics import wrap_angle
 from .execution import Outcome, StepRecord
 from .recorder import CsvRecorder
 
@@ -32,11 +31,19 @@ RESULT_COLUMNS = (
 )
 
 
-def tracking_error(eta_ref: np.ndarray, eta: np.ndarray) -> np.ndarray:
-    """Reference minus actual, angle errors wrapped to the smallest signed angle."""
-    error = eta_ref - eta
-    error[3:] = wrap_angle(error[3:])
-    return error
+_TWO_PI = 2.0 * math.pi
+
+
+def tracking_error(eta_ref: np.ndarray, eta: np.ndarray) -> list[float]:
+    """Reference minus actual, angle errors wrapped to the smallest signed angle (Fossen's
+    ssa, `wrap_angle`, here in Python floats: the same floor-modulo, bit for bit, at a third
+    of numpy's cost on three elements)."""
+    ex, ey, ez, ephi, etheta, epsi = (eta_ref - eta).tolist()
+    return [ex, ey, ez, _ssa(ephi), _ssa(etheta), _ssa(epsi)]
+
+
+def _ssa(angle: float) -> float:
+    return (angle + math.pi) % _TWO_PI - math.pi
 
 
 class TrackingRecorder:
@@ -49,11 +56,11 @@ class TrackingRecorder:
         self.csv = CsvRecorder(path, RESULT_COLUMNS) if path is not None else None
         self._row = np.zeros(len(RESULT_COLUMNS))
         self._times: list[float] = []
-        self._errors: list[np.ndarray] = []
+        self._errors: list[list[float]] = []
         self._saturated_steps = 0
 
     def on_step(self, record: StepRecord) -> None:
-        eta_ref = self.trajectory.evaluate(record.time_s)[0]
+        eta_ref = self.trajectory.eta(record.time_s)
         error = tracking_error(eta_ref, record.eta)
         output = record.controller_output
         self._times.append(record.time_s)
