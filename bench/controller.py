@@ -23,7 +23,7 @@ from sqs_cosim.vehicle.kinematics import jacobian_inverse
 
 from .timing import report
 
-TARGET_RATIO = 4.0
+TARGET_RATIO = 2.0  # issue #15: the in-process run within 2x simulate_fmu (was 4x)
 SHORT_S, LONG_S = 5.0, 25.0
 
 
