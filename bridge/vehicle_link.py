@@ -166,15 +166,19 @@ class LockstepControllerProxy:
         deadline = now + self.retry_s
         timeout_s = self.retry_s
         while True:
-            for stamp, commands, source in vehicle.poll(timeout_s):
-                if stamp == time_us:
+            answer = None
+            for stamp, commands, source in vehicle.poll(timeout_s):  # every one counted, the answer or not
+                if stamp == time_us and answer is None:
                     vehicle.accept(source)
                     self.last_output = vehicle.diagnostics_for(stamp)
                     self._answered = (stamp, commands)
-                    return commands
+                    answer = commands
+                    continue
                 if stamp == self._answered[0] and not np.array_equal(commands, self._answered[1]):
                     stats["conflicting_setpoints"] += 1  # a second, different answer: someone else is talking
-                stats["stale_setpoints" if stamp < time_us else "future_setpoints"] += 1
+                stats["stale_setpoints" if stamp <= time_us else "future_setpoints"] += 1  # ==: a second answer
+            if answer is not None:
+                return answer
             now = time.monotonic()
             if now >= deadline:
                 if retries >= self.max_retries:

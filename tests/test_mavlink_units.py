@@ -181,6 +181,42 @@ def test_a_truncated_datagram_does_not_swallow_the_next_and_everything_bad_is_co
         b.close()
 
 
+class _Held:
+    """A plant standing still (what `VehicleLink.publish` reads)."""
+
+    eta = np.zeros(6)
+    quaternion = np.array([1.0, 0.0, 0.0, 0.0])
+    nu = np.zeros(6)
+
+
+def test_setpoints_that_arrive_with_the_answer_are_counted_too():
+    """A replayed old setpoint and a second, different answer in the same receive as the
+    genuine answer: the first answer is taken, the other two counted (not dropped unseen)."""
+    from sqs_cosim.bridge.vehicle_link import LockstepControllerProxy, VehicleLink
+
+    a, b = pair()
+    vehicle = VehicleLink(a)
+    proxy = LockstepControllerProxy(vehicle, retry_ms=1000.0)
+
+    def answer(stamp, value):
+        return b.pack(messages.diagnostics(stamp, 0, THETA)) + b.pack(messages.actuator_controls(
+            stamp, [value] * 8, True))
+
+    try:
+        b.send_bytes(answer(0, 0.1))
+        assert proxy.commands(0, 0, _Held()).tolist() == [np.float32(0.1)] * 8
+        for datagram in (answer(10_000, 0.2), answer(0, 0.1), answer(10_000, 0.3)):
+            b.send_bytes(datagram)
+        time.sleep(0.05)  # all three in the socket: one receive
+        assert proxy.commands(1, 10_000, _Held()).tolist() == [np.float32(0.2)] * 8
+    finally:
+        a.close()
+        b.close()
+    stats = vehicle.stats
+    assert (stats["setpoints"], stats["stale_setpoints"], stats["conflicting_setpoints"]) == (2, 2, 1)
+    assert stats["future_setpoints"] == 0
+
+
 def test_refusals_are_logged_at_the_first_the_tenth_and_the_hundredth_of_a_kind():
     lines = []
     a = Link(open_transport("udp:127.0.0.1:0"), 1, 1, {(1, 191)}, log=lines.append)
