@@ -42,7 +42,9 @@ SNAPSHOT_S = 1.0
 EXCITED_RMS_M_S2 = 1e-3
 
 
-@dataclasses.dataclass(frozen=True)
+# Not frozen: a frozen dataclass's __init__ sets each of these fields through object.__setattr__,
+# about 4 us a step here (issue #15); nothing assigns to an output once it is made.
+@dataclasses.dataclass(slots=True)
 class ControllerOutput:
     """One controller step.
 

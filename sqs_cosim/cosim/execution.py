@@ -32,7 +32,7 @@ from .stop_signals import RunStopped, stop_at_period_end
 from .timebase import US_PER_S, Timebase
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(slots=True)  # not frozen: made every period, and frozen costs 7x to make
 class StepRecord:
     """One controller period. eta, nu: the plant's state at time_s (before the period);
     commands: held over the period; thrust_n: what the plant applied over it."""
