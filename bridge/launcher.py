@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..controller.offline_design import Design
+from ..cpu_affinity import AUTO, allowed_cpus, check_cpu, choose_loop_cpu, format_cpus
 from ..errors import ConfigError
 from ..cosim.summary import write_summary
 from ..experiment import Experiment
@@ -126,6 +127,7 @@ class LaunchOptions:
     signing: bool = True                  # False: an unsigned link (--no-signing)
     plots: bool = True
     station: StationOptions | None = None  # the controller's, with vehicle.autopilot "ardusub"
+    cpu: int | str | None = AUTO          # the plant's and the controller's CPU: AUTO, a number, None: unpinned
 
 
 def _absolute(path) -> str:
@@ -200,6 +202,30 @@ def _controller_argv(options: LaunchOptions) -> list[str]:
             "--ardusub-stale-ms", repr(station.stale_ms)]
 
 
+def _loop_cpu(options: LaunchOptions) -> int | None:
+    """The CPU the plant and the controller share (`sqs_cosim.cpu_affinity`), None: unpinned.
+    AUTO pins only where it helps: a generic lockstep run (the two sides take turns) on a
+    machine with CPUs to spare for the result writer."""
+    allowed = allowed_cpus()
+    if options.cpu is None:
+        return None
+    if options.cpu != AUTO:
+        check_cpu(options.cpu, allowed)
+        return options.cpu
+    lockstep = options.vehicle.autopilot == "generic" and not options.vehicle.realtime
+    if not lockstep or allowed is None or len(allowed) < 2:
+        return None
+    return choose_loop_cpu(allowed)
+
+
+def _placement(loop_cpu: int | None) -> dict[str, Any]:
+    """summary.json's cpu_affinity: where the processes were allowed to run."""
+    if loop_cpu is None:
+        return {"plant_and_controller": None, "result_writer": None}
+    writer = (allowed_cpus() or frozenset()) - {loop_cpu}
+    return {"plant_and_controller": loop_cpu, "result_writer": format_cpus(writer) if writer else None}
+
+
 def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict[str, Any]:
     """Run both sides into options.out_dir; the summary (also in summary.json). `experiment`
     is the one the children will load from options (loaded here to check it first);
@@ -225,6 +251,7 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
         check_plant(options.fmu, mapping)
     if options.ssp is not None:
         check_system(options.ssp, mapping)
+    loop_cpu = _loop_cpu(options)
     out = options.out_dir.resolve()
     options = dataclasses.replace(options, out_dir=out)
     if options.design_file:
@@ -240,6 +267,8 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
 
     python = [sys.executable, "-m", "sqs_cosim"]
     common = _common_argv(options, design_path)
+    if loop_cpu is not None:
+        common += ["--cpu", str(loop_cpu)]
     # Inside the results folder, so that nothing outside it outlives a run (even a SIGKILLed one).
     port_file = out / PORT_FILE_NAME
     port_file.unlink(missing_ok=True)
@@ -308,7 +337,7 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
             codes["controller"] = children["controller"].stop()
         port_file.unlink(missing_ok=True)
         port_file.with_name(port_file.name + ".tmp").unlink(missing_ok=True)
-    summary = _merge_results(options, out, codes, died, interrupted)
+    summary = _merge_results(options, out, codes, died, interrupted, _placement(loop_cpu))
     if options.plots and summary.get("steps") and (out / "result.csv").exists():
         from ..plots import plot_run
 
@@ -316,7 +345,8 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
     return summary
 
 
-def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interrupted: str) -> dict[str, Any]:
+def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interrupted: str,
+                   placement: dict[str, Any]) -> dict[str, Any]:
     """summary.json with the controller's report and each process's exit merged in."""
     summary_path = out / "summary.json"
     try:
@@ -338,6 +368,7 @@ def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interru
             pass
         report.unlink()
     summary["processes"] = {side: {"exit": code} for side, code in codes.items()}
+    summary["cpu_affinity"] = placement
     if died is not None:
         side, why = died
         summary["complete"] = False

@@ -144,18 +144,21 @@ class _RunPlan:
     pacer: RealTimePacer | None
     progress: bool
     result_csv: bool
+    writer_cpus: frozenset[int] | None
 
 
 def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *, design: Design | None = None,
                  fmu_path: Path | None = None, mapping: PlantMapping | None = None,
                  realtime_factor: float | None = None, plots: bool = True, progress: bool = True,
-                 ssp_path: Path | None = None, result_csv: bool = True) -> dict[str, Any]:
+                 ssp_path: Path | None = None, result_csv: bool = True,
+                 writer_cpus: frozenset[int] | None = None) -> dict[str, Any]:
     """Run the experiment with `mode`'s controller; return the summary (also in summary.json).
 
     `fmu_path` and `mapping` swap in another plant FMU (default: our FMU of the experiment's
     FMI version, built-in mapping), `ssp_path` and `mapping` an SSP system of FMUs;
     `realtime_factor` paces the run to wall time x factor; `result_csv` False keeps the
-    figures but writes no result.csv (nor plots)."""
+    figures but writes no result.csv (nor plots); `writer_cpus` places the result writer's
+    process (`sqs_cosim.cpu_affinity`: off the CPU a lockstep plant is pinned to)."""
     check_output_folder(out_dir)
     timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
     user_plant = fmu_path is not None or ssp_path is not None  # held to its mapping first
@@ -171,7 +174,7 @@ def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *,
                     user_plant=user_plant,
                     timebase=timebase, plant_steps=timebase.steps_for(experiment.duration_s),
                     pacer=RealTimePacer(realtime_factor) if realtime_factor is not None else None,
-                    progress=progress, result_csv=result_csv)
+                    progress=progress, result_csv=result_csv, writer_cpus=writer_cpus)
     with stop_on_sigterm():  # from here a SIGTERM unwinds (FMU freed, summary written once there is one)
         summary = _run_with_files(plan)
     if plots and result_csv and summary["steps"]:
@@ -216,7 +219,8 @@ def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
 def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any]) -> None:
     """Connect the mode's controller, run the periods, and put the outcome into `summary`."""
     experiment, mode, timebase = plan.experiment, plan.mode, plan.timebase
-    recorder = TrackingRecorder(plan.out_dir / "result.csv" if plan.result_csv else None, experiment.trajectory())
+    recorder = TrackingRecorder(plan.out_dir / "result.csv" if plan.result_csv else None, experiment.trajectory(),
+                                plan.writer_cpus)
     observers = [recorder] + ([ProgressObserver(plan.plant_steps // timebase.decimation)] if plan.progress else [])
     try:
         slave = mode.connect(experiment, design, timebase)

@@ -63,6 +63,23 @@ def wait_for_file(path: Path, timeout_s: float, process: subprocess.Popen | None
     return path.read_text().strip()
 
 
+def writer_of(pid: int, timeout_s: float = 60.0) -> int:
+    """The pid of the result writer process that `pid` started."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for entry in os.listdir("/proc"):
+            if entry.isdigit():
+                try:
+                    stat = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()
+                    cmdline = open(f"/proc/{entry}/cmdline", "rb").read()
+                except OSError:
+                    continue
+                if int(stat[1]) == pid and b"sqs_cosim.cosim.csv_writer" in cmdline:
+                    return int(entry)
+        time.sleep(0.05)
+    raise AssertionError(f"no result writer under {pid}")
+
+
 @contextlib.contextmanager
 def launched_run(out: Path, *args: str):
     """`sqs-cosim run ARGS --no-plots --out OUT` as a launcher process: yields (launcher, the

@@ -17,7 +17,7 @@ import pytest
 from sqs_cosim.cli import main
 from sqs_cosim.experiment import default_experiment_path
 
-from mavlink_tools import PYTHON, launched_run, wait_for_file
+from mavlink_tools import PYTHON, launched_run, wait_for_file, writer_of
 
 
 def _refused(argv, message, capsys):
@@ -111,23 +111,6 @@ def test_a_plant_whose_link_cannot_open_leaves_nothing_behind(tmp_path, a_file, 
 
 # -- faults ------------------------------------------------------------------------------
 
-def _writer_of(pid: int, timeout_s: float = 60.0) -> int:
-    """The pid of the result writer process that `pid` started."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        for entry in os.listdir("/proc"):
-            if entry.isdigit():
-                try:
-                    stat = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()
-                    cmdline = open(f"/proc/{entry}/cmdline", "rb").read()
-                except OSError:
-                    continue
-                if int(stat[1]) == pid and b"sqs_cosim.cosim.csv_writer" in cmdline:
-                    return int(entry)
-        time.sleep(0.05)
-    raise AssertionError(f"no result writer under {pid}")
-
-
 def _rows(csv: Path) -> int:
     return csv.read_text().count("\n") - 1 if csv.exists() else 0
 
@@ -138,7 +121,7 @@ def test_killing_the_result_writer_ends_an_in_process_run_with_the_truth(tmp_pat
     run = subprocess.Popen(PYTHON + ["run", "--in-process", "--realtime", "5", "--duration", "30", "--no-plots",
                                      "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        writer = _writer_of(run.pid)
+        writer = writer_of(run.pid)
         while _rows(out / "result.csv") < 50:
             time.sleep(0.02)
         os.kill(writer, signal.SIGKILL)
@@ -158,7 +141,7 @@ def test_killing_the_result_writer_ends_an_in_process_run_with_the_truth(tmp_pat
 def test_killing_the_plant_side_result_writer_ends_a_mavlink_run_with_the_truth(tmp_path):
     out = tmp_path / "run"
     with launched_run(out, "--realtime", "5", "--duration", "30") as (launcher, pids):
-        writer = _writer_of(pids["plant"])
+        writer = writer_of(pids["plant"])
         while _rows(out / "result.csv") < 50:
             time.sleep(0.02)
         os.kill(writer, signal.SIGKILL)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..cpu_affinity import pin_this_process
 from ..errors import ConfigError
 from . import flags
 
@@ -41,6 +42,9 @@ def _add_side_flags(parser: argparse.ArgumentParser, own: tuple[int, int], peer:
                                 "; the emulated ArduSub hears everyone)"))
     flags.add_autopilot_flag(parser)
     parser.add_argument("--link-id", type=int, default=None, help="signing link id (default: plant 1, controller 2)")
+    parser.add_argument("--cpu", type=int, default=None, metavar="N",
+                        help="run this side on CPU N only (sqs-cosim run puts both sides of a lockstep run on "
+                             "one CPU; docs/benchmarks.md#the-whole-hil-run)")
     parser.add_argument("--port-file", help=argparse.SUPPRESS)  # the launcher learns the bound port here
 
 
@@ -89,9 +93,11 @@ def _plant(args: argparse.Namespace) -> int:
         raise ConfigError("--ids and --peer-ids are not the emulated ArduSub's: it is SYSID_THISMAV, component 1, and "
                           "hears everyone (set SYSID_THISMAV / SYSID_MYGCS in --ardusub-params)")
     link_options = _link_options(args, 1, DEFAULT_PLANT_IDS, DEFAULT_CONTROLLER_IDS)
+    # Pinned, the plant hands the CPUs it leaves to its result writer.
+    writer_cpus = pin_this_process(args.cpu) if args.cpu is not None else None
     summary = run_plant(experiment, args.out, link_options, options, design=flags.design_from(args),
                         fmu_path=args.fmu, mapping=mapping, plots=not args.no_plots, progress=True,
-                        ssp_path=args.ssp)
+                        ssp_path=args.ssp, writer_cpus=writer_cpus)
     return flags.report_run(summary, args.out)
 
 
@@ -102,6 +108,8 @@ def _controller(args: argparse.Namespace) -> int:
     flags.check_autopilot_flags(args)
     experiment = flags.experiment_from(args)
     flags.realtime_factor_from(args)  # the factor is the vehicle's to keep; the controller only answers
+    if args.cpu is not None:
+        pin_this_process(args.cpu)
     if args.autopilot == "ardusub":
         station = flags.station_options_from(args)
         link_options = _link_options(args, 2, ARDUSUB_STATION_IDS, ARDUSUB_VEHICLE_IDS)

@@ -31,6 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     flags.add_autopilot_flag(run)
     flags.add_ardusub_vehicle_flags(run)
     flags.add_ardusub_station_flags(run)
+    run.add_argument("--cpu", metavar="auto|none|N", default=None,
+                     help="MAVLink: the CPU the plant and the controller share (default auto: in lockstep the "
+                          "quietest CPU, the result writer on the others; none: the scheduler's choice)")
     run.add_argument("--no-signing", action="store_true",
                      help="an unsigned link (default: signed with a fresh random key per run, or --signing-key-file)")
     run.set_defaults(handler=_run)
@@ -60,7 +63,7 @@ def _run(args: argparse.Namespace) -> int:
     experiment = flags.experiment_from(args)
     mapping = flags.mapping_from(args)
     if args.in_process:
-        for flag in ("gcs", "tlog", "signing_key_file", "timeout_ms", "ardusub_params"):
+        for flag in ("gcs", "tlog", "signing_key_file", "timeout_ms", "ardusub_params", "cpu"):
             if getattr(args, flag) is not None:
                 raise ConfigError(f"--{flag.replace('_', '-')} is a MAVLink flag; drop it or drop --in-process")
         if args.autopilot != "generic":
@@ -72,10 +75,12 @@ def _run(args: argparse.Namespace) -> int:
                                  ssp_path=args.ssp)
     else:
         from ..bridge.launcher import LaunchOptions, launch
+        from ..cpu_affinity import AUTO, parse_cpu_choice
 
         if args.no_signing and args.signing_key_file is not None:
             raise ConfigError("--no-signing and --signing-key-file contradict each other; give one")
-        options = LaunchOptions(out_dir=args.out, vehicle=flags.vehicle_options_from(args),
+        cpu = parse_cpu_choice(args.cpu) if args.cpu is not None else AUTO
+        options = LaunchOptions(out_dir=args.out, cpu=cpu, vehicle=flags.vehicle_options_from(args),
                                 experiment_file=args.config, duration_s=args.duration, design_file=args.design,
                                 fmu=args.fmu, mapping=args.mapping, ssp=args.ssp, tlog=args.tlog,
                                 signing_key_file=args.signing_key_file, signing=not args.no_signing,

@@ -51,9 +51,9 @@ class TrackingRecorder:
     same instant) and keeps the errors for `metrics()`. With `path` None it keeps the errors
     only (a sweep's case whose folder is not kept: no writer process, same figures)."""
 
-    def __init__(self, path: Path | None, trajectory: Trajectory):
+    def __init__(self, path: Path | None, trajectory: Trajectory, writer_cpus: frozenset[int] | None = None):
         self.trajectory = trajectory
-        self.csv = CsvRecorder(path, RESULT_COLUMNS) if path is not None else None
+        self.csv = CsvRecorder(path, RESULT_COLUMNS, writer_cpus) if path is not None else None
         self._row = np.zeros(len(RESULT_COLUMNS))
         self._times: list[float] = []
         self._errors: list[list[float]] = []

@@ -17,6 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..cpu_affinity import move_process
 from ..errors import SqsCosimError
 
 WRITER_TIMEOUT_S = 60.0
@@ -42,7 +43,8 @@ def _widen_pipe(fd: int) -> None:
 
 
 class CsvRecorder:
-    def __init__(self, path: Path, columns: Sequence[str]):
+    def __init__(self, path: Path, columns: Sequence[str], writer_cpus: frozenset[int] | None = None):
+        """writer_cpus: the CPUs the writer process may use (None: wherever this process may)."""
         self.path = Path(path)
         self.columns = tuple(columns)
         self.rows_written = 0
@@ -50,6 +52,8 @@ class CsvRecorder:
             [sys.executable, "-m", "sqs_cosim.cosim.csv_writer", str(self.path), str(len(self.columns))],
             stdin=subprocess.PIPE, stderr=subprocess.PIPE,
         )
+        if writer_cpus is not None:  # before its first row: it is still importing
+            move_process(self._writer.pid, writer_cpus)
         self._fd = self._writer.stdin.fileno()
         _widen_pipe(self._fd)
         self.failure: str | None = None  # set once the writer has failed (said once, kept)
