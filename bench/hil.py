@@ -5,7 +5,9 @@ Cases (150 s helix at 100 Hz unless --steps says otherwise; each a fresh process
   - fmpy `simulate_fmu` of our plant FMU, same 10 ms step, constant inputs (the floor);
   - `sqs-cosim run --in-process` (plant FMU + SQS controller + result.csv, one process);
   - `sqs-cosim run` (MAVLink lockstep: plant and controller processes, signed by default);
-  - `sqs-cosim run --no-signing` (the same, unsigned), for what signing costs.
+  - `sqs-cosim run --no-signing` (the same, unsigned), for what signing costs;
+  - `sqs-cosim run --cpu none` (signed, left to the scheduler), for what placing the plant and
+    the controller on one CPU buys (`sqs_cosim.cpu_affinity`).
 
 Each run's figure is the slope of its stepping loop's wall time (summary.json's
 `wall_time_s`) between a short and a long run, per controller step: start-up (imports, the
@@ -33,6 +35,7 @@ FMPY = "fmpy simulate_fmu (constant inputs)"
 IN_PROCESS = "sqs-cosim run --in-process"
 LOCKSTEP = "sqs-cosim run (MAVLink lockstep, signed)"
 UNSIGNED = "sqs-cosim run --no-signing"
+UNPINNED = "sqs-cosim run --cpu none"
 
 _FMPY_SCRIPT = """
 import sys, time
@@ -79,6 +82,7 @@ def run(rounds: int, steps: int) -> int:
         IN_PROCESS: lambda d: _run_loop_s(work, d, ["--in-process"]),
         LOCKSTEP: lambda d: _run_loop_s(work, d, []),
         UNSIGNED: lambda d: _run_loop_s(work, d, ["--no-signing"]),
+        UNPINNED: lambda d: _run_loop_s(work, d, ["--cpu", "none"]),
     }
     slopes: dict[str, list[float]] = {name: [] for name in cases}
     started = time.perf_counter()
@@ -101,4 +105,6 @@ def run(rounds: int, steps: int) -> int:
     print(f"  lockstep / in-process:      {lockstep_ratio:5.2f}x   target at most {LOCKSTEP_TARGET}x: "
           f"{'met' if lockstep_ratio <= LOCKSTEP_TARGET else 'NOT met'}")
     print(f"  unsigned lockstep / in-process: {us[UNSIGNED] / us[IN_PROCESS]:5.2f}x (no target)")
+    print(f"  unpinned lockstep / in-process: {us[UNPINNED] / us[IN_PROCESS]:5.2f}x (no target; "
+          f"pinning buys {us[UNPINNED] / us[LOCKSTEP]:.2f}x)")
     return 0 if in_process_ratio <= IN_PROCESS_TARGET and lockstep_ratio <= LOCKSTEP_TARGET else 1

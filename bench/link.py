@@ -2,7 +2,8 @@
 (state out as ODOMETRY, setpoint back as HIL_ACTUATOR_CONTROLS, one plant FMU step),
 against a raw pymavlink ping-pong of the same two messages between two processes (raw
 UDP sockets, the dialect's packer and `parse_buffer`), and against the wire alone (raw UDP
-datagrams of the lockstep's sizes, no MAVLink at all), in the same run, alternating.
+datagrams of the lockstep's sizes, no MAVLink at all; once more with both ends on one CPU, as
+`sqs-cosim run` places a lockstep run's two sides), in the same run, alternating.
 
 The lockstep side is the bridge's own path: `VehicleLink` + `LockstepControllerProxy` in this
 process with the plant FMU, `ControllerLink` in a child process answering with a constant
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import socket
 import subprocess
@@ -87,7 +89,9 @@ def lockstep_datagram_sizes() -> tuple[int, int]:
     return len(vehicle.pack(messages.odometry(state))), len(answer)
 
 
-def _udp_echo(port: int, answer_bytes: int) -> None:
+def _udp_echo(port: int, answer_bytes: int, cpu: int | None) -> None:
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.sendto(b"hello", ("127.0.0.1", port))
@@ -100,23 +104,31 @@ def _udp_echo(port: int, answer_bytes: int) -> None:
 
 
 class RawUdpPingPong:
-    """The wire alone: a datagram of the state's size out, one of the answer's size back."""
+    """The wire alone: a datagram of the state's size out, one of the answer's size back.
+    cpu: both ends on that one CPU (as `sqs-cosim run` places a lockstep run's two sides)."""
 
-    def __init__(self):
+    def __init__(self, cpu: int | None = None):
+        self.cpu = cpu
         state_bytes, answer_bytes = lockstep_datagram_sizes()
         self.state = bytes(state_bytes)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.child = subprocess.Popen([sys.executable, "-m", "bench.link", "udp-echo",
-                                       str(self.sock.getsockname()[1]), str(answer_bytes)])
+                                       str(self.sock.getsockname()[1]), str(answer_bytes), str(cpu)])
         self.sock.settimeout(30)
         _, self.peer = self.sock.recvfrom(100)
 
     def __call__(self, steps: int) -> None:
         sock, state, peer = self.sock, self.state, self.peer
-        for _ in range(steps):
-            sock.sendto(state, peer)
-            sock.recvfrom(4096)
+        allowed = os.sched_getaffinity(0)
+        if self.cpu is not None:
+            os.sched_setaffinity(0, {self.cpu})
+        try:
+            for _ in range(steps):
+                sock.sendto(state, peer)
+                sock.recvfrom(4096)
+        finally:
+            os.sched_setaffinity(0, allowed)
 
     def close(self) -> None:
         self.sock.sendto(b"bye", self.peer)
@@ -199,17 +211,24 @@ def run(rounds: int, steps: int) -> int:
     from .timing import alternate
 
     steps = min(steps, 2000)
+    cpus = os.sched_getaffinity(0)
     floor, raw, bridge = RawUdpPingPong(), RawPingPong(), BridgeLockstep()
+    one_cpu = RawUdpPingPong(max(cpus)) if len(cpus) > 1 else None
+    cases = {"raw UDP ping-pong (lockstep datagram sizes)": floor,
+             "raw pymavlink ping-pong (same 2 messages)": raw,
+             "bridge lockstep step (+ plant FMU step)": bridge}
+    if one_cpu is not None:  # what a wakeup across CPUs costs on this machine
+        cases[f"raw UDP ping-pong, both on CPU {max(cpus)}"] = one_cpu
     try:
-        figures = alternate({"raw UDP ping-pong (lockstep datagram sizes)": floor,
-                             "raw pymavlink ping-pong (same 2 messages)": raw,
-                             "bridge lockstep step (+ plant FMU step)": bridge}, rounds, steps)
+        figures = alternate(cases, rounds, steps)
     finally:
+        if one_cpu is not None:
+            one_cpu.close()
         floor.close()
         raw.close()
         bridge.close()
     title = f"per step, median of {rounds} rounds of {steps} steps, two processes over UDP loopback"
-    ok = report(title, {k: v for k, v in figures.items() if k != "raw UDP ping-pong (lockstep datagram sizes)"},
+    ok = report(title, {k: v for k, v in figures.items() if not k.startswith("raw UDP ping-pong")},
                 "raw pymavlink ping-pong (same 2 messages)", TARGET_RATIO)
     report("against the wire alone (no target)", figures, "raw UDP ping-pong (lockstep datagram sizes)")
     summary = full_run_real_time_factor()
@@ -223,6 +242,6 @@ if __name__ == "__main__":
     if sys.argv[1] == "raw-echo":
         _raw_echo(int(sys.argv[2]))
     elif sys.argv[1] == "udp-echo":
-        _udp_echo(int(sys.argv[2]), int(sys.argv[3]))
+        _udp_echo(int(sys.argv[2]), int(sys.argv[3]), None if sys.argv[4] == "None" else int(sys.argv[4]))
     elif sys.argv[1] == "bridge-controller":
         _bridge_controller(int(sys.argv[2]))
