@@ -85,7 +85,11 @@ def pin_this_process(cpu: int) -> frozenset[int] | None:
     """Pin this process to `cpu`; the CPUs it was allowed besides (for its helpers), None if none."""
     allowed = allowed_cpus()
     check_cpu(cpu, allowed)
-    os.sched_setaffinity(0, {cpu})
+    try:
+        os.sched_setaffinity(0, {cpu})
+    except OSError as exc:  # e.g. the cpuset changed since the check
+        raise ConfigError(f"--cpu {cpu}: cannot pin this process there ({exc.strerror}); "
+                          f"pick another CPU, or --cpu none") from None
     return (allowed - {cpu}) or None
 
 

@@ -107,3 +107,13 @@ def test_a_bad_cpu_flag_is_one_line_before_anything_starts(tmp_path, flags, mess
     assert done.returncode != 0 and "Traceback" not in done.stderr
     assert message in done.stderr and done.stderr.strip().count("\n") == 0, done.stderr
     assert not out.exists()  # refused before the results folder
+
+
+@pytest.mark.parametrize("side", ["plant", "controller"])
+def test_a_side_started_by_hand_refuses_a_cpu_it_may_not_use(tmp_path, side):
+    link = "udp:127.0.0.1:0" if side == "plant" else "udpout:127.0.0.1:9"
+    done = subprocess.run(PYTHON + [side, "--link", link, "--cpu", "4096", "--duration", "1"],
+                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert done.returncode != 0 and "Traceback" not in done.stderr
+    assert "--cpu 4096: this process may run only on CPUs " in done.stderr, done.stderr
+    assert done.stderr.strip().count("\n") == 0 and list(tmp_path.iterdir()) == []

@@ -21,7 +21,7 @@ from mavlink_tools import PYTHON, assert_same_trajectory
 pytestmark = pytest.mark.processes
 
 DURATION = "2"
-MAVLINK_ONLY_KEYS = {"link", "processes"}
+MAVLINK_ONLY_KEYS = {"link", "processes", "cpu_affinity"}
 MANIPULATORS = {
     "current": '[[manipulator]]\nkind = "current"\ntimes_s = [0.0, 2.0]\n'
                'velocities_ned_m_s = [[0.0, 0.0, 0.0], [0.4, -0.3, 0.1]]\n',
