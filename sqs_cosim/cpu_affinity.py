@@ -57,7 +57,7 @@ def idle_ticks(stat_text: str) -> dict[int, int]:
 def quietest_cpu(allowed: frozenset[int], before: dict[int, int], after: dict[int, int]) -> int:
     """The allowed CPU idle the longest between two samples; on a tie the highest-numbered
     (CPU 0 usually takes the most interrupts). So a second run at once gets another CPU."""
-    return max(sorted(allowed), key=lambda cpu: (after.get(cpu, 0) - before.get(cpu, 0), cpu))
+    return max(allowed, key=lambda cpu: (after.get(cpu, 0) - before.get(cpu, 0), cpu))
 
 
 def choose_loop_cpu(allowed: frozenset[int], sample_s: float = 0.05) -> int:
