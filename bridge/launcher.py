@@ -206,9 +206,9 @@ def _loop_cpu(options: LaunchOptions) -> int | None:
     """The CPU the plant and the controller share (`sqs_cosim.cpu_affinity`), None: unpinned.
     AUTO pins only where it helps: a generic lockstep run (the two sides take turns) on a
     machine with CPUs to spare for the result writer."""
-    allowed = allowed_cpus()
     if options.cpu is None:
         return None
+    allowed = allowed_cpus()
     if options.cpu != AUTO:
         check_cpu(options.cpu, allowed)
         return options.cpu

@@ -63,6 +63,11 @@ def wait_for_file(path: Path, timeout_s: float, process: subprocess.Popen | None
     return path.read_text().strip()
 
 
+def result_rows(csv: Path) -> int:
+    """Rows written so far to a result.csv (0 before it exists)."""
+    return csv.read_text().count("\n") - 1 if csv.exists() else 0
+
+
 def writer_of(pid: int, timeout_s: float = 60.0) -> int:
     """The pid of the result writer process that `pid` started."""
     deadline = time.monotonic() + timeout_s

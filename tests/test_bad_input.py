@@ -10,14 +10,13 @@ import signal
 import socket
 import subprocess
 import time
-from pathlib import Path
 
 import pytest
 
 from sqs_cosim.cli import main
 from sqs_cosim.experiment import default_experiment_path
 
-from mavlink_tools import PYTHON, launched_run, wait_for_file, writer_of
+from mavlink_tools import PYTHON, launched_run, result_rows, wait_for_file, writer_of
 
 
 def _refused(argv, message, capsys):
@@ -111,10 +110,6 @@ def test_a_plant_whose_link_cannot_open_leaves_nothing_behind(tmp_path, a_file, 
 
 # -- faults ------------------------------------------------------------------------------
 
-def _rows(csv: Path) -> int:
-    return csv.read_text().count("\n") - 1 if csv.exists() else 0
-
-
 @pytest.mark.processes
 def test_killing_the_result_writer_ends_an_in_process_run_with_the_truth(tmp_path):
     out = tmp_path / "run"
@@ -122,7 +117,7 @@ def test_killing_the_result_writer_ends_an_in_process_run_with_the_truth(tmp_pat
                                      "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         writer = writer_of(run.pid)
-        while _rows(out / "result.csv") < 50:
+        while result_rows(out / "result.csv") < 50:
             time.sleep(0.02)
         os.kill(writer, signal.SIGKILL)
         stdout, stderr = run.communicate(timeout=60)
@@ -134,7 +129,7 @@ def test_killing_the_result_writer_ends_an_in_process_run_with_the_truth(tmp_pat
     assert "run incomplete: the result writer for" in stderr and "killed by signal 9" in stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and "result writer" in summary["reason"]
-    assert _rows(out / "result.csv") >= 50  # what the writer had written stays
+    assert result_rows(out / "result.csv") >= 50  # what the writer had written stays
 
 
 @pytest.mark.processes
@@ -142,7 +137,7 @@ def test_killing_the_plant_side_result_writer_ends_a_mavlink_run_with_the_truth(
     out = tmp_path / "run"
     with launched_run(out, "--realtime", "5", "--duration", "30") as (launcher, pids):
         writer = writer_of(pids["plant"])
-        while _rows(out / "result.csv") < 50:
+        while result_rows(out / "result.csv") < 50:
             time.sleep(0.02)
         os.kill(writer, signal.SIGKILL)
         stdout, stderr = launcher.communicate(timeout=60)

@@ -14,7 +14,7 @@ import pytest
 from sqs_cosim.cpu_affinity import idle_ticks, parse_cpu_choice, quietest_cpu
 from sqs_cosim.errors import ConfigError
 
-from mavlink_tools import PYTHON, assert_same_trajectory, launched_run, writer_of
+from mavlink_tools import PYTHON, assert_same_trajectory, launched_run, result_rows, writer_of
 
 # The head of a /proc/stat on a 2-CPU machine: user nice system idle iowait irq softirq steal ...
 STAT = """cpu  24413 0 7126 71430 124 0 1229 7360 0 0
@@ -51,10 +51,6 @@ def test_a_bad_cpu_choice_says_what_is_expected():
         parse_cpu_choice("one")
 
 
-def _rows(csv) -> int:
-    return csv.read_text().count("\n") - 1 if csv.exists() else 0
-
-
 def _cpus_of(pid: int) -> set[int]:
     return set(os.sched_getaffinity(pid))
 
@@ -67,7 +63,7 @@ def test_a_lockstep_run_puts_plant_and_controller_on_one_cpu_and_the_writer_on_t
     with launched_run(out, "--duration", "60") as (launcher, pids):
         writer = writer_of(pids["plant"])
         deadline = time.monotonic() + 60
-        while _rows(out / "result.csv") < 10:  # stepping: both sides have pinned themselves
+        while result_rows(out / "result.csv") < 10:  # stepping: both sides have pinned themselves
             assert time.monotonic() < deadline and launcher.poll() is None, "the run did not start stepping"
             time.sleep(0.02)
         plant, controller, writer_cpus = _cpus_of(pids["plant"]), _cpus_of(pids["controller"]), _cpus_of(writer)
