@@ -12,6 +12,7 @@ BENCHMARKS = {
     "hil": "bench.hil",
     "master": "bench.master",
     "link": "bench.link",
+    "split": "bench.split",
     "sweep": "bench.sweep",
 }
 

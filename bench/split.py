@@ -1,0 +1,170 @@
+"""python -m bench split: what splitting one run into two processes costs on this machine,
+with no MAVLink at all: the floor under any two-process lockstep.
+
+The work per 10 ms step is a lockstep run's own: the plant FMU's step and the SQS-adaptive
+controller's step, the state (t, eta, nu) handed one way and the eight commands back. Cases,
+in the same run, alternating:
+  - one process: both steps in turn, the numbers handed over in memory;
+  - two processes, both on one CPU (as `sqs-cosim run` places a lockstep run): the plant here,
+    the controller in a child; the numbers as raw float64 datagrams over UDP loopback;
+  - the same two processes left to the scheduler (where they may wake each other across CPUs).
+
+Issue #15 asks the MAVLink lockstep run for at most 2x the in-process run. The two-process
+cases here carry the same work with the cheapest exchange Python has (one sendto, one blocking
+recv, one struct each way): if even they take more than 2x one process, no MAVLink framing,
+signing or policy, compiled or not, can bring the lockstep run within the target on this
+machine; the difference between `bench hil`'s lockstep figure and this floor is what they cost.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import struct
+import subprocess
+import sys
+
+from .timing import alternate, report
+
+STEP_S = 0.01
+STATE = struct.Struct("<13d")    # t, eta (6), nu (6)
+COMMANDS = struct.Struct("<8d")
+STOP = b"stop"
+ONE_PROCESS = "one process (plant step + controller step)"
+ONE_CPU = "two processes on one CPU, raw UDP"
+ANY_CPU = "two processes, scheduler's choice, raw UDP"
+
+
+def _controller():
+    """The default experiment's SQS-adaptive controller, as `sqs-cosim run` makes it."""
+    from sqs_cosim.experiment import load_experiment
+    from sqs_cosim.run_setup import make_controller, make_design
+
+    experiment = load_experiment()
+    return make_controller(experiment, make_design(experiment)), experiment
+
+
+def _plant(experiment):
+    from sqs_cosim.cosim.fmu_plant import FmuPlant
+    from sqs_cosim.plant.build import ensure_plant_fmu
+    from sqs_cosim.run_setup import initial_state, plant_start_values
+
+    eta0, nu0 = initial_state(experiment)
+    return FmuPlant(ensure_plant_fmu(2), plant_start_values(experiment.vehicle(), "heavy8", eta0, nu0))
+
+
+class _Steps:
+    """The step counter of one case; the controller's design covers the experiment's duration,
+    so a case that would run past it says so instead of extrapolating."""
+
+    def __init__(self, duration_s: float):
+        self.k = 0
+        self.limit = int(duration_s / STEP_S)
+
+    def take(self, steps: int) -> range:
+        if self.k + steps > self.limit:
+            raise ValueError(f"bench split: {self.k + steps} steps run past the experiment's "
+                             f"{self.limit}; use fewer --rounds or --steps")
+        first, self.k = self.k, self.k + steps
+        return range(first, self.k)
+
+
+class OneProcess:
+    def __init__(self):
+        self.controller, experiment = _controller()
+        self.plant = _plant(experiment)
+        self.steps = _Steps(experiment.duration_s)
+
+    def __call__(self, steps: int) -> None:
+        plant, controller = self.plant, self.controller
+        for k in self.steps.take(steps):
+            t_s = k * STEP_S
+            plant.set_commands(controller.step(t_s, plant.eta, plant.nu).commands)
+            plant.step(t_s, STEP_S)
+
+    def close(self) -> None:
+        self.plant.close()
+
+
+def _serve_controller(port: int, cpu: int | None) -> None:
+    """The child: answer each state datagram with the controller's commands."""
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+    controller, _ = _controller()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.sendto(b"ready", ("127.0.0.1", port))
+    unpack, pack = STATE.unpack, COMMANDS.pack
+    import numpy as np
+    while True:
+        data, peer = sock.recvfrom(4096)
+        if data == STOP:
+            return
+        values = np.array(unpack(data))
+        sock.sendto(pack(*controller.step(values[0], values[1:7], values[7:13]).commands), peer)
+
+
+class TwoProcesses:
+    """The plant here, the controller in a child; cpu: both on that CPU (None: anywhere)."""
+
+    def __init__(self, cpu: int | None):
+        import numpy as np
+
+        self._array = np.array
+        self.cpu = cpu
+        _, experiment = _controller()  # the design is cached per process: the same trajectory, built again
+        self.plant = _plant(experiment)
+        self.steps = _Steps(experiment.duration_s)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.child = subprocess.Popen([sys.executable, "-m", "bench.split", "controller",
+                                       str(self.sock.getsockname()[1]), str(cpu)])
+        self.sock.settimeout(120)  # the child builds the offline design first
+        _, self.peer = self.sock.recvfrom(100)
+        self.sock.settimeout(30)
+
+    def __call__(self, steps: int) -> None:
+        plant, sock, peer, array = self.plant, self.sock, self.peer, self._array
+        pack, unpack = STATE.pack, COMMANDS.unpack
+        allowed = os.sched_getaffinity(0)
+        if self.cpu is not None:
+            os.sched_setaffinity(0, {self.cpu})
+        try:
+            for k in self.steps.take(steps):
+                t_s = k * STEP_S
+                sock.sendto(pack(t_s, *plant.eta, *plant.nu), peer)
+                plant.set_commands(array(unpack(sock.recv(4096))))
+                plant.step(t_s, STEP_S)
+        finally:
+            os.sched_setaffinity(0, allowed)
+
+    def close(self) -> None:
+        self.sock.sendto(STOP, self.peer)
+        self.child.wait(10)
+        self.sock.close()
+        self.plant.close()
+
+
+def run(rounds: int, steps: int) -> int:
+    steps = min(steps, 2000)
+    cpus = os.sched_getaffinity(0)
+    cases = {ONE_PROCESS: OneProcess()}
+    if len(cpus) > 1:
+        cases[ONE_CPU] = TwoProcesses(max(cpus))  # the tie-break of sqs_cosim.cpu_affinity
+    cases[ANY_CPU] = TwoProcesses(None)
+    try:
+        figures = alternate(cases, rounds, steps)
+    finally:
+        for case in cases.values():
+            case.close()
+    report(f"bench split: per 10 ms step, median of {rounds} alternating rounds of {steps} steps "
+           "(no MAVLink, no result file)", figures, ONE_PROCESS)
+    best = min(v for k, v in figures.items() if k != ONE_PROCESS)
+    print(f"  the cheapest two-process exchange adds {best - figures[ONE_PROCESS]:.1f} us/step to the work; "
+          f"a lockstep run within 2x in-process needs this ratio well below 2 ({best / figures[ONE_PROCESS]:.2f}x)")
+    return 0
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "controller":
+        _serve_controller(int(sys.argv[2]), None if sys.argv[3] == "None" else int(sys.argv[3]))
