@@ -31,16 +31,22 @@ STATE = struct.Struct("<13d")    # t, eta (6), nu (6)
 COMMANDS = struct.Struct("<8d")
 STOP = b"stop"
 ONE_PROCESS = "one process (plant step + controller step)"
+WITH_LINK = "one process + the bridge's link, no switches"
 ONE_CPU = "two processes on one CPU, raw UDP"
 ANY_CPU = "two processes, scheduler's choice, raw UDP"
 
 
+def _experiment():
+    from sqs_cosim.experiment import load_experiment
+
+    return load_experiment()  # the default experiment, as `sqs-cosim run` loads it
+
+
 def _controller():
     """The default experiment's SQS-adaptive controller, as `sqs-cosim run` makes it."""
-    from sqs_cosim.experiment import load_experiment
     from sqs_cosim.run_setup import make_controller, make_design
 
-    experiment = load_experiment()
+    experiment = _experiment()
     return make_controller(experiment, make_design(experiment)), experiment
 
 
@@ -86,6 +92,62 @@ class OneProcess:
         self.plant.close()
 
 
+class OneProcessWithLink:
+    """One process, with the bridge's two link ends between the plant and the controller
+    (signed, as `sqs-cosim run` by default): every frame packed, signed, sent over loopback,
+    received, verified and decoded, and each side's bookkeeping, but no process switch (a
+    datagram is in the peer's socket by the time sendto returns, so no receive waits)."""
+
+    def __init__(self):
+        from sqs_cosim.bridge import messages
+        from sqs_cosim.bridge.controller_link import ControllerLink
+        from sqs_cosim.bridge.link import Link
+        from sqs_cosim.bridge.signing import new_key
+        from sqs_cosim.bridge.transport import open_transport
+        from sqs_cosim.bridge.vehicle_link import VehicleLink
+
+        controller, experiment = _controller()
+        self.plant = _plant(experiment)
+        self.steps = _Steps(experiment.duration_s)
+        self._odometry, self._state_from = messages.ODOMETRY, messages.state_from_odometry
+        key = new_key()
+        vehicle_end = Link(open_transport("udp:127.0.0.1:0"), 1, 1, {(1, 191)}, signing_key=key,
+                           heartbeat=messages.vehicle_heartbeat)
+        controller_end = Link(open_transport(f"udpout:127.0.0.1:{vehicle_end.transport.local_address[1]}"),
+                              1, 191, {(1, 1)}, signing_key=key, link_id=1, heartbeat=messages.controller_heartbeat)
+        self.vehicle = VehicleLink(vehicle_end)
+        self.controller = ControllerLink(controller_end, controller, period_us=int(STEP_S * 1e6), signed=True)
+        controller_end.heartbeat_due()
+        self.vehicle.wait_for_controller(5.0)
+
+    def __call__(self, steps: int) -> None:
+        plant, vehicle, controller = self.plant, self.vehicle, self.controller
+        vehicle_end, controller_end = vehicle.link, controller.link
+        for k in self.steps.take(steps):
+            t_s, t_us = k * STEP_S, k * int(STEP_S * 1e6)
+            vehicle.publish(t_us, plant)
+            vehicle_end.heartbeat_due()
+            for message, source in controller_end.receive(1.0):
+                if message.get_msgId() == self._odometry:
+                    controller.answer(self._state_from(message), source)
+            controller_end.heartbeat_due()
+            commands = None
+            for stamp, setpoint, source in vehicle.poll(1.0):
+                if stamp == t_us:
+                    vehicle.accept(source)
+                    vehicle.diagnostics_for(stamp)
+                    commands = setpoint
+            if commands is None:
+                raise RuntimeError(f"bench split: no answer in one process for t = {t_s:g} s")
+            plant.set_commands(commands)
+            plant.step(t_s, STEP_S)
+
+    def close(self) -> None:
+        self.vehicle.link.close()
+        self.controller.link.close()
+        self.plant.close()
+
+
 def _serve_controller(port: int, cpu: int | None) -> None:
     """The child: answer each state datagram with the controller's commands."""
     if cpu is not None:
@@ -112,7 +174,7 @@ class TwoProcesses:
 
         self._array = np.array
         self.cpu = cpu
-        _, experiment = _controller()  # the design is cached per process: the same trajectory, built again
+        experiment = _experiment()
         self.plant = _plant(experiment)
         self.steps = _Steps(experiment.duration_s)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -148,7 +210,7 @@ class TwoProcesses:
 def run(rounds: int, steps: int) -> int:
     steps = min(steps, 2000)
     cpus = os.sched_getaffinity(0)
-    cases = {ONE_PROCESS: OneProcess()}
+    cases = {ONE_PROCESS: OneProcess(), WITH_LINK: OneProcessWithLink()}
     if len(cpus) > 1:
         cases[ONE_CPU] = TwoProcesses(max(cpus))  # the tie-break of sqs_cosim.cpu_affinity
     cases[ANY_CPU] = TwoProcesses(None)
@@ -158,10 +220,11 @@ def run(rounds: int, steps: int) -> int:
         for case in cases.values():
             case.close()
     report(f"bench split: per 10 ms step, median of {rounds} alternating rounds of {steps} steps "
-           "(no MAVLink, no result file)", figures, ONE_PROCESS)
-    best = min(v for k, v in figures.items() if k != ONE_PROCESS)
-    print(f"  the cheapest two-process exchange adds {best - figures[ONE_PROCESS]:.1f} us/step to the work; "
-          f"a lockstep run within 2x in-process needs this ratio well below 2 ({best / figures[ONE_PROCESS]:.2f}x)")
+           "(no result file)", figures, ONE_PROCESS)
+    work = figures[ONE_PROCESS]
+    split = min(v for k, v in figures.items() if k not in (ONE_PROCESS, WITH_LINK))
+    print(f"  the bridge's link code, warm and with no switches, adds {figures[WITH_LINK] - work:.1f} us/step")
+    print(f"  the cheapest two-process exchange (raw UDP) adds {split - work:.1f} us/step")
     return 0
 
 

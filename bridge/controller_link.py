@@ -65,6 +65,11 @@ class ControllerLink:
         self._last_stamp = -1
         self._answer: tuple | None = None
 
+    def answer(self, state, source) -> None:
+        """Step the controller on an accepted state from `source` and send the answer there."""
+        self.link.follow(source)
+        self._answer_state(state)
+
     def _answer_state(self, state) -> None:
         eta, nu = decode_state(state, self._unwrapper)
         output = self.controller.step(state.time_usec * 1e-6, eta, nu)
@@ -117,8 +122,7 @@ class ControllerLink:
                     stats.other_messages += 1
             now = time.monotonic()  # after the wait: when the newest state arrived, at the latest
             if newest is not None:
-                link.follow(newest[1])
-                self._answer_state(newest[0])
+                self.answer(*newest)
                 last_state_at = now
             elif last_state_at is not None and now - last_state_at > self.idle_s:
                 self.reason = f"no state from the vehicle for {self.idle_s:g} s"
