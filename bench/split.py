@@ -1,19 +1,21 @@
 """python -m bench split: what splitting one run into two processes costs on this machine,
-with no MAVLink at all: the floor under any two-process lockstep.
+and what the bridge's link code costs without any split: the floor under a two-process lockstep.
 
 The work per 10 ms step is a lockstep run's own: the plant FMU's step and the SQS-adaptive
-controller's step, the state (t, eta, nu) handed one way and the eight commands back. Cases,
-in the same run, alternating:
+controller's step, the state (t, eta, nu) handed one way and the eight commands back, with no
+result file. Cases, in the same run, alternating:
   - one process: both steps in turn, the numbers handed over in memory;
+  - one process with the bridge's two link ends between the steps (signed, over loopback):
+    the link code warm, with no process switch and no wait;
   - two processes, both on one CPU (as `sqs-cosim run` places a lockstep run): the plant here,
-    the controller in a child; the numbers as raw float64 datagrams over UDP loopback;
+    the controller in a child, the numbers as raw float64 datagrams over UDP loopback (one
+    sendto, one blocking recv, one struct each way: the cheapest exchange Python has);
   - the same two processes left to the scheduler (where they may wake each other across CPUs).
 
-Issue #15 asks the MAVLink lockstep run for at most 2x the in-process run. The two-process
-cases here carry the same work with the cheapest exchange Python has (one sendto, one blocking
-recv, one struct each way): if even they take more than 2x one process, no MAVLink framing,
-signing or policy, compiled or not, can bring the lockstep run within the target on this
-machine; the difference between `bench hil`'s lockstep figure and this floor is what they cost.
+Issue #15 asks the MAVLink lockstep run for at most 2x the in-process run (`bench hil`). What
+the cheapest split adds per step, added to the in-process run's figure, is a floor no framing,
+signing or policy, compiled or not, can go below; the link case shows what the bridge's own
+code adds before any switch.
 """
 
 from __future__ import annotations
@@ -150,16 +152,21 @@ class OneProcessWithLink:
 
 def _serve_controller(port: int, cpu: int | None) -> None:
     """The child: answer each state datagram with the controller's commands."""
+    import numpy as np
+
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})
     controller, _ = _controller()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.sendto(b"ready", ("127.0.0.1", port))
+    sock.settimeout(60)  # a parent that died without saying stop does not leave this child behind
     unpack, pack = STATE.unpack, COMMANDS.pack
-    import numpy as np
     while True:
-        data, peer = sock.recvfrom(4096)
+        try:
+            data, peer = sock.recvfrom(4096)
+        except TimeoutError:
+            return
         if data == STOP:
             return
         values = np.array(unpack(data))
