@@ -82,6 +82,13 @@ def test_wrap_angle_gives_smallest_signed_angle():
     assert isinstance(kinematics.wrap_angle(0.5), float)
 
 
+def test_wrap_angle_of_a_float_is_the_array_result_bit_for_bit():
+    angles = np.concatenate([np.random.default_rng(3).uniform(-60.0, 60.0, 20_000),
+                             [math.pi, -math.pi, 3 * math.pi, 0.0, -0.0, 1e-300, -1e-300, 1e10]])
+    one_by_one = np.array([kinematics.wrap_angle(float(angle)) for angle in angles])
+    assert np.array_equal(one_by_one.view(np.int64), kinematics.wrap_angle(angles).view(np.int64))
+
+
 def test_euler_singularity_is_refused_with_a_message():
     with pytest.raises(SingularityError, match="pitch theta = 90.000 deg is within 0.1 deg of \\+-90 deg"):
         kinematics.jacobian(np.array([0, 0, 0, 0, math.pi / 2, 0]))

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..trajectory import Trajectory
+from ..vehicle.kinematics import wrap_angle
 from .execution import Outcome, StepRecord
 from .recorder import CsvRecorder
 
@@ -31,19 +32,11 @@ RESULT_COLUMNS = (
 )
 
 
-_TWO_PI = 2.0 * math.pi
-
-
 def tracking_error(eta_ref: np.ndarray, eta: np.ndarray) -> list[float]:
-    """Reference minus actual, angle errors wrapped to the smallest signed angle (Fossen's
-    ssa, `wrap_angle`, here in Python floats: the same floor-modulo, bit for bit, at a third
-    of numpy's cost on three elements)."""
+    """Reference minus actual, angle errors wrapped to the smallest signed angle, in Python
+    floats (a third of numpy's cost on three elements)."""
     ex, ey, ez, ephi, etheta, epsi = (eta_ref - eta).tolist()
-    return [ex, ey, ez, _ssa(ephi), _ssa(etheta), _ssa(epsi)]
-
-
-def _ssa(angle: float) -> float:
-    return (angle + math.pi) % _TWO_PI - math.pi
+    return [ex, ey, ez, wrap_angle(ephi), wrap_angle(etheta), wrap_angle(epsi)]
 
 
 class TrackingRecorder:

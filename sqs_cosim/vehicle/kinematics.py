@@ -111,7 +111,11 @@ def jacobian_derivative(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
 
 
 def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
-    """Smallest signed angle, in [-pi, pi) (Fossen's ssa)."""
+    """Smallest signed angle, in [-pi, pi) (Fossen's ssa). A Python float stays one: the same
+    floor-modulo as numpy's, bit for bit, at a fraction of the cost (the recorder wraps three
+    angles per step)."""
+    if type(angle) is float:
+        return (angle + math.pi) % (2.0 * math.pi) - math.pi
     return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
 
 
