@@ -25,7 +25,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .timing import report
+from .timing import cpu_argument, on_cpu, report
 
 TARGET_RATIO = 1.5
 _COVARIANCE = [math.nan] + [0.0] * 20
@@ -120,15 +120,10 @@ class RawUdpPingPong:
 
     def __call__(self, steps: int) -> None:
         sock, state, peer = self.sock, self.state, self.peer
-        allowed = os.sched_getaffinity(0)
-        if self.cpu is not None:
-            os.sched_setaffinity(0, {self.cpu})
-        try:
+        with on_cpu(self.cpu):
             for _ in range(steps):
                 sock.sendto(state, peer)
                 sock.recvfrom(4096)
-        finally:
-            os.sched_setaffinity(0, allowed)
 
     def close(self) -> None:
         self.sock.sendto(b"bye", self.peer)
@@ -242,6 +237,6 @@ if __name__ == "__main__":
     if sys.argv[1] == "raw-echo":
         _raw_echo(int(sys.argv[2]))
     elif sys.argv[1] == "udp-echo":
-        _udp_echo(int(sys.argv[2]), int(sys.argv[3]), None if sys.argv[4] == "None" else int(sys.argv[4]))
+        _udp_echo(int(sys.argv[2]), int(sys.argv[3]), cpu_argument(sys.argv[4]))
     elif sys.argv[1] == "bridge-controller":
         _bridge_controller(int(sys.argv[2]))

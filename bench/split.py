@@ -26,7 +26,7 @@ import struct
 import subprocess
 import sys
 
-from .timing import alternate, report
+from .timing import alternate, cpu_argument, on_cpu, report
 
 STEP_S = 0.01
 STATE = struct.Struct("<13d")    # t, eta (6), nu (6)
@@ -53,12 +53,11 @@ def _controller():
 
 
 def _plant(experiment):
-    from sqs_cosim.cosim.fmu_plant import FmuPlant
+    """Our plant FMU, started as `sqs-cosim run` starts it."""
     from sqs_cosim.plant.build import ensure_plant_fmu
-    from sqs_cosim.run_setup import initial_state, plant_start_values
+    from sqs_cosim.run_setup import make_plant
 
-    eta0, nu0 = initial_state(experiment)
-    return FmuPlant(ensure_plant_fmu(2), plant_start_values(experiment.vehicle(), "heavy8", eta0, nu0))
+    return make_plant(experiment, ensure_plant_fmu(experiment.fmi_version))
 
 
 class _Steps:
@@ -195,17 +194,12 @@ class TwoProcesses:
     def __call__(self, steps: int) -> None:
         plant, sock, peer, array = self.plant, self.sock, self.peer, self._array
         pack, unpack = STATE.pack, COMMANDS.unpack
-        allowed = os.sched_getaffinity(0)
-        if self.cpu is not None:
-            os.sched_setaffinity(0, {self.cpu})
-        try:
+        with on_cpu(self.cpu):
             for k in self.steps.take(steps):
                 t_s = k * STEP_S
                 sock.sendto(pack(t_s, *plant.eta, *plant.nu), peer)
                 plant.set_commands(array(unpack(sock.recv(4096))))
                 plant.step(t_s, STEP_S)
-        finally:
-            os.sched_setaffinity(0, allowed)
 
     def close(self) -> None:
         self.sock.sendto(STOP, self.peer)
@@ -237,4 +231,4 @@ def run(rounds: int, steps: int) -> int:
 
 if __name__ == "__main__":
     if sys.argv[1] == "controller":
-        _serve_controller(int(sys.argv[2]), None if sys.argv[3] == "None" else int(sys.argv[3]))
+        _serve_controller(int(sys.argv[2]), cpu_argument(sys.argv[3]))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import statistics
 import time
 from typing import Callable
@@ -34,3 +36,20 @@ def report(title: str, figures: dict[str, float], baseline: str, target: float |
     if target is not None:
         print(f"  target: at most {target}x {baseline}: {'met' if ok else 'NOT met'}")
     return ok
+
+
+@contextlib.contextmanager
+def on_cpu(cpu: int | None):
+    """This process on `cpu` alone for the block (None: left where it is), then back."""
+    allowed = os.sched_getaffinity(0)
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, allowed)
+
+
+def cpu_argument(text: str) -> int | None:
+    """A benchmark child's CPU argument: a number, or 'None' for anywhere."""
+    return None if text == "None" else int(text)
