@@ -10,21 +10,31 @@ result file. Cases, in the same run, alternating:
   - two processes, both on one CPU (as `sqs-cosim run` places a lockstep run): the plant here,
     the controller in a child, the numbers as raw float64 datagrams over UDP loopback (one
     sendto, one blocking recv, one struct each way: the cheapest exchange Python has);
-  - the same two processes left to the scheduler (where they may wake each other across CPUs).
+  - the same two processes left to the scheduler (where they may wake each other across CPUs);
+  - the same two processes on two CPUs, each spinning on a non-blocking recv instead of
+    sleeping in it (no wakeups, no switches, but both CPUs taken);
+  - the same two processes on two CPUs, spinning on a page of shared memory instead of a
+    socket (no system call at all: what the hardware and the hypervisor cost; x86-64 only,
+    where stores become visible in program order).
 
 Issue #15 asks the MAVLink lockstep run for at most 2x the in-process run (`bench hil`). What
-the cheapest split adds per step, added to the in-process run's figure, is a floor no framing,
-signing or policy, compiled or not, can go below; the link case shows what the bridge's own
-code adds before any switch.
+a split adds per step, added to the in-process run's figure, is a floor that no framing,
+signing or policy, compiled or not, can go below with that way of waiting; the link case
+shows what the bridge's own code adds before any switch.
 """
 
 from __future__ import annotations
 
+import mmap
 import os
+import platform
+import select
 import socket
 import struct
 import subprocess
 import sys
+import tempfile
+import time
 
 from .timing import alternate, cpu_argument, on_cpu, report
 
@@ -36,6 +46,10 @@ ONE_PROCESS = "one process (plant step + controller step)"
 WITH_LINK = "one process + the bridge's link, no switches"
 ONE_CPU = "two processes on one CPU, raw UDP"
 ANY_CPU = "two processes, scheduler's choice, raw UDP"
+SPIN_UDP = "two processes on two CPUs, raw UDP, spinning"
+SPIN_SHARED = "two processes on two CPUs, shared page, spinning"
+SPIN_FIRST_S = 0.005     # a spinning side spins this long, then sleeps: an idle case takes no CPU
+CHILD_PATIENCE_S = 60.0  # a child with nothing to do for this long has lost its parent: it exits
 
 
 def _experiment():
@@ -149,7 +163,7 @@ class OneProcessWithLink:
         self.plant.close()
 
 
-def _serve_controller(port: int, cpu: int | None) -> None:
+def _serve_controller(port: int, cpu: int | None, spin: bool) -> None:
     """The child: answer each state datagram with the controller's commands."""
     import numpy as np
 
@@ -159,12 +173,12 @@ def _serve_controller(port: int, cpu: int | None) -> None:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.sendto(b"ready", ("127.0.0.1", port))
-    sock.settimeout(60)  # a parent that died without saying stop does not leave this child behind
+    receive = _spinning_receiver(sock) if spin else _blocking_receiver(sock)
     unpack, pack = STATE.unpack, COMMANDS.pack
     while True:
         try:
-            data, peer = sock.recvfrom(4096)
-        except TimeoutError:
+            data, peer = receive()
+        except TimeoutError:  # a parent that died without saying stop does not leave this child behind
             return
         if data == STOP:
             return
@@ -172,21 +186,59 @@ def _serve_controller(port: int, cpu: int | None) -> None:
         sock.sendto(pack(*controller.step(values[0], values[1:7], values[7:13]).commands), peer)
 
 
-class TwoProcesses:
-    """The plant here, the controller in a child; cpu: both on that CPU (None: anywhere)."""
+def _blocking_receiver(sock: socket.socket):
+    sock.settimeout(CHILD_PATIENCE_S)
+    return lambda: sock.recvfrom(4096)
 
-    def __init__(self, cpu: int | None):
+
+def _spinning_receiver(sock: socket.socket):
+    """recvfrom that spins on the (non-blocking) socket for SPIN_FIRST_S, then waits in select
+    (so a case waiting its turn in the rounds costs the others no CPU); TimeoutError after
+    CHILD_PATIENCE_S with nothing."""
+    sock.setblocking(False)
+    recvfrom = sock.recvfrom
+
+    def receive():
+        until = time.monotonic() + SPIN_FIRST_S
+        while True:
+            try:
+                return recvfrom(4096)
+            except BlockingIOError:
+                if time.monotonic() > until and not select.select([sock], [], [], CHILD_PATIENCE_S)[0]:
+                    raise TimeoutError("bench split: no state from the parent") from None
+
+    return receive
+
+
+def _spin_recv(sock: socket.socket) -> bytes:
+    """The plant's spinning wait for the answer (its socket non-blocking), bounded in time."""
+    recv = sock.recv
+    until = time.monotonic() + CHILD_PATIENCE_S
+    while True:
+        try:
+            return recv(4096)
+        except BlockingIOError:
+            if time.monotonic() > until:
+                raise TimeoutError("bench split: the controller child stopped answering") from None
+
+
+class TwoProcesses:
+    """The plant here, the controller in a child, over raw UDP. cpus: (plant's, controller's),
+    None for anywhere; spin: both sides spin on non-blocking receives instead of sleeping."""
+
+    def __init__(self, cpus: tuple[int | None, int | None], spin: bool = False):
         import numpy as np
 
         self._array = np.array
-        self.cpu = cpu
+        self.plant_cpu, controller_cpu = cpus
+        self.spin = spin
         experiment = _experiment()
         self.plant = _plant(experiment)
         self.steps = _Steps(experiment.duration_s)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.child = subprocess.Popen([sys.executable, "-m", "bench.split", "controller",
-                                       str(self.sock.getsockname()[1]), str(cpu)])
+                                       str(self.sock.getsockname()[1]), str(controller_cpu), str(spin)])
         self.sock.settimeout(120)  # the child builds the offline design first
         _, self.peer = self.sock.recvfrom(100)
         self.sock.settimeout(30)
@@ -194,12 +246,18 @@ class TwoProcesses:
     def __call__(self, steps: int) -> None:
         plant, sock, peer, array = self.plant, self.sock, self.peer, self._array
         pack, unpack = STATE.pack, COMMANDS.unpack
-        with on_cpu(self.cpu):
-            for k in self.steps.take(steps):
-                t_s = k * STEP_S
-                sock.sendto(pack(t_s, *plant.eta, *plant.nu), peer)
-                plant.set_commands(array(unpack(sock.recv(4096))))
-                plant.step(t_s, STEP_S)
+        if self.spin:
+            sock.setblocking(False)
+        receive = (lambda: _spin_recv(sock)) if self.spin else (lambda: sock.recv(4096))
+        try:
+            with on_cpu(self.plant_cpu):
+                for k in self.steps.take(steps):
+                    t_s = k * STEP_S
+                    sock.sendto(pack(t_s, *plant.eta, *plant.nu), peer)
+                    plant.set_commands(array(unpack(receive())))
+                    plant.step(t_s, STEP_S)
+        finally:
+            sock.settimeout(30)
 
     def close(self) -> None:
         self.sock.sendto(STOP, self.peer)
@@ -208,13 +266,144 @@ class TwoProcesses:
         self.plant.close()
 
 
+# The shared page: the state's sequence number and values, then the answer's. The sequence
+# numbers are read and written as native uint32 items of a memoryview: one aligned store each
+# (struct's pack_into zero-fills its bytes first, so a reader could catch a 0 in between).
+_STATE_SEQ, _STATE_AT, _ANSWER_SEQ, _ANSWER_AT = 0, 8, 32, 136  # seq: uint32 indexes; values: byte offsets
+_READY, _STOP_SEQ = 0xFFFFFFFE, 0xFFFFFFFF
+PAGE_BYTES = 4096
+
+
+def shared_memory_works() -> bool:
+    """The spinning protocol relies on stores becoming visible in program order (x86-64)."""
+    return platform.machine().lower() in ("x86_64", "amd64")
+
+
+def _sequence_numbers(page: mmap.mmap) -> memoryview:
+    return memoryview(page).cast("I")
+
+
+def _wait_for_change(seqs: memoryview, index: int, old: int, patience_s: float) -> int:
+    """The sequence number `seqs[index]` once it is no longer `old`: spinning SPIN_FIRST_S
+    flat out, then in 0.2 ms sleeps (a case waiting its turn takes no CPU); TimeoutError after
+    patience_s."""
+    spins = 0
+    until = time.monotonic() + SPIN_FIRST_S
+    while True:
+        seq = seqs[index]
+        if seq != old:
+            return seq
+        spins += 1
+        if spins & 1023 == 0 and time.monotonic() > until:
+            break
+    give_up = time.monotonic() + patience_s
+    while True:
+        seq = seqs[index]
+        if seq != old:
+            return seq
+        if time.monotonic() > give_up:
+            raise TimeoutError("bench split: the other side of the shared page stopped")
+        time.sleep(0.0002)
+
+
+def _serve_controller_shared(path: str, cpu: int | None) -> None:
+    """The child of the shared-memory case: answer each state written into the page."""
+    import numpy as np
+
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
+    controller, _ = _controller()
+    with open(path, "r+b") as file:
+        page = mmap.mmap(file.fileno(), PAGE_BYTES)
+    seqs = _sequence_numbers(page)
+    seqs[_ANSWER_SEQ] = _READY
+    unpack_from, pack_into = STATE.unpack_from, COMMANDS.pack_into
+    seq = 0
+    while True:
+        try:
+            seq = _wait_for_change(seqs, _STATE_SEQ, seq, CHILD_PATIENCE_S)
+        except TimeoutError:  # the parent died without saying stop
+            return
+        if seq == _STOP_SEQ:
+            return
+        values = np.array(unpack_from(page, _STATE_AT))
+        pack_into(page, _ANSWER_AT, *controller.step(values[0], values[1:7], values[7:13]).commands)
+        seqs[_ANSWER_SEQ] = seq  # after the values: the plant reads them once it sees this
+
+
+class SharedMemory:
+    """The plant here on `cpus[0]`, the controller in a child on `cpus[1]`, the numbers handed
+    over through one shared page, both sides spinning on its sequence numbers."""
+
+    def __init__(self, cpus: tuple[int, int]):
+        import numpy as np
+
+        self._array = np.array
+        self.plant_cpu, controller_cpu = cpus
+        experiment = _experiment()
+        self.plant = _plant(experiment)
+        self.steps = _Steps(experiment.duration_s)
+        folder = "/dev/shm" if os.path.isdir("/dev/shm") else None  # memory, not a disk, behind the page
+        self._file = tempfile.NamedTemporaryFile(prefix="bench-split-", dir=folder)
+        self._file.write(bytes(PAGE_BYTES))
+        self._file.flush()
+        self.page = mmap.mmap(self._file.fileno(), PAGE_BYTES)
+        self.seqs = _sequence_numbers(self.page)
+        self.seq = 0
+        self.child = subprocess.Popen([sys.executable, "-m", "bench.split", "controller-shared",
+                                       self._file.name, str(controller_cpu)])
+        if _wait_for_change(self.seqs, _ANSWER_SEQ, 0, 120) != _READY:  # it builds the offline design first
+            raise RuntimeError("bench split: the shared-memory child did not say ready")
+
+    def __call__(self, steps: int) -> None:
+        plant, page, seqs, array = self.plant, self.page, self.seqs, self._array
+        pack_into, unpack_from = STATE.pack_into, COMMANDS.unpack_from
+        with on_cpu(self.plant_cpu):
+            for k in self.steps.take(steps):
+                t_s = k * STEP_S
+                pack_into(page, _STATE_AT, t_s, *plant.eta, *plant.nu)
+                answered = seqs[_ANSWER_SEQ]
+                self.seq += 1
+                seqs[_STATE_SEQ] = self.seq  # after the values, as the child expects
+                if _wait_for_change(seqs, _ANSWER_SEQ, answered, CHILD_PATIENCE_S) != self.seq:
+                    raise RuntimeError(f"bench split: the shared-memory child answered out of turn at step {k}")
+                plant.set_commands(array(unpack_from(page, _ANSWER_AT)))
+                plant.step(t_s, STEP_S)
+
+    def close(self) -> None:
+        self.seqs[_STATE_SEQ] = _STOP_SEQ
+        self.child.wait(10)
+        self.seqs.release()
+        self.page.close()
+        self._file.close()
+        self.plant.close()
+
+
+def _cases(cpus: set[int]) -> dict[str, object]:
+    """The cases this machine can run, built one by one (each closed if a later one fails)."""
+    cases: dict[str, object] = {}
+    try:
+        cases[ONE_PROCESS] = OneProcess()
+        cases[WITH_LINK] = OneProcessWithLink()
+        if len(cpus) > 1:
+            loop_cpu = max(cpus)  # the tie-break of sqs_cosim.cpu_affinity
+            other_cpu = max(cpus - {loop_cpu})
+            cases[ONE_CPU] = TwoProcesses((loop_cpu, loop_cpu))
+        cases[ANY_CPU] = TwoProcesses((None, None))
+        if len(cpus) > 1:
+            cases[SPIN_UDP] = TwoProcesses((loop_cpu, other_cpu), spin=True)
+            if shared_memory_works():
+                cases[SPIN_SHARED] = SharedMemory((loop_cpu, other_cpu))
+    except BaseException:
+        for case in cases.values():
+            case.close()
+        raise
+    return cases
+
+
 def run(rounds: int, steps: int) -> int:
     steps = min(steps, 2000)
-    cpus = os.sched_getaffinity(0)
-    cases = {ONE_PROCESS: OneProcess(), WITH_LINK: OneProcessWithLink()}
-    if len(cpus) > 1:
-        cases[ONE_CPU] = TwoProcesses(max(cpus))  # the tie-break of sqs_cosim.cpu_affinity
-    cases[ANY_CPU] = TwoProcesses(None)
+    cases = _cases(os.sched_getaffinity(0))
     try:
         figures = alternate(cases, rounds, steps)
     finally:
@@ -223,12 +412,17 @@ def run(rounds: int, steps: int) -> int:
     report(f"bench split: per 10 ms step, median of {rounds} alternating rounds of {steps} steps "
            "(no result file)", figures, ONE_PROCESS)
     work = figures[ONE_PROCESS]
-    split = min(v for k, v in figures.items() if k not in (ONE_PROCESS, WITH_LINK))
     print(f"  the bridge's link code, warm and with no switches, adds {figures[WITH_LINK] - work:.1f} us/step")
-    print(f"  the cheapest two-process exchange (raw UDP) adds {split - work:.1f} us/step")
+    blocking = min(figures[k] for k in (ONE_CPU, ANY_CPU) if k in figures)
+    print(f"  the cheapest blocking exchange (raw UDP) adds {blocking - work:.1f} us/step")
+    for name in (SPIN_UDP, SPIN_SHARED):
+        if name in figures:
+            print(f"  {name} adds {figures[name] - work:.1f} us/step")
     return 0
 
 
 if __name__ == "__main__":
     if sys.argv[1] == "controller":
-        _serve_controller(int(sys.argv[2]), cpu_argument(sys.argv[3]))
+        _serve_controller(int(sys.argv[2]), cpu_argument(sys.argv[3]), sys.argv[4] == "True")
+    elif sys.argv[1] == "controller-shared":
+        _serve_controller_shared(sys.argv[2], cpu_argument(sys.argv[3]))

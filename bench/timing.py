@@ -30,7 +30,7 @@ def report(title: str, figures: dict[str, float], baseline: str, target: float |
     ok = True
     for name, us in figures.items():
         ratio = us / base
-        print(f"  {name:<44} {us:9.2f} us/step   {ratio:5.2f}x {baseline}")
+        print(f"  {name:<48} {us:9.2f} us/step   {ratio:5.2f}x {baseline}")
         if target is not None and name != baseline:
             ok = ok and ratio <= target
     if target is not None:

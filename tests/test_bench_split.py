@@ -1,8 +1,9 @@
-"""`python -m bench split` times the lockstep run's own work carried three ways; these tests
-hold that the three carry the same work (so the figures compare like with like)."""
+"""`python -m bench split` times the lockstep run's own work carried several ways; these tests
+hold that they all carry the same work (so the figures compare like with like)."""
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -11,7 +12,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # bench/ lives beside tests/, not in the package
 
-from bench.split import OneProcess, OneProcessWithLink, TwoProcesses  # noqa: E402
+from bench.split import (OneProcess, OneProcessWithLink, SharedMemory, TwoProcesses,  # noqa: E402
+                         shared_memory_works)
 
 pytestmark = pytest.mark.processes
 
@@ -30,16 +32,45 @@ def one_process():
     case.close()
 
 
-def test_raw_udp_split_carries_the_work_bit_for_bit(one_process):
-    case = TwoProcesses(None)
+TWO_CPUS = len(os.sched_getaffinity(0)) > 1
+needs_two_cpus = pytest.mark.skipif(not TWO_CPUS, reason="the spinning cases need two CPUs")
+
+
+def _split_state(case) -> np.ndarray:
     try:
-        case(STEPS)
-        split = _state(case)
+        case(STEPS // 2)
+        case(STEPS - STEPS // 2)  # a second call picks up where the first stopped, as in the rounds
+        return _state(case)
     finally:
         case.close()
+
+
+def test_raw_udp_split_carries_the_work_bit_for_bit(one_process):
+    case = TwoProcesses((None, None))
+    split = _split_state(case)
     assert case.child.returncode == 0
     assert np.array_equal(split, one_process)  # float64 both ways: nothing lost on the wire
     assert np.linalg.norm(one_process[6:]) > 1e-3  # and the vehicle did move
+
+
+@needs_two_cpus
+def test_spinning_udp_split_carries_the_work_bit_for_bit(one_process):
+    cpus = sorted(os.sched_getaffinity(0))
+    case = TwoProcesses((cpus[-1], cpus[0]), spin=True)
+    assert np.array_equal(_split_state(case), one_process)
+    assert case.child.returncode == 0
+    assert os.sched_getaffinity(0) == set(cpus)  # the plant's pinning ends with the case
+
+
+@needs_two_cpus
+@pytest.mark.skipif(not shared_memory_works(), reason="the shared-memory case is x86-64 only")
+def test_shared_memory_split_carries_the_work_bit_for_bit(one_process):
+    cpus = sorted(os.sched_getaffinity(0))
+    case = SharedMemory((cpus[-1], cpus[0]))
+    page_file = case._file.name
+    assert np.array_equal(_split_state(case), one_process)
+    assert case.child.returncode == 0
+    assert not os.path.exists(page_file)  # the page's file goes with the case
 
 
 def test_link_case_carries_the_work_through_mavlink(one_process):
