@@ -202,3 +202,66 @@ def test_a_failing_case_is_recorded_and_resume_runs_only_the_missing_cases(tmp_p
     assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 1
     assert "3 cases: 0 run, 0 failed, 3 already done (1 of them failed)" in capsys.readouterr().out
     assert read_cases(out / "cases.csv") == rows
+
+
+HANGING = """
+[sweep]
+experiment = "helix"
+timeout_s = 2.0
+
+[[sweep.grid]]
+key = "plant.fmu"
+values = ["{fmu}"]
+
+[[sweep.grid]]
+key = "experiment.duration_s"
+values = [0.5, 3.0, 0.7]
+"""
+HANGING_SWEEP_LIMIT_S = 180.0
+HANG_VARIABLE = "SQS_COSIM_TEST_FMU_HANGS"
+
+
+@pytest.fixture(scope="module")
+def hanging_fmu(tmp_path_factory) -> Path:
+    """Our plant FMU (FMI 2), except that its doStep never returns from t = 1 s on (it sleeps)
+    in a process with HANG_VARIABLE set: not while the build simulates its reference result."""
+    from conftest import copy_c_sources
+    from sqs_cosim.plant.build import build_plant_fmus, plant_source_dir
+
+    folder = tmp_path_factory.mktemp("hanging")
+    src = copy_c_sources(plant_source_dir(), folder / "src")
+    c_file = src / "fmi2_plant.c"
+    step = '    return S(fi_do_step(c, "fmi2DoStep"'
+    text = c_file.read_text()
+    assert step in text
+    c_file.write_text("#include <stdlib.h>\n#include <unistd.h>\n" + text.replace(
+        step, f'    while (currentCommunicationPoint >= 1.0 && getenv("{HANG_VARIABLE}")) sleep(1);\n' + step))
+    return build_plant_fmus(folder / "build", source_dir=src)[2]
+
+
+def test_a_case_hung_in_its_fmu_fails_with_its_reason_and_the_others_run_on(hanging_fmu, tmp_path):
+    """The 3 s case hangs in doStep at t = 1 s: its worker's watchdog ends the worker 5 s past
+    the 2 s timeout, the nanny starts another, and the 0.7 s case queued behind runs there."""
+    from sqs_cosim.sweep.task import hung_after_s, hung_reason
+
+    build_law_library()
+    path = tmp_path / "hanging.toml"
+    path.write_text(HANGING.format(fmu=hanging_fmu.as_posix()))
+    out = tmp_path / "out"
+    sweep = subprocess.Popen([sys.executable, "-m", "sqs_cosim", "sweep", str(path), "--out", str(out), "--workers", "1"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                             env=os.environ | {HANG_VARIABLE: "1"})
+    try:
+        stdout, stderr = sweep.communicate(timeout=HANGING_SWEEP_LIMIT_S)
+    finally:
+        _stop(sweep)
+    assert sweep.returncode == 1, stderr[-2000:]
+    rows = read_cases(out / "cases.csv")
+    assert [row["experiment.duration_s"] for row in rows] == [0.5, 3.0, 0.7]
+    assert [row["complete"] for row in rows] == [True, False, True]
+    assert rows[1]["reason"] == hung_reason(2.0)
+    assert rows[1]["reason"].startswith("timeout: the case ran longer than 2 s inside a call that did not return")
+    assert f"case {rows[1]['case']} failed: {hung_reason(2.0)}" in stderr
+    assert "3 cases: 3 run, 1 failed" in stdout
+    assert rows[2]["rms_position_error_m"] < 0.01  # a whole run on the fresh worker
+    assert hung_after_s(2.0) == 7.0 and hung_after_s(600.0) == 660.0  # 5 s, or a tenth if longer

@@ -12,13 +12,14 @@ import dataclasses
 import io
 import json
 import shutil
+import threading
 import uuid
 import zipfile
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
 from .cases import Case
-from .task import CaseResult, CaseTask, failed_figures, run_case
+from .task import HUNG_EVENT, CaseResult, CaseTask, failed_figures, run_case
 from .tomlwrite import dumps
 
 TASKS_PER_THREAD = 2
@@ -60,12 +61,53 @@ def unpack_folder(case: Case, result: CaseResult, keep_dir: Path) -> Path:
     return folder
 
 
+def hung_reasons(client) -> dict[str, str]:
+    """Case id -> reason, of the cases whose worker ended itself because they hung
+    (`task.HungCaseWatchdog`), as the workers logged them with the scheduler."""
+    try:
+        events = client.get_events(HUNG_EVENT)
+    except Exception:  # the scheduler is gone: the worker's own failure is all there is to say
+        return {}
+    return {message["case"]: message["reason"] for _, message in events
+            if isinstance(message, dict) and "case" in message and "reason" in message}
+
+
 def _progress_bar(total: int, progress: bool | None, desc: str):
     from tqdm import tqdm
 
     # progress None: a bar on an interactive stderr only (tqdm's own rule), none in CI logs.
     return tqdm(total=total, desc=desc, unit="case", disable=None if progress is None else not progress,
                 dynamic_ncols=True, postfix={"failed": 0})
+
+
+class _HungCases:
+    """Cancels the future of a case whose worker reports it hung (`task.HungCaseWatchdog`),
+    before that worker ends itself, so Dask does not run the case again elsewhere; keeps why."""
+
+    def __init__(self) -> None:
+        self.reasons: dict[str, str] = {}
+        self._futures: dict[str, object] = {}
+        self._lock = threading.Lock()
+
+    def track(self, case_id: str, future) -> None:
+        with self._lock:
+            self._futures[case_id] = future
+
+    def forget(self, case_id: str) -> None:
+        with self._lock:
+            self._futures.pop(case_id, None)
+
+    def on_event(self, event) -> None:
+        """A HUNG_EVENT (timestamp, message), in the client's event loop: the cancel (a
+        blocking call) goes to a thread of its own."""
+        message = event[1]
+        if not (isinstance(message, dict) and "case" in message and "reason" in message):
+            return
+        with self._lock:
+            self.reasons[message["case"]] = message["reason"]
+            future = self._futures.get(message["case"])
+        if future is not None:
+            threading.Thread(target=future.cancel, name="sqs-cosim-cancel-hung-case", daemon=True).start()
 
 
 def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, plots: bool = False,
@@ -79,6 +121,8 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
     token = uuid.uuid4().hex[:8]  # our keys stay unique on a cluster shared with other sweeps
     queue: Iterator[Case] = iter(cases)
     in_flight: dict = {}
+    hung = _HungCases()
+    client.subscribe_topic(HUNG_EVENT, hung.on_event)
 
     def submit_next():
         case = next(queue, None)
@@ -87,6 +131,7 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
         future = client.submit(run_case, task_of(case, keep_dir, plots, timeout_s),
                                key=f"sqs-cosim-case-{case.id}-{token}", pure=False)
         in_flight[future] = case
+        hung.track(case.id, future)
         return future
 
     first = [future for future in (submit_next() for _ in range(TASKS_PER_THREAD * threads)) if future is not None]
@@ -97,10 +142,8 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
     try:
         for future in finished:
             case = in_flight.pop(future)
-            try:
-                result = future.result()
-            except Exception as exc:  # the worker died running it (KilledWorker), or the cluster went away
-                result = CaseResult(case.id, failed_figures(f"the worker failed: {type(exc).__name__}: {exc}"))
+            hung.forget(case.id)
+            result = _result_of(future, case, client, hung)
             future.release()
             following = submit_next()
             if following is not None:
@@ -120,4 +163,18 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
         raise
     finally:
         bar.close()
+        client.unsubscribe_topic(HUNG_EVENT)
     return results
+
+
+def _result_of(future, case: Case, client, hung: _HungCases) -> CaseResult:
+    """The case's result, or a failed one saying why there is none."""
+    if future.cancelled():  # by `hung` (the sweep's own cancels on Ctrl-C end the loop instead)
+        reason = hung.reasons.get(case.id) or "the case was cancelled on the cluster"
+        return CaseResult(case.id, failed_figures(reason))
+    try:
+        return future.result()
+    except Exception as exc:  # the worker died running it (KilledWorker), or the cluster went away
+        # A hung case whose cancel came too late was run again, hung again: its own reason.
+        reason = hung.reasons.get(case.id) or hung_reasons(client).get(case.id)
+        return CaseResult(case.id, failed_figures(reason or f"the worker failed: {type(exc).__name__}: {exc}"))

@@ -5,6 +5,13 @@ when the case's folder is kept, that folder as a zip: no filesystem is shared wi
 
 A case that fails (an FMU error, a diverging run, its timeout, a bug) is a result with
 complete = false and the reason; nothing a case does raises out of `run_case`.
+
+A case with a timeout that is still running well past it (`hung_after_s`) is stuck in a call
+that never returns (an FMU's doStep that loops forever: the deadline is read between controller
+periods, so nothing else keeps a case that long). No thread can be stopped inside a C call, so
+the worker process ends itself, after logging the case and why under HUNG_EVENT; its nanny
+starts a fresh worker and the client records the case as failed with that reason
+(`engine.run_cases`). A worker without a nanny is left as it is: nothing would replace it.
 """
 
 from __future__ import annotations
@@ -37,6 +44,22 @@ FIGURES = ("complete", "reason", "rms_position_error_m", "rms_position_error_fin
 # One case at a time per process, whatever the worker's thread count: pyplot's state (the
 # plots of a kept folder) is process-global.
 _ONE_CASE = threading.Lock()
+
+HUNG_EVENT = "sqs-cosim-hung-case"  # the Dask event topic of cases that ended their worker
+HUNG_GRACE_MIN_S = 5.0
+EXIT_HUNG = 70                      # the worker's exit status then (EX_SOFTWARE)
+EVENT_DELIVERY_S = 1.0              # time for the event to reach the scheduler before the exit
+
+
+def hung_after_s(timeout_s: float) -> float:
+    """How long a case with `timeout_s` runs before it counts as stuck: a controller period
+    takes milliseconds, so 5 s (or a tenth of the timeout, if longer) past it is no slow step."""
+    return timeout_s + max(HUNG_GRACE_MIN_S, 0.1 * timeout_s)
+
+
+def hung_reason(timeout_s: float) -> str:
+    return (f"timeout: the case ran longer than {timeout_s:g} s inside a call that did not return "
+            f"(an FMU's doStep?); its worker process was restarted")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,11 +155,54 @@ def _run(task: CaseTask, out_dir: Path) -> dict[str, Any]:
     return run_tracking(experiment, out_dir, DeadlineMode(task.timeout_s), **options)
 
 
+class HungCaseWatchdog:
+    """Ends this Dask worker's process if the case is still running `hung_after_s(timeout_s)`
+    after the watchdog started (see the module doc); `worker` None: never."""
+
+    def __init__(self, case_id: str, timeout_s: float | None, worker=None, exit=os._exit) -> None:
+        self.case_id, self.timeout_s = case_id, timeout_s
+        self._worker, self._exit = worker, exit
+        self._done = threading.Event()
+        self._timer = None
+        if timeout_s is not None and worker is not None and getattr(worker, "nanny", None):
+            self._timer = threading.Timer(hung_after_s(timeout_s), self._fire)
+            self._timer.daemon = True
+
+    def __enter__(self) -> "HungCaseWatchdog":
+        if self._timer is not None:
+            self._timer.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        if self._timer is not None:
+            self._timer.cancel()
+
+    def _fire(self) -> None:
+        if self._done.is_set():
+            return
+        self._worker.log_event(HUNG_EVENT, {"case": self.case_id, "reason": hung_reason(self.timeout_s)})
+        time.sleep(EVENT_DELIVERY_S)
+        if not self._done.is_set():  # it may have returned after all, while the event went out
+            self._exit(EXIT_HUNG)
+
+
+def _this_dask_worker():
+    """The Dask worker running this task, or None outside one."""
+    try:
+        from distributed import get_worker
+
+        return get_worker()
+    except (ImportError, ValueError):
+        return None
+
+
 def run_case(task: CaseTask) -> CaseResult:
     """Run one case in this process; never raises for what the case does."""
     start = time.perf_counter()
     worker = f"{socket.gethostname()}:{os.getpid()}"
-    with _ONE_CASE, tempfile.TemporaryDirectory(prefix=f"sqs-cosim-case-{task.case_id}-") as tmp:
+    watchdog = HungCaseWatchdog(task.case_id, task.timeout_s, _this_dask_worker())
+    with _ONE_CASE, watchdog, tempfile.TemporaryDirectory(prefix=f"sqs-cosim-case-{task.case_id}-") as tmp:
         out_dir = Path(tmp) / "run"
         try:
             summary = _run(task, out_dir)
