@@ -304,6 +304,44 @@ def test_a_bad_restoring_setting_is_refused_in_one_line(tmp_path, capsys, design
         SqsAdaptiveController(design, nominal, adaptation_gain=[1.0, 2.0, 3.0])
 
 
+def test_restoring_gain_key_sets_gamma_b_and_its_absence_is_the_mean_of_gamma(tmp_path, capsys):
+    """controller.restoring_gain in an experiment file: given as the mean of Gamma it is the
+    default run bit for bit; 0 keeps the buoyancy estimate at 0 while Theta still adapts; a
+    negative value is one line naming the key."""
+    import json
+
+    from sqs_cosim.cli import main
+    from sqs_cosim.experiment import default_experiment_path, load_experiment
+
+    shipped = default_experiment_path().read_text()
+    gain = float(load_experiment().controller.gamma_vector().mean())
+
+    def run(name: str, extra: str) -> tuple[dict, bytes]:
+        config = tmp_path / f"{name}.toml"
+        config.write_text(shipped.replace("restoring_adaptation = true", f"restoring_adaptation = true\n{extra}"))
+        out = tmp_path / name
+        assert main(["run", "--in-process", "--config", str(config), "--duration", "6", "--out", str(out),
+                     "--no-plots"]) == 0
+        return json.loads((out / "summary.json").read_text()), (out / "result.csv").read_bytes()
+
+    default, default_csv = run("default", "")
+    explicit, explicit_csv = run("explicit", f"restoring_gain = {gain!r}")
+    frozen, _ = run("frozen", "restoring_gain = 0.0")
+    assert explicit_csv == default_csv
+    assert default["adaptation"]["restoring_hat_final"] != 0.0
+    assert frozen["adaptation"]["restoring_hat_final"] == 0.0
+    assert frozen["adaptation"]["theta_hat_norm_final"] != 0.0  # Theta still adapts
+    assert "buoyancy adaptation Gamma_B = 0" in frozen["adaptation"]["beyond_paper"]
+    assert "buoyancy adaptation" in default["adaptation"]["beyond_paper"]
+    capsys.readouterr()
+    config = tmp_path / "negative.toml"
+    config.write_text(shipped.replace("restoring_adaptation = true", "restoring_adaptation = true\nrestoring_gain = -5.0"))
+    assert main(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "negative")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("sqs-cosim: error: ") and "\n" not in err, err
+    assert err.endswith("[controller]: 'restoring_gain' must be >= 0, got -5.0"), err
+
+
 def test_nominal_vehicle_separates_the_plant_from_the_controllers_model(vehicle):
     damped = load_vehicle(nominal_vehicle_path("bluerov2_heavy_damped"))
     np.testing.assert_allclose(damped.linear_damping, 10.0 * vehicle.linear_damping)

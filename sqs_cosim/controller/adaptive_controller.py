@@ -192,6 +192,7 @@ class SqsAdaptiveController:
             d_gain = self.disturbance_gain * np.diag(self.model.mass) ** 2
             d_lower, d_upper = disturbance_box(nominal, self._installed)
         self.restoring_adaptation = bool(restoring_adaptation)
+        self.restoring_gain_setting = restoring_gain  # None: Gamma_B is the mean of diag(Gamma)
         b_gain = None
         if self.restoring_adaptation:
             if restoring_gain is None:  # Gamma_B: the mean of diag(Gamma), as LawSettings checks it
@@ -233,7 +234,8 @@ class SqsAdaptiveController:
         return beyond_paper(self.settings.update, self.settings.e_modification,
                             self.theta_bound_factor, self.freeze_adaptation_on_saturation,
                             self.disturbance_gain if self.disturbance_adaptation else None,
-                            self.restoring_adaptation)
+                            self.restoring_adaptation,
+                            self.restoring_gain_setting if self.restoring_adaptation else None)
 
     @property
     def theta_box(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -440,6 +442,7 @@ def controller_from_config(
         theta_bound_factor=config.theta_bound_factor, adaptation_update=config.adaptation_update,
         e_modification=config.e_modification, disturbance_adaptation=config.disturbance_adaptation,
         disturbance_gain=config.disturbance_gain, restoring_adaptation=config.restoring_adaptation,
+        restoring_gain=config.restoring_gain,
     )
 
 

@@ -32,8 +32,10 @@ Keys of the table (all optional; defaults in brackets):
                           the vehicle, beyond the paper (see `regressor`)          [false]
     disturbance_gain      k_d >= 0 (1/s^2): Gamma_d = k_d diag(M0)^2                [30.0]
     restoring_adaptation  true: also estimate the buoyancy error delta_B = B - B0 (N), one
-                          more parameter beside Theta, adapted by the mean of the 18 gains;
-                          beyond the paper, which takes g(eta) as known (see `regressor`)  [true]
+                          more parameter beside Theta; beyond the paper, which takes g(eta)
+                          as known (see `regressor`)                               [true]
+    restoring_gain        Gamma_B >= 0 of that estimate; absent: the mean of the 18 values
+                          of adaptation_gain (so Gamma = 0 adapts nothing)          [absent]
 
 Every error is a ConfigError naming the key.
 """
@@ -89,6 +91,7 @@ class ControllerConfig:
     disturbance_adaptation: bool = False
     disturbance_gain: float = 30.0
     restoring_adaptation: bool = True
+    restoring_gain: float | None = None  # None: the mean of diag(Gamma)
     origin: str = dataclasses.field(default="controller", compare=False)
 
     def __post_init__(self) -> None:
@@ -129,7 +132,9 @@ class ControllerConfig:
                 f"{o}: 'adaptation_update' must be one of {', '.join(ADAPTATION_UPDATES)}, "
                 f"got {self.adaptation_update!r}"
             )
-        for key in ("e_modification", "disturbance_gain"):
+        for key in ("e_modification", "disturbance_gain", "restoring_gain"):
+            if key == "restoring_gain" and self.restoring_gain is None:
+                continue
             value = _number(getattr(self, key), key, o)
             if value < 0.0:
                 raise ConfigError(f"{o}: '{key}' must be >= 0, got {value!r}")
@@ -167,12 +172,14 @@ class ControllerConfig:
         return beyond_paper(self.adaptation_update, self.e_modification, self.theta_bound_factor,
                             self.freeze_adaptation_on_saturation,
                             self.disturbance_gain if self.disturbance_adaptation else None,
-                            self.restoring_adaptation)
+                            self.restoring_adaptation, self.restoring_gain)
 
 
 def beyond_paper(update: str, e_modification: float, theta_bound_factor: float | None,
-                 freeze: bool, disturbance_gain: float | None, restoring: bool = False) -> list[str]:
-    """Short labels of the additions to the paper's law, for figure titles and summary.json."""
+                 freeze: bool, disturbance_gain: float | None, restoring: bool = False,
+                 restoring_gain: float | None = None) -> list[str]:
+    """Short labels of the additions to the paper's law, for figure titles and summary.json
+    (restoring_gain: Gamma_B when set apart from the mean of Gamma)."""
     labels = []
     if update != "euler":
         labels.append(f"{update} update")
@@ -183,7 +190,7 @@ def beyond_paper(update: str, e_modification: float, theta_bound_factor: float |
     if freeze:
         labels.append("freeze on saturation")
     if restoring:
-        labels.append("buoyancy adaptation")
+        labels.append("buoyancy adaptation" if restoring_gain is None else f"buoyancy adaptation Gamma_B = {restoring_gain:g}")
     if disturbance_gain is not None:
         labels.append(f"disturbance adaptation k_d = {disturbance_gain:g}")
     return labels
