@@ -160,14 +160,12 @@ class BridgeLockstep:
         from sqs_cosim.bridge.messages import vehicle_heartbeat
         from sqs_cosim.bridge.transport import open_transport
         from sqs_cosim.bridge.vehicle_link import LockstepControllerProxy, VehicleLink
-        from sqs_cosim.cosim.fmu_plant import FmuPlant
         from sqs_cosim.experiment import load_experiment
         from sqs_cosim.plant.build import ensure_plant_fmu
-        from sqs_cosim.run_setup import initial_state, plant_start_values
+        from sqs_cosim.run_setup import make_plant
 
-        experiment = load_experiment()
-        eta0, nu0 = initial_state(experiment)
-        self.plant = FmuPlant(ensure_plant_fmu(2), plant_start_values(experiment.vehicle(), "heavy8", eta0, nu0))
+        experiment = load_experiment()  # our FMU of the experiment's FMI version, started as a run starts it
+        self.plant = make_plant(experiment, ensure_plant_fmu(experiment.fmi_version))
         link = Link(open_transport("udp:127.0.0.1:0"), 1, 1, {(1, 191)}, heartbeat=vehicle_heartbeat)
         port = link.transport.local_address[1]
         self.child = subprocess.Popen([sys.executable, "-m", "bench.link", "bridge-controller", str(port)])

@@ -202,13 +202,12 @@ def _controller_argv(options: LaunchOptions) -> list[str]:
             "--ardusub-stale-ms", repr(station.stale_ms)]
 
 
-def _loop_cpu(options: LaunchOptions) -> int | None:
+def _loop_cpu(options: LaunchOptions, allowed: frozenset[int] | None) -> int | None:
     """The CPU the plant and the controller share (`sqs_cosim.cpu_affinity`), None: unpinned.
     AUTO pins only where it helps: a generic lockstep run (the two sides take turns) on a
-    machine with CPUs to spare for the result writer."""
+    machine with CPUs to spare for the result writer. `allowed`: this process's CPUs."""
     if options.cpu is None:
         return None
-    allowed = allowed_cpus()
     if options.cpu != AUTO:
         check_cpu(options.cpu, allowed)
         return options.cpu
@@ -218,11 +217,11 @@ def _loop_cpu(options: LaunchOptions) -> int | None:
     return choose_loop_cpu(allowed)
 
 
-def _placement(loop_cpu: int | None) -> dict[str, Any]:
+def _placement(loop_cpu: int | None, allowed: frozenset[int] | None) -> dict[str, Any]:
     """summary.json's cpu_affinity: where the processes were allowed to run."""
     if loop_cpu is None:
         return {"plant_and_controller": None, "result_writer": None}
-    writer = (allowed_cpus() or frozenset()) - {loop_cpu}
+    writer = (allowed or frozenset()) - {loop_cpu}
     return {"plant_and_controller": loop_cpu, "result_writer": format_cpus(writer) if writer else None}
 
 
@@ -251,7 +250,8 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
         check_plant(options.fmu, mapping)
     if options.ssp is not None:
         check_system(options.ssp, mapping)
-    loop_cpu = _loop_cpu(options)
+    allowed = allowed_cpus()
+    loop_cpu = _loop_cpu(options, allowed)
     out = options.out_dir.resolve()
     options = dataclasses.replace(options, out_dir=out)
     if options.design_file:
@@ -337,7 +337,7 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
             codes["controller"] = children["controller"].stop()
         port_file.unlink(missing_ok=True)
         port_file.with_name(port_file.name + ".tmp").unlink(missing_ok=True)
-    summary = _merge_results(options, out, codes, died, interrupted, _placement(loop_cpu))
+    summary = _merge_results(options, out, codes, died, interrupted, _placement(loop_cpu, allowed))
     if options.plots and summary.get("steps") and (out / "result.csv").exists():
         from ..plots import plot_run
 
