@@ -12,7 +12,9 @@ Cases (150 s helix at 100 Hz unless --steps says otherwise; each a fresh process
 Each run's figure is the slope of its stepping loop's wall time (summary.json's
 `wall_time_s`) between a short and a long run, per controller step: start-up (imports, the
 offline design, process launch, the FMU's extraction) is not counted, nor a constant warm-up.
-Targets (issue #15): in-process at most 2.0x simulate_fmu; lockstep at most 2.0x in-process.
+A ratio is the median over the rounds of each round's own ratio, so that a drift of the shared
+machine's speed between rounds cancels. Targets (issue #15): in-process at most 2.0x
+simulate_fmu; lockstep at most 2.0x in-process.
 """
 
 from __future__ import annotations
@@ -98,13 +100,25 @@ def run(rounds: int, steps: int) -> int:
           f"{long_s:g} s runs, median of {rounds} alternating rounds ({time.perf_counter() - started:.0f} s)")
     for name, value in us.items():
         print(f"  {name:<44} {value:8.2f} us/step   real-time factor {STEP_S * 1e6 / value:6.0f}")
-    in_process_ratio = us[IN_PROCESS] / us[FMPY]
-    lockstep_ratio = us[LOCKSTEP] / us[IN_PROCESS]
+    print("  ratios: the median over the rounds of each round's own ratio (the cases of a round ran minutes "
+          "apart at most)")
+    in_process_ratio = round_ratio(slopes, IN_PROCESS, FMPY)
+    lockstep_ratio = round_ratio(slopes, LOCKSTEP, IN_PROCESS)
     print(f"  in-process / simulate_fmu:  {in_process_ratio:5.2f}x   target at most {IN_PROCESS_TARGET}x: "
-          f"{'met' if in_process_ratio <= IN_PROCESS_TARGET else 'NOT met'}")
+          f"{'met' if in_process_ratio <= IN_PROCESS_TARGET else 'NOT met'}   {_each(slopes, IN_PROCESS, FMPY)}")
     print(f"  lockstep / in-process:      {lockstep_ratio:5.2f}x   target at most {LOCKSTEP_TARGET}x: "
-          f"{'met' if lockstep_ratio <= LOCKSTEP_TARGET else 'NOT met'}")
-    print(f"  unsigned lockstep / in-process: {us[UNSIGNED] / us[IN_PROCESS]:5.2f}x (no target)")
-    print(f"  unpinned lockstep / in-process: {us[UNPINNED] / us[IN_PROCESS]:5.2f}x (no target; "
-          f"pinning buys {us[UNPINNED] / us[LOCKSTEP]:.2f}x)")
+          f"{'met' if lockstep_ratio <= LOCKSTEP_TARGET else 'NOT met'}   {_each(slopes, LOCKSTEP, IN_PROCESS)}")
+    print(f"  unsigned lockstep / in-process: {round_ratio(slopes, UNSIGNED, IN_PROCESS):5.2f}x (no target)")
+    print(f"  unpinned lockstep / in-process: {round_ratio(slopes, UNPINNED, IN_PROCESS):5.2f}x (no target; "
+          f"pinning buys {round_ratio(slopes, UNPINNED, LOCKSTEP):.2f}x)")
     return 0 if in_process_ratio <= IN_PROCESS_TARGET and lockstep_ratio <= LOCKSTEP_TARGET else 1
+
+
+def round_ratio(slopes: dict[str, list[float]], case: str, baseline: str) -> float:
+    """The median over the rounds of case / baseline within each round: a drift of the
+    machine's speed between rounds cancels, where a ratio of the two medians keeps it."""
+    return statistics.median(a / b for a, b in zip(slopes[case], slopes[baseline]))
+
+
+def _each(slopes: dict[str, list[float]], case: str, baseline: str) -> str:
+    return "(rounds: " + ", ".join(f"{a / b:.2f}" for a, b in zip(slopes[case], slopes[baseline])) + ")"
