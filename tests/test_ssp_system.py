@@ -144,6 +144,78 @@ def test_a_bare_ssd_next_to_its_fmus_runs_as_the_package(system_fmus, auv_ssp, t
         np.testing.assert_array_equal(bare.eta, packed.eta)
 
 
+def nested_ssd(flat: str) -> str:
+    """The same system with the thruster model inside a subsystem 'propulsion': its commands
+    in and its forces and thrusts out through the subsystem's connectors, the forces scaled by
+    2 and offset by 3 N inside and undone outside (0.5 (2 F + 3) - 1.5 = F, exactly)."""
+    start = flat.index('      <ssd:Component name="thrusters"')
+    end = flat.index("</ssd:Component>", start) + len("</ssd:Component>")
+    component = flat[start:end]
+    forces = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
+    thrusts = tuple(f"thrust_{k}" for k in range(1, 9))
+    commands = tuple(f"cmd_{k}" for k in range(1, 9))
+    connectors = "".join(f'<ssd:Connector name="{n}" kind="input"><ssc:Real/></ssd:Connector>' for n in commands)
+    connectors += "".join(f'<ssd:Connector name="{n}" kind="output"><ssc:Real/></ssd:Connector>' for n in forces + thrusts)
+    scaled = '<ssc:LinearTransformation factor="{}" offset="{}"/>'
+    inner = "".join(f'<ssd:Connection startConnector="{n}" endElement="thrusters" endConnector="{n}"/>' for n in commands)
+    inner += "".join(f'<ssd:Connection startElement="thrusters" startConnector="{n}" endConnector="{n}">'
+                     f'{scaled.format(2.0, 3.0)}</ssd:Connection>' for n in forces)
+    inner += "".join(f'<ssd:Connection startElement="thrusters" startConnector="{n}" endConnector="{n}"/>' for n in thrusts)
+    subsystem = (f'<ssd:System name="propulsion"><ssd:Connectors>{connectors}</ssd:Connectors>'
+                 f"<ssd:Elements>{component}</ssd:Elements><ssd:Connections>{inner}</ssd:Connections></ssd:System>")
+    outer = (flat[:start] + "SUBSYSTEM" + flat[end:]).replace('endElement="thrusters"', 'endElement="propulsion"')
+    for n in forces:
+        outer = outer.replace(f'<ssd:Connection startElement="thrusters" startConnector="{n}" endElement="hull" '
+                              f'endConnector="{n}"/>',
+                              f'<ssd:Connection startElement="propulsion" startConnector="{n}" endElement="hull" '
+                              f'endConnector="{n}">{scaled.format(0.5, -1.5)}</ssd:Connection>')
+    outer = outer.replace('startElement="thrusters"', 'startElement="propulsion"')
+    return outer.replace("SUBSYSTEM", subsystem)
+
+
+def test_a_nested_system_is_flattened_and_runs_as_the_flat_one(system_fmus, auv_ssp, tmp_path):
+    text = nested_ssd(SSD.read_text())
+    assert text.count("<ssd:System ") == 2 and 'startElement="thrusters"' in text  # only inside propulsion
+    nested = pack(tmp_path / "nested.ssp", system_fmus, text)
+    system = read_system(nested)
+    try:
+        assert [c.name for c in system.components] == ["hull", "propulsion.thrusters"]
+        assert system.order() == ["propulsion.thrusters", "hull"]
+        force = [c for c in system.connections if c.end == ("hull", "force_x")]
+        assert [(c.start, c.factor, c.offset) for c in force] == [(("propulsion.thrusters", "force_x"), 1.0, 0.0)]
+        assert system.split("propulsion.thrusters.cmd_1") == ("propulsion.thrusters", "cmd_1")
+        assert "propulsion.thrusters.force_x" in {v.name for v in system.model_description.modelVariables}
+    finally:
+        system.close()
+    mapping = load_mapping(MAPPING)
+    _, flat = run(tmp_path, "flat", ssp_path=auv_ssp, mapping=mapping)
+    summary, through = run(tmp_path, "nested", ssp_path=nested, mapping=mapping)
+    assert summary["ssp"]["order"] == ["propulsion.thrusters", "hull"]
+    assert (tmp_path / "nested" / "result.csv").read_bytes() == (tmp_path / "flat" / "result.csv").read_bytes()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace('<ssd:Connection startConnector="cmd_1" endElement="thrusters" endConnector="cmd_1"/>',
+                         '<ssd:Connection startConnector="cmd_one" endElement="thrusters" endConnector="cmd_1"/>'),
+     "connection propulsion.cmd_one -> propulsion.thrusters.cmd_1: nested system 'propulsion' has no connector 'cmd_one'"),
+    (lambda t: t.replace('endElement="propulsion" endConnector="cmd_2"', 'endElement="propulsion" endConnector="cmd_1"'),
+     "propulsion.cmd_1 is fed by two connections"),
+    (lambda t: t.replace('</ssd:Connectors><ssd:Elements>',  # in the subsystem only (the outer ones are on lines)
+                         '</ssd:Connectors><ssd:ParameterBindings><ssd:ParameterBinding>'
+                         '<ssd:ParameterValues><ssv:ParameterSet version="1.0" name="p" '
+                         'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"><ssv:Parameters>'
+                         '<ssv:Parameter name="thrusters.x"><ssv:Real value="1"/></ssv:Parameter></ssv:Parameters>'
+                         '</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>'
+                         '<ssd:Elements>'),
+     "nested system 'propulsion': parameter bindings on a nested system are not supported"),
+])
+def test_a_broken_nested_system_is_one_line_naming_the_problem(system_fmus, tmp_path, edit, message):
+    broken = pack(tmp_path / "broken.ssp", system_fmus, edit(nested_ssd(SSD.read_text())))
+    with pytest.raises(ConfigError) as info:
+        read_system(broken)
+    assert message in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
 def test_fmu_check_checks_a_system(auv_ssp, tmp_path, capsys):
     assert main(["fmu", "check", str(auv_ssp), "--mapping", str(MAPPING)]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -179,6 +251,11 @@ def test_fmu_check_checks_a_system(auv_ssp, tmp_path, capsys):
     (lambda t: t.replace('kind="input"><ssc:Real/></ssd:Connector>', 'kind="inout"><ssc:Real/></ssd:Connector>', 1),
      "connector 'command_1' is of kind inout"),
     (lambda t: t.replace("<ssd:Elements>", "<ssd:Elemente>"), "invalid SSD"),
+    (lambda t: t.replace('<ssd:Connection startConnector="command_1" endElement="thrusters" endConnector="cmd_1"/>',
+                         '<ssd:Connection startConnector="command_1" endElement="thrusters" endConnector="cmd_1">'
+                         '<ssc:IntegerMappingTransformation><ssc:MapEntry source="1" target="2"/>'
+                         '</ssc:IntegerMappingTransformation></ssd:Connection>'),
+     "connection command_1 -> thrusters.cmd_1: the IntegerMappingTransformation is not supported"),
 ])
 def test_a_broken_system_is_one_line_naming_the_problem(system_fmus, tmp_path, edit, message):
     broken = pack(tmp_path / "broken.ssp", system_fmus, edit(SSD.read_text()))
@@ -205,6 +282,32 @@ def test_the_system_steps_by_its_scheme(auv_ssp):
     free = hull_after_one_step("gauss-seidel", 0.0)
     assert np.abs(driven - free).max() > 1e-3
     np.testing.assert_array_equal(hull_after_one_step("jacobi", 0.5), free)
+
+
+def test_a_linear_transformation_on_a_connection_is_applied(system_fmus, tmp_path):
+    """<ssc:LinearTransformation> (where the schema puts it, and where fmpy's reader does not
+    look): command_1 reaches the thruster model as 2 u + 0.1, at initialization and per step."""
+    text = SSD.read_text().replace(
+        '<ssd:Connection startConnector="command_1" endElement="thrusters" endConnector="cmd_1"/>',
+        '<ssd:Connection startConnector="command_1" endElement="thrusters" endConnector="cmd_1">'
+        '<ssc:LinearTransformation factor="2.0" offset="0.1"/></ssd:Connection>')
+    scaled = pack(tmp_path / "scaled.ssp", system_fmus, text)
+    with SspSystem(scaled) as system:
+        (link,) = [c for c in system.system.connections if c.end == ("thrusters", "cmd_1")]
+        assert (link.factor, link.offset) == (2.0, 0.1)
+        system.initialize(0.0, {})
+        assert system.get_value("thrusters.cmd_1") == 0.1  # 2 * 0 + 0.1
+        commands = system.real_block([f"command_{k}" for k in range(1, 9)])
+        commands.values[:] = 0.3
+        system.write(commands)
+        system.do_step(0.0, 0.01)
+        assert system.get_value("thrusters.cmd_1") == 2.0 * 0.3 + 0.1
+        assert system.get_value("thrusters.cmd_2") == 0.3
+    broken = pack(tmp_path / "mapped.ssp", system_fmus, text.replace(
+        '<ssc:LinearTransformation factor="2.0" offset="0.1"/>', '<ssc:LinearTransformation factor="two"/>'))
+    with pytest.raises(ConfigError) as info:
+        read_system(broken)
+    assert "mapped.ssp: invalid SSD: " in str(info.value) and "'two' is not a valid value" in str(info.value)
 
 
 @pytest.mark.processes

@@ -1,15 +1,19 @@
 """A system of FMUs as one plant slave: an SSP package (the FMI project's System Structure and
 Parameterization standard, `.ssp`, or a bare `.ssd` next to its FMUs), read with fmpy.ssp.
 
-`read_system` reads and checks the system: a flat system of FMU components (FMI 2.0 or 3.0,
-co-simulation, or model exchange integrated by our RK4), its connectors (input, output,
-parameter) and connections, with a one-line ConfigError or FmuError for the first problem. It
-gives the system a model description of its own, so a mapping file names the system's
-connectors exactly as it names an FMU's variables (`cosim.mapping_check` holds it to them):
+`read_system` reads and checks the system: FMU components (FMI 2.0 or 3.0, co-simulation, or
+model exchange integrated by our RK4), its connectors (input, output, parameter) and
+connections, with a one-line ConfigError or FmuError for the first problem. Systems nested in
+it are flattened (`_flatten`): their components are named by their path (`propulsion.thrusters`)
+and each chain of connections through a nested system's connector becomes one connection, the
+linear transformations along it composed. It gives the system a model description of its own,
+so a mapping file names the top-level system's connectors exactly as it names an FMU's
+variables (`cosim.mapping_check` holds it to them):
 
 * a system connector of kind input, output or parameter is a variable of that causality, its
   type and unit those of the FMU variable it connects to;
-* `<component>.<variable>` names any variable of a component FMU: its parameters can be set
+* `<component>.<variable>` names any variable of a component FMU (`<system>.<component>.
+  <variable>` inside a nested system): its parameters can be set
   (`[parameters]`, `[start]`) and its outputs read; its inputs are fed by the connections only.
 
 `SspSystem` steps the system as one co-simulation slave (`FmuSlave`'s interface), every
@@ -52,6 +56,7 @@ SSD_NAME = "SystemStructure.ssd"
 _REAL = ("Real", "Float64", "Float32")
 _FMU_TYPES = (None, "application/x-fmu-sharedlibrary")
 _SYSTEM_KINDS = ("input", "output", "parameter")
+_RELAY = "\0"  # marks a nested system's connector while flattening: no SSD name holds a NUL
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +99,15 @@ class SystemDescription:
         self.connections = connections
         self.parameters = parameters  # system-level bindings: connector or component.variable -> value
         self._work_dir = work_dir
+
+    def split(self, name: str) -> tuple[str, str] | None:
+        """'component.variable' as (component, variable), the component being the longest
+        one whose name and a dot begin `name` (nested components have dots in their names);
+        None when no component does."""
+        for component in sorted(self.by_name, key=len, reverse=True):
+            if name.startswith(component + "."):
+                return component, name[len(component) + 1:]
+        return None
 
     @functools.cached_property
     def model_description(self):
@@ -182,25 +196,54 @@ def _ssd_package(path: Path) -> bytes | Path:
     return buffer.getvalue()
 
 
-def _connector_types(path: Path, package) -> dict[str, tuple[str, str | None]]:
-    """The system connectors' own type and unit (`<ssc:Real unit="m"/>`), which fmpy does not read."""
+_SSD_NS = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+_SSC_NS = "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
+
+
+def _ssd_root(path: Path, package):
+    """The SSD's XML root (for what fmpy does not read: connector units, transformations)."""
     from xml.etree import ElementTree
 
-    if isinstance(package, bytes):
-        with zipfile.ZipFile(io.BytesIO(package)) as archive:
-            text = archive.read(SSD_NAME)
-    else:
-        with zipfile.ZipFile(path) as archive:
-            text = archive.read(SSD_NAME)
-    ssd, ssc = "{http://ssp-standard.org/SSP1/SystemStructureDescription}", "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
-    root = ElementTree.fromstring(text)
+    with zipfile.ZipFile(io.BytesIO(package) if isinstance(package, bytes) else path) as archive:
+        return ElementTree.fromstring(archive.read(SSD_NAME))
+
+
+def _connector_types(root) -> dict[str, tuple[str, str | None]]:
+    """The system connectors' own type and unit (`<ssc:Real unit="m"/>`), which fmpy does not read."""
     found = {}
-    for connector in root.findall(f"{ssd}System/{ssd}Connectors/{ssd}Connector"):
+    for connector in root.findall(f"{_SSD_NS}System/{_SSD_NS}Connectors/{_SSD_NS}Connector"):
         for kind in ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary"):
-            element = connector.find(f"{ssc}{kind}")
+            element = connector.find(f"{_SSC_NS}{kind}")
             if element is not None:
                 found[connector.get("name")] = (kind, element.get("unit"))
                 break
+    return found
+
+
+def _transformations(root, where: str) -> dict[tuple, tuple[float, float]]:
+    """(system path, start element, start connector, end element, end connector) -> (factor,
+    offset) of every connection with an `<ssc:LinearTransformation>`. fmpy looks for it in the
+    ssd namespace, where the schema it validates against does not allow it, so it never sees
+    one; the path is "" for the top-level system, "a.b" for system b inside a."""
+    found = {}
+
+    def visit(system, path: str) -> None:
+        for c in system.findall(f"{_SSD_NS}Connections/{_SSD_NS}Connection"):
+            key = (path, c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+            for other in ("BooleanMappingTransformation", "IntegerMappingTransformation",
+                          "EnumerationMappingTransformation"):
+                if c.find(f"{_SSC_NS}{other}") is not None:
+                    start = key[2] if key[1] is None else f"{key[1]}.{key[2]}"
+                    end = key[4] if key[3] is None else f"{key[3]}.{key[4]}"
+                    raise ConfigError(f"{where}: connection {start} -> {end}: the {other} is not supported; "
+                                      "sqs-cosim connects real signals, linearly transformed at most")
+            t = c.find(f"{_SSC_NS}LinearTransformation")
+            if t is not None:  # factor and offset are xs:double: the schema has checked them
+                found[key] = (float(t.get("factor", 1.0)), float(t.get("offset", 0.0)))
+        for child in system.findall(f"{_SSD_NS}Elements/{_SSD_NS}System"):
+            visit(child, f"{path}.{child.get('name')}" if path else child.get("name"))
+
+    visit(root.find(f"{_SSD_NS}System"), "")
     return found
 
 
@@ -251,27 +294,14 @@ def read_system(path: str | Path) -> SystemDescription:
     where = f"{path.name}: system '{system.name}'"
     work = tempfile.mkdtemp(prefix="sqs-cosim-ssp-")
     try:
-        components = []
-        for element in system.elements:
-            if isinstance(element, System):
-                raise ConfigError(f"{where}: nested system '{element.name}' is not supported; flatten the system")
-            if not isinstance(element, SspComponent):
-                continue  # signal dictionary references carry no behaviour
-            if element.type not in _FMU_TYPES:
-                raise ConfigError(f"{where}: component '{element.name}' is a {element.type}; sqs-cosim runs FMU "
-                                  "components")
-            components.append(_component(path, element, work, where))
+        root = _ssd_root(path, package)
+        elements, connections = _flatten(system, where, System, SspComponent, _transformations(root, where))
+        components = [_component(path, name, element, work, where) for name, element in elements]
         if not components:
             raise ConfigError(f"{where} has no FMU components")
-        connectors = {}
-        for connector in system.connectors:
-            if connector.kind not in _SYSTEM_KINDS:
-                raise ConfigError(f"{where}: connector '{connector.name}' is of kind {connector.kind}; system "
-                                  f"connectors must be one of {', '.join(_SYSTEM_KINDS)}")
-            connectors[connector.name] = connector.kind
-        connections = [_connection(c) for c in system.connections]
+        connectors = _connectors_of(system, where, "system")
         description = SystemDescription(path, system.name, components, connectors, connections,
-                                        _bindings(system, where), work, _connector_types(path, package))
+                                        _bindings(system, where), work, _connector_types(root))
         _check_connections(description, where)
         return description
     except BaseException:
@@ -279,43 +309,120 @@ def read_system(path: str | Path) -> SystemDescription:
         raise
 
 
-def _component(path: Path, element, work: str, where: str) -> Component:
+def _connectors_of(system, where: str, what: str) -> dict[str, str]:
+    """A system's connectors and their kinds; a ConfigError for a kind we cannot run."""
+    connectors = {}
+    for connector in system.connectors:
+        if connector.kind not in _SYSTEM_KINDS:
+            raise ConfigError(f"{where}: {what} connector '{connector.name}' is of kind {connector.kind}; system "
+                              f"connectors must be one of {', '.join(_SYSTEM_KINDS)}")
+        connectors[connector.name] = connector.kind
+    return connectors
+
+
+def _flatten(system, where: str, system_type, component_type,
+             transformations: dict[tuple, tuple[float, float]]) -> tuple[list, list[Connection]]:
+    """The FMU components of `system` and of every system nested in it, as (path name,
+    element) in the SSD's order (fmpy reads a system's components before its subsystems), and
+    the connections between them and the top-level connectors (with `_transformations`' factor
+    and offset), each chain through a nested system's connector joined into one."""
+    elements: list = []
+    connections: list[Connection] = []
+    relays: set[tuple[str, str]] = set()
+
+    def visit(node, prefix: str) -> None:
+        children = {}
+        for element in node.elements:
+            name = prefix + element.name
+            if isinstance(element, system_type):
+                inner = f"{where}: nested system '{name}'"
+                if element.parameterBindings:
+                    raise ConfigError(f"{inner}: parameter bindings on a nested system are not supported; bind "
+                                      "the parameters on its components or on the top-level system")
+                relays.update((_RELAY + name, c) for c in _connectors_of(element, inner, "its"))
+                children[element.name] = _RELAY + name
+                visit(element, name + ".")
+            elif isinstance(element, component_type):
+                if element.type not in _FMU_TYPES:
+                    raise ConfigError(f"{where}: component '{name}' is a {element.type}; sqs-cosim runs FMU "
+                                      "components")
+                children[element.name] = name
+                elements.append((name, element))
+            # signal dictionary references carry no behaviour
+        own = None if not prefix else _RELAY + prefix[:-1]  # this system's own connectors
+
+        def end(element, connector):
+            if element is None:
+                return own, connector
+            return children.get(element, prefix + element), connector
+
+        for c in node.connections:
+            factor, offset = transformations.get((prefix[:-1], c.startElement, c.startConnector, c.endElement,
+                                                  c.endConnector), (1.0, 0.0))
+            connections.append(Connection(end(c.startElement, c.startConnector), end(c.endElement, c.endConnector),
+                                          factor, offset))
+
+    visit(system, "")
+    for c in connections:
+        for element, connector in (c.start, c.end):
+            if element is not None and element.startswith(_RELAY) and (element, connector) not in relays:
+                raise ConfigError(f"{where}: connection {_text(c)}: nested system '{element[1:]}' has no connector "
+                                  f"'{connector}'")
+    return elements, _join_relays(connections, relays, where)
+
+
+def _join_relays(connections: list[Connection], relays: set, where: str) -> list[Connection]:
+    """Each connection into a nested system's connector joined with each out of it:
+    y = f2 (f1 x + o1) + o2 = (f1 f2) x + (f2 o1 + o2); a connector fed twice is an error,
+    one fed by nothing feeds nothing (its inputs keep their start values, as an unconnected
+    input does)."""
+    for relay in sorted(relays, key=lambda r: -r[0].count(".")):  # innermost first
+        into = [c for c in connections if c.end == relay]
+        if len(into) > 1:
+            raise ConfigError(f"{where}: {relay[0][1:]}.{relay[1]} is fed by two connections")
+        joined = [Connection(into[0].start, c.end, into[0].factor * c.factor, c.factor * into[0].offset + c.offset)
+                  for c in connections if c.start == relay] if into else []
+        connections = [c for c in connections if relay not in (c.start, c.end)] + joined
+    return connections
+
+
+def _text(c: Connection) -> str:
+    """A connection's text while flattening (a nested system's connector by its path)."""
+    name = lambda e, n: n if e is None else f"{e.lstrip(_RELAY)}.{n}"  # noqa: E731
+    return f"{name(*c.start)} -> {name(*c.end)}"
+
+
+def _component(path: Path, name: str, element, work: str, where: str) -> Component:
+    """The component `element`, `name` its path in the system (its own name at the top level)."""
     source = element.source or ""
-    target = Path(work) / element.name / Path(source).name
+    target = Path(work) / name / Path(source).name
     target.parent.mkdir(parents=True)
     if path.suffix.lower() == ".ssd":
         file = path.parent / source
         if not file.is_file():
-            raise ConfigError(f"{where}: component '{element.name}': no FMU {file}")
+            raise ConfigError(f"{where}: component '{name}': no FMU {file}")
         shutil.copyfile(file, target)
     else:
         with zipfile.ZipFile(path) as package:
             if source not in package.namelist():
-                raise ConfigError(f"{where}: component '{element.name}': {source} is not in {path.name}")
+                raise ConfigError(f"{where}: component '{name}': {source} is not in {path.name}")
             target.write_bytes(package.read(source))
     try:
         md, interface = preflight(target, validate=True)
     except FmuError as exc:
-        raise FmuError(f"{where}: component '{element.name}' ({source}): {exc}") from None
-    component = Component(element.name, source, target, md, interface, {v.name: v for v in md.modelVariables},
+        raise FmuError(f"{where}: component '{name}' ({source}): {exc}") from None
+    component = Component(name, source, target, md, interface, {v.name: v for v in md.modelVariables},
                           _bindings(element, where))
     for connector in element.connectors:
         variable = component.variables.get(connector.name)
         if variable is None:
-            raise ConfigError(f"{where}: component '{element.name}' has a connector '{connector.name}' its FMU "
+            raise ConfigError(f"{where}: component '{name}' has a connector '{connector.name}' its FMU "
                               f"({source}) has no variable of")
-    for name in component.parameters:
-        if name not in component.variables:
-            raise ConfigError(f"{where}: component '{element.name}': a parameter binding sets '{name}', which "
+    for parameter in component.parameters:
+        if parameter not in component.variables:
+            raise ConfigError(f"{where}: component '{name}': a parameter binding sets '{parameter}', which "
                               f"{source} does not have")
     return component
-
-
-def _connection(c) -> Connection:
-    transformation = getattr(c, "linearTransformation", None)
-    return Connection(start=(c.startElement, c.startConnector), end=(c.endElement, c.endConnector),
-                      factor=float(transformation.factor) if transformation is not None else 1.0,
-                      offset=float(transformation.offset) if transformation is not None else 0.0)
 
 
 def _check_connections(system: SystemDescription, where: str) -> None:
@@ -435,10 +542,9 @@ class SspSystem:
         return block.values
 
     def get_value(self, name: str):
-        if "." in name and name not in self.system.connectors:
-            element, variable = name.split(".", 1)
-            if element in self.slaves:
-                return self.slaves[element].get_value(variable)
+        split = self.system.split(name) if name not in self.system.connectors else None
+        if split is not None:
+            return self.slaves[split[0]].get_value(split[1])
         return float(self._values[self.variable(name).valueReference])
 
     # -- life cycle -----------------------------------------------------------------------
@@ -502,7 +608,7 @@ class SspSystem:
                         per_component[c.end[0]][c.end[1]] = value if isinstance(value, bool) else \
                             c.factor * float(value) + c.offset
             else:
-                element, inner = name.split(".", 1)
+                element, inner = self.system.split(name)
                 if self.system.by_name[element].variables[inner].causality in ("input", "independent"):
                     raise FmuError(f"{self.path.name}: '{name}' is fed by the system's connections; set parameters "
                                    "or start values only")
