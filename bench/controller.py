@@ -27,8 +27,10 @@ TARGET_RATIO = 2.0  # issue #15: the in-process run within 2x simulate_fmu (was 
 SHORT_S, LONG_S = 5.0, 25.0
 
 
-def controller_step_us(samples: int) -> float:
-    experiment = load_experiment().with_changes(controller={"layout": "six"})
+def controller_step_us(samples: int, **controller_changes) -> float:
+    """The step's median cost near the helix, six thrusters; `controller_changes` on top
+    (e.g. restoring_adaptation=False: Theta alone, the paper's 18 parameters)."""
+    experiment = load_experiment().with_changes(controller={"layout": "six", **controller_changes})
     controller = make_controller(experiment, make_design(experiment))
     trajectory = experiment.trajectory()
     rng = np.random.default_rng(1)
@@ -70,8 +72,17 @@ def run(rounds: int, steps: int) -> int:
     finally:
         shutil.rmtree(work, ignore_errors=True)
     figures = {name: statistics.median(values) for name, values in slopes.items()}
-    step_us = controller_step_us(max(500, steps // 5))
-    print(f"bench controller: SqsAdaptiveController.step median {step_us:.1f} us (six thrusters, Gamma = 2e3)")
+    samples = max(500, steps // 5)
+    # Each twice, alternating, the lower median kept: the first controller of a process also
+    # pays for loading the C law and warming its caches (measured: 14.8 us against 8.6).
+    on, alone = [], []
+    for _ in range(2):
+        on.append(controller_step_us(samples))
+        alone.append(controller_step_us(samples, restoring_adaptation=False))
+    step_us, theta_alone_us = min(on), min(alone)
+    print(f"bench controller: SqsAdaptiveController.step median {step_us:.1f} us (six thrusters, Gamma = 2e3, "
+          f"buoyancy adaptation on: the default); {theta_alone_us:.1f} us with Theta alone "
+          f"(restoring_adaptation = false)")
     ok = report(f"per 10 ms step, slope between {SHORT_S:g} s and {LONG_S:g} s runs, median of {rounds} rounds",
                 figures, "fmpy simulate_fmu (constant inputs)", TARGET_RATIO)
     return 0 if ok else 1
