@@ -239,22 +239,32 @@ def hanging_fmu(tmp_path_factory) -> Path:
     return build_plant_fmus(folder / "build", source_dir=src)[2]
 
 
-def test_a_case_hung_in_its_fmu_fails_with_its_reason_and_the_others_run_on(hanging_fmu, tmp_path):
+@pytest.mark.parametrize("cluster", ["local", "scheduler"])
+def test_a_case_hung_in_its_fmu_fails_with_its_reason_and_the_others_run_on(hanging_fmu, tmp_path, monkeypatch,
+                                                                             cluster):
     """The 3 s case hangs in doStep at t = 1 s: its worker's watchdog ends the worker 5 s past
-    the 2 s timeout, the nanny starts another, and the 0.7 s case queued behind runs there."""
+    the 2 s timeout, its nanny starts another, and the 0.7 s case queued behind runs there; on
+    an embedded LocalCluster and on `dask scheduler` + `dask worker` processes alike (whose
+    scheduler would run a case again after its worker died, had the client not cancelled it)."""
     from sqs_cosim.sweep.task import hung_after_s, hung_reason
 
     build_law_library()
+    monkeypatch.setenv(HANG_VARIABLE, "1")  # for the workers this test starts, and theirs
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    monkeypatch.setenv("TMPDIR", str(scratch))  # where the workers' case folders go
     path = tmp_path / "hanging.toml"
     path.write_text(HANGING.format(fmu=hanging_fmu.as_posix()))
     out = tmp_path / "out"
-    sweep = subprocess.Popen([sys.executable, "-m", "sqs_cosim", "sweep", str(path), "--out", str(out), "--workers", "1"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                             env=os.environ | {HANG_VARIABLE: "1"})
-    try:
-        stdout, stderr = sweep.communicate(timeout=HANGING_SWEEP_LIMIT_S)
-    finally:
-        _stop(sweep)
+    with contextlib.ExitStack() as stack:
+        where = ["--workers", "1"] if cluster == "local" else \
+            ["--scheduler", stack.enter_context(dask_cluster(tmp_path, workers=1))]
+        sweep = subprocess.Popen([sys.executable, "-m", "sqs_cosim", "sweep", str(path), "--out", str(out), *where],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            stdout, stderr = sweep.communicate(timeout=HANGING_SWEEP_LIMIT_S)
+        finally:
+            _stop(sweep)
     assert sweep.returncode == 1, stderr[-2000:]
     rows = read_cases(out / "cases.csv")
     assert [row["experiment.duration_s"] for row in rows] == [0.5, 3.0, 0.7]
@@ -264,4 +274,6 @@ def test_a_case_hung_in_its_fmu_fails_with_its_reason_and_the_others_run_on(hang
     assert f"case {rows[1]['case']} failed: {hung_reason(2.0)}" in stderr
     assert "3 cases: 3 run, 1 failed" in stdout
     assert rows[2]["rms_position_error_m"] < 0.01  # a whole run on the fresh worker
+    # The hung case ran once (its folder stays behind, where its worker died); the others cleaned up.
+    assert [f.name.split("-")[3] for f in scratch.glob("sqs-cosim-case-*")] == [rows[1]["case"]]
     assert hung_after_s(2.0) == 7.0 and hung_after_s(600.0) == 660.0  # 5 s, or a tenth if longer
