@@ -282,22 +282,31 @@ def test_new_controller_keys_are_validated_and_name_the_key():
             controller_config_from_dict(table)
 
 
+def refused_in_one_line(tmp_path, capsys, experiment_text: str) -> str:
+    """`run --in-process` of this experiment file: refused with exit 2 and one line, no results
+    folder; the line."""
+    from sqs_cosim.cli import main
+
+    config = tmp_path / "refused.toml"
+    config.write_text(experiment_text)
+    assert main(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "refused")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("sqs-cosim: error: ") and "\n" not in err, err
+    assert not (tmp_path / "refused").exists()
+    return err
+
+
 def test_a_bad_restoring_setting_is_refused_in_one_line(tmp_path, capsys, design, nominal):
     """restoring_adaptation = "yes" in an experiment file: one line naming the key, exit 2,
     no results folder; a negative restoring gain or a malformed Gamma (whose mean would be
     the restoring gain) is a ConfigError naming what is wrong."""
-    from sqs_cosim.cli import main
     from sqs_cosim.experiment import default_experiment_path
 
     shipped = default_experiment_path().read_text()
     assert "restoring_adaptation = true" in shipped
-    config = tmp_path / "yes.toml"
-    config.write_text(shipped.replace("restoring_adaptation = true", 'restoring_adaptation = "yes"'))
-    assert main(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("sqs-cosim: error: ") and "\n" not in err, err
+    err = refused_in_one_line(tmp_path, capsys, shipped.replace("restoring_adaptation = true",
+                                                                'restoring_adaptation = "yes"'))
     assert err.endswith("[controller]: 'restoring_adaptation' must be true or false, got 'yes'"), err
-    assert not (tmp_path / "out").exists()
     with pytest.raises(ConfigError, match=r"^controller: the restoring gain must be a number >= 0, got -1\.0$"):
         SqsAdaptiveController(design, nominal, restoring_gain=-1.0)
     with pytest.raises(ConfigError, match=r"^controller: 'adaptation_gain' must be a scalar or 18 values$"):
@@ -334,11 +343,8 @@ def test_restoring_gain_key_sets_gamma_b_and_its_absence_is_the_mean_of_gamma(tm
     assert "buoyancy adaptation Gamma_B = 0" in frozen["adaptation"]["beyond_paper"]
     assert "buoyancy adaptation" in default["adaptation"]["beyond_paper"]
     capsys.readouterr()
-    config = tmp_path / "negative.toml"
-    config.write_text(shipped.replace("restoring_adaptation = true", "restoring_adaptation = true\nrestoring_gain = -5.0"))
-    assert main(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "negative")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("sqs-cosim: error: ") and "\n" not in err, err
+    err = refused_in_one_line(tmp_path, capsys, shipped.replace("restoring_adaptation = true",
+                                                                "restoring_adaptation = true\nrestoring_gain = -5.0"))
     assert err.endswith("[controller]: 'restoring_gain' must be >= 0, got -5.0"), err
 
 
