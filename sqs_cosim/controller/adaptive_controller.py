@@ -27,7 +27,7 @@ from .offline_design import Design, design_controller
 from .law import LawSettings, LawState, actuate, count_at_bound, law_step
 from .fast import (
     OUT_COMMANDS, OUT_DIST_USED, OUT_ETA_DOT_ERR, OUT_ETA_ERR, OUT_INTERVAL, OUT_N_AT_BOUND,
-    OUT_N_SATURATED, OUT_SIZE, OUT_TAU_BODY, OUT_TAU_BREVE, OUT_TAU_DIST, OUT_TAU_FB, OUT_TAU_FF,
+    OUT_N_SATURATED, OUT_TAU_BODY, OUT_TAU_BREVE, OUT_TAU_DIST, OUT_TAU_FB, OUT_TAU_FF,
     OUT_RESTORING_USED, OUT_TAU_R, OUT_TAU_THETA, OUT_THETA_USED, OUT_THRUST, OUT_V1, FastLaw,
 )
 from .model import NominalModel
