@@ -62,14 +62,14 @@ def unpack_folder(case: Case, result: CaseResult, keep_dir: Path) -> Path:
 
 
 def hung_reasons(client) -> dict[str, str]:
-    """Case id -> reason, of the cases whose worker ended itself because they hung
+    """Task key -> reason, of the cases whose worker ended itself because they hung
     (`task.HungCaseWatchdog`), as the workers logged them with the scheduler."""
     try:
         events = client.get_events(HUNG_EVENT)
     except Exception:  # the scheduler is gone: the worker's own failure is all there is to say
         return {}
-    return {message["case"]: message["reason"] for _, message in events
-            if isinstance(message, dict) and "case" in message and "reason" in message}
+    return {message["key"]: message["reason"] for _, message in events
+            if isinstance(message, dict) and "key" in message and "reason" in message}
 
 
 def _progress_bar(total: int, progress: bool | None, desc: str):
@@ -82,31 +82,35 @@ def _progress_bar(total: int, progress: bool | None, desc: str):
 
 class _HungCases:
     """Cancels the future of a case whose worker reports it hung (`task.HungCaseWatchdog`),
-    before that worker ends itself, so Dask does not run the case again elsewhere; keeps why."""
+    before that worker ends itself, so Dask does not run the case again elsewhere; keeps why.
+    Futures are known by their task key: another sweep on a shared cluster may run the same
+    case (the same id) under its own key."""
 
     def __init__(self) -> None:
-        self.reasons: dict[str, str] = {}
+        self.reasons: dict[str, str] = {}  # task key -> reason
         self._futures: dict[str, object] = {}
         self._lock = threading.Lock()
 
-    def track(self, case_id: str, future) -> None:
+    def track(self, future) -> None:
         with self._lock:
-            self._futures[case_id] = future
+            self._futures[str(future.key)] = future
 
-    def forget(self, case_id: str) -> None:
+    def forget(self, future) -> None:
         with self._lock:
-            self._futures.pop(case_id, None)
+            self._futures.pop(str(future.key), None)
 
     def on_event(self, event) -> None:
         """A HUNG_EVENT (timestamp, message), in the client's event loop: the cancel (a
         blocking call) goes to a thread of its own."""
         message = event[1]
-        if not (isinstance(message, dict) and "case" in message and "reason" in message):
+        if not (isinstance(message, dict) and "key" in message and "reason" in message):
             return
         with self._lock:
-            self.reasons[message["case"]] = message["reason"]
-            future = self._futures.get(message["case"])
-        if future is not None:
+            future = self._futures.get(message["key"])
+            if future is None:
+                return  # another sweep's case, or one already taken
+            self.reasons[message["key"]] = message["reason"]
+        if not future.done():
             threading.Thread(target=future.cancel, name="sqs-cosim-cancel-hung-case", daemon=True).start()
 
 
@@ -131,7 +135,7 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
         future = client.submit(run_case, task_of(case, keep_dir, plots, timeout_s),
                                key=f"sqs-cosim-case-{case.id}-{token}", pure=False)
         in_flight[future] = case
-        hung.track(case.id, future)
+        hung.track(future)
         return future
 
     first = [future for future in (submit_next() for _ in range(TASKS_PER_THREAD * threads)) if future is not None]
@@ -142,7 +146,7 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
     try:
         for future in finished:
             case = in_flight.pop(future)
-            hung.forget(case.id)
+            hung.forget(future)
             result = _result_of(future, case, client, hung)
             future.release()
             following = submit_next()
@@ -169,12 +173,13 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
 
 def _result_of(future, case: Case, client, hung: _HungCases) -> CaseResult:
     """The case's result, or a failed one saying why there is none."""
+    key = str(future.key)
     if future.cancelled():  # by `hung` (the sweep's own cancels on Ctrl-C end the loop instead)
-        reason = hung.reasons.get(case.id) or "the case was cancelled on the cluster"
+        reason = hung.reasons.get(key) or "the case was cancelled on the cluster"
         return CaseResult(case.id, failed_figures(reason))
     try:
         return future.result()
     except Exception as exc:  # the worker died running it (KilledWorker), or the cluster went away
         # A hung case whose cancel came too late was run again, hung again: its own reason.
-        reason = hung.reasons.get(case.id) or hung_reasons(client).get(case.id)
+        reason = hung.reasons.get(key) or hung_reasons(client).get(key)
         return CaseResult(case.id, failed_figures(reason or f"the worker failed: {type(exc).__name__}: {exc}"))

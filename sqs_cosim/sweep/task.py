@@ -157,11 +157,13 @@ def _run(task: CaseTask, out_dir: Path) -> dict[str, Any]:
 
 class HungCaseWatchdog:
     """Ends this Dask worker's process if the case is still running `hung_after_s(timeout_s)`
-    after the watchdog started (see the module doc); `worker` None: never."""
+    after the watchdog started (see the module doc); `worker` None: never. The event names
+    the case and the task's key, which is unique to one sweep on a shared cluster."""
 
-    def __init__(self, case_id: str, timeout_s: float | None, worker=None, exit=os._exit) -> None:
+    def __init__(self, case_id: str, timeout_s: float | None, worker=None, end_process=os._exit) -> None:
         self.case_id, self.timeout_s = case_id, timeout_s
-        self._worker, self._exit = worker, exit
+        self._worker, self._end_process = worker, end_process
+        self._key = worker.get_current_task() if worker is not None else None
         self._done = threading.Event()
         self._timer = None
         if timeout_s is not None and worker is not None and getattr(worker, "nanny", None):
@@ -181,10 +183,11 @@ class HungCaseWatchdog:
     def _fire(self) -> None:
         if self._done.is_set():
             return
-        self._worker.log_event(HUNG_EVENT, {"case": self.case_id, "reason": hung_reason(self.timeout_s)})
+        self._worker.log_event(HUNG_EVENT, {"case": self.case_id, "key": str(self._key),
+                                            "reason": hung_reason(self.timeout_s)})
         time.sleep(EVENT_DELIVERY_S)
         if not self._done.is_set():  # it may have returned after all, while the event went out
-            self._exit(EXIT_HUNG)
+            self._end_process(EXIT_HUNG)
 
 
 def _this_dask_worker():
