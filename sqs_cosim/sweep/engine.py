@@ -167,7 +167,8 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
         raise
     finally:
         bar.close()
-        client.unsubscribe_topic(HUNG_EVENT)
+        if client.status == "running":  # a client that lost its cluster has nothing to unsubscribe from
+            client.unsubscribe_topic(HUNG_EVENT)
     return results
 
 
