@@ -352,8 +352,14 @@ class SharedMemory:
         self.seq = 0
         self.child = subprocess.Popen([sys.executable, "-m", "bench.split", "controller-shared",
                                        self._file.name, str(controller_cpu)])
-        if _wait_for_change(self.seqs, _ANSWER_SEQ, 0, 120) != _READY:  # it builds the offline design first
-            raise RuntimeError("bench split: the shared-memory child did not say ready")
+        try:
+            if _wait_for_change(self.seqs, _ANSWER_SEQ, 0, 120) != _READY:  # it builds the offline design first
+                raise RuntimeError("bench split: the shared-memory child did not say ready")
+        except BaseException:
+            self.child.kill()
+            self.child.wait(10)
+            self._release()
+            raise
 
     def __call__(self, steps: int) -> None:
         plant, page, seqs, array = self.plant, self.page, self.seqs, self._array
@@ -373,9 +379,12 @@ class SharedMemory:
     def close(self) -> None:
         self.seqs[_STATE_SEQ] = _STOP_SEQ
         self.child.wait(10)
+        self._release()
+
+    def _release(self) -> None:
         self.seqs.release()
         self.page.close()
-        self._file.close()
+        self._file.close()  # and the page's file goes with it
         self.plant.close()
 
 
