@@ -156,8 +156,11 @@ def scenario_damped(base, work: Path) -> list[dict]:
         for gain in (0.0, 2e3):
             cases.append((f"damped {law} Gamma={gain:g}", plant,
                           {"nominal_vehicle": "bluerov2_heavy", "adaptation_gain": gain, **extra}))
-    return runs(base, work, "damped: plant bluerov2_heavy_damped, nominal BlueROV2 Heavy x 0.5, heavy8, 150 s",
-                cases)
+    # Where the defaults' falling error levels off: the final third of 600 s is 400-600 s.
+    cases.append(("damped defaults Gamma=2000, 600 s", {**plant, "duration_s": 600.0},
+                  {"nominal_vehicle": "bluerov2_heavy", "adaptation_gain": 2e3}))
+    return runs(base, work, "damped: plant bluerov2_heavy_damped, nominal BlueROV2 Heavy x 0.5, heavy8, 150 s "
+                "(the last run 600 s)", cases)
 
 
 def scenario_initial(base, work: Path) -> list[dict]:
