@@ -376,7 +376,8 @@ def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interru
         summary["processes"][side]["died"] = why
     elif interrupted:
         summary["complete"] = False
-        summary["reason"] = interrupted
+        if summary.get("reason") in (None, "", "running"):  # keep the plant's own, more exact reason
+            summary["reason"] = interrupted
     write_summary(summary_path, summary)
     return summary
 

@@ -82,10 +82,11 @@ class VehicleLinkMode:
 def run_plant(experiment: Experiment, out_dir: Path, link_options: LinkOptions, options: VehicleOptions, *,
               design: Design | None = None, fmu_path: Path | None = None, mapping: PlantMapping | None = None,
               ssp_path: Path | None = None, plots: bool = True, progress: bool = False,
-              writer_cpus: frozenset[int] | None = None) -> dict[str, Any]:
+              writer_cpus: frozenset[int] | None = None, when_stuck=None) -> dict[str, Any]:
     """The vehicle side of a MAVLink run; returns the summary (also in summary.json). With
     options.autopilot "ardusub" the vehicle is an emulated ArduSub (`ardusub.vehicle`), paced
-    on the wall clock (x realtime_factor, 1 by default: ArduSub is never lockstepped)."""
+    on the wall clock (x realtime_factor, 1 by default: ArduSub is never lockstepped).
+    when_stuck: see `run_tracking`."""
     if options.autopilot == "ardusub":
         from .ardusub.vehicle import ArduSubMode
 
@@ -95,4 +96,4 @@ def run_plant(experiment: Experiment, out_dir: Path, link_options: LinkOptions, 
         mode, factor = VehicleLinkMode(link_options, options), options.realtime_factor
     return run_tracking(experiment, out_dir, mode, design=design, fmu_path=fmu_path, mapping=mapping,
                         ssp_path=ssp_path, realtime_factor=factor, plots=plots, progress=progress,
-                        writer_cpus=writer_cpus)
+                        writer_cpus=writer_cpus, when_stuck=when_stuck)

@@ -15,8 +15,9 @@ so a run that dies says so), design.npz and, unless disabled, the plots.
 from __future__ import annotations
 
 import dataclasses
+import time
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 from .controller.offline_design import Design
 from .cosim.execution import ControllerSlave, InProcessController, Outcome, run_execution
@@ -24,7 +25,7 @@ from .cosim.manipulators import make_manipulators
 from .cosim.mapping import PlantMapping
 from .cosim.observers import ProgressObserver, TrackingRecorder
 from .cosim.pacing import RealTimePacer
-from .cosim.stop_signals import RunStopped, stop_on_sigterm
+from .cosim.stop_signals import STUCK_GRACE_S, RunStopped, stop_on_sigterm
 from .cosim.summary import write_summary
 from .cosim.timebase import Timebase
 from .errors import FmuError, SqsCosimError
@@ -145,20 +146,28 @@ class _RunPlan:
     progress: bool
     result_csv: bool
     writer_cpus: frozenset[int] | None
+    when_stuck: Callable[[dict[str, Any]], None] | None = None
 
 
 def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *, design: Design | None = None,
                  fmu_path: Path | None = None, mapping: PlantMapping | None = None,
                  realtime_factor: float | None = None, plots: bool = True, progress: bool = True,
                  ssp_path: Path | None = None, result_csv: bool = True,
-                 writer_cpus: frozenset[int] | None = None) -> dict[str, Any]:
+                 writer_cpus: frozenset[int] | None = None,
+                 when_stuck: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Run the experiment with `mode`'s controller; return the summary (also in summary.json).
 
     `fmu_path` and `mapping` swap in another plant FMU (default: our FMU of the experiment's
     FMI version, built-in mapping), `ssp_path` and `mapping` an SSP system of FMUs;
     `realtime_factor` paces the run to wall time x factor; `result_csv` False keeps the
     figures but writes no result.csv (nor plots); `writer_cpus` places the result writer's
-    process (`sqs_cosim.cpu_affinity`: off the CPU a lockstep plant is pinned to)."""
+    process (`sqs_cosim.cpu_affinity`: off the CPU a lockstep plant is pinned to).
+
+    `when_stuck(summary)`: for a command-line run. When a Ctrl-C or SIGTERM finds the loop
+    inside a call that does not return (a plant FMU's doStep that hangs: no Python code runs in
+    that thread again), the results folder is finished from another thread anyway (result.csv
+    flushed, summary.json incomplete with the reason) and when_stuck gets the summary, to
+    report it and end the process."""
     check_output_folder(out_dir)
     timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
     user_plant = fmu_path is not None or ssp_path is not None  # held to its mapping first
@@ -174,7 +183,7 @@ def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *,
                     user_plant=user_plant,
                     timebase=timebase, plant_steps=timebase.steps_for(experiment.duration_s),
                     pacer=RealTimePacer(realtime_factor) if realtime_factor is not None else None,
-                    progress=progress, result_csv=result_csv, writer_cpus=writer_cpus)
+                    progress=progress, result_csv=result_csv, writer_cpus=writer_cpus, when_stuck=when_stuck)
     with stop_on_sigterm():  # from here a SIGTERM unwinds (FMU freed, summary written once there is one)
         summary = _run_with_files(plan)
     if plots and result_csv and summary["steps"]:
@@ -228,19 +237,45 @@ def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any])
         outcome = Outcome.not_started("interrupted (SIGINT)" if isinstance(exc, KeyboardInterrupt) else str(exc))
         recorder.on_finish(outcome)
     else:
+        on_stuck = None if plan.when_stuck is None else _on_stuck(plan, summary, recorder, time.perf_counter())
         outcome = run_execution(plant, slave, timebase, plan.plant_steps, observers, pacer=plan.pacer,
-                                manipulators=make_manipulators(experiment.manipulators))
+                                manipulators=make_manipulators(experiment.manipulators), on_stuck=on_stuck)
     summary["clamped_steps"] = _clamped_steps(plant)
     summary.update(outcome_summary(outcome))
     summary.update(recorder.metrics())
     summary.update(mode.finish(outcome))
 
 
+def _on_stuck(plan: _RunPlan, summary: dict[str, Any], recorder: TrackingRecorder,
+              started: float) -> Callable[[str], None]:
+    """What a stop signal the loop cannot answer does (`stop_signals.stop_at_period_end`), in
+    the guard's thread: the outcome of the periods recorded, result.csv flushed, the mode
+    finished, summary.json written, then `plan.when_stuck`. The stuck plant is not touched."""
+    def on_stuck(signal_reason: str) -> None:
+        steps = recorder.steps
+        timebase = plan.timebase
+        outcome = Outcome(complete=False, reason=f"{signal_reason}, with the plant inside a call that did not "
+                                                 f"return for {STUCK_GRACE_S:g} s (a hung FMU doStep?)",
+                          controller_steps=steps, plant_steps=steps * timebase.decimation,
+                          sim_time_s=timebase.time_s(steps * timebase.decimation),
+                          wall_time_s=time.perf_counter() - started)
+        recorder.on_finish(outcome)  # waits for the result writer: every row sent is on disk
+        summary["clamped_steps"] = None
+        summary.update(outcome_summary(outcome))
+        summary.update(recorder.metrics())
+        summary.update(plan.mode.finish(outcome))
+        write_summary(plan.out_dir / "summary.json", summary)
+        plan.when_stuck(summary)
+
+    return on_stuck
+
+
 def run_in_process(experiment: Experiment, out_dir: Path, design: Design | None = None, plots: bool = True,
                    progress: bool = True, *, fmu_path: Path | None = None, mapping: PlantMapping | None = None,
                    realtime_factor: float | None = None, ssp_path: Path | None = None,
-                   result_csv: bool = True) -> dict[str, Any]:
+                   result_csv: bool = True,
+                   when_stuck: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """`run_tracking` with the controller in this process."""
     return run_tracking(experiment, out_dir, InProcessMode(), design=design, fmu_path=fmu_path, mapping=mapping,
                         realtime_factor=realtime_factor, plots=plots, progress=progress, ssp_path=ssp_path,
-                        result_csv=result_csv)
+                        result_csv=result_csv, when_stuck=when_stuck)

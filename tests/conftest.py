@@ -16,7 +16,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.fmi3 import FMU3Slave
 
-from sqs_cosim.plant.build import build_plant_fmus
+from sqs_cosim.plant.build import build_plant_fmus, plant_source_dir
 
 THIRD_PARTY_DIR = Path(__file__).parent / "third_party_fmus"  # test plants of other tools, and their mappings
 
@@ -29,6 +29,24 @@ def copy_c_sources(source: Path, destination: Path, append_to: str | None = None
         with open(destination / append_to, "a") as handle:
             handle.write(text)
     return destination
+
+
+HANG_VARIABLE = "SQS_COSIM_TEST_FMU_HANGS"  # set it in a process for `hanging_fmu` to hang there
+
+
+@pytest.fixture(scope="session")
+def hanging_fmu(tmp_path_factory) -> Path:
+    """Our plant FMU (FMI 2), except that its doStep never returns from t = 1 s on (it sleeps)
+    in a process with HANG_VARIABLE set: not while the build simulates its reference result."""
+    folder = tmp_path_factory.mktemp("hanging")
+    src = copy_c_sources(plant_source_dir(), folder / "src")
+    c_file = src / "fmi2_plant.c"
+    step = '    return S(fi_do_step(c, "fmi2DoStep"'
+    text = c_file.read_text()
+    assert step in text
+    c_file.write_text("#include <stdlib.h>\n#include <unistd.h>\n" + text.replace(
+        step, f'    while (currentCommunicationPoint >= 1.0 && getenv("{HANG_VARIABLE}")) sleep(1);\n' + step))
+    return build_plant_fmus(folder / "build", source_dir=src)[2]
 
 
 @pytest.fixture(scope="session")

@@ -23,6 +23,8 @@ from sqs_cosim.sweep.study import prepare
 from sqs_cosim.sweep.task import FIGURES
 from sqs_cosim.tracking_run import run_in_process
 
+from conftest import HANG_VARIABLE
+
 pytestmark = pytest.mark.processes
 
 SMALL_GRID = """
@@ -217,25 +219,6 @@ key = "experiment.duration_s"
 values = [0.5, 3.0, 0.7]
 """
 HANGING_SWEEP_LIMIT_S = 180.0
-HANG_VARIABLE = "SQS_COSIM_TEST_FMU_HANGS"
-
-
-@pytest.fixture(scope="module")
-def hanging_fmu(tmp_path_factory) -> Path:
-    """Our plant FMU (FMI 2), except that its doStep never returns from t = 1 s on (it sleeps)
-    in a process with HANG_VARIABLE set: not while the build simulates its reference result."""
-    from conftest import copy_c_sources
-    from sqs_cosim.plant.build import build_plant_fmus, plant_source_dir
-
-    folder = tmp_path_factory.mktemp("hanging")
-    src = copy_c_sources(plant_source_dir(), folder / "src")
-    c_file = src / "fmi2_plant.c"
-    step = '    return S(fi_do_step(c, "fmi2DoStep"'
-    text = c_file.read_text()
-    assert step in text
-    c_file.write_text("#include <stdlib.h>\n#include <unistd.h>\n" + text.replace(
-        step, f'    while (currentCommunicationPoint >= 1.0 && getenv("{HANG_VARIABLE}")) sleep(1);\n' + step))
-    return build_plant_fmus(folder / "build", source_dir=src)[2]
 
 
 @pytest.mark.parametrize("cluster", ["local", "scheduler"])

@@ -4,6 +4,7 @@ report of a finished run (`report_run`)."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -169,6 +170,19 @@ def station_options_from(args: argparse.Namespace, connect_timeout_s: float = 30
                                              ("stale_ms", args.ardusub_stale_ms)) if value is not None}
     return StationOptions(connect_timeout_s=connect_timeout_s, realtime_factor=factor if factor is not None else 1.0,
                           **given)
+
+
+def end_when_stuck(out: Path):
+    """`run_tracking`'s when_stuck for a command: a run whose loop is stuck in a plant call
+    when Ctrl-C or SIGTERM comes is reported as any incomplete run is, then the process ends
+    at once (its main thread would never return from that call to end it)."""
+    def end(summary: dict[str, Any]) -> None:
+        code = report_run(summary, out)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+    return end
 
 
 def report_run(summary: dict[str, Any], out: Path) -> int:

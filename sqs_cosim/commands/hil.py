@@ -97,7 +97,7 @@ def _plant(args: argparse.Namespace) -> int:
     writer_cpus = pin_this_process(args.cpu) if args.cpu is not None else None
     summary = run_plant(experiment, args.out, link_options, options, design=flags.design_from(args),
                         fmu_path=args.fmu, mapping=mapping, plots=not args.no_plots, progress=True,
-                        ssp_path=args.ssp, writer_cpus=writer_cpus)
+                        ssp_path=args.ssp, writer_cpus=writer_cpus, when_stuck=flags.end_when_stuck(args.out))
     return flags.report_run(summary, args.out)
 
 

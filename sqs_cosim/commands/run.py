@@ -72,7 +72,7 @@ def _run(args: argparse.Namespace) -> int:
 
         summary = run_in_process(experiment, args.out, design=flags.design_from(args), plots=not args.no_plots,
                                  fmu_path=args.fmu, mapping=mapping, realtime_factor=flags.realtime_factor_from(args),
-                                 ssp_path=args.ssp)
+                                 ssp_path=args.ssp, when_stuck=flags.end_when_stuck(args.out))
     else:
         from ..bridge.launcher import LaunchOptions, launch
         from ..cpu_affinity import AUTO, parse_cpu_choice

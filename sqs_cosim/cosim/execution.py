@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -122,8 +122,10 @@ def run_execution(
     *,
     pacer: RealTimePacer | None = None,
     manipulators: Sequence[Manipulator] = (),
+    on_stuck: Callable[[str], None] | None = None,
 ) -> Outcome:
-    """Run `plant_steps` plant steps (a whole number of controller periods)."""
+    """Run `plant_steps` plant steps (a whole number of controller periods). `on_stuck`: see
+    `stop_signals.stop_at_period_end` (a stop signal the loop cannot answer, stuck in a call)."""
     decimation = timebase.decimation
     if plant_steps % decimation:
         raise ValueError("plant_steps must be a whole number of controller periods")
@@ -142,7 +144,7 @@ def run_execution(
     keep_state = bool(observers) or bool(sensing)
     eta = nu = None
     try:
-        with stop_at_period_end() as stop:
+        with stop_at_period_end(on_stuck) as stop:
             for k in range(0, plant_steps, decimation):
                 if stop.reason is not None:
                     raise RunStopped(stop.reason)

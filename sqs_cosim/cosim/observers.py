@@ -81,6 +81,11 @@ class TrackingRecorder:
         if self.csv is not None:
             self.csv.close()
 
+    @property
+    def steps(self) -> int:
+        """The periods recorded so far."""
+        return len(self._times)
+
     def metrics(self) -> dict[str, float | int]:
         """The summary's tracking figures (NaN where no step was recorded)."""
         if not self._errors:

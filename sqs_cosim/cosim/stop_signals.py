@@ -1,10 +1,16 @@
-"""SIGTERM as an exception, so a terminated run finishes its observers like a Ctrl-C does."""
+"""SIGTERM as an exception, so a terminated run finishes its observers like a Ctrl-C does;
+and a guard for a run whose main thread is stuck in a call that never returns."""
 
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
+import time
+from typing import Callable
+
+STUCK_GRACE_S = 5.0  # a signal still unhandled this long after it came: the main thread is stuck in C
 
 
 class RunStopped(Exception):
@@ -29,28 +35,36 @@ def stop_on_sigterm():
 
 
 class StopRequest:
-    """Set by the first SIGINT or SIGTERM within `stop_at_period_end`; `reason` says which."""
+    """Set by the first SIGINT or SIGTERM within `stop_at_period_end`; `reason` says which.
+    `handled` counts the signals the Python-level handler has seen."""
 
     def __init__(self) -> None:
         self.reason: str | None = None
+        self.handled = 0
 
 
 _REASONS = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
 
 
 @contextlib.contextmanager
-def stop_at_period_end():
+def stop_at_period_end(on_stuck: Callable[[str], None] | None = None, grace_s: float = STUCK_GRACE_S):
     """Within the block, the first SIGINT or SIGTERM only sets the yielded request's reason,
     which the master checks between controller periods: so a stopped run has recorded exactly
     the periods it counts (a stop raised mid-period could land after a row was sent and
-    before it was counted). A second signal stops at once (a hung FMU can still be left).
-    A no-op outside the main thread."""
+    before it was counted). A second signal stops at once, between two bytecodes.
+
+    Neither can stop a main thread inside a call that never returns (an FMU's doStep that
+    loops: Python runs a signal's handler only between bytecodes). With `on_stuck`, a guard
+    thread sees each signal as it arrives and calls on_stuck(reason) from its own thread when
+    one is still unhandled `grace_s` later (`_StuckCallGuard`); that callable should end the
+    process. A no-op outside the main thread."""
     request = StopRequest()
     if threading.current_thread() is not threading.main_thread():
         yield request
         return
 
     def handler(signum, frame):
+        request.handled += 1
         if request.reason is not None:
             if signum == signal.SIGINT:
                 raise KeyboardInterrupt
@@ -58,8 +72,49 @@ def stop_at_period_end():
         request.reason = _REASONS[signum]
 
     previous = {s: signal.signal(s, handler) for s in _REASONS}
+    guard = _StuckCallGuard(request, on_stuck, grace_s) if on_stuck is not None else None
     try:
         yield request
     finally:
+        if guard is not None:
+            guard.close()
         for s, old in previous.items():
             signal.signal(s, old)
+
+
+class _StuckCallGuard:
+    """Sees SIGINT and SIGTERM the moment they arrive: CPython's C-level handler writes each
+    signal's number to the wakeup fd at once (`signal.set_wakeup_fd`), while the Python-level
+    handler waits for the main thread's next bytecode. A ctypes call releases the GIL, so this
+    thread runs while the main thread is stuck in one."""
+
+    def __init__(self, request: StopRequest, on_stuck: Callable[[str], None], grace_s: float) -> None:
+        self._request, self._on_stuck, self._grace_s = request, on_stuck, grace_s
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._write, False)  # set_wakeup_fd's requirement
+        self._previous_fd = signal.set_wakeup_fd(self._write, warn_on_full_buffer=False)
+        self._closed = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="sqs-cosim-stuck-call-guard", daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        arrived, reason = 0, None
+        while not self._closed.is_set():
+            for number in os.read(self._read, 64):  # blocks until a signal (or close) writes
+                if number in _REASONS:
+                    arrived += 1
+                    reason = _REASONS[number]
+            deadline = time.monotonic() + self._grace_s
+            while self._request.handled < arrived and not self._closed.is_set():
+                if time.monotonic() >= deadline:
+                    self._on_stuck(reason)
+                    return
+                time.sleep(0.05)
+
+    def close(self) -> None:
+        signal.set_wakeup_fd(self._previous_fd)
+        self._closed.set()
+        os.write(self._write, b"\0")  # wakes the reader; 0 is no signal
+        self._thread.join(timeout=5.0)
+        os.close(self._read)
+        os.close(self._write)
