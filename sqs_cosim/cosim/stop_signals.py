@@ -72,8 +72,9 @@ def stop_at_period_end(on_stuck: Callable[[str], None] | None = None, grace_s: f
         request.reason = _REASONS[signum]
 
     previous = {s: signal.signal(s, handler) for s in _REASONS}
-    guard = _StuckCallGuard(request, on_stuck, grace_s) if on_stuck is not None else None
+    guard = None
     try:
+        guard = _StuckCallGuard(request, on_stuck, grace_s) if on_stuck is not None else None
         yield request
     finally:
         if guard is not None:
