@@ -259,13 +259,15 @@ def _on_stuck(plan: _RunPlan, summary: dict[str, Any], recorder: TrackingRecorde
                           controller_steps=steps, plant_steps=steps * timebase.decimation,
                           sim_time_s=timebase.time_s(steps * timebase.decimation),
                           wall_time_s=time.perf_counter() - started)
-        recorder.on_finish(outcome)  # waits for the result writer: every row sent is on disk
         summary["clamped_steps"] = None
         summary.update(outcome_summary(outcome))
-        summary.update(recorder.metrics())
-        summary.update(plan.mode.finish(outcome))
-        write_summary(plan.out_dir / "summary.json", summary)
-        plan.when_stuck(summary)
+        try:
+            recorder.on_finish(outcome)  # waits for the result writer: every row sent is on disk
+            summary.update(recorder.metrics())
+            summary.update(plan.mode.finish(outcome))
+            write_summary(plan.out_dir / "summary.json", summary)
+        finally:  # whatever failed above, the process must still end: its loop never will
+            plan.when_stuck(summary)
 
     return on_stuck
 
