@@ -376,7 +376,7 @@ def _join_relays(connections: list[Connection], relays: set, where: str) -> list
     y = f2 (f1 x + o1) + o2 = (f1 f2) x + (f2 o1 + o2); a connector fed twice is an error,
     one fed by nothing feeds nothing (its inputs keep their start values, as an unconnected
     input does)."""
-    for relay in sorted(relays, key=lambda r: -r[0].count(".")):  # innermost first
+    for relay in sorted(relays, key=lambda r: (-r[0].count("."), r)):  # innermost first, then by name: one order
         into = [c for c in connections if c.end == relay]
         if len(into) > 1:
             raise ConfigError(f"{where}: {relay[0][1:]}.{relay[1]} is fed by two connections")
