@@ -72,15 +72,13 @@ def writer_of(pid: int, timeout_s: float = 60.0) -> int:
     """The pid of the result writer process that `pid` started."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        for entry in os.listdir("/proc"):
-            if entry.isdigit():
-                try:
-                    stat = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()
-                    cmdline = open(f"/proc/{entry}/cmdline", "rb").read()
-                except OSError:
-                    continue
-                if int(stat[1]) == pid and b"sqs_cosim.cosim.csv_writer" in cmdline:
-                    return int(entry)
+        for child in children_of(pid):
+            try:
+                cmdline = Path(f"/proc/{child}/cmdline").read_bytes()
+            except OSError:  # gone meanwhile
+                continue
+            if b"sqs_cosim.cosim.csv_writer" in cmdline:
+                return child
         time.sleep(0.05)
     raise AssertionError(f"no result writer under {pid}")
 
