@@ -19,7 +19,7 @@ from sqs_cosim.cosim.stop_signals import STUCK_GRACE_S
 from sqs_cosim.plots import read_result
 
 from conftest import HANG_VARIABLE
-from mavlink_tools import children_of
+from mavlink_tools import children_of, result_rows
 
 pytestmark = pytest.mark.processes
 
@@ -37,7 +37,7 @@ def _start(hanging_fmu, out, *flags):
 
 def _wait_for_rows(run: subprocess.Popen, csv, rows: int) -> None:
     deadline = time.monotonic() + START_LIMIT_S
-    while not (csv.exists() and csv.read_text().count("\n") > rows):
+    while result_rows(csv) < rows:
         assert run.poll() is None, run.communicate()[1]
         assert time.monotonic() < deadline, f"{csv} did not reach {rows} rows"
         time.sleep(0.05)
@@ -89,6 +89,10 @@ def test_a_mavlink_run_stuck_in_its_fmu_ends_on_ctrl_c(hanging_fmu, tmp_path):
     _wait_for_rows(run, out / "result.csv", HUNG_STEPS)
     _, stderr, _ = _stop_and_collect(run, signal.SIGINT, group=True)
     assert run.returncode == 1
-    _assert_finished_incomplete(out, stderr, "interrupted (SIGINT), with the plant inside a call that did not "
+    # The plant gets the group's SIGINT and, at once, the launcher's SIGTERM as it stops it; the
+    # two can reach two of its threads, so either may be the first one its guard sees.
+    summary = json.loads((out / "summary.json").read_text())
+    first = "terminated (SIGTERM)" if summary["reason"].startswith("terminated") else "interrupted (SIGINT)"
+    _assert_finished_incomplete(out, stderr, f"{first}, with the plant inside a call that did not "
                                              f"return for {STUCK_GRACE_S:g} s (a hung FMU doStep?)")
     assert not children_of(run.pid)

@@ -104,7 +104,7 @@ class _StuckCallGuard:
             for number in os.read(self._read, 64):  # blocks until a signal (or close) writes
                 if number in _REASONS:
                     arrived += 1
-                    reason = _REASONS[number]
+                    reason = reason or _REASONS[number]  # the first, as StopRequest.reason
             deadline = time.monotonic() + self._grace_s
             while self._request.handled < arrived and not self._closed.is_set():
                 if time.monotonic() >= deadline:
