@@ -31,22 +31,42 @@ def copy_c_sources(source: Path, destination: Path, append_to: str | None = None
     return destination
 
 
-HANG_VARIABLE = "SQS_COSIM_TEST_FMU_HANGS"  # set it in a process for `hanging_fmu` to hang there
+HANG_VARIABLE = "SQS_COSIM_TEST_FMU_HANGS"    # set it in a process for `hanging_fmu` to hang there
+CRASH_VARIABLE = "SQS_COSIM_TEST_FMU_CRASHES"  # ... for `crashing_fmu` to crash there (SIGSEGV)
+# The value is "1", or a file to which the FMU appends its process id just before it hangs or
+# crashes: how a test counts the times a case ran into it.
 
 
-@pytest.fixture(scope="session")
-def hanging_fmu(tmp_path_factory) -> Path:
-    """Our plant FMU (FMI 2), except that its doStep never returns from t = 1 s on (it sleeps)
-    in a process with HANG_VARIABLE set: not while the build simulates its reference result."""
-    folder = tmp_path_factory.mktemp("hanging")
+def _plant_fmu_failing_at_1_s(folder: Path, variable: str, failure: str) -> Path:
+    """Our plant FMU (FMI 2), except that its doStep runs `failure` (C statements) from
+    t = 1 s on, in a process with `variable` set: not while the build simulates its
+    reference result, which has no such variable."""
     src = copy_c_sources(plant_source_dir(), folder / "src")
     c_file = src / "fmi2_plant.c"
     step = '    return S(fi_do_step(c, "fmi2DoStep"'
     text = c_file.read_text()
     assert step in text
-    c_file.write_text("#include <stdlib.h>\n#include <unistd.h>\n" + text.replace(
-        step, f'    while (currentCommunicationPoint >= 1.0 && getenv("{HANG_VARIABLE}")) sleep(1);\n' + step))
+    trace = (f'    if (currentCommunicationPoint >= 1.0 && getenv("{variable}")) {{\n'
+             f'        const char *trace = getenv("{variable}");\n'
+             '        FILE *log = strcmp(trace, "1") ? fopen(trace, "a") : NULL;\n'
+             '        if (log) { fprintf(log, "%d\\n", (int)getpid()); fclose(log); }\n'
+             f'        {failure}\n'
+             '    }\n')
+    headers = "".join(f"#include <{h}>\n" for h in ("signal.h", "stdio.h", "stdlib.h", "string.h", "unistd.h"))
+    c_file.write_text(headers + text.replace(step, trace + step))
     return build_plant_fmus(folder / "build", source_dir=src)[2]
+
+
+@pytest.fixture(scope="session")
+def hanging_fmu(tmp_path_factory) -> Path:
+    """Our plant FMU whose doStep never returns from t = 1 s on (it sleeps), with HANG_VARIABLE set."""
+    return _plant_fmu_failing_at_1_s(tmp_path_factory.mktemp("hanging"), HANG_VARIABLE, "for (;;) sleep(1);")
+
+
+@pytest.fixture(scope="session")
+def crashing_fmu(tmp_path_factory) -> Path:
+    """Our plant FMU whose doStep crashes its process at t = 1 s (SIGSEGV), with CRASH_VARIABLE set."""
+    return _plant_fmu_failing_at_1_s(tmp_path_factory.mktemp("crashing"), CRASH_VARIABLE, "raise(SIGSEGV);")
 
 
 @pytest.fixture(scope="session")

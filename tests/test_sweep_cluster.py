@@ -23,7 +23,7 @@ from sqs_cosim.sweep.study import prepare
 from sqs_cosim.sweep.task import FIGURES
 from sqs_cosim.tracking_run import run_in_process
 
-from conftest import HANG_VARIABLE
+from conftest import CRASH_VARIABLE, HANG_VARIABLE
 
 pytestmark = pytest.mark.processes
 
@@ -205,10 +205,10 @@ def test_a_failing_case_is_recorded_and_resume_runs_only_the_missing_cases(tmp_p
     assert read_cases(out / "cases.csv") == rows
 
 
-HANGING = """
+THREE_CASES_OF_ONE_FMU = """
 [sweep]
 experiment = "helix"
-timeout_s = 2.0
+{timeout}
 
 [[sweep.grid]]
 key = "plant.fmu"
@@ -218,7 +218,22 @@ values = ["{fmu}"]
 key = "experiment.duration_s"
 values = [0.5, 3.0, 0.7]
 """
-HANGING_SWEEP_LIMIT_S = 180.0
+FAILING_SWEEP_LIMIT_S = 180.0
+
+
+def _run_sweep(path: Path, out: Path, cluster: str, tmp_path: Path) -> tuple[subprocess.Popen, str, str]:
+    """`sqs-cosim sweep` in a process of its own, on one worker: an embedded LocalCluster
+    ("local") or a `dask worker` of a `dask scheduler` started here ("scheduler")."""
+    with contextlib.ExitStack() as stack:
+        where = ["--workers", "1"] if cluster == "local" else \
+            ["--scheduler", stack.enter_context(dask_cluster(tmp_path, workers=1))]
+        sweep = subprocess.Popen([sys.executable, "-m", "sqs_cosim", "sweep", str(path), "--out", str(out), *where],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            stdout, stderr = sweep.communicate(timeout=FAILING_SWEEP_LIMIT_S)
+        finally:
+            _stop(sweep)
+    return sweep, stdout, stderr
 
 
 @pytest.mark.parametrize("cluster", ["local", "scheduler"])
@@ -231,22 +246,15 @@ def test_a_case_hung_in_its_fmu_fails_with_its_reason_and_the_others_run_on(hang
     from sqs_cosim.sweep.task import hung_after_s, hung_reason
 
     build_law_library()
-    monkeypatch.setenv(HANG_VARIABLE, "1")  # for the workers this test starts, and theirs
+    trace = tmp_path / "hangs.txt"
+    monkeypatch.setenv(HANG_VARIABLE, str(trace))  # for the workers this test starts, and theirs
     scratch = tmp_path / "scratch"
     scratch.mkdir()
     monkeypatch.setenv("TMPDIR", str(scratch))  # where the workers' case folders go
     path = tmp_path / "hanging.toml"
-    path.write_text(HANGING.format(fmu=hanging_fmu.as_posix()))
+    path.write_text(THREE_CASES_OF_ONE_FMU.format(fmu=hanging_fmu.as_posix(), timeout="timeout_s = 2.0"))
     out = tmp_path / "out"
-    with contextlib.ExitStack() as stack:
-        where = ["--workers", "1"] if cluster == "local" else \
-            ["--scheduler", stack.enter_context(dask_cluster(tmp_path, workers=1))]
-        sweep = subprocess.Popen([sys.executable, "-m", "sqs_cosim", "sweep", str(path), "--out", str(out), *where],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-        try:
-            stdout, stderr = sweep.communicate(timeout=HANGING_SWEEP_LIMIT_S)
-        finally:
-            _stop(sweep)
+    sweep, stdout, stderr = _run_sweep(path, out, cluster, tmp_path)
     assert sweep.returncode == 1, stderr[-2000:]
     rows = read_cases(out / "cases.csv")
     assert [row["experiment.duration_s"] for row in rows] == [0.5, 3.0, 0.7]
@@ -256,6 +264,32 @@ def test_a_case_hung_in_its_fmu_fails_with_its_reason_and_the_others_run_on(hang
     assert f"case {rows[1]['case']} failed: {hung_reason(2.0)}" in stderr
     assert "3 cases: 3 run, 1 failed" in stdout
     assert rows[2]["rms_position_error_m"] < 0.01  # a whole run on the fresh worker
-    # The hung case ran once (its folder stays behind, where its worker died); the others cleaned up.
-    assert [f.name.split("-")[3] for f in scratch.glob("sqs-cosim-case-*")] == [rows[1]["case"]]
+    assert len(trace.read_text().split()) == 1  # the hung case ran into its hang once: not run again
+    assert list(scratch.glob("sqs-cosim-case-*")) == []  # its folder too was removed, before its worker ended
     assert hung_after_s(2.0) == 7.0 and hung_after_s(600.0) == 660.0  # 5 s, or a tenth if longer
+
+
+@pytest.mark.parametrize("cluster", ["local", "scheduler"])
+def test_a_case_that_crashes_its_worker_fails_with_its_reason_and_runs_once(crashing_fmu, tmp_path, monkeypatch,
+                                                                            cluster):
+    """The 3 s case's FMU crashes its worker process at t = 1 s (SIGSEGV). Dask would run it
+    on the next worker, and crash that too, three times over; the client cancels it as the
+    scheduler reports the worker gone, and the 0.7 s case waiting on that worker runs on the
+    one its nanny starts."""
+    from sqs_cosim.sweep.task import CRASH_REASON
+
+    build_law_library()
+    trace = tmp_path / "crashes.txt"
+    monkeypatch.setenv(CRASH_VARIABLE, str(trace))
+    path = tmp_path / "crashing.toml"
+    path.write_text(THREE_CASES_OF_ONE_FMU.format(fmu=crashing_fmu.as_posix(), timeout=""))
+    out = tmp_path / "out"
+    sweep, stdout, stderr = _run_sweep(path, out, cluster, tmp_path)
+    assert sweep.returncode == 1, stderr[-2000:]
+    rows = read_cases(out / "cases.csv")
+    assert [row["complete"] for row in rows] == [True, False, True]
+    assert rows[1]["reason"] == CRASH_REASON
+    assert f"case {rows[1]['case']} failed: {CRASH_REASON}" in stderr
+    assert "3 cases: 3 run, 1 failed" in stdout
+    assert rows[2]["rms_position_error_m"] < 0.01
+    assert len(trace.read_text().split()) == 1  # one crash: the case was not run again

@@ -5,6 +5,7 @@ random streams, ids that hash the resolved experiment); the experiment written b
 from __future__ import annotations
 
 import dataclasses
+import threading
 import tomllib
 from pathlib import Path
 
@@ -255,3 +256,45 @@ def test_a_case_written_as_toml_is_the_same_experiment(tmp_path):
         read = tomllib.loads(dumps(case.data, "a comment\non two lines"))
         assert read == case.data
         assert experiment_dict(experiment_from_dict(read, "again")) == case.data
+
+
+class _Future:
+    """What `_CaseWatch` needs of a Dask future: its key, done() and cancel()."""
+
+    def __init__(self, key: str) -> None:
+        self.key, self.cancels = key, threading.Event()
+
+    def done(self) -> bool:
+        return False
+
+    def cancel(self) -> None:
+        self.cancels.set()
+
+
+def test_a_dead_worker_takes_only_the_case_that_was_running_on_it():
+    from sqs_cosim.sweep.engine import _CaseWatch
+    from sqs_cosim.sweep.task import CRASH_REASON
+
+    watch = _CaseWatch()
+    running, waiting, elsewhere = _Future("k-running"), _Future("k-waiting"), _Future("k-elsewhere")
+    for future in (running, waiting, elsewhere):
+        watch.track(future)
+    watch.on_started((0.0, {"case": "a", "key": "k-running", "worker": "tcp://w1"}))
+    watch.on_started((0.0, {"case": "c", "key": "k-elsewhere", "worker": "tcp://w2"}))
+
+    def removed(worker: str, expected: bool) -> tuple:
+        return (1.0, {"action": "remove-worker", "worker": worker, "expected": expected,
+                      "processing-tasks": {"k-running", "k-waiting"}})
+
+    watch.on_cluster_event(removed("tcp://w1", expected=True))  # closed on purpose: nothing to blame
+    watch.on_cluster_event((1.0, {"action": "add-worker", "worker": "tcp://w3"}))
+    assert watch.reasons == {}
+    watch.on_cluster_event(removed("tcp://w1", expected=False))
+    assert running.cancels.wait(5.0)
+    assert watch.reasons == {"k-running": CRASH_REASON}
+    assert not waiting.cancels.is_set() and not elsewhere.cancels.is_set()
+    # A hung case's reason stays its own when its worker's death is reported next.
+    watch.on_hung((2.0, {"case": "c", "key": "k-elsewhere", "reason": "timeout: hung"}))
+    watch.on_cluster_event((3.0, {"action": "remove-worker", "worker": "tcp://w2", "expected": False,
+                                  "processing-tasks": {"k-elsewhere"}}))
+    assert elsewhere.cancels.wait(5.0) and watch.reasons["k-elsewhere"] == "timeout: hung"

@@ -19,11 +19,12 @@ from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
 from .cases import Case
-from .task import HUNG_EVENT, CaseResult, CaseTask, failed_figures, run_case
+from .task import CRASH_REASON, HUNG_EVENT, STARTED_EVENT, CaseResult, CaseTask, failed_figures, run_case
 from .tomlwrite import dumps
 
 TASKS_PER_THREAD = 2
 EXPERIMENT_FILE = "experiment.toml"
+CLUSTER_TOPIC = "all"  # where the scheduler logs workers coming and going
 
 
 def task_of(case: Case, keep_dir: Path | None, plots: bool, timeout_s: float | None) -> CaseTask:
@@ -80,15 +81,25 @@ def _progress_bar(total: int, progress: bool | None, desc: str):
                 dynamic_ncols=True, postfix={"failed": 0})
 
 
-class _HungCases:
-    """Cancels the future of a case whose worker reports it hung (`task.HungCaseWatchdog`),
-    before that worker ends itself, so Dask does not run the case again elsewhere; keeps why.
+class _CaseWatch:
+    """Cancels the future of a case that cannot end by itself, so Dask does not run it again
+    elsewhere, and keeps why:
+
+    - a case whose worker reports it hung (HUNG_EVENT, `task.HungCaseWatchdog`), before that
+      worker ends itself;
+    - a case running on a worker process that died (the scheduler's "remove-worker" event on
+      its "all" topic, not an expected one): a crashing FMU would crash every worker Dask
+      tried next, up to its `allowed-failures`. Of the cases the scheduler had given that
+      worker, the one running is the one that last logged STARTED_EVENT there; the others
+      were waiting and run again as usual.
+
     Futures are known by their task key: another sweep on a shared cluster may run the same
     case (the same id) under its own key."""
 
     def __init__(self) -> None:
         self.reasons: dict[str, str] = {}  # task key -> reason
         self._futures: dict[str, object] = {}
+        self._running: dict[str, str] = {}  # worker address -> key of the case it last started
         self._lock = threading.Lock()
 
     def track(self, future) -> None:
@@ -99,19 +110,46 @@ class _HungCases:
         with self._lock:
             self._futures.pop(str(future.key), None)
 
-    def on_event(self, event) -> None:
-        """A HUNG_EVENT (timestamp, message), in the client's event loop: the cancel (a
-        blocking call) goes to a thread of its own."""
+    def subscribe(self, client) -> None:
+        client.subscribe_topic(HUNG_EVENT, self.on_hung)
+        client.subscribe_topic(STARTED_EVENT, self.on_started)
+        client.subscribe_topic(CLUSTER_TOPIC, self.on_cluster_event)
+
+    def unsubscribe(self, client) -> None:
+        for topic in (HUNG_EVENT, STARTED_EVENT, CLUSTER_TOPIC):
+            client.unsubscribe_topic(topic)
+
+    # Event handlers run in the client's event loop and get (timestamp, message).
+
+    def on_hung(self, event) -> None:
         message = event[1]
-        if not (isinstance(message, dict) and "key" in message and "reason" in message):
+        if isinstance(message, dict) and "key" in message and "reason" in message:
+            self._cancel(message["key"], message["reason"])
+
+    def on_started(self, event) -> None:
+        message = event[1]
+        if isinstance(message, dict) and "key" in message and "worker" in message:
+            with self._lock:
+                self._running[message["worker"]] = message["key"]
+
+    def on_cluster_event(self, event) -> None:
+        message = event[1]
+        if not (isinstance(message, dict) and message.get("action") == "remove-worker") or message.get("expected"):
             return
         with self._lock:
-            future = self._futures.get(message["key"])
+            key = self._running.pop(message.get("worker"), None)
+        if key is not None and key in message.get("processing-tasks", ()):
+            self._cancel(key, CRASH_REASON)
+
+    def _cancel(self, key: str, reason: str) -> None:
+        """The cancel (a blocking call) goes to a thread of its own, out of the event loop."""
+        with self._lock:
+            future = self._futures.get(key)
             if future is None:
                 return  # another sweep's case, or one already taken
-            self.reasons[message["key"]] = message["reason"]
+            self.reasons.setdefault(key, reason)  # a hung case's worker dies next: it hung
         if not future.done():
-            threading.Thread(target=future.cancel, name="sqs-cosim-cancel-hung-case", daemon=True).start()
+            threading.Thread(target=future.cancel, name="sqs-cosim-cancel-case", daemon=True).start()
 
 
 def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, plots: bool = False,
@@ -125,8 +163,8 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
     token = uuid.uuid4().hex[:8]  # our keys stay unique on a cluster shared with other sweeps
     queue: Iterator[Case] = iter(cases)
     in_flight: dict = {}
-    hung = _HungCases()
-    client.subscribe_topic(HUNG_EVENT, hung.on_event)
+    watch = _CaseWatch()
+    watch.subscribe(client)
 
     def submit_next():
         case = next(queue, None)
@@ -135,7 +173,7 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
         future = client.submit(run_case, task_of(case, keep_dir, plots, timeout_s),
                                key=f"sqs-cosim-case-{case.id}-{token}", pure=False)
         in_flight[future] = case
-        hung.track(future)
+        watch.track(future)
         return future
 
     first = [future for future in (submit_next() for _ in range(TASKS_PER_THREAD * threads)) if future is not None]
@@ -146,8 +184,8 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
     try:
         for future in finished:
             case = in_flight.pop(future)
-            hung.forget(future)
-            result = _result_of(future, case, client, hung)
+            watch.forget(future)
+            result = _result_of(future, case, client, watch)
             future.release()
             following = submit_next()
             if following is not None:
@@ -168,19 +206,19 @@ def run_cases(client, cases: Sequence[Case], *, keep_dir: Path | None = None, pl
     finally:
         bar.close()
         if client.status == "running":  # a client that lost its cluster has nothing to unsubscribe from
-            client.unsubscribe_topic(HUNG_EVENT)
+            watch.unsubscribe(client)
     return results
 
 
-def _result_of(future, case: Case, client, hung: _HungCases) -> CaseResult:
+def _result_of(future, case: Case, client, watch: _CaseWatch) -> CaseResult:
     """The case's result, or a failed one saying why there is none."""
     key = str(future.key)
-    if future.cancelled():  # by `hung` (the sweep's own cancels on Ctrl-C end the loop instead)
-        reason = hung.reasons.get(key) or "the case was cancelled on the cluster"
+    if future.cancelled():  # by `watch` (the sweep's own cancels on Ctrl-C end the loop instead)
+        reason = watch.reasons.get(key) or "the case was cancelled on the cluster"
         return CaseResult(case.id, failed_figures(reason))
     try:
         return future.result()
     except Exception as exc:  # the worker died running it (KilledWorker), or the cluster went away
         # A hung case whose cancel came too late was run again, hung again: its own reason.
-        reason = hung.reasons.get(key) or hung_reasons(client).get(key)
+        reason = watch.reasons.get(key) or hung_reasons(client).get(key)
         return CaseResult(case.id, failed_figures(reason or f"the worker failed: {type(exc).__name__}: {exc}"))

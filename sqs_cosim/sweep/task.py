@@ -12,6 +12,12 @@ periods, so nothing else keeps a case that long). No thread can be stopped insid
 the worker process ends itself, after logging the case and why under HUNG_EVENT; its nanny
 starts a fresh worker and the client records the case as failed with that reason
 (`engine.run_cases`). A worker without a nanny is left as it is: nothing would replace it.
+Before it ends, the watchdog removes the case's temporary folder (the hung call keeps its open
+files, which the system deletes when the process ends).
+
+Each case logs STARTED_EVENT with its task key and worker as it starts, so that when a worker
+process dies (a crashing FMU) the client knows which of the cases the scheduler had given that
+worker was the one running, and records it instead of letting Dask run it again elsewhere.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import dataclasses
 import io
 import math
 import os
+import shutil
 import socket
 import tempfile
 import threading
@@ -46,6 +53,7 @@ FIGURES = ("complete", "reason", "rms_position_error_m", "rms_position_error_fin
 _ONE_CASE = threading.Lock()
 
 HUNG_EVENT = "sqs-cosim-hung-case"  # the Dask event topic of cases that ended their worker
+STARTED_EVENT = "sqs-cosim-case-started"  # ... of cases starting, with their worker's address
 HUNG_GRACE_MIN_S = 5.0
 EXIT_HUNG = 70                      # the worker's exit status then (EX_SOFTWARE)
 EVENT_DELIVERY_S = 1.0              # time for the event to reach the scheduler before the exit
@@ -60,6 +68,10 @@ def hung_after_s(timeout_s: float) -> float:
 def hung_reason(timeout_s: float) -> str:
     return (f"timeout: the case ran longer than {timeout_s:g} s inside a call that did not return "
             f"(an FMU's doStep?); its worker process was restarted")
+
+
+CRASH_REASON = ("its worker process died while running the case (a crashing FMU?); the case was not run "
+                "again, and the worker was restarted if it has a nanny")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,6 +177,7 @@ class HungCaseWatchdog:
         self._worker, self._end_process = worker, end_process
         self._key = worker.get_current_task() if worker is not None else None
         self._done = threading.Event()
+        self.folder: Path | None = None  # the case's temporary folder, removed before the process ends
         self._timer = None
         if timeout_s is not None and worker is not None and getattr(worker, "nanny", None):
             self._timer = threading.Timer(hung_after_s(timeout_s), self._fire)
@@ -187,6 +200,8 @@ class HungCaseWatchdog:
                                             "reason": hung_reason(self.timeout_s)})
         time.sleep(EVENT_DELIVERY_S)
         if not self._done.is_set():  # it may have returned after all, while the event went out
+            if self.folder is not None:
+                shutil.rmtree(self.folder, ignore_errors=True)
             self._end_process(EXIT_HUNG)
 
 
@@ -204,8 +219,13 @@ def run_case(task: CaseTask) -> CaseResult:
     """Run one case in this process; never raises for what the case does."""
     start = time.perf_counter()
     worker = f"{socket.gethostname()}:{os.getpid()}"
-    watchdog = HungCaseWatchdog(task.case_id, task.timeout_s, _this_dask_worker())
+    dask_worker = _this_dask_worker()
+    watchdog = HungCaseWatchdog(task.case_id, task.timeout_s, dask_worker)
     with _ONE_CASE, watchdog, tempfile.TemporaryDirectory(prefix=f"sqs-cosim-case-{task.case_id}-") as tmp:
+        watchdog.folder = Path(tmp)
+        if dask_worker is not None:  # after the lock: this case, not one waiting for it, is the one running
+            dask_worker.log_event(STARTED_EVENT, {"case": task.case_id, "key": str(dask_worker.get_current_task()),
+                                                  "worker": dask_worker.address})
         out_dir = Path(tmp) / "run"
         try:
             summary = _run(task, out_dir)
