@@ -201,25 +201,17 @@ def full_run_real_time_factor(duration_s: float = 20.0) -> dict:
 
 
 def run(rounds: int, steps: int) -> int:
-    from .timing import alternate
+    from .timing import alternate, started_cases
 
     steps = min(steps, 2000)
     cpus = os.sched_getaffinity(0)
-    floor, raw, bridge = RawUdpPingPong(), RawPingPong(), BridgeLockstep()
-    one_cpu = RawUdpPingPong(max(cpus)) if len(cpus) > 1 else None
-    cases = {"raw UDP ping-pong (lockstep datagram sizes)": floor,
-             "raw pymavlink ping-pong (same 2 messages)": raw,
-             "bridge lockstep step (+ plant FMU step)": bridge}
-    if one_cpu is not None:  # what a wakeup across CPUs costs on this machine
-        cases[f"raw UDP ping-pong, both on CPU {max(cpus)}"] = one_cpu
-    try:
+    builders = [("raw UDP ping-pong (lockstep datagram sizes)", RawUdpPingPong),
+                ("raw pymavlink ping-pong (same 2 messages)", RawPingPong),
+                ("bridge lockstep step (+ plant FMU step)", BridgeLockstep)]
+    if len(cpus) > 1:  # what a wakeup across CPUs costs on this machine
+        builders.append((f"raw UDP ping-pong, both on CPU {max(cpus)}", lambda: RawUdpPingPong(max(cpus))))
+    with started_cases(builders) as cases:
         figures = alternate(cases, rounds, steps)
-    finally:
-        if one_cpu is not None:
-            one_cpu.close()
-        floor.close()
-        raw.close()
-        bridge.close()
     title = f"per step, median of {rounds} rounds of {steps} steps, two processes over UDP loopback"
     ok = report(title, {k: v for k, v in figures.items() if not k.startswith("raw UDP ping-pong")},
                 "raw pymavlink ping-pong (same 2 messages)", TARGET_RATIO)

@@ -35,8 +35,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Callable
 
-from .timing import alternate, cpu_argument, on_cpu, report
+from .timing import alternate, cpu_argument, on_cpu, report, started_cases
 
 STEP_S = 0.01
 STATE = struct.Struct("<13d")    # t, eta (6), nu (6)
@@ -388,36 +389,25 @@ class SharedMemory:
         self.plant.close()
 
 
-def _cases(cpus: set[int]) -> dict[str, object]:
-    """The cases this machine can run, built one by one (each closed if a later one fails)."""
-    cases: dict[str, object] = {}
-    try:
-        cases[ONE_PROCESS] = OneProcess()
-        cases[WITH_LINK] = OneProcessWithLink()
-        if len(cpus) > 1:
-            loop_cpu = max(cpus)  # the tie-break of sqs_cosim.cpu_affinity
-            other_cpu = max(cpus - {loop_cpu})
-            cases[ONE_CPU] = TwoProcesses((loop_cpu, loop_cpu))
-        cases[ANY_CPU] = TwoProcesses((None, None))
-        if len(cpus) > 1:
-            cases[SPIN_UDP] = TwoProcesses((loop_cpu, other_cpu), spin=True)
-            if shared_memory_works():
-                cases[SPIN_SHARED] = SharedMemory((loop_cpu, other_cpu))
-    except BaseException:
-        for case in cases.values():
-            case.close()
-        raise
-    return cases
+def _case_builders(cpus: set[int]) -> list[tuple[str, Callable[[], object]]]:
+    """The cases this machine can run, as (name, how to start it)."""
+    builders: list[tuple[str, Callable[[], object]]] = [(ONE_PROCESS, OneProcess), (WITH_LINK, OneProcessWithLink)]
+    if len(cpus) > 1:
+        loop_cpu = max(cpus)  # the tie-break of sqs_cosim.cpu_affinity
+        other_cpu = max(cpus - {loop_cpu})
+        builders.append((ONE_CPU, lambda: TwoProcesses((loop_cpu, loop_cpu))))
+    builders.append((ANY_CPU, lambda: TwoProcesses((None, None))))
+    if len(cpus) > 1:
+        builders.append((SPIN_UDP, lambda: TwoProcesses((loop_cpu, other_cpu), spin=True)))
+        if shared_memory_works():
+            builders.append((SPIN_SHARED, lambda: SharedMemory((loop_cpu, other_cpu))))
+    return builders
 
 
 def run(rounds: int, steps: int) -> int:
     steps = min(steps, 2000)
-    cases = _cases(os.sched_getaffinity(0))
-    try:
+    with started_cases(_case_builders(os.sched_getaffinity(0))) as cases:
         figures = alternate(cases, rounds, steps)
-    finally:
-        for case in cases.values():
-            case.close()
     report(f"bench split: per 10 ms step, median of {rounds} alternating rounds of {steps} steps "
            "(no result file)", figures, ONE_PROCESS)
     work = figures[ONE_PROCESS]

@@ -6,7 +6,21 @@ import contextlib
 import os
 import statistics
 import time
-from typing import Callable
+from typing import Callable, Iterable, Iterator
+
+
+@contextlib.contextmanager
+def started_cases(builders: Iterable[tuple[str, Callable[[], object]]]) -> Iterator[dict[str, object]]:
+    """The cases (objects with a `close`), started one by one; each is closed when the block
+    ends, or when a later one fails to start (so no child process outlives the benchmark)."""
+    cases: dict[str, object] = {}
+    try:
+        for name, build in builders:
+            cases[name] = build()
+        yield cases
+    finally:
+        for case in cases.values():
+            case.close()
 
 
 def alternate(cases: dict[str, Callable[[int], None]], rounds: int, steps: int) -> dict[str, float]:

@@ -94,3 +94,19 @@ def test_running_past_the_design_says_how_to_fix_it():
             case(15_001)
     finally:
         case.close()
+
+
+def test_a_case_that_fails_to_start_closes_the_cases_started_before_it():
+    """So a benchmark whose third case cannot start leaves none of the others' children behind."""
+    from bench.timing import started_cases
+
+    first = TwoProcesses((None, None))
+    child = first.child
+
+    def fails():
+        raise OSError("no such CPU")
+
+    with pytest.raises(OSError, match="no such CPU"):
+        with started_cases([("first", lambda: first), ("second", fails)]):
+            pytest.fail("the block must not run")
+    assert child.wait(timeout=10) is not None  # the first case's controller process has ended
