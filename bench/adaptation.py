@@ -23,7 +23,9 @@ Scenarios (all from the shipped helix.toml unless said):
 - noise: sensor noise 0.02 m, 0.01 rad, 0.02 m/s, 0.01 rad/s over 600 s, with and without
   the box;
 - current: a 0.5 m/s current (north), Gamma = 0 against 2e3, with and without disturbance
-  adaptation.
+  adaptation;
+- reference: the regressor on the reference (regressor_state = "reference") against the
+  defaults' regressor on the measured state, in the settings above.
 
 `--figures DIR` also draws the figures of docs/benchmarks.md there. Options --rounds and
 --steps of `python -m bench` are ignored (each scenario is a fixed set of runs).
@@ -202,6 +204,25 @@ def scenario_current(base, work: Path) -> list[dict]:
     return runs(base, work, "current: 0.5 m/s north, heavy8, 150 s", cases)
 
 
+def scenario_reference(base, work: Path) -> list[dict]:
+    """The regressor on the reference (regressor_state = "reference") against the shipped
+    defaults (the measured state's), in each of the other scenarios' settings."""
+    noisy = {"duration_s": 600.0, "manipulators": (validate_manipulator(NOISE, "noise"),)}
+    settings = [("clean", {}, {}),
+                ("initial +(1 m, 0.3 rad)", {"initial_error": np.array(BIG_ERROR)}, {}),
+                ("initial -(1 m, 0.3 rad)", {"initial_error": -np.array(BIG_ERROR)}, {}),
+                ("noise", noisy, {}), ("noise, no box", noisy, {"theta_bound_factor": math.inf}),
+                ("current", {"manipulators": (validate_manipulator(CURRENT, "current"),)}, {}),
+                ("damped", {"vehicle_path": _packaged_vehicle(DAMPED)}, {"nominal_vehicle": "bluerov2_heavy"})]
+    cases = [("reference noise Gamma=0", noisy, {"adaptation_gain": 0.0})]
+    for name, changes, controller in settings:
+        for state in ("measured", "reference"):
+            cases.append((f"reference {name} regressor on the {state}", changes,
+                          {**controller, "regressor_state": state}))
+    return runs(base, work, "reference: the regressor on the measured state (defaults) or on the reference, "
+                "heavy8, Gamma = 2e3, 150 s (noise 600 s)", cases)
+
+
 def _packaged_vehicle(name: str) -> Path:
     from importlib import resources
 
@@ -209,7 +230,7 @@ def _packaged_vehicle(name: str) -> Path:
 
 
 SCENARIOS = {"paper": scenario_paper, "damped": scenario_damped, "initial": scenario_initial,
-             "noise": scenario_noise, "current": scenario_current}
+             "noise": scenario_noise, "current": scenario_current, "reference": scenario_reference}
 
 
 def _curve(row: dict) -> dict[str, np.ndarray]:

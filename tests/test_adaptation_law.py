@@ -436,3 +436,45 @@ def test_error_figure_names_what_the_runs_add_to_the_papers_law(tmp_path):
     path = plot_error_panels(runs, tmp_path / "fig.png", "Fig. 6")
     assert path.stat().st_size > 10_000
     assert plot_error_panels(runs, tmp_path / "told.png", "Fig. 6", beyond_paper_law=["x"]).is_file()
+
+
+@pytest.mark.parametrize("replacement, message", [
+    ('regressor_state = "desired"', "[controller]: 'regressor_state' must be one of measured, reference, got 'desired'"),
+    ('regressor_state = "reference"\nacceleration_source = "measured"',
+     '[controller]: regressor_state = "reference" evaluates the regressor on the reference, its acceleration '
+     'included: drop acceleration_source = "measured"'),
+])
+def test_a_bad_regressor_state_is_refused_in_one_line(tmp_path, capsys, replacement, message):
+    from sqs_cosim.experiment import default_experiment_path
+
+    shipped = default_experiment_path().read_text()
+    assert 'regressor_state = "measured"' in shipped
+    err = refused_in_one_line(tmp_path, capsys, shipped.replace('regressor_state = "measured"', replacement))
+    assert err.endswith(message), err
+
+
+def test_the_regressor_on_the_reference_sees_the_reference_alone():
+    """regressor_state = "reference": Y, tau_Theta and the update are the same whatever the
+    measured state (only s and the actuation move with it), and on the reference itself they
+    equal the measured state's law."""
+    from sqs_cosim.trajectory import Helix
+
+    helix = Helix(5.0, 0.05, 0.05)
+    nominal = load_vehicle().scaled(0.5, 0.5)
+    design = design_controller(helix, nominal, 20.0, 5.0)
+    model = NominalModel.from_params(nominal)
+    on_ref = LawSettings(gamma=design.gamma, adaptation_gain=2e3, dt_s=0.01, regressor_state="reference")
+    on_measured = dataclasses.replace(on_ref, regressor_state="measured")
+    t = 7.0
+    eta_r, eta_dot_r, _ = helix.evaluate(t)
+    nu_r = jacobian_inverse(eta_r) @ eta_dot_r
+    rng = np.random.default_rng(3)
+    terms_ref = [law_step(t, eta_r + rng.normal(scale=0.05, size=6), nu_r + rng.normal(scale=0.05, size=6),
+                          LawState.initial(), design, model, helix, on_ref)[0] for _ in range(3)]
+    for terms in terms_ref[1:]:
+        np.testing.assert_array_equal(terms.Y, terms_ref[0].Y)
+    on_reference_itself = law_step(t, eta_r, nu_r, LawState.initial(), design, model, helix, on_ref)[0]
+    measured_there = law_step(t, eta_r, nu_r, LawState.initial(), design, model, helix, on_measured)[0]
+    np.testing.assert_allclose(on_reference_itself.Y, measured_there.Y, rtol=1e-12, atol=1e-15)
+    assert not np.allclose(law_step(t, eta_r + 0.05, nu_r + 0.05, LawState.initial(), design, model, helix,
+                                    on_measured)[0].Y, measured_there.Y)

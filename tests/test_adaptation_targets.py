@@ -136,6 +136,24 @@ def test_sensor_noise_without_the_box(tmp_path):
     assert abs(health["restoring_hat_final"]) < 5.0  # measured 0.91 N: follows the heave damping's creep
 
 
+def test_sensor_noise_with_the_regressor_on_the_reference(tmp_path):
+    """The same noise with regressor_state = "reference" (desired compensation): the regressor
+    sees no noise, so the update is not biased by it. Adaptation now beats Gamma = 0, and
+    Theta_hat ends where the noise-free run's does instead of creeping (no box either)."""
+    noisy = {"duration_s": 600.0, "manipulators": (validate_manipulator(NOISE, "noise"),)}
+    fixed = run(tmp_path, "g0", noisy, adaptation_gain=0.0, theta_bound_factor=math.inf)
+    reference = run(tmp_path, "reference", noisy, regressor_state="reference", theta_bound_factor=math.inf)
+    clean = run(tmp_path, "clean", {"duration_s": 600.0}, regressor_state="reference", theta_bound_factor=math.inf)
+    assert reference["complete"] and reference["saturated_steps"] == 0
+    assert rms_final_third(reference) <= 0.9 * rms_final_third(fixed)  # measured 0.82x: 3.65 against 4.44 mm
+    health, clean_health = reference["adaptation"], clean["adaptation"]
+    assert health["theta_hat_drift_final_third"] < 2.0  # measured 0.56; the measured state's regressor: 9.3
+    # |Theta_hat| within 5 % of the noise-free run's (measured 5.31 against 5.32; with the
+    # measured state's regressor under this noise, 34)
+    assert abs(health["theta_hat_norm_final"] / clean_health["theta_hat_norm_final"] - 1.0) < 0.05
+    assert "regressor on the reference" in health["beyond_paper"]
+
+
 def test_current_with_disturbance_adaptation(tmp_path):
     flowing = {"manipulators": (validate_manipulator(CURRENT, "current"),)}
     fixed = run(tmp_path, "g0", flowing, adaptation_gain=0.0)

@@ -377,20 +377,22 @@ def _assert_outputs_close(fast, ref, rtol=1e-12):
 
 
 @pytest.mark.parametrize(
-    "layout, source, freeze, bound, update, e_mod, disturbance, restoring",
-    [("six", "reference", True, 3.0, "euler", 0.0, False, False),
-     ("six", "measured", False, None, "normalized", 3e-4, False, True),
-     ("heavy8", "reference", False, 3.0, "normalized", 1e-2, True, True),
-     ("heavy8", "measured", True, 2.5, "euler", 3e-4, True, False),
-     ("six", "reference", False, None, "normalized", 0.0, True, False),
-     ("heavy8", "reference", True, 3.0, "normalized", 1e-4, False, True)],
+    "layout, source, freeze, bound, update, e_mod, disturbance, restoring, regressor_state",
+    [("six", "reference", True, 3.0, "euler", 0.0, False, False, "measured"),
+     ("six", "measured", False, None, "normalized", 3e-4, False, True, "measured"),
+     ("heavy8", "reference", False, 3.0, "normalized", 1e-2, True, True, "measured"),
+     ("heavy8", "measured", True, 2.5, "euler", 3e-4, True, False, "measured"),
+     ("six", "reference", False, None, "normalized", 0.0, True, False, "measured"),
+     ("heavy8", "reference", True, 3.0, "normalized", 1e-4, False, True, "measured"),
+     ("heavy8", "reference", True, 3.0, "normalized", 1e-4, True, True, "reference"),
+     ("six", "reference", False, None, "euler", 0.0, False, True, "reference")],
 )
 def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze, bound, update, e_mod,
-                                       disturbance, restoring):
+                                       disturbance, restoring, regressor_state):
     """`step` (plain floats) against `step_reference` (law_step + actuate) from the same state,
     over random states near and far from a helix and a lawnmower (some saturating), for each
-    update, with and without e-modification, projection, the restoring parameter and the
-    disturbance estimate: the outputs, the estimates and the excitation sums agree. The
+    update, with and without e-modification, projection, the restoring parameter, the
+    disturbance estimate and the regressor on the reference: the outputs, the estimates and the excitation sums agree. The
     nominal vehicle's centre of buoyancy is moved off the CO, so the moment rows of the
     restoring column count."""
     from sqs_cosim.trajectory import Lawnmower
@@ -402,6 +404,7 @@ def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze,
         d = design_controller(trajectory, nominal, 60.0, SPACING_S)
         fast, ref = (SqsAdaptiveController(d, nominal, layout=layout, adaptation_gain=gain,
                                            trajectory=trajectory, acceleration_source=source,
+                                           regressor_state=regressor_state,
                                            freeze_adaptation_on_saturation=freeze,
                                            theta_bound_factor=bound, adaptation_update=update,
                                            e_modification=e_mod, disturbance_adaptation=disturbance,

@@ -144,6 +144,7 @@ class SqsAdaptiveController:
         dt_s: float = 0.01,
         trajectory: Trajectory | None = None,
         acceleration_source: str = "reference",
+        regressor_state: str = "measured",
         theta_hat0: np.ndarray | None = None,
         freeze_adaptation_on_saturation: bool = True,
         theta_bound_factor: float | None = 50.0,
@@ -205,7 +206,8 @@ class SqsAdaptiveController:
         self._theta_scale = theta_scale(nominal)
         self.settings = LawSettings(
             gamma=design.gamma, adaptation_gain=adaptation_gain, dt_s=dt_s,
-            acceleration_source=acceleration_source, theta_lower=lower, theta_upper=upper,
+            acceleration_source=acceleration_source, regressor_state=regressor_state,
+            theta_lower=lower, theta_upper=upper,
             update=adaptation_update, e_modification=e_modification,
             leakage_scale=self._theta_scale, disturbance_gain=d_gain,
             disturbance_lower=d_lower, disturbance_upper=d_upper,
@@ -235,7 +237,8 @@ class SqsAdaptiveController:
                             self.theta_bound_factor, self.freeze_adaptation_on_saturation,
                             self.disturbance_gain if self.disturbance_adaptation else None,
                             self.restoring_adaptation,
-                            self.restoring_gain_setting if self.restoring_adaptation else None)
+                            self.restoring_gain_setting if self.restoring_adaptation else None,
+                            self.settings.regressor_state)
 
     @property
     def theta_box(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -433,12 +436,12 @@ def controller_from_config(
     trajectory: Trajectory | None = None,
 ) -> SqsAdaptiveController:
     """The controller for an existing design, with every setting of `config` (gain, period,
-    layout, acceleration source, update, e-modification, projection, freeze on saturation,
+    layout, acceleration source, regressor state, update, e-modification, projection, freeze on saturation,
     restoring and disturbance adaptation)."""
     return SqsAdaptiveController(
         design, nominal, layout=config.layout, adaptation_gain=config.gamma_vector(),
         dt_s=config.dt_s, trajectory=trajectory, acceleration_source=config.acceleration_source,
-        freeze_adaptation_on_saturation=config.freeze_adaptation_on_saturation,
+        regressor_state=config.regressor_state, freeze_adaptation_on_saturation=config.freeze_adaptation_on_saturation,
         theta_bound_factor=config.theta_bound_factor, adaptation_update=config.adaptation_update,
         e_modification=config.e_modification, disturbance_adaptation=config.disturbance_adaptation,
         disturbance_gain=config.disturbance_gain, restoring_adaptation=config.restoring_adaptation,

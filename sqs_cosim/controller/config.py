@@ -13,6 +13,10 @@ Keys of the table (all optional; defaults in brackets):
     gamma_margin          gamma = margin * max_i gamma_i, > 1                      [1.1]
     layout                thruster layout of the vehicle file                      ["heavy8"]
     acceleration_source   "reference" or "measured" (see `law`)                    ["reference"]
+    regressor_state       where the regressor Y is evaluated: "measured", the vehicle's state
+                          (the paper's), or "reference", the reference trajectory's
+                          (desired compensation, Sadegh & Horowitz 1990: noise in the
+                          measured state then cannot bias the update; see `law`)  ["measured"]
     F, Q0, R              SQS choices (scalar times I6 or 6x6): Hurwitz, negative
                           definite, positive definite                              [-1, -2, 1]
     adaptation_update     how Eq. 42 is stepped at dt: "normalized" (N = I + (4/gamma)^2
@@ -52,7 +56,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..tomlfile import read_toml
 from ..vehicle.params import vehicle_file
-from .law import ACCELERATION_SOURCES, ADAPTATION_UPDATES
+from .law import ACCELERATION_SOURCES, ADAPTATION_UPDATES, REGRESSOR_STATES
 from .regressor import N_THETA
 from .quadratic_stabilization import SqsChoices
 
@@ -81,6 +85,7 @@ class ControllerConfig:
     gamma_margin: float = 1.1
     layout: str = "heavy8"
     acceleration_source: str = "reference"
+    regressor_state: str = "measured"
     F: Any = -1.0
     Q0: Any = -2.0
     R: Any = 1.0
@@ -153,6 +158,13 @@ class ControllerConfig:
                 f"{o}: 'acceleration_source' must be one of {', '.join(ACCELERATION_SOURCES)}, "
                 f"got {self.acceleration_source!r}"
             )
+        if self.regressor_state not in REGRESSOR_STATES:
+            raise ConfigError(
+                f"{o}: 'regressor_state' must be one of {', '.join(REGRESSOR_STATES)}, got {self.regressor_state!r}"
+            )
+        if self.regressor_state == "reference" and self.acceleration_source == "measured":
+            raise ConfigError(f"{o}: regressor_state = \"reference\" evaluates the regressor on the reference, its "
+                              "acceleration included: drop acceleration_source = \"measured\"")
         try:
             self.choices()
         except ConfigError as exc:
@@ -172,15 +184,17 @@ class ControllerConfig:
         return beyond_paper(self.adaptation_update, self.e_modification, self.theta_bound_factor,
                             self.freeze_adaptation_on_saturation,
                             self.disturbance_gain if self.disturbance_adaptation else None,
-                            self.restoring_adaptation, self.restoring_gain)
+                            self.restoring_adaptation, self.restoring_gain, self.regressor_state)
 
 
 def beyond_paper(update: str, e_modification: float, theta_bound_factor: float | None,
                  freeze: bool, disturbance_gain: float | None, restoring: bool = False,
-                 restoring_gain: float | None = None) -> list[str]:
+                 restoring_gain: float | None = None, regressor_state: str = "measured") -> list[str]:
     """Short labels of the additions to the paper's law, for figure titles and summary.json
     (restoring_gain: Gamma_B when set apart from the mean of Gamma)."""
     labels = []
+    if regressor_state == "reference":
+        labels.append("regressor on the reference")
     if update != "euler":
         labels.append(f"{update} update")
     if e_modification > 0.0:

@@ -62,6 +62,7 @@ class SqsLaw(ctypes.Structure):
         ("freeze_on_saturation", ctypes.c_int),
         ("n_estimates", ctypes.c_int),
         ("restoring", ctypes.c_int),
+        ("desired_compensation", ctypes.c_int),
         ("t0_s", ctypes.c_double),
         ("spacing_s", ctypes.c_double),
         ("interval_tolerance", ctypes.c_double),
@@ -159,6 +160,7 @@ class FastLaw:
         law.n_installed = len(slots)
         law.slots[: len(slots)] = [int(k) for k in slots]
         law.measured_acceleration = settings.acceleration_source == "measured"
+        law.desired_compensation = settings.regressor_state == "reference"
         lower, upper = settings.estimate_box()
         law.projects = lower is not None
         law.freeze_on_saturation = bool(freeze_on_saturation)

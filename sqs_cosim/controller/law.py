@@ -103,9 +103,10 @@ import numpy as np
 from ..errors import ConfigError, NonFiniteError
 from ..trajectory import Trajectory
 from ..vehicle.kinematics import (
-    euler_rate_matrix,
     euler_rate_matrix_inverse,
+    jacobian,
     jacobian_derivative,
+    jacobian_inverse,
     rotation_body_to_ned,
     wrap_angle,
 )
@@ -118,6 +119,7 @@ from .regressor import (
 )
 
 ACCELERATION_SOURCES = ("reference", "measured")
+REGRESSOR_STATES = ("measured", "reference")
 ADAPTATION_UPDATES = ("normalized", "euler")
 # The normalized update caps the adaptation loop's natural frequency at gamma / NORMALIZATION_RATIO.
 NORMALIZATION_RATIO = 4.0
@@ -167,6 +169,7 @@ class LawSettings:
     adaptation_gain: np.ndarray
     dt_s: float
     acceleration_source: str = "reference"
+    regressor_state: str = "measured"
     theta_lower: np.ndarray | None = None
     theta_upper: np.ndarray | None = None
     update: str = "euler"
@@ -197,6 +200,14 @@ class LawSettings:
                 f"controller: 'acceleration_source' must be one of {ACCELERATION_SOURCES}, "
                 f"got {self.acceleration_source!r}"
             )
+        if self.regressor_state not in REGRESSOR_STATES:
+            raise ConfigError(
+                f"controller: 'regressor_state' must be one of {', '.join(REGRESSOR_STATES)}, "
+                f"got {self.regressor_state!r}"
+            )
+        if self.regressor_state == "reference" and self.acceleration_source == "measured":
+            raise ConfigError("controller: regressor_state = \"reference\" evaluates the regressor on the reference, "
+                              "its acceleration included; it cannot take acceleration_source = \"measured\"")
         if self.update not in ADAPTATION_UPDATES:
             raise ConfigError(
                 f"controller: 'adaptation_update' must be one of {ADAPTATION_UPDATES}, got {self.update!r}"
@@ -429,15 +440,7 @@ def law_step(
     nu = np.asarray(nu, dtype=float)
     if not (np.isfinite(eta).all() and np.isfinite(nu).all()):
         raise non_finite_state_error(t_s, eta, nu)
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    R = rotation_body_to_ned(phi, theta, psi)
-    T = euler_rate_matrix(phi, theta)  # SingularityError near theta = +-90 deg
-    J = np.zeros((6, 6))
-    J[:3, :3] = R
-    J[3:, 3:] = T
-    J_inv = np.zeros((6, 6))
-    J_inv[:3, :3] = R.T
-    J_inv[3:, 3:] = euler_rate_matrix_inverse(phi, theta)
+    J, J_inv = jacobian(eta), jacobian_inverse(eta)  # SingularityError near theta = +-90 deg
     eta_dot = J @ nu
 
     eta_r, eta_dot_r, eta_ddot_r = trajectory.evaluate(t_s)
@@ -447,22 +450,29 @@ def law_step(
     s = error_signal(design, eta_err, eta_dot_err)
     tau_fb = 0.5 * settings.gamma * s
 
-    if settings.acceleration_source == "measured" and state.nu_prev is not None:
-        nu_dot = (nu - state.nu_prev) / settings.dt_s
+    if settings.regressor_state == "reference":  # desired compensation: Y on the reference alone
+        eta_y = eta_r
+        J_y, J_y_inv = jacobian(eta_r), jacobian_inverse(eta_r)
+        nu_y = J_y_inv @ eta_dot_r
+        nu_dot = J_y_inv @ (eta_ddot_r - jacobian_derivative(eta_r, nu_y) @ nu_y)
     else:
-        nu_dot = J_inv @ (eta_ddot_r - jacobian_derivative(eta, nu) @ nu)
-    J_M0_inv = J @ model.mass_inv
-    Y = J_M0_inv @ regressor(nu, nu_dot)
+        eta_y, J_y, nu_y = eta, J, nu
+        if settings.acceleration_source == "measured" and state.nu_prev is not None:
+            nu_dot = (nu - state.nu_prev) / settings.dt_s
+        else:
+            nu_dot = J_inv @ (eta_ddot_r - jacobian_derivative(eta, nu) @ nu)
+    J_M0_inv = J_y @ model.mass_inv
+    Y = J_M0_inv @ regressor(nu_y, nu_dot)
     tau_theta = Y @ state.theta_hat  # Eq. 44
     columns, estimates = [Y], [state.theta_hat]
     Y_B = None
     if settings.estimates_restoring:  # the buoyancy error, one more parameter of Theta
-        Y_B = J_M0_inv @ restoring_regressor(eta, settings.buoyancy_centre_m)
+        Y_B = J_M0_inv @ restoring_regressor(eta_y, settings.buoyancy_centre_m)
         tau_theta = tau_theta + Y_B * state.restoring_hat
         columns.append(Y_B[:, None])
         estimates.append(np.array([state.restoring_hat]))
     if settings.estimates_disturbance:
-        Y_d = J_M0_inv @ disturbance_regressor(eta)
+        Y_d = J_M0_inv @ disturbance_regressor(eta_y)
         tau_d = Y_d @ state.disturbance_hat
         columns.append(Y_d)
         estimates.append(state.disturbance_hat)

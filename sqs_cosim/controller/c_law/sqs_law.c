@@ -246,9 +246,20 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
     double *tau_fb = out + SQS_OUT_TAU_FB;
     for (int i = 0; i < 6; ++i) tau_fb[i] = law->half_gamma * s_vec[i];
 
-    /* The regressor's acceleration (law.regressor_acceleration). */
-    double nu_dot[6];
-    if (law->measured_acceleration && state->has_nu_prev) {
+    /* Where the regressor is evaluated (law.law_step): the measured state, with the reference's
+     * or the measured acceleration, or, with desired compensation, the reference alone:
+     * eta_r, nu_r = J(eta_r)^-1 eta_dot_r and its acceleration. */
+    Kinematics k_ref;
+    const Kinematics *ky = &k;
+    double nu_ref[6], nu_dot[6];
+    const double *nu_y = nu;
+    if (law->desired_compensation) {
+        kinematics(eta_r[3], eta_r[4], eta_r[5], &k_ref);
+        j_inv_times(&k_ref, eta_dot_r, nu_ref);
+        reference_acceleration(&k_ref, nu_ref, eta_dot_r, eta_ddot_r, nu_dot);
+        ky = &k_ref;
+        nu_y = nu_ref;
+    } else if (law->measured_acceleration && state->has_nu_prev) {
         for (int i = 0; i < 6; ++i) nu_dot[i] = (nu[i] - state->nu_prev[i]) / law->dt_s;
     } else {
         reference_acceleration(&k, nu, eta_dot, eta_ddot_r, nu_dot);
@@ -256,9 +267,9 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
 
     /* Y = (J M0^-1) [Phi, phi_B, Phi_d]: 6 x n_estimates, row-major with stride SQS_N_EST
      * (law.py); phi_B = dg/dB = [k; r_b x k], k = R^T e_z (Fossen Eq. 4.6, regressor.py). */
-    double jm[36];  /* J M0^-1 */
+    double jm[36];  /* J M0^-1, J at the regressor's attitude */
     {
-        const double *r = k.r;
+        const double *r = ky->r;
         for (int j = 0; j < 6; ++j) {
             double c[6];
             for (int i = 0; i < 6; ++i) c[i] = law->mass_inv[6 * i + j];
@@ -266,19 +277,19 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
             y[0] = r[0] * c[0] + r[1] * c[1] + r[2] * c[2];
             y[1] = r[3] * c[0] + r[4] * c[1] + r[5] * c[2];
             y[2] = r[6] * c[0] + r[7] * c[1] + r[8] * c[2];
-            y[3] = c[3] + k.t01 * c[4] + k.t02 * c[5];
-            y[4] = k.cphi * c[4] - k.sphi * c[5];
-            y[5] = k.t21 * c[4] + k.t22 * c[5];
+            y[3] = c[3] + ky->t01 * c[4] + ky->t02 * c[5];
+            y[4] = ky->cphi * c[4] - ky->sphi * c[5];
+            y[5] = ky->t21 * c[4] + ky->t22 * c[5];
             for (int i = 0; i < 6; ++i) jm[6 * i + j] = y[i];
         }
     }
     double phi[6 * SQS_N_THETA];
-    regressor_matrix(nu, nu_dot, phi);
+    regressor_matrix(nu_y, nu_dot, phi);
     int n_est = law->n_estimates;
     double y_mat[6 * SQS_N_EST];
     double phi_b[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
     if (law->restoring) {
-        const double *r = k.r, *rb = law->r_b;
+        const double *r = ky->r, *rb = law->r_b;
         double kz[3] = {r[6], r[7], r[8]};  /* R^T e_z: R's third row */
         phi_b[0] = kz[0];
         phi_b[1] = kz[1];
@@ -299,7 +310,7 @@ int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double
             y_mat[SQS_N_EST * i + SQS_I_RESTORING] = t;
         }
         if (n_est > SQS_I_DISTURBANCE) {  /* Phi_d = -blockdiag(R^T, I3) */
-            const double *r = k.r;
+            const double *r = ky->r;
             for (int j = 0; j < 3; ++j) {
                 double t = 0.0;
                 for (int m = 0; m < 3; ++m) t += jm[6 * i + m] * (-r[3 * j + m]);

@@ -52,6 +52,8 @@ typedef struct {
                                         restoring estimate) or SQS_N_EST (with the disturbance;
                                         the restoring slot then has zero gain if unused) */
     int restoring;                   /* 1: the buoyancy error is estimated (slot SQS_I_RESTORING) */
+    int desired_compensation;        /* 1: the regressor on the reference (eta_r, nu_r, nu_dot_r), not
+                                        the measured state (law.py's regressor_state "reference") */
     double t0_s, spacing_s, interval_tolerance;
     double sin_pitch_margin;         /* |cos(theta)| below this is singular */
     double half_gamma, dt_s;
