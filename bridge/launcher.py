@@ -27,7 +27,7 @@ from typing import Any
 from ..controller.offline_design import Design
 from ..cpu_affinity import AUTO, allowed_cpus, check_cpu, choose_loop_cpu, format_cpus
 from ..errors import ConfigError
-from ..cosim.summary import write_summary
+from ..cosim.summary import ENDED_EARLY, RUNNING, write_summary
 from ..experiment import Experiment
 from ..output_paths import check_output_file, check_output_folder, make_output_folder
 from ..run_setup import check_design, check_plant, check_system, make_design
@@ -376,7 +376,7 @@ def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interru
         summary["processes"][side]["died"] = why
     elif interrupted:
         summary["complete"] = False
-        if summary.get("reason") in (None, "", "running"):  # keep the plant's own, more exact reason
+        if summary.get("reason") in (None, "", RUNNING, ENDED_EARLY):  # keep the plant's own, more exact reason
             summary["reason"] = interrupted
     write_summary(summary_path, summary)
     return summary

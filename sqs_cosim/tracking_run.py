@@ -26,7 +26,7 @@ from .cosim.mapping import PlantMapping
 from .cosim.observers import ProgressObserver, TrackingRecorder
 from .cosim.pacing import RealTimePacer
 from .cosim.stop_signals import STUCK_GRACE_S, RunStopped, stop_on_sigterm
-from .cosim.summary import write_summary
+from .cosim.summary import RUNNING, write_summary
 from .cosim.timebase import Timebase
 from .errors import FmuError, SqsCosimError
 from .experiment import Experiment
@@ -86,7 +86,7 @@ def base_summary(experiment: Experiment, design: Design, mode: str) -> dict[str,
     return {
         "mode": mode,
         "complete": False,
-        "reason": "running",
+        "reason": RUNNING,
         "experiment": experiment.name,
         "experiment_file": experiment.origin,
         "fmi_version": experiment.fmi_version,
@@ -229,7 +229,7 @@ def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any])
     """Connect the mode's controller, run the periods, and put the outcome into `summary`."""
     experiment, mode, timebase = plan.experiment, plan.mode, plan.timebase
     recorder = TrackingRecorder(plan.out_dir / "result.csv" if plan.result_csv else None, experiment.trajectory(),
-                                plan.writer_cpus)
+                                plan.writer_cpus, plan.out_dir / "summary.json")
     observers = [recorder] + ([ProgressObserver(plan.plant_steps // timebase.decimation)] if plan.progress else [])
     try:
         slave = mode.connect(experiment, design, timebase)

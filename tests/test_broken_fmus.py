@@ -131,3 +131,33 @@ def test_a_broken_fmu_gives_no_traceback_from_the_command(broken):
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr and message in result.stderr
+
+
+@pytest.mark.processes
+def test_a_plant_fmu_that_crashes_the_run_leaves_its_steps_and_says_so(crashing_fmu, tmp_path):
+    """The FMU kills `run --in-process` with SIGSEGV at t = 1 s: nothing in the process can
+    speak after that, but result.csv holds the 100 steps before it and the result writer marks
+    summary.json (it said "running") with why the run ended; over MAVLink the launcher names
+    the signal."""
+    import json
+    import os
+    import signal
+    import time
+
+    from sqs_cosim.cosim.summary import ENDED_EARLY
+
+    from conftest import CRASH_VARIABLE
+
+    for mode, reason in ((["--in-process"], ENDED_EARLY), ([], "plant process died (killed by SIGSEGV)")):
+        out = tmp_path / ("in-process" if mode else "mavlink")
+        run = subprocess.run([sys.executable, "-m", "sqs_cosim", "run", *mode, "--fmu", str(crashing_fmu),
+                              "--out", str(out), "--duration", "3", "--no-plots"], capture_output=True, text=True,
+                             timeout=120, env=os.environ | {CRASH_VARIABLE: "1"})
+        assert run.returncode == (-signal.SIGSEGV if mode else 1), run.stderr[-2000:]
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and json.loads((out / "summary.json").read_text())["reason"] == "running":
+            time.sleep(0.05)  # the writer outlives the run by a moment
+        summary = json.loads((out / "summary.json").read_text())
+        assert (summary["complete"], summary["reason"]) == (False, reason)
+        rows = (out / "result.csv").read_text().splitlines()[1:]
+        assert len(rows) == 100 and float(rows[-1].split(",")[0]) == 0.99  # t = 0 .. 0.99 s

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sqs_cosim.cosim.recorder import CsvRecorder
-from sqs_cosim.cosim.summary import write_summary
+from sqs_cosim.cosim.summary import ENDED_EARLY, RUNNING, mark_ended_early, write_summary
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.errors import ConfigError
 
@@ -53,10 +53,14 @@ def test_recorder_writes_exact_decimals(tmp_path):
 
 @pytest.mark.processes  # a run in a process of its own, SIGKILLed
 def test_rows_survive_a_sigkill_of_the_run(tmp_path):
+    """Every row sent is written, and the writer marks the run's summary.json, which still
+    said "running", as ended early."""
+    summary = tmp_path / "summary.json"
+    write_summary(summary, {"complete": False, "reason": RUNNING, "mode": "in-process"})
     script = textwrap.dedent(f"""
         import os, signal
         from sqs_cosim.cosim.recorder import CsvRecorder
-        recorder = CsvRecorder({str(tmp_path / 'k.csv')!r}, ("i", "x"))
+        recorder = CsvRecorder({str(tmp_path / 'k.csv')!r}, ("i", "x"), summary_path={str(summary)!r})
         for i in range(1000):
             recorder.write([float(i), i / 7])
         os.kill(os.getpid(), signal.SIGKILL)
@@ -73,6 +77,26 @@ def test_rows_survive_a_sigkill_of_the_run(tmp_path):
         time.sleep(0.05)
     assert len(lines) == 1001, "the writer did not finish the rows the killed run had sent"
     assert lines[-1] == f"999.0,{999 / 7!r}"
+    while time.monotonic() < deadline and json.loads(summary.read_text())["reason"] == RUNNING:
+        time.sleep(0.05)  # the writer marks it once its input has ended
+    assert json.loads(summary.read_text()) == {"complete": False, "reason": ENDED_EARLY, "mode": "in-process"}
+
+
+def test_a_closed_recorder_leaves_the_summary_to_the_run(tmp_path):
+    """The run closed its recorder (END_RECORD sent): the writer does not touch summary.json;
+    and a mark never replaces an outcome already written."""
+    summary = tmp_path / "summary.json"
+    write_summary(summary, {"complete": False, "reason": RUNNING})
+    recorder = CsvRecorder(tmp_path / "r.csv", ("a",), summary_path=summary)
+    for i in range(50):
+        recorder.write([float(i)])
+    recorder.close()
+    assert (tmp_path / "r.csv").read_text().splitlines()[-1] == "49.0"  # every row, and no END row
+    assert json.loads(summary.read_text())["reason"] == RUNNING
+    write_summary(summary, {"complete": False, "reason": "interrupted (SIGINT)"})
+    assert mark_ended_early(summary, ENDED_EARLY) is False
+    assert json.loads(summary.read_text())["reason"] == "interrupted (SIGINT)"
+    assert mark_ended_early(tmp_path / "absent.json", ENDED_EARLY) is False
 
 
 def test_summary_is_json_with_nulls_for_non_finite(tmp_path):

@@ -44,9 +44,11 @@ class TrackingRecorder:
     same instant) and keeps the errors for `metrics()`. With `path` None it keeps the errors
     only (a sweep's case whose folder is not kept: no writer process, same figures)."""
 
-    def __init__(self, path: Path | None, trajectory: Trajectory, writer_cpus: frozenset[int] | None = None):
+    def __init__(self, path: Path | None, trajectory: Trajectory, writer_cpus: frozenset[int] | None = None,
+                 summary_path: Path | None = None):
+        """summary_path: the run's summary.json, for the writer to mark if the run dies (`CsvRecorder`)."""
         self.trajectory = trajectory
-        self.csv = CsvRecorder(path, RESULT_COLUMNS, writer_cpus) if path is not None else None
+        self.csv = CsvRecorder(path, RESULT_COLUMNS, writer_cpus, summary_path) if path is not None else None
         self._row = np.zeros(len(RESULT_COLUMNS))
         self._times: list[float] = []
         self._errors: list[list[float]] = []

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..cpu_affinity import move_process
 from ..errors import SqsCosimError
+from .csv_writer import end_record
 
 WRITER_TIMEOUT_S = 60.0
 
@@ -43,13 +44,17 @@ def _widen_pipe(fd: int) -> None:
 
 
 class CsvRecorder:
-    def __init__(self, path: Path, columns: Sequence[str], writer_cpus: frozenset[int] | None = None):
-        """writer_cpus: the CPUs the writer process may use (None: wherever this process may)."""
+    def __init__(self, path: Path, columns: Sequence[str], writer_cpus: frozenset[int] | None = None,
+                 summary_path: Path | None = None):
+        """writer_cpus: the CPUs the writer process may use (None: wherever this process may);
+        summary_path: the run's summary.json, which the writer marks if this process dies
+        before it closes the recorder (`csv_writer`)."""
         self.path = Path(path)
         self.columns = tuple(columns)
         self.rows_written = 0
+        summary = [str(summary_path)] if summary_path is not None else []
         self._writer = subprocess.Popen(
-            [sys.executable, "-m", "sqs_cosim.cosim.csv_writer", str(self.path), str(len(self.columns))],
+            [sys.executable, "-m", "sqs_cosim.cosim.csv_writer", str(self.path), str(len(self.columns)), *summary],
             stdin=subprocess.PIPE, stderr=subprocess.PIPE,
         )
         if writer_cpus is not None:  # before its first row: it is still importing
@@ -95,6 +100,10 @@ class CsvRecorder:
         if self._writer.stdin.closed:
             return
         try:
+            if self.failure is None:  # the run closed it: the writer has nothing to mark
+                end = end_record(len(self.columns))
+                while end:
+                    end = end[os.write(self._fd, end):]
             self._writer.stdin.close()
         except BrokenPipeError:  # buffered bytes could not reach a dead writer
             pass

@@ -1,13 +1,25 @@
 """summary.json: written as "incomplete" when a run starts and rewritten when it ends, so
-a run that dies leaves `complete: false` and, where the process could still say it, why."""
+a run that dies leaves `complete: false` and, where the process could still say it, why.
+
+A run that dies without a word (a crash inside the plant FMU, SIGKILL) cannot rewrite its
+summary; the result writer, a process of its own, outlives it and says so
+(`mark_ended_early`, from `csv_writer`). The writes take turns under a lock on the results
+folder, so such a mark never overwrites an outcome that another process (the launcher of a
+MAVLink run, which knows the signal) writes at the same moment, nor the reverse.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
+
+RUNNING = "running"  # the reason of a run that has not said how it ended
+ENDED_EARLY = ("the run's process ended before it finished, without a word (killed, or crashed in native "
+               "code such as the plant FMU); result.csv holds every step up to then")
 
 
 def _jsonable(value: Any) -> Any:
@@ -22,8 +34,47 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def write_summary(path: Path, summary: dict[str, Any]) -> None:
-    """Write atomically: a reader never sees half a file."""
+@contextlib.contextmanager
+def _folder_lock(path: Path) -> Iterator[None]:
+    """An exclusive advisory lock on the summary's folder (no lock file left in it); a no-op
+    where flock or directory handles are not available."""
+    try:
+        import fcntl
+
+        handle = os.open(path.parent, os.O_RDONLY)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(handle)  # releases the lock
+
+
+def _write(path: Path, summary: dict[str, Any]) -> None:
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(_jsonable(summary), indent=2) + "\n", encoding="utf-8")
     os.replace(tmp, path)
+
+
+def write_summary(path: Path, summary: dict[str, Any]) -> None:
+    """Write atomically: a reader never sees half a file."""
+    with _folder_lock(path):
+        _write(path, summary)
+
+
+def mark_ended_early(path: Path, reason: str) -> bool:
+    """If the summary at `path` still says the run is running, record that it ended with
+    `reason` (incomplete); True if it did. An outcome already written is left as it is."""
+    with _folder_lock(path):
+        try:
+            summary = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return False
+        if not isinstance(summary, dict) or summary.get("reason") != RUNNING:
+            return False
+        summary["complete"] = False
+        summary["reason"] = reason
+        _write(path, summary)
+        return True
