@@ -221,9 +221,14 @@ values = [0.5, 3.0, 0.7]
 FAILING_SWEEP_LIMIT_S = 180.0
 
 
-def _run_sweep(path: Path, out: Path, cluster: str, tmp_path: Path) -> tuple[subprocess.Popen, str, str]:
-    """`sqs-cosim sweep` in a process of its own, on one worker: an embedded LocalCluster
-    ("local") or a `dask worker` of a `dask scheduler` started here ("scheduler")."""
+def _sweep_three_cases(fmu: Path, cluster: str, tmp_path: Path, timeout: str = "") -> tuple[list[dict], str, str]:
+    """THREE_CASES_OF_ONE_FMU with `fmu`, swept by `sqs-cosim sweep` in a process of its own on
+    one worker: an embedded LocalCluster ("local") or a `dask worker` of a `dask scheduler`
+    started here ("scheduler"). One case fails, so the sweep exits 1. Its cases.csv rows,
+    stdout and stderr."""
+    path = tmp_path / "three.toml"
+    path.write_text(THREE_CASES_OF_ONE_FMU.format(fmu=fmu.as_posix(), timeout=timeout))
+    out = tmp_path / "out"
     with contextlib.ExitStack() as stack:
         where = ["--workers", "1"] if cluster == "local" else \
             ["--scheduler", stack.enter_context(dask_cluster(tmp_path, workers=1))]
@@ -233,7 +238,11 @@ def _run_sweep(path: Path, out: Path, cluster: str, tmp_path: Path) -> tuple[sub
             stdout, stderr = sweep.communicate(timeout=FAILING_SWEEP_LIMIT_S)
         finally:
             _stop(sweep)
-    return sweep, stdout, stderr
+    assert sweep.returncode == 1, stderr[-2000:]
+    rows = read_cases(out / "cases.csv")
+    assert [row["experiment.duration_s"] for row in rows] == [0.5, 3.0, 0.7]
+    assert [row["complete"] for row in rows] == [True, False, True]
+    return rows, stdout, stderr
 
 
 @pytest.mark.parametrize("cluster", ["local", "scheduler"])
@@ -251,14 +260,7 @@ def test_a_case_hung_in_its_fmu_fails_with_its_reason_and_the_others_run_on(hang
     scratch = tmp_path / "scratch"
     scratch.mkdir()
     monkeypatch.setenv("TMPDIR", str(scratch))  # where the workers' case folders go
-    path = tmp_path / "hanging.toml"
-    path.write_text(THREE_CASES_OF_ONE_FMU.format(fmu=hanging_fmu.as_posix(), timeout="timeout_s = 2.0"))
-    out = tmp_path / "out"
-    sweep, stdout, stderr = _run_sweep(path, out, cluster, tmp_path)
-    assert sweep.returncode == 1, stderr[-2000:]
-    rows = read_cases(out / "cases.csv")
-    assert [row["experiment.duration_s"] for row in rows] == [0.5, 3.0, 0.7]
-    assert [row["complete"] for row in rows] == [True, False, True]
+    rows, stdout, stderr = _sweep_three_cases(hanging_fmu, cluster, tmp_path, timeout="timeout_s = 2.0")
     assert rows[1]["reason"] == hung_reason(2.0)
     assert rows[1]["reason"].startswith("timeout: the case ran longer than 2 s inside a call that did not return")
     assert f"case {rows[1]['case']} failed: {hung_reason(2.0)}" in stderr
@@ -281,13 +283,7 @@ def test_a_case_that_crashes_its_worker_fails_with_its_reason_and_runs_once(cras
     build_law_library()
     trace = tmp_path / "crashes.txt"
     monkeypatch.setenv(CRASH_VARIABLE, str(trace))
-    path = tmp_path / "crashing.toml"
-    path.write_text(THREE_CASES_OF_ONE_FMU.format(fmu=crashing_fmu.as_posix(), timeout=""))
-    out = tmp_path / "out"
-    sweep, stdout, stderr = _run_sweep(path, out, cluster, tmp_path)
-    assert sweep.returncode == 1, stderr[-2000:]
-    rows = read_cases(out / "cases.csv")
-    assert [row["complete"] for row in rows] == [True, False, True]
+    rows, stdout, stderr = _sweep_three_cases(crashing_fmu, cluster, tmp_path)
     assert rows[1]["reason"] == CRASH_REASON
     assert f"case {rows[1]['case']} failed: {CRASH_REASON}" in stderr
     assert "3 cases: 3 run, 1 failed" in stdout
