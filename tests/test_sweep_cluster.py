@@ -267,8 +267,8 @@ def test_a_case_hung_in_its_fmu_fails_with_its_reason_and_the_others_run_on(hang
     assert "3 cases: 3 run, 1 failed" in stdout
     assert rows[2]["rms_position_error_m"] < 0.01  # a whole run on the fresh worker
     assert len(trace.read_text().split()) == 1  # the hung case ran into its hang once: not run again
-    # Its folder was removed before its worker ended (the FMU's extraction, sqs-cosim-fmu-*, stays).
-    assert list(scratch.glob("sqs-cosim-case-*")) == []
+    # Its folder and its FMU's extracted files were removed before its worker ended.
+    assert list(scratch.glob("sqs-cosim-case-*")) == [] and list(scratch.glob("sqs-cosim-fmu-*")) == []
     assert hung_after_s(2.0) == 7.0 and hung_after_s(600.0) == 660.0  # 5 s, or a tenth if longer
 
 

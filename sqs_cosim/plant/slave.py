@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import ctypes
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -57,6 +58,19 @@ class RealBlock:
         self._pointer = self.values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
 
+def extraction_prefix(pid: int | None = None) -> str:
+    """The name an FMU's extracted folder starts with: it carries the process id, so that a
+    process about to end without closing its FMUs (a hung sweep case) can find its own."""
+    return f"sqs-cosim-fmu-{os.getpid() if pid is None else pid}-"
+
+
+def remove_extractions_of_this_process() -> None:
+    """Remove the extracted folders of this process's FMUs (for a process that is about to
+    end without closing them: the FMU is not called, its files only unlinked)."""
+    for folder in Path(tempfile.gettempdir()).glob(extraction_prefix() + "*"):
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 class FmuSlave:
     """A co-simulation FMU: extract, instantiate, initialize, step, read, close.
 
@@ -84,7 +98,7 @@ class FmuSlave:
             raise FmuError(f"{path.name} has no {self.INTERFACE_TEXT} interface")
         self.variables = {v.name: v for v in self.model_description.modelVariables}
         self.log_lines: collections.deque[str] = collections.deque(maxlen=_LOG_LINES_KEPT)
-        self._unzip_dir = tempfile.mkdtemp(prefix="sqs-cosim-fmu-")
+        self._unzip_dir = tempfile.mkdtemp(prefix=extraction_prefix())
         self._instantiated = False
         self._closed = False
         try:

@@ -12,8 +12,8 @@ periods, so nothing else keeps a case that long). No thread can be stopped insid
 the worker process ends itself, after logging the case and why under HUNG_EVENT; its nanny
 starts a fresh worker and the client records the case as failed with that reason
 (`engine.run_cases`). A worker without a nanny is left as it is: nothing would replace it.
-Before it ends, the watchdog removes the case's temporary folder (the hung call keeps its open
-files, which the system deletes when the process ends).
+Before it ends, the watchdog removes the case's temporary folder and the extracted FMUs of its
+process (the hung call keeps its open files, which the system deletes when the process ends).
 
 Each case logs STARTED_EVENT with its task key and worker as it starts, so that when a worker
 process dies (a crashing FMU) the client knows which of the cases the scheduler had given that
@@ -39,6 +39,7 @@ from ..cosim.execution import InProcessController
 from ..cosim.mapping import load_mapping
 from ..cosim.stop_signals import RunStopped
 from ..errors import SqsCosimError
+from ..plant.slave import remove_extractions_of_this_process
 from ..experiment import experiment_from_dict
 from ..tracking_run import InProcessMode, run_in_process, run_tracking
 from .files import FilePayload, materialize
@@ -202,6 +203,7 @@ class HungCaseWatchdog:
         if not self._done.is_set():  # it may have returned after all, while the event went out
             if self.folder is not None:
                 shutil.rmtree(self.folder, ignore_errors=True)
+            remove_extractions_of_this_process()  # the hung FMU's too: its open files go with the process
             self._end_process(EXIT_HUNG)
 
 
