@@ -209,8 +209,11 @@ def scenario_reference(base, work: Path) -> list[dict]:
     defaults (the measured state's), in each of the other scenarios' settings."""
     noisy = {"duration_s": 600.0, "manipulators": (validate_manipulator(NOISE, "noise"),)}
     settings = [("clean", {}, {}),
+                ("paper, six thrusters, e0 = 0.87 m", {"initial_error": np.array(PAPER_ERROR)}, {"layout": "six"}),
                 ("initial +(1 m, 0.3 rad)", {"initial_error": np.array(BIG_ERROR)}, {}),
                 ("initial -(1 m, 0.3 rad)", {"initial_error": -np.array(BIG_ERROR)}, {}),
+                ("initial |dp| = 2 m", {"initial_error": 2.0 * np.array([1.0, 1.0, 1.0, 0.2, 0.3, 0.4]) / math.sqrt(3.0)},
+                 {}),
                 ("noise", noisy, {}), ("noise, no box", noisy, {"theta_bound_factor": math.inf}),
                 ("current", {"manipulators": (validate_manipulator(CURRENT, "current"),)}, {}),
                 ("damped", {"vehicle_path": _packaged_vehicle(DAMPED)}, {"nominal_vehicle": "bluerov2_heavy"})]
