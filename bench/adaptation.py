@@ -214,6 +214,8 @@ def scenario_reference(base, work: Path) -> list[dict]:
                 ("initial -(1 m, 0.3 rad)", {"initial_error": -np.array(BIG_ERROR)}, {}),
                 ("initial |dp| = 2 m", {"initial_error": 2.0 * np.array([1.0, 1.0, 1.0, 0.2, 0.3, 0.4]) / math.sqrt(3.0)},
                  {}),
+                ("initial +(1 m, 0.3 rad), the paper's law", {"initial_error": np.array(BIG_ERROR)}, PAPER_LAW),
+                ("initial -(1 m, 0.3 rad), the paper's law", {"initial_error": -np.array(BIG_ERROR)}, PAPER_LAW),
                 ("noise", noisy, {}), ("noise, no box", noisy, {"theta_bound_factor": math.inf}),
                 ("current", {"manipulators": (validate_manipulator(CURRENT, "current"),)}, {}),
                 ("damped", {"vehicle_path": _packaged_vehicle(DAMPED)}, {"nominal_vehicle": "bluerov2_heavy"})]

@@ -118,8 +118,19 @@ def test_large_initial_error_converges_without_box_or_freeze(tmp_path, sign):
     assert rms_final_third(normalized) < 0.02 and normalized["final_position_error_m"] < 0.02  # measured < 1 mm
     assert normalized["adaptation"]["theta_hat_norm_final"] < 50.0
     euler = run(tmp_path, "euler", {**error, "duration_s": 30.0}, adaptation_update="euler", e_modification=0.0,
-                **NO_GUARDS)
+                regressor_state="measured", **NO_GUARDS)
     assert euler["final_position_error_m"] > 0.5  # winds up and stays saturated (metres off)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_the_papers_euler_law_converges_with_the_regressor_on_the_reference(tmp_path, sign):
+    """The same Euler law that diverges from 1 m and 0.3 rad above converges with Y on the
+    reference: its divergence came from Y at the transient's large body velocities."""
+    error = {"initial_error": sign * np.array([1.0, 1.0, 1.0, 0.3, 0.3, 0.3])}
+    euler = run(tmp_path, "euler", error, adaptation_update="euler", e_modification=0.0, regressor_state="reference",
+                restoring_adaptation=False, **NO_GUARDS)
+    assert euler["complete"]
+    assert rms_final_third(euler) < 0.002  # measured 0.27 and 0.54 mm (27 m off with Y on the measured state)
 
 
 def test_sensor_noise_without_the_box(tmp_path):
