@@ -148,6 +148,10 @@ class _RunPlan:
     writer_cpus: frozenset[int] | None
     when_stuck: Callable[[dict[str, Any]], None] | None = None
 
+    @property
+    def summary_path(self) -> Path:
+        return self.out_dir / "summary.json"
+
 
 def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *, design: Design | None = None,
                  fmu_path: Path | None = None, mapping: PlantMapping | None = None,
@@ -214,12 +218,11 @@ def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
             summary["warnings"] = list(plant.initial_state.warnings)
             if pacer is not None:
                 summary["realtime_factor"] = pacer.factor
-            summary_path = out_dir / "summary.json"
-            write_summary(summary_path, summary)  # complete: false until the run says otherwise
+            write_summary(plan.summary_path, summary)  # complete: false until the run says otherwise
             try:
                 _run_periods(plan, design, plant, summary)
             finally:
-                write_summary(summary_path, summary)
+                write_summary(plan.summary_path, summary)
     finally:
         mode.close()
     return summary
@@ -229,7 +232,7 @@ def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any])
     """Connect the mode's controller, run the periods, and put the outcome into `summary`."""
     experiment, mode, timebase = plan.experiment, plan.mode, plan.timebase
     recorder = TrackingRecorder(plan.out_dir / "result.csv" if plan.result_csv else None, experiment.trajectory(),
-                                plan.writer_cpus, plan.out_dir / "summary.json")
+                                plan.writer_cpus, plan.summary_path)
     observers = [recorder] + ([ProgressObserver(plan.plant_steps // timebase.decimation)] if plan.progress else [])
     try:
         slave = mode.connect(experiment, design, timebase)
@@ -265,7 +268,7 @@ def _on_stuck(plan: _RunPlan, summary: dict[str, Any], recorder: TrackingRecorde
             recorder.on_finish(outcome)  # waits for the result writer: every row sent is on disk
             summary.update(recorder.metrics())
             summary.update(plan.mode.finish(outcome))
-            write_summary(plan.out_dir / "summary.json", summary)
+            write_summary(plan.summary_path, summary)
         finally:  # whatever failed above, the process must still end: its loop never will
             plan.when_stuck(summary)
 

@@ -58,10 +58,10 @@ class RealBlock:
         self._pointer = self.values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
 
-def extraction_prefix(pid: int | None = None) -> str:
+def extraction_prefix() -> str:
     """The name an FMU's extracted folder starts with: it carries the process id, so that a
     process about to end without closing its FMUs (a hung sweep case) can find its own."""
-    return f"sqs-cosim-fmu-{os.getpid() if pid is None else pid}-"
+    return f"sqs-cosim-fmu-{os.getpid()}-"
 
 
 def remove_extractions_of_this_process() -> None:
