@@ -12,7 +12,7 @@ from typing import Sequence
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from sqs_cosim.plant.slave import FmuSlave
+from sqs_cosim.fmu.slave import FmuSlave
 
 
 class FmpyListLoop:

@@ -15,7 +15,7 @@ from typing import Any
 
 from ..controller.offline_design import Design
 from ..cosim.execution import Outcome
-from ..cosim.mapping import PlantMapping
+from ..mapping.plant_mapping import PlantMapping
 from ..cosim.timebase import Timebase
 from ..experiment import Experiment
 from ..tracking_run import run_tracking

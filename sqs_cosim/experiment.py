@@ -21,7 +21,8 @@ from .cosim.manipulators import validate_manipulators
 from .errors import ConfigError
 from .tomlfile import read_toml
 from .trajectory import Trajectory, trajectory_from_spec
-from .vehicle.params import VehicleParams, load_vehicle, vehicle_file
+from .vehicle.params import VehicleParams
+from .vehicle.vehicle_file import load_vehicle, vehicle_file
 
 DEFAULT_EXPERIMENT = "helix"
 _EXPERIMENT_KEYS = ("name", "duration_s", "plant_step_s", "fmi_version", "vehicle", "initial_error")

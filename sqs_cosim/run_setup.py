@@ -12,14 +12,15 @@ import numpy as np
 from .controller.adaptive_controller import SqsAdaptiveController, controller_from_config, nominal_params
 from .controller.offline_design import Design, design_controller
 from .cosim.fmu_plant import FmuPlant
-from .cosim.mapped_plant import MappedPlant, mapping_problem
-from .cosim.mapping import PlantMapping, builtin_mapping
-from .cosim.mapping_check import check_mapping
-from .cosim.mapping_start import settle_initial_state
+from .mapping.mapped_plant import MappedPlant, mapping_problem
+from .mapping.plant_mapping import PlantMapping, builtin_mapping
+from .mapping.check import check_mapping
+from .mapping.start import settle_initial_state
 from .errors import ConfigError, FmuError
 from .experiment import Experiment
-from .plant.fmu_file import preflight
-from .plant.ssp import SspSystem, read_system
+from .fmu.archive import preflight
+from .cosim.ssp_system import SspSystem
+from .fmu.ssd import read_system
 from .plant.variables import STATE_NAMES, plant_variables
 from .vehicle.kinematics import jacobian_inverse
 from .vehicle.params import VehicleParams
@@ -78,10 +79,10 @@ def make_plant(experiment: Experiment, fmu_path: Path | None, mapping: PlantMapp
                checked: bool = False, ssp_path: Path | None = None):
     """The plant slave: our FMU on the fast path (`FmuPlant`, built-in mapping), any other
     through its mapping (`MappedPlant`), initialized, its state settled against the
-    experiment's initial state (`plant.initial_state`, `cosim.mapping_start`). `checked`: hold
+    experiment's initial state (`plant.initial_state`, `mapping.start`). `checked`: hold
     a user-given FMU to its mapping first (`check_plant`), so a foreign FMU without a mapping
     fails with the variable it lacks. `ssp_path`: the plant is that SSP system of FMUs, seen
-    through `mapping` (`plant.ssp.SspSystem`, stepped by the mapping's `ssp_scheme`)."""
+    through `mapping` (`cosim.ssp_system.SspSystem`, stepped by the mapping's `ssp_scheme`)."""
     if ssp_path is not None:
         check_system(ssp_path, mapping)
     elif checked:

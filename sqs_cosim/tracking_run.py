@@ -22,7 +22,7 @@ from typing import Any, Callable, Protocol
 from .controller.offline_design import Design
 from .cosim.execution import ControllerSlave, InProcessController, Outcome, run_execution
 from .cosim.manipulators import make_manipulators
-from .cosim.mapping import PlantMapping
+from .mapping.plant_mapping import PlantMapping
 from .cosim.observers import ProgressObserver, TrackingRecorder
 from .cosim.pacing import RealTimePacer
 from .cosim.stop_signals import STUCK_GRACE_S, RunStopped, stop_on_sigterm

@@ -90,7 +90,7 @@ def third_party_fmus(tmp_path_factory) -> dict[str, Path]:
 # 50 % nominal model, and its design over 60 s with nominal points every 5 s (our choices).
 @pytest.fixture(scope="session")
 def vehicle():
-    from sqs_cosim.vehicle.params import load_vehicle
+    from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
     return load_vehicle()
 

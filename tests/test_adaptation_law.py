@@ -29,7 +29,7 @@ from sqs_cosim.vehicle import dynamics
 from sqs_cosim.vehicle.kinematics import (
     jacobian, jacobian_derivative, jacobian_inverse, rotation_body_to_ned,
 )
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 from sqs_cosim.vehicle.thrusters import installed_mask
 
 DT_S = 0.01

@@ -17,7 +17,7 @@ from sqs_cosim.cosim.manipulators import validate_manipulator
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plots import read_result
 from sqs_cosim.tracking_run import run_in_process
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 pytestmark = pytest.mark.slow  # 150-600 s of simulated time per run, 1.5-6 s of wall time
 

@@ -18,7 +18,7 @@ from sqs_cosim.bridge.ardusub.params import DEFAULTS, EmulationSettings, Paramet
 from sqs_cosim.bridge.ardusub.state import StateAssembler
 from sqs_cosim.bridge.ardusub.streams import StreamSchedule
 from sqs_cosim.errors import ConfigError
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 VEHICLE = load_vehicle()
 GCS, OTHER = (255, 190), (254, 190)

@@ -27,7 +27,7 @@ from sqs_cosim.errors import ConfigError
 from sqs_cosim.trajectory import Helix
 from sqs_cosim.vehicle import dynamics
 from sqs_cosim.vehicle.kinematics import jacobian, jacobian_derivative
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 I6 = np.eye(6)
 

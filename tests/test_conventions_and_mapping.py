@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from sqs_cosim.cosim import conventions as cv
+from sqs_cosim.mapping import conventions as cv
 from sqs_cosim.cosim.execution import InProcessController, run_execution
-from sqs_cosim.cosim.mapped_plant import MappedPlant, start_values, thruster_input_values
-from sqs_cosim.cosim.mapping import builtin_mapping, mapping_from_dict
+from sqs_cosim.mapping.mapped_plant import MappedPlant, start_values, thruster_input_values
+from sqs_cosim.mapping.plant_mapping import builtin_mapping, mapping_from_dict
 from sqs_cosim.cosim.observers import TrackingRecorder
 from sqs_cosim.cosim.fmu_plant import FmuPlant
 from sqs_cosim.cosim.timebase import Timebase
@@ -147,7 +147,7 @@ def test_the_documented_mapping_example_is_a_valid_complete_mapping():
 
 
 def test_split_step_matches_the_c_plants_substeps():
-    from sqs_cosim.plant.me_slave import split_step
+    from sqs_cosim.fmu.me_slave import split_step
 
     assert split_step(0.01, 1e-3) == (10, 0.0)  # 0.01 / 0.001 is 9.999...: float noise absorbed
     n, rest = split_step(0.0125, 1e-3)

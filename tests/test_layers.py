@@ -14,9 +14,10 @@ ROOT = Path(__file__).resolve().parent.parent
 LAYERS = (
     ("sqs_cosim", "sqs_cosim.errors"),
     ("sqs_cosim.tomlfile", "sqs_cosim.output_paths", "sqs_cosim.cpu_affinity"),
-    ("sqs_cosim.vehicle", "sqs_cosim.trajectory", "sqs_cosim.cbuild"),
-    ("sqs_cosim.controller", "sqs_cosim.plant"),
-    ("sqs_cosim.cosim",),               # the master: slaves, algorithm, observers, manipulators
+    ("sqs_cosim.vehicle", "sqs_cosim.trajectory", "sqs_cosim.cbuild", "sqs_cosim.fmu"),  # fmu: hosts any FMU
+    ("sqs_cosim.controller", "sqs_cosim.plant"),  # plant: our own FMU (variables, generation, build)
+    ("sqs_cosim.cosim",),               # the master: slaves, algorithm, observers, manipulators, SSP stepping
+    ("sqs_cosim.mapping",),             # any plant FMU seen through a mapping file
     ("sqs_cosim.experiment",),
     ("sqs_cosim.run_setup", "sqs_cosim.plots"),
     ("sqs_cosim.tracking_run",),        # the one run skeleton of every mode
@@ -106,3 +107,42 @@ def test_the_bridge_is_found_under_its_installed_name():
     modules = source_modules()
     assert modules["sqs_cosim.bridge.launcher"] == ROOT / "bridge" / "launcher.py"
     assert not any(name.split(".")[0] != "sqs_cosim" for name in modules)
+
+
+def import_cycles(modules: dict[str, Path]) -> list[list[str]]:
+    """Every circle of imports between sqs_cosim modules (imports inside functions count: a
+    deferred import hides a circle, it does not remove it), each as the modules around it."""
+    graph = {name: sorted(t for t in imports_of(name, file, modules) if t in modules and t != name)
+             for name, file in modules.items()}
+    cycles, state, path = [], {}, []  # state: 1 on the current path, 2 done
+
+    def visit(name: str) -> None:
+        state[name] = 1
+        path.append(name)
+        for target in graph[name]:
+            if state.get(target) == 1:
+                cycles.append(path[path.index(target):] + [target])
+            elif target not in state:
+                visit(target)
+        path.pop()
+        state[name] = 2
+
+    for name in sorted(graph):
+        if name not in state:
+            visit(name)
+    return cycles
+
+
+def test_no_import_circle():
+    modules = source_modules()
+    modules = {name: file for name, file in modules.items() if file.name != "__init__.py"}
+    assert import_cycles(modules) == []
+
+
+def test_the_circle_check_sees_a_deferred_import(tmp_path):
+    """Two modules that import each other, one of them inside a function, are a circle."""
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text("from . import b\n")
+    b.write_text("def f():\n    from .a import g\n")
+    modules = {"sqs_cosim.fmu.a": a, "sqs_cosim.fmu.b": b}
+    assert import_cycles(modules) == [["sqs_cosim.fmu.a", "sqs_cosim.fmu.b", "sqs_cosim.fmu.a"]]

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from sqs_cosim.cli import main
-from sqs_cosim.cosim.conventions import heading_to_ned
-from sqs_cosim.cosim.mapped_plant import start_values
-from sqs_cosim.cosim.mapping import load_mapping, mapping_from_dict
-from sqs_cosim.cosim.mapping_start import check_first_step, settle_initial_state
+from sqs_cosim.mapping.conventions import heading_to_ned
+from sqs_cosim.mapping.mapped_plant import start_values
+from sqs_cosim.mapping.plant_mapping import load_mapping, mapping_from_dict
+from sqs_cosim.mapping.start import check_first_step, settle_initial_state
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import default_experiment_path, load_experiment
 from sqs_cosim.plots import read_result

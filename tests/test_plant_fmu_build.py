@@ -31,7 +31,7 @@ from sqs_cosim.plant.build import (
 )
 from sqs_cosim.plant.generate import generate_files
 from sqs_cosim.plant.variables import plant_variables
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 VERSIONS = (2, 3)
 HEADERS = Path(fmpy.__file__).parent / "c-code"

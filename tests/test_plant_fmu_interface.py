@@ -11,7 +11,7 @@ from fmpy.fmi1 import FMICallException
 from conftest import scripted_inputs
 from sqs_cosim.vehicle.dynamics import body_acceleration, state_derivative
 from sqs_cosim.vehicle.kinematics import euler_to_quaternion
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 VERSIONS = (2, 3)
 STATE = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")

@@ -10,10 +10,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from sqs_cosim.errors import FmuError
-from sqs_cosim.plant.slave import FmuSlave
+from sqs_cosim.fmu.slave import FmuSlave
 from sqs_cosim.plant.variables import STATE_NAMES
 from sqs_cosim.vehicle import dynamics, thrusters
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 P = load_vehicle()
 COMMANDS = [f"thruster_cmd_{k}" for k in range(1, 9)]

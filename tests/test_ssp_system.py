@@ -16,10 +16,11 @@ import numpy as np
 import pytest
 
 from sqs_cosim.cli import main
-from sqs_cosim.cosim.mapping import load_mapping
+from sqs_cosim.mapping.plant_mapping import load_mapping
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import load_experiment
-from sqs_cosim.plant.ssp import SspSystem, read_system
+from sqs_cosim.cosim.ssp_system import SspSystem
+from sqs_cosim.fmu.ssd import read_system
 from sqs_cosim.plots import read_result
 from sqs_cosim.tracking_run import run_in_process
 

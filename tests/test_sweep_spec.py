@@ -17,7 +17,7 @@ from sqs_cosim.experiment import default_experiment_path, experiment_from_dict
 from sqs_cosim.sweep.cases import experiment_dict
 from sqs_cosim.sweep.study import prepare
 from sqs_cosim.sweep.tomlwrite import dumps
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 GAINS = """
 [[sweep.grid]]
@@ -245,7 +245,7 @@ def test_a_nominal_vehicle_file_travels_with_its_case(tmp_path):
 
 
 def load_vehicle_bytes() -> bytes:
-    from sqs_cosim.vehicle.params import default_vehicle_path
+    from sqs_cosim.vehicle.vehicle_file import default_vehicle_path
 
     return default_vehicle_path().read_bytes()
 

@@ -7,7 +7,7 @@ import pytest
 
 from sqs_cosim.errors import SingularityError
 from sqs_cosim.vehicle import dynamics, kinematics, thrusters
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 RNG = np.random.default_rng(20080301)
 P = load_vehicle()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sqs_cosim.errors import ConfigError
-from sqs_cosim.vehicle.params import default_vehicle_path, load_vehicle, vehicle_from_dict
+from sqs_cosim.vehicle.vehicle_file import default_vehicle_path, load_vehicle, vehicle_from_dict
 
 
 def default_dict() -> dict:

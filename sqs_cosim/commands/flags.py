@@ -117,7 +117,7 @@ def design_from(args: argparse.Namespace):
 
 def mapping_from(args: argparse.Namespace):
     """The loaded --mapping (None: the built-in one), checked to go with --fmu or --ssp."""
-    from ..cosim.mapping import load_mapping
+    from ..mapping.plant_mapping import load_mapping
 
     ssp = getattr(args, "ssp", None)
     if args.fmu is not None and ssp is not None:

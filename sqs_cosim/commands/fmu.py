@@ -8,7 +8,7 @@ from pathlib import Path
 from ..errors import FmuError
 from . import flags
 from ..plant.build import build_plant_fmus, ensure_plant_fmu
-from ..plant.fmu_file import check_archive
+from ..fmu.archive import check_archive
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -53,9 +53,9 @@ def checked_fmu_path(path: Path) -> Path:
 def _check(args: argparse.Namespace) -> int:
     """What `run` would do with this FMU and mapping, short of stepping it: errors are what
     `run` refuses (exit 1), warnings what it runs with (exit 0). One finding a line."""
-    from ..cosim.mapping import builtin_mapping, load_mapping
-    from ..cosim.mapping_check import check_mapping
-    from ..plant.fmu_file import binary_problems, interface_of, read_description, validation_findings
+    from ..mapping.plant_mapping import builtin_mapping, load_mapping
+    from ..mapping.check import check_mapping
+    from ..fmu.archive import binary_problems, interface_of, read_description, validation_findings
 
     mapping = load_mapping(args.mapping) if args.mapping is not None else builtin_mapping()
     experiment = flags.experiment_from(args)
@@ -68,9 +68,9 @@ def _check(args: argparse.Namespace) -> int:
     warnings = [f"FMI: {p} (the validator's finding; a run does not depend on it)" for p in remarks]
     errors += binary_problems(args.fmu, md, interface)
     if interface == "modelExchange":
-        from ..plant.me_slave import event_indicator_count
+        from ..fmu.archive import event_indicator_count
 
-        from ..plant.fmu_file import MODEL_EXCHANGE_EVENTS
+        from ..fmu.archive import MODEL_EXCHANGE_EVENTS
 
         events = event_indicator_count(md)
         if events:
@@ -87,10 +87,10 @@ def _check(args: argparse.Namespace) -> int:
 def _check_system(path: Path, mapping, experiment) -> int:
     """`fmu check` of an SSP system: each component's FMI findings, the mapping against the
     system's connectors, the system initialized as a run would."""
-    from ..cosim.mapping_check import check_mapping
+    from ..mapping.check import check_mapping
     from ..errors import ConfigError
-    from ..plant.fmu_file import validation_findings
-    from ..plant.ssp import read_system
+    from ..fmu.archive import validation_findings
+    from ..fmu.ssd import read_system
 
     if mapping.builtin:
         raise ConfigError("an SSP system needs --mapping: a mapping file that names the system's connectors")

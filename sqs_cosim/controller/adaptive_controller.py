@@ -20,7 +20,8 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..trajectory import Trajectory, trajectory_from_spec
-from ..vehicle.params import VehicleParams, load_vehicle
+from ..vehicle.params import VehicleParams
+from ..vehicle.vehicle_file import load_vehicle
 from ..vehicle.thrusters import allocation_matrix, installed_mask
 from .config import ControllerConfig, beyond_paper, nominal_vehicle_path
 from .offline_design import Design, design_controller

@@ -55,7 +55,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..tomlfile import read_toml
-from ..vehicle.params import vehicle_file
+from ..vehicle.vehicle_file import vehicle_file
 from .law import ACCELERATION_SOURCES, ADAPTATION_UPDATES, REGRESSOR_STATES
 from .regressor import N_THETA
 from .quadratic_stabilization import SqsChoices

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..plant.slave import FmuSlave
+from ..fmu.slave import FmuSlave
 from ..plant.variables import STATE_NAMES
 from ..vehicle.params import N_THRUSTER_SLOTS
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from ..cbuild import COMMON_CFLAGS, build_lock, run_gcc
 from ..errors import FmuBuildError
-from ..vehicle.params import default_vehicle_path, load_vehicle
+from ..vehicle.vehicle_file import default_vehicle_path, load_vehicle
 from .generate import (
     C_SOURCES,
     COMPILE_UNITS,

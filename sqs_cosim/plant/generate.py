@@ -27,7 +27,8 @@ from xml.sax.saxutils import quoteattr
 
 from .. import __version__
 from ..vehicle.kinematics import PITCH_SINGULARITY_MARGIN_RAD
-from ..vehicle.params import VehicleParams, load_vehicle
+from ..vehicle.params import VehicleParams
+from ..vehicle.vehicle_file import load_vehicle
 from .variables import DEFAULT_INTERNAL_STEP_S, UNITS, PlantVariable, plant_variables
 
 MODEL_IDENTIFIER = "sqs_plant"

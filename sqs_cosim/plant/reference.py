@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .slave import FmuSlave
+from ..fmu.slave import FmuSlave
 
 
 def _number(value: float | int | bool) -> str:

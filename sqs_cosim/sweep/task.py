@@ -36,10 +36,10 @@ from pathlib import Path
 from typing import Any
 
 from ..cosim.execution import InProcessController
-from ..cosim.mapping import load_mapping
+from ..mapping.plant_mapping import load_mapping
 from ..cosim.stop_signals import RunStopped
 from ..errors import SqsCosimError
-from ..plant.slave import remove_extractions_of_this_process
+from ..fmu.slave import remove_extractions_of_this_process
 from ..experiment import experiment_from_dict
 from ..tracking_run import InProcessMode, run_in_process, run_tracking
 from .files import FilePayload, materialize

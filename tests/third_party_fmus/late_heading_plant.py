@@ -12,7 +12,7 @@ import math
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 from vehicle_rk4 import VehicleRk4
 
 OUTPUTS = ("north", "east", "down", "roll", "pitch", "yaw",

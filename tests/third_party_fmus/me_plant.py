@@ -8,7 +8,7 @@ import numpy as np
 from pythonfmu3 import Fmi3Causality, Fmi3Initial, Fmi3SlaveBase, Fmi3Variability, Float64, ModelExchange
 
 from sqs_cosim.vehicle.dynamics import state_derivative
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 STATES = ("s_north", "s_east", "s_down", "s_roll", "s_pitch", "s_yaw",
           "s_surge", "s_sway", "s_heave", "s_p", "s_q", "s_r")

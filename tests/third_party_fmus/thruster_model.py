@@ -7,7 +7,7 @@ Memoryless: its outputs at the end of a step are those of the commands held over
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 FORCES = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
 

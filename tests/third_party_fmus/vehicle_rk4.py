@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from sqs_cosim.plant.me_slave import split_step
+from sqs_cosim.fmu.me_slave import split_step
 from sqs_cosim.vehicle.dynamics import state_derivative
-from sqs_cosim.vehicle.params import load_vehicle
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 INTERNAL_STEP_S = 1e-3
 

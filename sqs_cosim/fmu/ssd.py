@@ -1,4 +1,4 @@
-"""A system of FMUs as one plant slave: an SSP package (the FMI project's System Structure and
+"""The reader of a system of FMUs: an SSP package (the FMI project's System Structure and
 Parameterization standard, `.ssp`, or a bare `.ssd` next to its FMUs), read with fmpy.ssp.
 
 `read_system` reads and checks the system: FMU components (FMI 2.0 or 3.0, co-simulation, or
@@ -8,7 +8,7 @@ it are flattened (`_flatten`): their components are named by their path (`propul
 and each chain of connections through a nested system's connector becomes one connection, the
 linear transformations along it composed. It gives the system a model description of its own,
 so a mapping file names the top-level system's connectors exactly as it names an FMU's
-variables (`cosim.mapping_check` holds it to them):
+variables (`sqs_cosim.mapping.check` holds it to them):
 
 * a system connector of kind input, output or parameter is a variable of that causality, its
   type and unit those of the FMU variable it connects to;
@@ -16,22 +16,7 @@ variables (`cosim.mapping_check` holds it to them):
   <variable>` inside a nested system): its parameters can be set
   (`[parameters]`, `[start]`) and its outputs read; its inputs are fed by the connections only.
 
-`SspSystem` steps the system as one co-simulation slave (`FmuSlave`'s interface), every
-component at the master's communication step h, with one of two schemes:
-
-* **Gauss-Seidel** (default): the components one after the other in the order of the
-  connections (a topological order of the component graph, ties in the SSD's order; in a
-  cycle, the first remaining component in the SSD's order goes next and reads the others'
-  outputs of the previous communication point). Each component's inputs are set just before
-  its doStep, from the system's inputs and from the latest outputs of the components they
-  connect from: those already stepped give their outputs at t + h. A component fed by a
-  memoryless one (a thruster model) thus sees the forces of the commands held over [t, t + h],
-  and the system equals the single FMU it was cut from.
-* **Jacobi**: every input set from the outputs at t, then every component stepped (order
-  irrelevant, parallelizable); a value crossing a connection lags by one step h.
-
-The coupling error of each scheme, measured against our single plant FMU, is stated in
-docs/swapping-fmus.md#systems-of-fmus-ssp.
+The system is stepped by `sqs_cosim.cosim.ssp_system.SspSystem`.
 """
 
 from __future__ import annotations
@@ -46,14 +31,11 @@ import types
 import zipfile
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import ConfigError, FmuError
-from .fmu_file import preflight
+from .archive import preflight
+from .slave import REAL_TYPES
 
-SCHEMES = ("gauss-seidel", "jacobi")
 SSD_NAME = "SystemStructure.ssd"
-_REAL = ("Real", "Float64", "Float32")
 _FMU_TYPES = (None, "application/x-fmu-sharedlibrary")
 _SYSTEM_KINDS = ("input", "output", "parameter")
 _RELAY = "\0"  # marks a nested system's connector while flattening: no SSD name holds a NUL
@@ -452,7 +434,7 @@ def _check_connections(system: SystemDescription, where: str) -> None:
         fed.add(c.end)
         variables = [system.by_name[e].variables[v] for e, v in (c.start, c.end) if e is not None]
         for variable in variables:
-            if variable.type not in _REAL and variable.causality != "parameter":
+            if variable.type not in REAL_TYPES and variable.causality != "parameter":
                 raise ConfigError(f"{where}: connection {c.text()}: '{variable.name}' is {variable.type}; sqs-cosim "
                                   "connects real signals")
         units = {_unit_of(v) for v in variables} | {system.connector_types.get(connector, (None, None))[1]
@@ -471,182 +453,3 @@ def _endpoint(system: SystemDescription, end) -> tuple[str, str]:
     if element is None:
         return "system", system.connectors[connector]
     return "component", system.by_name[element].variables[connector].causality
-
-
-# -- the slave ---------------------------------------------------------------------------------
-
-class _Block:
-    """`RealBlock`'s shape for the system: `values`, addressed by system variable."""
-
-    def __init__(self, names, indices):
-        self.names = tuple(names)
-        self.count = len(indices)
-        self.values = np.zeros(self.count)
-        self.index = np.asarray(indices, dtype=int)
-
-
-class SspSystem:
-    """The system as one co-simulation slave (`FmuSlave`'s interface): extract, instantiate,
-    initialize, step with the scheme, read, close. `model_description` is the system's own
-    (see the module's docstring)."""
-
-    def __init__(self, source: str | Path | SystemDescription, instance_name: str = "plant",
-                 scheme: str = "gauss-seidel", model_exchange_step_s: float = 1e-3):
-        from .me_slave import MeSlave
-        from .slave import FmuSlave
-
-        if scheme not in SCHEMES:
-            raise ConfigError(f"SSP scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
-        self.system = source if isinstance(source, SystemDescription) else read_system(source)
-        self.path = self.system.path
-        self.scheme = scheme
-        self.model_description = self.system.model_description
-        self.variables = {v.name: v for v in self.model_description.modelVariables}
-        self._values = np.zeros(len(self.variables))
-        self.slaves = {}
-        try:
-            for c in self.system.components:
-                name = f"{instance_name}.{c.name}"
-                self.slaves[c.name] = FmuSlave(c.fmu_path, name) if c.interface == "coSimulation" else \
-                    MeSlave(c.fmu_path, name, step_s=model_exchange_step_s)
-        except BaseException:
-            self.close()
-            raise
-        self._order = self.system.order() if scheme == "gauss-seidel" else [c.name for c in self.system.components]
-        self._bound = False
-
-    def summary(self) -> dict:
-        """summary.json's "ssp": the file, the components, the scheme and its order."""
-        return self.system.summary(self.scheme)
-
-    # -- variables ------------------------------------------------------------------------
-
-    def variable(self, name: str):
-        try:
-            return self.variables[name]
-        except KeyError:
-            raise FmuError(f"{self.path.name} has no connector or component variable '{name}'") from None
-
-    def real_block(self, names) -> _Block:
-        names = tuple(names)
-        for name in names:
-            if self.variable(name).type not in _REAL:
-                raise FmuError(f"{self.path.name}: '{name}' is {self.variable(name).type}, not a float64")
-        return _Block(names, [self.variable(n).valueReference for n in names])
-
-    def write(self, block: _Block) -> None:
-        self._values[block.index] = block.values
-
-    def read(self, block: _Block) -> np.ndarray:
-        block.values[:] = self._values[block.index]
-        return block.values
-
-    def get_value(self, name: str):
-        split = self.system.split(name) if name not in self.system.connectors else None
-        if split is not None:
-            return self.slaves[split[0]].get_value(split[1])
-        return float(self._values[self.variable(name).valueReference])
-
-    # -- life cycle -----------------------------------------------------------------------
-
-    def _bind(self) -> None:
-        """Per component: its inputs (a block, and where each input's value comes from) and the
-        outputs the system reads (a block, and the system variables they fill)."""
-        vr = {name: v.valueReference for name, v in self.variables.items()}
-        self._feeds = {}
-        self._outputs = {}
-        for name, slave in self.slaves.items():
-            incoming = [c for c in self.system.connections if c.end[0] == name
-                        and self.system.by_name[name].variables[c.end[1]].causality == "input"]
-            sources = np.array([vr[c.start[1] if c.start[0] is None else f"{c.start[0]}.{c.start[1]}"]
-                                for c in incoming], dtype=int)
-            factors = np.array([c.factor for c in incoming])
-            offsets = np.array([c.offset for c in incoming])
-            self._feeds[name] = (slave.real_block(c.end[1] for c in incoming), sources, factors, offsets)
-            outputs = [v.name for v in self.system.by_name[name].model_description.modelVariables
-                       if v.causality == "output" and v.type in _REAL]
-            targets = [vr[f"{name}.{o}"] for o in outputs]
-            self._outputs[name] = (slave.real_block(outputs), np.array(targets, dtype=int))
-        # system outputs: copied from the component outputs they connect to
-        links = [(vr[c.end[1]], vr[f"{c.start[0]}.{c.start[1]}"], c.factor, c.offset)
-                 for c in self.system.connections if c.end[0] is None]
-        self._system_outputs = tuple(np.array(column, dtype=float if i > 1 else int)
-                                     for i, column in enumerate(zip(*links))) if links else None
-        self._bound = True
-
-    def _collect(self, name: str) -> None:
-        block, targets = self._outputs[name]
-        self._values[targets] = self.slaves[name].read(block)
-
-    def _publish(self) -> None:
-        if self._system_outputs is not None:
-            targets, sources, factors, offsets = self._system_outputs
-            self._values[targets] = factors * self._values[sources] + offsets
-
-    def _inputs_of(self, name: str) -> np.ndarray:
-        block, sources, factors, offsets = self._feeds[name]
-        block.values[:] = factors * self._values[sources] + offsets
-        return block.values
-
-    def initialize(self, start_time_s: float = 0.0, start_values=None) -> None:
-        """Parameters (the SSD's bindings, then `start_values`: system parameter connectors
-        carried along their connections, component.variable directly), then each component's
-        initialization in the scheme's order, its inputs from what is known by then."""
-        given = dict(self.system.parameters)
-        given.update(start_values or {})
-        per_component: dict[str, dict] = {c.name: dict(c.parameters) for c in self.system.components}
-        for name, value in given.items():
-            variable = self.variable(name)
-            if name in self.system.connectors:
-                if self.system.connectors[name] != "parameter":
-                    raise FmuError(f"{self.path.name}: '{name}' is a system {self.system.connectors[name]}; "
-                                   "only parameter connectors take values before initialization")
-                if not isinstance(value, bool):
-                    self._values[variable.valueReference] = float(value)
-                for c in self.system.connections:
-                    if c.start == (None, name):
-                        per_component[c.end[0]][c.end[1]] = value if isinstance(value, bool) else \
-                            c.factor * float(value) + c.offset
-            else:
-                element, inner = self.system.split(name)
-                if self.system.by_name[element].variables[inner].causality in ("input", "independent"):
-                    raise FmuError(f"{self.path.name}: '{name}' is fed by the system's connections; set parameters "
-                                   "or start values only")
-                per_component[element][inner] = value
-        self._bind()
-        for name in self._order:
-            block, _, _, _ = self._feeds[name]
-            values = dict(zip(block.names, self._inputs_of(name).tolist())) | per_component[name]
-            self.slaves[name].initialize(start_time_s, values)
-            self._collect(name)
-        self._publish()
-
-    def do_step(self, current_time_s: float, step_size_s: float) -> None:
-        """One communication step of the system by the scheme."""
-        if self.scheme == "jacobi":
-            for name in self._order:  # every input from the outputs at t ...
-                self._inputs_of(name)
-                self.slaves[name].write(self._feeds[name][0])
-            for name in self._order:  # ... then every component steps
-                self.slaves[name].do_step(current_time_s, step_size_s)
-            for name in self._order:
-                self._collect(name)
-        else:
-            for name in self._order:  # each with the latest outputs, t + h from those already stepped
-                self._inputs_of(name)
-                self.slaves[name].write(self._feeds[name][0])
-                self.slaves[name].do_step(current_time_s, step_size_s)
-                self._collect(name)
-        self._publish()
-
-    def close(self) -> None:
-        for slave in getattr(self, "slaves", {}).values():
-            slave.close()
-        if hasattr(self, "system"):
-            self.system.close()
-
-    def __enter__(self) -> "SspSystem":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()

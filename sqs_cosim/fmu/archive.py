@@ -21,6 +21,10 @@ MODEL_EXCHANGE_EVENTS = (
     "(fmpy.util.add_cswrapper) is not available in this fmpy")
 
 
+def event_indicator_count(model_description) -> int:
+    return int(getattr(model_description, "numberOfEventIndicators", 0) or 0)
+
+
 def check_archive(path: Path) -> str | None:
     """The fmiVersion of an existing zip with a top-level modelDescription.xml, or FmuError."""
     if not path.exists():
@@ -149,8 +153,6 @@ def preflight(path: str | Path, validate: bool = False):
     """(modelDescription, interface) of a runnable FMU, or FmuError with the first problem.
     `validate`: also what fmpy's reader refuses when the FMU is loaded to run
     (`run_validation_problems`), so a check before any process starts says it."""
-    from .me_slave import event_indicator_count
-
     md = read_description(path)
     interface = interface_of(md)
     events = event_indicator_count(md)

@@ -19,6 +19,7 @@ from fmpy.fmi2 import FMU2Model
 from fmpy.fmi3 import FMU3Model
 
 from ..errors import FmuError
+from .archive import MODEL_EXCHANGE_EVENTS, event_indicator_count
 from .slave import FmuSlave
 
 _STEP_RELATIVE_TOLERANCE = 1e-9  # a remainder within this of 0 or h is float noise (as in the C plant)
@@ -37,10 +38,6 @@ def split_step(step_s: float, h: float) -> tuple[int, float]:
     return int(n_full), rest
 
 
-def event_indicator_count(model_description) -> int:
-    return int(getattr(model_description, "numberOfEventIndicators", 0) or 0)
-
-
 class MeSlave(FmuSlave):
     INTERFACE = "modelExchange"
     INTERFACE_TEXT = "model-exchange"
@@ -55,8 +52,6 @@ class MeSlave(FmuSlave):
         try:
             events = event_indicator_count(self.model_description)
             if events:
-                from .fmu_file import MODEL_EXCHANGE_EVENTS
-
                 raise FmuError(MODEL_EXCHANGE_EVENTS.format(name=self.path.name, n=events))
             self.n_states = len(self.model_description.derivatives)
             self._x = np.zeros(self.n_states)

@@ -30,7 +30,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..plant.variables import STATE_NAMES
 from ..vehicle.kinematics import wrap_angle
-from .mapping import PlantMapping
+from .plant_mapping import PlantMapping
 
 COMPONENT_UNITS = ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3
 _ANGLES = (3, 4, 5)

@@ -13,26 +13,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, FmuError
-from ..plant.fmu_file import preflight
-from ..plant.me_slave import MeSlave
-from ..plant.slave import FmuSlave
+from ..fmu.archive import preflight
+from ..fmu.me_slave import MeSlave
+from ..fmu.slave import FmuSlave
 from ..vehicle.kinematics import euler_to_quaternion, quaternion_to_euler, unwrap_to
 from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
-from .conventions import (
-    body_rates_to_euler_rates,
-    body_vector_to_frd,
-    body_velocity_to_world,
-    euler_rates_to_body_rates,
-    euler_rates_to_ned_frd,
-    euler_to_ned_frd,
-    heading_to_ned,
-    quaternion_to_ned_frd,
-    world_vector_to_ned,
-    world_velocity_to_body,
-)
-from .mapping import PlantMapping, ThrusterInputs
-from .mapping_check import check_mapping
-from .mapping_start import check_first_step, settle_initial_state
+from .conventions import body_rates_to_euler_rates, body_vector_to_frd, body_velocity_to_world, euler_rates_to_body_rates, euler_rates_to_ned_frd, euler_to_ned_frd, heading_to_ned, quaternion_to_ned_frd, world_vector_to_ned, world_velocity_to_body
+from .plant_mapping import PlantMapping, ThrusterInputs
+from .check import check_mapping
+from .start import check_first_step, settle_initial_state
 
 
 def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, commands: np.ndarray) -> np.ndarray:
@@ -96,7 +85,7 @@ class MappedPlant:
     """A third-party plant FMU behind the canonical interface (see `FmuPlant`).
 
     `source` is the FMU's path, or an already opened slave with `FmuSlave`'s interface and a
-    `model_description` (an SSP system, `sqs_cosim.plant.ssp.SspSystem`), which this plant
+    `model_description` (an SSP system, `sqs_cosim.cosim.ssp_system.SspSystem`), which this plant
     then owns. After initialization the plant's state is settled against (eta0, nu0) by the
     mapping's [start] policy (`mapping_start`); `initial_state` says how."""
 

@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ..cosim.ssp_system import SCHEMES as SSP_SCHEMES
 from ..errors import ConfigError
 from ..tomlfile import read_toml
 from ..plant.variables import STATE_NAMES
@@ -36,7 +37,6 @@ HEADING_ROLE = ("heading", 1, "rad")
 START_ROLES = STATE_ROLES + (HEADING_ROLE,)
 DEFAULT_START_TOLERANCE = 1e-6  # per state component, in m, rad, m/s, rad/s
 LATE_OUTPUT_POLICIES = ("start_values", "refuse")
-SSP_SCHEMES = ("gauss-seidel", "jacobi")
 _TABLES = ("plant", "inputs", "outputs", "start", "parameters")
 _PLANT_KEYS = ("name", "world_frame", "body_frame", "model_exchange_step_s", "ssp_scheme")
 _THRUSTER_KEYS = ("variables", "slots", "quantity", "scale", "offset", "unit")
@@ -277,7 +277,7 @@ def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
         start_policy=policy,
         parameters=dict(parameters),
         model_exchange_step_s=me_step,
-        ssp_scheme=_choice(plant.get("ssp_scheme", "gauss-seidel"), SSP_SCHEMES, "plant.ssp_scheme", origin),
+        ssp_scheme=_choice(plant.get("ssp_scheme", SSP_SCHEMES[0]), SSP_SCHEMES, "plant.ssp_scheme", origin),
     )
 
 

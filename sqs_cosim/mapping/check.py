@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import difflib
 
-from .mapping import START_ROLES, PlantMapping
+from .plant_mapping import START_ROLES, PlantMapping
 
 _REAL = ("Real", "Float64")
 _UNSPECIFIED_UNITS = ("", "1", "dimensionless", "-")

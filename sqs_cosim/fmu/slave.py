@@ -34,7 +34,7 @@ from ..errors import FmuError
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _FIRST_FAILING_STATUS = 2  # Discard and worse stop the co-simulation
-_REAL_TYPES = {"Real", "Float64", "Float32"}
+REAL_TYPES = {"Real", "Float64", "Float32"}
 _INTEGER_TYPES = {"Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Enumeration"}
 _LOG_LINES_KEPT = 50
 
@@ -229,7 +229,7 @@ class FmuSlave:
         for name, value in values.items():
             var = self.variable(name)
             vr = [var.valueReference]
-            if var.type in _REAL_TYPES:
+            if var.type in REAL_TYPES:
                 call = self._fmu.setReal if self.fmi_version == 2 else (
                     self._fmu.setFloat64 if var.type == "Float64" else self._fmu.setFloat32)
                 self._guarded(f"set {name}", lambda: call(vr, [float(value)]))
@@ -246,7 +246,7 @@ class FmuSlave:
         """Read one variable of any type by name (the slow path)."""
         var = self.variable(name)
         vr = [var.valueReference]
-        if var.type in _REAL_TYPES:
+        if var.type in REAL_TYPES:
             call = self._fmu.getReal if self.fmi_version == 2 else (
                 self._fmu.getFloat64 if var.type == "Float64" else self._fmu.getFloat32)
             return float(self._guarded(f"get {name}", lambda: call(vr))[0])
@@ -319,9 +319,3 @@ class FmuSlave:
 
     def free_state(self, state) -> None:
         self._guarded("freeFMUstate", lambda: self._fmu.freeFMUstate(state))
-
-    def serialize_state(self, state) -> bytes:
-        return bytes(self._guarded("serializeFMUstate", lambda: self._fmu.serializeFMUstate(state)))
-
-    def deserialize_state(self, data: bytes):
-        return self._guarded("deSerializeFMUstate", lambda: self._fmu.deSerializeFMUstate(data))
