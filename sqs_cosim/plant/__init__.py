@@ -1,1 +1,1 @@
-"""The plant FMU: its variable table, code generation, build, and the fast stepping path."""
+"""Our own plant FMU: its variable table, code generation, gcc build and reference result."""

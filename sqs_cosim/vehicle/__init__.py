@@ -1,1 +1,2 @@
-"""The 6-DOF vehicle model in Fossen's notation: parameters, kinematics, dynamics, thrusters."""
+"""The 6-DOF vehicle model in Fossen's notation: parameters and their file, kinematics, dynamics,
+thrusters."""
