@@ -32,17 +32,13 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from ..controller.regressor import N_THETA
-from ..errors import SqsCosimError
+from ..errors import LinkError
 from ..vehicle.params import N_THRUSTER_SLOTS
 
 from . import messages
 from .link import Link
 from ..cosim.state_codec import encode_state
 
-
-
-class LinkError(SqsCosimError, ConnectionError):
-    """The MAVLink peer did not answer as the protocol requires; the message says how."""
 
 
 class VehicleLink:

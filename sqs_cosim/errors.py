@@ -1,7 +1,9 @@
-"""Typed exceptions of sqs-cosim.
+"""Typed exceptions of sqs-cosim, every one of them here (docs/design.md lists them).
 
 Each subclasses the built-in that fits, so callers may catch either. The CLI turns every
 `SqsCosimError` into one line on stderr and a non-zero exit; anything else is a bug.
+`RunStopped` is no error: it carries a request to stop (a signal, a sweep's timeout) to the
+loop, which ends the run incomplete with its reason.
 """
 
 
@@ -37,3 +39,25 @@ class NonFiniteError(SqsCosimError, ArithmeticError):
 class AutopilotError(SqsCosimError, RuntimeError):
     """A real (or emulated) autopilot refused what the controller needs, or is not set up
     for it: the message names what and, where there is one, the fix (a parameter to set)."""
+
+
+class RecorderError(SqsCosimError, OSError):
+    """The result writer process failed; the message says how. A run that meets it ends
+    incomplete with this reason, keeping every row the writer had written."""
+
+
+class ClusterError(SqsCosimError, RuntimeError):
+    """The Dask cluster cannot be reached or cannot run the cases (no worker, other versions)."""
+
+
+class RunStopped(Exception):
+    """The run was asked to stop (SIGTERM, or a sweep case's timeout): not an error of the
+    user's, so not an SqsCosimError; the master ends the run incomplete with its reason."""
+
+
+class LinkError(SqsCosimError, ConnectionError):
+    """The MAVLink peer did not answer as the protocol requires; the message says how."""
+
+
+class StationStopped(Exception):
+    """A signal asked the ArduSub station to stop (its watchdog still runs): not an error."""

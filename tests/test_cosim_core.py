@@ -106,7 +106,7 @@ def test_summary_is_json_with_nulls_for_non_finite(tmp_path):
 
 
 def test_a_failing_writer_is_reported_with_its_reason(tmp_path):
-    from sqs_cosim.cosim.recorder import RecorderError
+    from sqs_cosim.errors import RecorderError
 
     recorder = CsvRecorder(tmp_path / "no_such_dir" / "r.csv", ("a",))  # the writer cannot open it
     with pytest.raises(RecorderError, match="result writer .* (stopped|failed).*No such file or directory"):

@@ -39,7 +39,7 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from ...errors import AutopilotError
+from ...errors import AutopilotError, StationStopped
 from ...vehicle.params import VehicleParams
 from ..link import Link
 from ..vehicle_link import LinkError
@@ -66,10 +66,6 @@ class StationStats:
     stale_states: int = 0
     statustexts: int = 0
     other_messages: int = 0
-
-
-class StationStopped(Exception):
-    """A signal asked the station to stop (the watchdog still runs)."""
 
 
 class ArduSubStation:

@@ -18,15 +18,10 @@ from typing import Sequence
 import numpy as np
 
 from ..cpu_affinity import move_process
-from ..errors import SqsCosimError
+from ..errors import RecorderError
 from .csv_writer import end_record
 
 WRITER_TIMEOUT_S = 60.0
-
-
-class RecorderError(SqsCosimError, OSError):
-    """The writer process failed; the message says how. A run that meets it ends incomplete
-    with this reason, keeping every row the writer had written."""
 
 
 PIPE_BYTES = 1 << 20  # Linux's default limit for an unprivileged F_SETPIPE_SZ

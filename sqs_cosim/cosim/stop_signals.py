@@ -10,11 +10,9 @@ import threading
 import time
 from typing import Callable
 
+from ..errors import RunStopped
+
 STUCK_GRACE_S = 5.0  # a signal still unhandled this long after it came: the main thread is stuck in C
-
-
-class RunStopped(Exception):
-    """The run was asked to stop (SIGTERM)."""
 
 
 @contextlib.contextmanager

@@ -9,14 +9,10 @@ import logging
 import os
 from typing import Iterator
 
-from ..errors import ConfigError, SqsCosimError
+from ..errors import ClusterError, ConfigError
 
 CONNECT_TIMEOUT_S = 20.0
 WORKER_WAIT_S = 60.0
-
-
-class ClusterError(SqsCosimError, RuntimeError):
-    """The Dask cluster cannot be reached or cannot run the cases (no worker, other versions)."""
 
 
 def default_workers() -> int:
