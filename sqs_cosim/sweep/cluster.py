@@ -7,9 +7,12 @@ import contextlib
 import dataclasses
 import logging
 import os
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 from ..errors import ClusterError, ConfigError
+
+if TYPE_CHECKING:  # imported where a client is made: a sweep-less run never loads Dask
+    import distributed
 
 CONNECT_TIMEOUT_S = 20.0
 WORKER_WAIT_S = 60.0
