@@ -307,15 +307,3 @@ class FmuSlave:
             )
         if status >= _FIRST_FAILING_STATUS:
             self._raise("doStep", status)
-
-    # -- FMU state ------------------------------------------------------------------------
-
-    def get_state(self):
-        """Opaque snapshot of the FMU (needs canGetAndSetFMUstate)."""
-        return self._guarded("getFMUstate", self._fmu.getFMUstate)
-
-    def set_state(self, state) -> None:
-        self._guarded("setFMUstate", lambda: self._fmu.setFMUstate(state))
-
-    def free_state(self, state) -> None:
-        self._guarded("freeFMUstate", lambda: self._fmu.freeFMUstate(state))
