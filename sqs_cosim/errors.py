@@ -19,6 +19,11 @@ class FmuError(SqsCosimError, RuntimeError):
     """An FMU call failed; the message carries the FMU's own log line where there is one."""
 
 
+class ArchiveError(SqsCosimError, ValueError):
+    """An FMU or SSP archive is refused before anything of it is written or held: a member
+    whose path would leave its folder, a link or special file, or more than a stated limit."""
+
+
 class NativeBuildError(SqsCosimError, RuntimeError):
     """Compiling one of sqs-cosim's C parts (the plant FMU, the controller's step) failed."""
 

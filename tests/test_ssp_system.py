@@ -325,3 +325,40 @@ def test_the_system_runs_over_mavlink_as_in_process(auv_ssp, tmp_path):
     assert mavlink["ssp"] == in_process["ssp"] and mavlink["ssp"]["file"] == str(auv_ssp)
     for key in ("rms_position_error_m", "max_position_error_m", "plant_start", "mapping"):
         assert mavlink[key] == in_process[key], key
+
+
+@pytest.mark.parametrize("name", ["{outside}", "../../../{outside_name}"])
+def test_a_component_name_is_a_label_never_a_path(system_fmus, tmp_path, name):
+    """A component named like a folder elsewhere (issue #27: it wrote the archive's bytes
+    there): the system reads, its FMU copied only into the reader's own folder."""
+    outside = tmp_path / "outside"
+    label = name.format(outside=outside, outside_name=outside.name)
+    hostile = pack(tmp_path / "hostile.ssp", system_fmus, SSD.read_text().replace('"thrusters"', f'"{label}"'))
+    system = read_system(hostile)
+    try:
+        assert [c.name for c in system.components] == [label, "hull"]
+        work = system.components[0].fmu_path.parent.parent
+        assert all(c.fmu_path.parent.parent == work for c in system.components)
+        assert [c.fmu_path.name for c in system.components] == ["ThrusterModel.fmu", "HullModel.fmu"]
+    finally:
+        system.close()
+    assert not outside.exists() and not any(tmp_path.parent.glob("outside*"))
+
+
+def test_a_component_name_used_twice_is_refused(system_fmus, tmp_path):
+    twice = pack(tmp_path / "twice.ssp", system_fmus, SSD.read_text().replace('"hull"', '"thrusters"'))
+    with pytest.raises(ConfigError) as info:
+        read_system(twice)
+    assert str(info.value).endswith(": component name 'thrusters' is used twice; each component needs its own")
+    assert str(info.value).startswith("twice.ssp: system ") and "\n" not in str(info.value)
+
+
+def test_a_bare_ssd_source_outside_its_folder_is_refused(system_fmus, tmp_path):
+    folder = tmp_path / "auv"
+    folder.mkdir()
+    for name, fmu in system_fmus.items():
+        shutil.copy(fmu, tmp_path / name)  # beside the folder, not in it
+    (folder / "auv.ssd").write_text(SSD.read_text().replace('source="resources/', 'source="../'))
+    with pytest.raises(ConfigError, match=r"component 'thrusters': source '../ThrusterModel.fmu' leaves the folder "
+                                          r"of auv.ssd; a bare .ssd's FMUs lie in its folder or below"):
+        read_system(folder / "auv.ssd")

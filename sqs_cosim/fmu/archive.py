@@ -13,8 +13,10 @@ import zipfile
 from pathlib import Path
 
 from ..errors import FmuError
+from .unpack import ArchiveLimits, open_archive, read_member
 
 INTERFACES = ("coSimulation", "modelExchange")
+DESCRIPTION = "modelDescription.xml"
 MODEL_EXCHANGE_EVENTS = (
     "{name} is a model-exchange-only FMU with {n} event indicator(s): sqs-cosim's fixed-step "
     "integrator runs only event-free models, and fmpy's co-simulation wrapper "
@@ -31,10 +33,10 @@ def check_archive(path: Path) -> str | None:
         raise FmuError(f"no such FMU: {path}")
     if not zipfile.is_zipfile(path):
         raise FmuError(f"{path} is not an FMU (not a zip archive)")
-    with zipfile.ZipFile(path) as archive:
-        if "modelDescription.xml" not in archive.namelist():
+    with open_archive(path, path.name, ArchiveLimits.from_environment(), DESCRIPTION) as archive:
+        if DESCRIPTION not in archive.namelist():
             raise FmuError(f"{path} is not an FMU (no modelDescription.xml at its top level)")
-        return _fmi_version(archive.read("modelDescription.xml"))
+        return _fmi_version(read_member(archive, DESCRIPTION, path.name))
 
 
 def read_description(path: str | Path):

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -31,6 +31,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
 from ..errors import FmuError
+from .archive import DESCRIPTION
+from .unpack import ArchiveLimits, check_archive_file, extract_archive
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _FIRST_FAILING_STATUS = 2  # Discard and worse stop the co-simulation
@@ -85,6 +87,9 @@ class FmuSlave:
 
     def __init__(self, fmu_path: str | Path, instance_name: str = "instance", debug_logging: bool = False):
         path = Path(fmu_path).resolve()  # fmpy changes directory while loading: absolute paths only
+        limits = ArchiveLimits.from_environment()
+        if path.is_file():  # else fmpy's reader says what is wrong
+            check_archive_file(path, path.name, DESCRIPTION, limits)  # before fmpy reads any of it
         try:
             self.model_description = read_model_description(str(path))
         except Exception as exc:  # fmpy raises bare Exceptions for malformed FMUs
@@ -102,7 +107,7 @@ class FmuSlave:
         self._instantiated = False
         self._closed = False
         try:
-            extract(str(path), unzipdir=self._unzip_dir)
+            extract_archive(path, Path(self._unzip_dir), path.name, limits)
             kwargs = dict(
                 guid=self.model_description.guid,
                 unzipDirectory=self._unzip_dir,

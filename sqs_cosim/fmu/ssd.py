@@ -34,6 +34,7 @@ from pathlib import Path
 from ..errors import ConfigError, FmuError
 from .archive import preflight
 from .slave import REAL_TYPES
+from .unpack import MIB, check_archive_file
 
 SSD_NAME = "SystemStructure.ssd"
 _FMU_TYPES = (None, "application/x-fmu-sharedlibrary")
@@ -172,8 +173,9 @@ def _ssd_package(path: Path) -> bytes | Path:
     with zipfile.ZipFile(buffer, "w") as package:
         package.writestr(SSD_NAME, text)
         for source in set(re.findall(r'source="([^"]+)"', text)):
-            file = path.parent / source
-            if not source.lower().endswith(".fmu") and file.is_file():
+            file = (path.parent / source).resolve()
+            inside = file.is_relative_to(path.parent.resolve())  # a file elsewhere is not the system's
+            if not source.lower().endswith(".fmu") and inside and file.is_file():
                 package.write(file, source)
     return buffer.getvalue()
 
@@ -265,6 +267,8 @@ def read_system(path: str | Path) -> SystemDescription:
     package = _ssd_package(path)
     if isinstance(package, Path) and not zipfile.is_zipfile(path):
         raise ConfigError(f"{path} is not an SSP package (not a zip archive); give a .ssp or a .ssd file")
+    if isinstance(package, Path):
+        check_archive_file(path, path.name, SSD_NAME)  # before fmpy reads any of it
     try:
         ssd = read_ssd(io.BytesIO(package) if isinstance(package, bytes) else str(path))
     except KeyError:
@@ -278,7 +282,12 @@ def read_system(path: str | Path) -> SystemDescription:
     try:
         root = _ssd_root(path, package)
         elements, connections = _flatten(system, where, System, SspComponent, _transformations(root, where))
-        components = [_component(path, name, element, work, where) for name, element in elements]
+        names = [name for name, _ in elements]
+        twice = sorted({name for name in names if names.count(name) > 1})
+        if twice:
+            raise ConfigError(f"{where}: component name '{twice[0]}' is used twice; each component needs its own")
+        components = [_component(path, name, element, Path(work) / str(k), where)
+                      for k, (name, element) in enumerate(elements)]
         if not components:
             raise ConfigError(f"{where} has no FMU components")
         connectors = _connectors_of(system, where, "system")
@@ -374,21 +383,33 @@ def _text(c: Connection) -> str:
     return f"{name(*c.start)} -> {name(*c.end)}"
 
 
-def _component(path: Path, name: str, element, work: str, where: str) -> Component:
-    """The component `element`, `name` its path in the system (its own name at the top level)."""
+def _label(text: str) -> str:
+    """A file name made of an SSD's text, for messages: the component's FMU keeps a name that
+    says which it is, but no character of the SSD's choice ever becomes part of a path."""
+    label = re.sub(r"[^A-Za-z0-9._-]", "_", text.rsplit("/", 1)[-1])[:100].lstrip(".")
+    return label if label.lower().endswith(".fmu") else (label or "component") + ".fmu"
+
+
+def _component(path: Path, name: str, element, folder: Path, where: str) -> Component:
+    """The component `element`, `name` its path in the system (its own name at the top level).
+    Its FMU is copied into `folder` (ours, made here); the SSD's name and source are labels only."""
     source = element.source or ""
-    target = Path(work) / name / Path(source).name
-    target.parent.mkdir(parents=True)
+    folder.mkdir()
+    target = folder / _label(source)
     if path.suffix.lower() == ".ssd":
-        file = path.parent / source
+        file = (path.parent / source).resolve()
+        if not file.is_relative_to(path.parent.resolve()):
+            raise ConfigError(f"{where}: component '{name}': source {source!r} leaves the folder of "
+                              f"{path.name}; a bare .ssd's FMUs lie in its folder or below")
         if not file.is_file():
             raise ConfigError(f"{where}: component '{name}': no FMU {file}")
         shutil.copyfile(file, target)
     else:
-        with zipfile.ZipFile(path) as package:
+        with zipfile.ZipFile(path) as package:  # its directory checked by read_system
             if source not in package.namelist():
                 raise ConfigError(f"{where}: component '{name}': {source} is not in {path.name}")
-            target.write_bytes(package.read(source))
+            with package.open(source) as member, open(target, "xb") as copy:
+                shutil.copyfileobj(member, copy, MIB)
     try:
         md, interface = preflight(target, validate=True)
     except FmuError as exc:
