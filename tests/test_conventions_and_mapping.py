@@ -8,10 +8,12 @@ import math
 
 import numpy as np
 import pytest
+from fmpy import read_model_description
 
 from sqs_cosim.mapping import conventions as cv
 from sqs_cosim.cosim.execution import InProcessController, run_execution
 from sqs_cosim.mapping.mapped_plant import MappedPlant, start_values, thruster_input_values
+from sqs_cosim.mapping.check import check_mapping
 from sqs_cosim.mapping.plant_mapping import builtin_mapping, mapping_from_dict
 from sqs_cosim.cosim.observers import TrackingRecorder
 from sqs_cosim.cosim.fmu_plant import FmuPlant
@@ -153,3 +155,26 @@ def test_split_step_matches_the_c_plants_substeps():
     n, rest = split_step(0.0125, 1e-3)
     assert n == 12 and abs(rest - 0.0005) < 1e-15
     assert split_step(0.0005, 1e-3) == (0, 0.0005)
+
+
+@pytest.mark.parametrize("change, problem", [
+    (lambda m: dataclasses.replace(m, thrusters=dataclasses.replace(m.thrusters, variables=("thruster_cmd_1",) * 8)),
+     "inputs.thrusters (thruster 2): 'thruster_cmd_1' already serves inputs.thrusters (thruster 1); "
+     "an FMU input serves one role"),
+    (lambda m: dataclasses.replace(m, current=("thruster_cmd_6", "current_e", "current_d")),
+     "inputs.current[1]: 'thruster_cmd_6' already serves inputs.thrusters (thruster 6); an FMU input serves one role"),
+    (lambda m: dataclasses.replace(m, outputs=m.outputs | {"position": ("x", "x", "x")}),
+     "outputs.position[1]: 'x' already serves outputs.position[0]; an FMU output serves one role"),
+    (lambda m: dataclasses.replace(m, start=m.start | {"euler": ("phi0", "phi0", "psi0")}),
+     "start.euler[1]: 'phi0' already serves start.euler[0]; an FMU start value serves one role"),
+])
+def test_one_fmu_variable_serves_one_role(plant_fmus, change, problem):
+    """Issue #27: thruster_cmd_1 for all eight thrusters passed the check and ran 'complete'
+    with a 97 mm error. Each shared variable is one problem line."""
+    md = read_model_description(str(plant_fmus[2]))
+    mapping = dataclasses.replace(builtin_mapping(), builtin=False)
+    assert check_mapping(md, mapping) == []
+    problems = check_mapping(md, change(mapping))
+    assert problem in problems
+    assert all("already serves" in p for p in problems)
+

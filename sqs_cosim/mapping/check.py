@@ -11,7 +11,12 @@ from .plant_mapping import START_ROLES, PlantMapping
 
 _REAL = ("Real", "Float64")
 _UNSPECIFIED_UNITS = ("", "1", "dimensionless", "-")
-_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES}
+_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES} | {"thrust": "N"}
+
+
+def _role_unit(role: str) -> str:
+    """The unit of an output or start role ('outputs.position[0]' -> 'm')."""
+    return _ROLE_UNITS[role.split(".", 1)[1].split("[", 1)[0]]
 
 
 def _unit(variable) -> str:
@@ -98,23 +103,51 @@ def check_mapping(md, mapping: PlantMapping) -> list[str]:
         pool = [v.name for v in md.modelVariables if want(v)]
         shown = ", ".join(pool[:8]) + (f", ... ({len(pool)} in all)" if len(pool) > 8 else "")
         checker.problems.append(f"unmapped required role '{role}'" + (f"; the FMU's candidates: {shown}" if pool else ""))
-    if mapping.thrusters is not None:
-        unit = mapping.thrusters.expected_unit
-        for k, name in zip(mapping.thrusters.slots, mapping.thrusters.variables):
-            checker.check(f"inputs.thrusters (thruster {k})", name, "input", unit)
-    if mapping.current is not None:
-        for axis, name in zip("123", mapping.current):
-            checker.check(f"inputs.current[{axis}]", name, "input", "m/s")
-    for role, names in mapping.outputs.items():
-        for i, name in enumerate(names):
-            checker.check(f"outputs.{role}[{i}]", name, "output", _ROLE_UNITS[role])
-    if mapping.thrust_outputs is not None:
-        for i, name in enumerate(mapping.thrust_outputs):
-            checker.check(f"outputs.thrust[{i}]", name, "output", "N")
-    for role, names in mapping.start.items():
-        for i, name in enumerate(names):
-            checker.check(f"start.{role}" if role == "heading" else f"start.{role}[{i}]", name, "start",
-                          _ROLE_UNITS[role])
+    for role, name in _input_roles(mapping):
+        unit = mapping.thrusters.expected_unit if role.startswith("inputs.thrusters") else "m/s"
+        checker.check(role, name, "input", unit)
+    for role, name in _output_roles(mapping):
+        checker.check(role, name, "output", _role_unit(role))
+    for role, name in _start_roles(mapping):
+        checker.check(role, name, "start", _role_unit(role))
     for name, value in mapping.parameters.items():
         checker.parameter(name, value)
+    checker.problems += _roles_shared(mapping)
     return checker.problems
+
+
+def _roles_shared(mapping: PlantMapping) -> list[str]:
+    """One variable in one role: an input fed by two commands (thruster_cmd_1 for every
+    thruster) or an output read for two state components ([x, x, x]) runs to completion with a
+    wrong result, so it is refused. The same variable may be an output and a start value."""
+    problems = []
+    for what, roles in (("input", _input_roles(mapping)), ("output", _output_roles(mapping)),
+                        ("start value", _start_roles(mapping))):
+        first: dict[str, str] = {}
+        for role, name in roles:
+            if name in first:
+                problems.append(f"{role}: '{name}' already serves {first[name]}; an FMU {what} serves one role")
+            else:
+                first[name] = role
+    return problems
+
+
+def _input_roles(mapping: PlantMapping):
+    if mapping.thrusters is not None:
+        yield from ((f"inputs.thrusters (thruster {k})", name)
+                    for k, name in zip(mapping.thrusters.slots, mapping.thrusters.variables))
+    if mapping.current is not None:
+        yield from ((f"inputs.current[{axis}]", name) for axis, name in zip("123", mapping.current))
+
+
+def _output_roles(mapping: PlantMapping):
+    for role, names in mapping.outputs.items():
+        yield from ((f"outputs.{role}[{i}]", name) for i, name in enumerate(names))
+    if mapping.thrust_outputs is not None:
+        yield from ((f"outputs.thrust[{i}]", name) for i, name in enumerate(mapping.thrust_outputs))
+
+
+def _start_roles(mapping: PlantMapping):
+    for role, names in mapping.start.items():
+        yield from ((f"start.{role}" if role == "heading" else f"start.{role}[{i}]", name)
+                    for i, name in enumerate(names))
