@@ -13,6 +13,7 @@ import pytest
 
 from sqs_cosim.cli import main
 from sqs_cosim.controller.config import ControllerConfig
+from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import default_experiment_path, experiment_from_dict
 from sqs_cosim.sweep.cases import experiment_dict
 from sqs_cosim.sweep.study import prepare
@@ -298,3 +299,26 @@ def test_a_dead_worker_takes_only_the_case_that_was_running_on_it():
     watch.on_cluster_event((3.0, {"action": "remove-worker", "worker": "tcp://w2", "expected": False,
                                   "processing-tasks": {"k-elsewhere"}}))
     assert elsewhere.cancels.wait(5.0) and watch.reasons["k-elsewhere"] == "timeout: hung"
+
+
+def test_a_sweep_of_a_billion_cases_is_refused_before_any_case_is_made(tmp_path, capsys):
+    """Issue #27: 10^9 cases hung with no output while memory grew. The count comes from the
+    file (grids' lengths times the draws), so the refusal is immediate."""
+    huge = ISSUE_EXAMPLE.replace("draws = 20", "draws = 200000000")  # 3 x 2 x 2e8 = 1.2e9
+    file = write(tmp_path, huge)
+    with pytest.raises(ConfigError) as refused:
+        prepare(file)
+    assert str(refused.value) == (f"{file}: 1200000000 cases (the grids' product times the draws), more than 100000; "
+                                  "sweep fewer values, or raise the limit with --max-cases")
+    assert main(["sweep", str(file), "--out", str(tmp_path / "out")]) == 2
+    assert "more than 100000" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_max_cases_raises_or_lowers_the_limit(tmp_path, capsys):
+    file = write(tmp_path, ISSUE_EXAMPLE)  # 120 cases
+    assert len(prepare(file, max_cases=120)[1]) == 120
+    with pytest.raises(ConfigError, match="120 cases .* more than 119;"):
+        prepare(file, max_cases=119)
+    assert main(["sweep", str(file), "--max-cases", "0", "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err.strip() == "sqs-cosim: error: --max-cases must be a whole number >= 1, got 0"

@@ -31,17 +31,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument("--keep-results", action="store_true",
                        help="keep every case's run folder (result.csv, summary.json, plots) in OUT/cases/<case>/")
     sweep.add_argument("--resume", action="store_true", help="skip the cases already in OUT/cases.csv")
+    sweep.add_argument("--max-cases", type=int, default=None, metavar="N",
+                       help="refuse a sweep of more cases than N (default 100000)")
     sweep.set_defaults(handler=_sweep)
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from ..errors import ConfigError
     from ..output_paths import check_output_folder
-    from ..sweep.study import prepare, run_sweep
+    from ..sweep.study import DEFAULT_MAX_CASES, prepare, run_sweep
 
     cluster = cluster_options_from(args)  # every check before the cluster starts
     out = args.out if args.out is not None else Path("results") / f"sweep-{args.file.stem}"
     check_output_folder(out)
-    sweep, cases = prepare(args.file)
+    max_cases = args.max_cases if args.max_cases is not None else DEFAULT_MAX_CASES
+    if max_cases < 1:
+        raise ConfigError(f"--max-cases must be a whole number >= 1, got {max_cases}")
+    sweep, cases = prepare(args.file, max_cases)
     report = run_sweep(sweep, cases, out, cluster, keep_results=args.keep_results, resume=args.resume)
     earlier = f" ({report.failed_before} of them failed)" if report.failed_before else ""
     print(f"{report.cases} cases: {report.ran} run, {len(report.failed)} failed, {report.skipped} already done{earlier}; "

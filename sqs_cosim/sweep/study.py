@@ -55,9 +55,16 @@ def _now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
-def prepare(sweep_file: Path) -> tuple[Sweep, list[Case]]:
-    """The sweep and its cases, every check done (ConfigError otherwise); nothing written."""
+DEFAULT_MAX_CASES = 100_000  # each case is a run of seconds to minutes: more is a typo, not a study
+
+
+def prepare(sweep_file: Path, max_cases: int = DEFAULT_MAX_CASES) -> tuple[Sweep, list[Case]]:
+    """The sweep and its cases, every check done (ConfigError otherwise); nothing written.
+    More than `max_cases` cases are refused from the file's counts, before any is made."""
     sweep = load_sweep(sweep_file)
+    if sweep.case_count > max_cases:
+        raise ConfigError(f"{sweep.file}: {sweep.case_count} cases (the grids' product times the draws), more than "
+                          f"{max_cases}; sweep fewer values, or raise the limit with --max-cases")
     cases = cases_of(sweep)
     seen: dict[str, Case] = {}
     for case in cases:
