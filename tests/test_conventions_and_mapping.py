@@ -98,6 +98,7 @@ def test_thruster_conversions_follow_the_thrust_curve():
     ({"outputs": {"angular_velocity_frame": "inertial"}}, "'outputs.angular_velocity_frame' must be one of body, world, euler_rates"),
     ({"parameters": {"k": "stiff"}}, "'parameters.k' must be a finite number or a boolean"),
     ({"sensors": {}}, "unknown key 'sensors'"),
+    ({"plant": {"model_exchange_step_s": 1e-12}}, "'plant.model_exchange_step_s' must be at least 1e-05 s, got 1e-12"),
 ])
 def test_bad_mapping_files_name_the_key(data, message):
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
@@ -178,3 +179,33 @@ def test_one_fmu_variable_serves_one_role(plant_fmus, change, problem):
     assert problem in problems
     assert all("already serves" in p for p in problems)
 
+
+
+def test_a_parameter_outside_the_fmus_declared_range_is_a_problem(plant_fmus):
+    """Issue #27: [parameters] internal_step = 1e-12 passed the check, then the run never
+    returned. Our FMU declares internal_step's minimum; any FMU's declared min/max is held."""
+    md = read_model_description(str(plant_fmus[2]))
+    step = next(v for v in md.modelVariables if v.name == "internal_step")
+    assert float(step.min) == 1e-5
+    for value, wanted in ((1e-12, ["parameters: 'internal_step' = 1e-12 is outside the FMU's declared range "
+                                   "1e-05 .. inf"]), (1e-5, []), (2e-3, [])):
+        mapping = dataclasses.replace(builtin_mapping(), builtin=False, parameters={"internal_step": value})
+        assert check_mapping(md, mapping) == wanted
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_our_fmu_refuses_an_internal_step_below_its_minimum(plant_fmus, version):
+    from sqs_cosim.errors import FmuError
+    from sqs_cosim.fmu.slave import FmuSlave
+
+    with FmuSlave(plant_fmus[version]) as slave:
+        with pytest.raises(FmuError, match=r"parameter internal_step = 1e-12 s is below its minimum 1e-05 s"):
+            slave.initialize(start_values={"internal_step": 1e-12})
+
+
+def test_the_model_exchange_integrator_refuses_a_step_below_its_floor(tmp_path):
+    from sqs_cosim.errors import FmuError
+    from sqs_cosim.fmu.me_slave import MeSlave
+
+    with pytest.raises(FmuError, match=r"^model-exchange integrator step must be at least 1e-05 s, got 1e-09$"):
+        MeSlave(tmp_path / "any.fmu", step_s=1e-9)

@@ -480,6 +480,9 @@ PlantStatus plant_validate(PlantModel *m)
     if (check_finite_parameters(m)) return PLANT_FAILED;
     for (i = 0; i < sizeof positive / sizeof positive[0]; i++)
         if (check_positive(m, positive[i])) return PLANT_FAILED;
+    if (m->p.internal_step < PLANT_MIN_INTERNAL_STEP_S)
+        return fail(m, "parameter internal_step = %g s is below its minimum %g s (the step would take "
+                    "too many substeps to end)", m->p.internal_step, PLANT_MIN_INTERNAL_STEP_S);
     if (check_damping(m, VR_X_u) || check_damping(m, VR_X_uu)) return PLANT_FAILED;
     build_mass_matrices(m);
     if (!cholesky(m->M, m->L))

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, FmuError
-from ..fmu.me_slave import MeSlave
+from ..fmu.me_slave import DEFAULT_STEP_S, MeSlave
 from ..fmu.slave import REAL_TYPES, FmuSlave
 from ..fmu.ssd import SystemDescription, read_system
 
@@ -48,7 +48,7 @@ class SspSystem:
     (see the module's docstring)."""
 
     def __init__(self, source: str | Path | SystemDescription, instance_name: str = "plant",
-                 scheme: str = SCHEMES[0], model_exchange_step_s: float = 1e-3):
+                 scheme: str = SCHEMES[0], model_exchange_step_s: float = DEFAULT_STEP_S):
         if scheme not in SCHEMES:
             raise ConfigError(f"SSP scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
         self.system = source if isinstance(source, SystemDescription) else read_system(source)

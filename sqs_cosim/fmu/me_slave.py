@@ -22,6 +22,8 @@ from ..errors import FmuError
 from .archive import MODEL_EXCHANGE_EVENTS, event_indicator_count
 from .slave import FmuSlave
 
+DEFAULT_STEP_S = 1e-3  # the internal step, as our plant FMU's
+MIN_STEP_S = 1e-5  # below it a long run would take hours of RK4 steps (1e-12 s: it never ends)
 _STEP_RELATIVE_TOLERANCE = 1e-9  # a remainder within this of 0 or h is float noise (as in the C plant)
 
 
@@ -43,10 +45,10 @@ class MeSlave(FmuSlave):
     INTERFACE_TEXT = "model-exchange"
     FMPY_CLASSES = {2: FMU2Model, 3: FMU3Model}
 
-    def __init__(self, fmu_path: str | Path, instance_name: str = "instance", step_s: float = 1e-3,
+    def __init__(self, fmu_path: str | Path, instance_name: str = "instance", step_s: float = DEFAULT_STEP_S,
                  debug_logging: bool = False):
-        if not step_s > 0:
-            raise FmuError(f"model-exchange integrator step must be positive, got {step_s}")
+        if not step_s >= MIN_STEP_S:
+            raise FmuError(f"model-exchange integrator step must be at least {MIN_STEP_S:g} s, got {step_s}")
         self.step_s = step_s
         super().__init__(fmu_path, instance_name, debug_logging)
         try:

@@ -6,6 +6,7 @@ names with the right causality)."""
 from __future__ import annotations
 
 import difflib
+import math
 
 from .plant_mapping import START_ROLES, PlantMapping
 
@@ -90,6 +91,24 @@ class _Checker:
             self.problems.append(f"parameters: '{name}' is a {variable.causality} and cannot be set")
         elif isinstance(value, bool) != (variable.type == "Boolean"):
             self.problems.append(f"parameters: '{name}' is {variable.type}, given {type(value).__name__} {value!r}")
+        else:
+            bounds = _declared_bounds(variable)
+            if bounds is not None and not isinstance(value, bool) and not bounds[0] <= value <= bounds[1]:
+                self.problems.append(f"parameters: '{name}' = {value!r} is outside the FMU's declared range "
+                                     f"{bounds[0]:g} .. {bounds[1]:g}")
+
+
+def _declared_bounds(variable) -> tuple[float, float] | None:
+    """The min and max the modelDescription declares for a variable (or its type), None if neither."""
+    declared = getattr(variable, "declaredType", None)
+    low = variable.min if variable.min is not None else getattr(declared, "min", None)
+    high = variable.max if variable.max is not None else getattr(declared, "max", None)
+    if low is None and high is None:
+        return None
+    try:
+        return (float(low) if low is not None else -math.inf, float(high) if high is not None else math.inf)
+    except (TypeError, ValueError):
+        return None  # a malformed bound is the validator's to report
 
 
 def check_mapping(md, mapping: PlantMapping) -> list[str]:

@@ -18,6 +18,8 @@ from typing import Any
 
 from ..cosim.ssp_system import SCHEMES as SSP_SCHEMES
 from ..errors import ConfigError
+from ..fmu.me_slave import DEFAULT_STEP_S as ME_DEFAULT_STEP_S
+from ..fmu.me_slave import MIN_STEP_S as ME_MIN_STEP_S
 from ..tomlfile import read_toml
 from ..plant.variables import STATE_NAMES
 from ..vehicle.params import N_THRUSTER_SLOTS
@@ -27,7 +29,6 @@ from .conventions import BODY_FRAMES, WORLD_FRAMES
 THRUSTER_QUANTITIES = {"command": "1", "thrust_n": "N", "propeller_speed_rad_s": "rad/s"}
 LINEAR_VELOCITY_FRAMES = ("body", "world")
 ANGULAR_VELOCITY_FRAMES = ("body", "world", "euler_rates")
-DEFAULT_ME_STEP_S = 1e-3
 
 # The roles of the state, in [outputs] and [start]: (key, length, unit).
 STATE_ROLES = (("position", 3, "m"), ("euler", 3, "rad"), ("quaternion", 4, "1"),
@@ -88,7 +89,7 @@ class PlantMapping:
     start: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)  # START_ROLES keys, all optional
     start_policy: StartPolicy = StartPolicy()
     parameters: dict[str, float | int | bool] = dataclasses.field(default_factory=dict)
-    model_exchange_step_s: float = DEFAULT_ME_STEP_S
+    model_exchange_step_s: float = ME_DEFAULT_STEP_S
     ssp_scheme: str = "gauss-seidel"  # an SSP system's co-simulation scheme (`--ssp` only)
     builtin: bool = False
 
@@ -232,9 +233,9 @@ def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
     _unknown(plant, _PLANT_KEYS, "plant.", origin)
     world = _choice(plant.get("world_frame", "NED"), WORLD_FRAMES, "plant.world_frame", origin)
     body = _choice(plant.get("body_frame", "FRD"), BODY_FRAMES, "plant.body_frame", origin)
-    me_step = _number(plant.get("model_exchange_step_s", DEFAULT_ME_STEP_S), "plant.model_exchange_step_s", origin)
-    if me_step <= 0:
-        raise ConfigError(f"{origin}: 'plant.model_exchange_step_s' must be positive, got {me_step}")
+    me_step = _number(plant.get("model_exchange_step_s", ME_DEFAULT_STEP_S), "plant.model_exchange_step_s", origin)
+    if not me_step >= ME_MIN_STEP_S:
+        raise ConfigError(f"{origin}: 'plant.model_exchange_step_s' must be at least {ME_MIN_STEP_S:g} s, got {me_step}")
 
     inputs = data.get("inputs", {})
     _unknown(inputs, ("thrusters", "current"), "inputs.", origin)

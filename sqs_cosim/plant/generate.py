@@ -29,7 +29,7 @@ from .. import __version__
 from ..vehicle.kinematics import PITCH_SINGULARITY_MARGIN_RAD
 from ..vehicle.params import VehicleParams
 from ..vehicle.vehicle_file import load_vehicle
-from .variables import DEFAULT_INTERNAL_STEP_S, UNITS, PlantVariable, plant_variables
+from .variables import DEFAULT_INTERNAL_STEP_S, MIN_INTERNAL_STEP_S, UNITS, PlantVariable, plant_variables
 
 MODEL_IDENTIFIER = "sqs_plant"
 MODEL_NAME = "sqs_plant"
@@ -134,6 +134,8 @@ def _c_header(variables: tuple[PlantVariable, ...], guid: str) -> str:
         f'#define PLANT_GUID "{guid}"',
         "/* |cos(theta)| below sin(margin) is the 3-2-1 Euler singularity (kinematics.py). */",
         f"#define PLANT_PITCH_SINGULARITY_MARGIN_RAD {_c_double(PITCH_SINGULARITY_MARGIN_RAD)}",
+        "/* The smallest internal_step (variables.py): below it a doStep would not end. */",
+        f"#define PLANT_MIN_INTERNAL_STEP_S {_c_double(MIN_INTERNAL_STEP_S)}",
         "",
         f"#define PLANT_N_VARIABLES {len(variables)}  /* table rows, value references 1.. */",
         f"#define PLANT_VR_MAX {len(variables)}",
@@ -232,6 +234,8 @@ def _real_attributes(var: PlantVariable) -> str:
         attrs += f' displayUnit="{DISPLAY_UNITS[var.unit]}"'
     if var.name.startswith("thruster_cmd_"):
         attrs += f' min="{COMMAND_RANGE[0]!r}" max="{COMMAND_RANGE[1]!r}"'
+    if var.name == "internal_step":
+        attrs += f' min="{MIN_INTERNAL_STEP_S!r}"'
     return attrs
 
 

@@ -22,6 +22,9 @@ Causality = Literal["parameter", "input", "output"]
 VarType = Literal["Real", "Integer", "Boolean"]
 
 DEFAULT_INTERNAL_STEP_S = 1e-3
+# The smallest internal step the FMU takes: 150 s at 1e-5 s is 1.5e7 RK4 steps (seconds); a
+# step of 1e-12 s would never end. Declared as the variable's min and enforced in C.
+MIN_INTERNAL_STEP_S = 1e-5
 STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 DOF_FORCE_ROWS = ("X", "Y", "Z", "K", "M", "N")
 
