@@ -16,9 +16,8 @@ period (the first is 0); in real time a state may skip periods, up to `MAX_STAMP
 one forged far-future state cannot make every genuine one look stale. Only accepted states
 move the reply address of a listening endpoint (`Link.follow`).
 
-The loop ends on the vehicle's HEARTBEAT with MAV_STATE_POWEROFF (on an unsigned link, two
-of them: one unauthenticated packet cannot end a run), on SIGTERM/SIGINT, or after `idle_s`
-without a state once states have come.
+The loop ends on the vehicle's POWEROFF heartbeats (`end_of_run`: one on a signed link, two on
+an unsigned one), on SIGTERM/SIGINT, or after `idle_s` without a state once states have come.
 """
 
 from __future__ import annotations
@@ -26,9 +25,8 @@ from __future__ import annotations
 import dataclasses
 import time
 
-from pymavlink.dialects.v20 import common as mavlink2
-
 from . import messages
+from .end_of_run import REASON, EndOfRun
 
 MAX_STAMP_JUMP_US = 10_000_000  # real time: a state at most 10 s of vehicle time after the last
 from .link import Link
@@ -58,7 +56,7 @@ class ControllerLink:
         self.lockstep = lockstep
         self.idle_s = idle_s
         self.max_jump_us = period_us if lockstep else MAX_STAMP_JUMP_US
-        self.poweroffs_needed = 1 if signed else 2
+        self.signed = signed
         self.stats = ControllerStats()
         self.reason = ""
         self._unwrapper = AngleUnwrapper()
@@ -83,7 +81,7 @@ class ControllerLink:
         """Answer states until the run ends; returns why it ended."""
         link, stats = self.link, self.stats
         last_state_at = None
-        poweroffs = 0
+        end = EndOfRun(self.signed)
         now = time.monotonic()
         while not should_stop():
             link.heartbeat_due(now)
@@ -113,11 +111,9 @@ class ControllerLink:
                             newest = (state, source)
                 elif msgid == messages.HEARTBEAT:
                     stats.vehicle_heartbeats += 1
-                    if message.system_status == mavlink2.MAV_STATE_POWEROFF:
-                        poweroffs += 1
-                        if poweroffs >= self.poweroffs_needed:
-                            self.reason = "the vehicle ended the run"
-                            return self.reason
+                    if end.hear(message):
+                        self.reason = REASON
+                        return self.reason
                 else:
                     stats.other_messages += 1
             now = time.monotonic()  # after the wait: when the newest state arrived, at the latest

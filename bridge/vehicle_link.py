@@ -29,13 +29,13 @@ import sys
 import time
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink2
 
 from ..controller.regressor import N_THETA
 from ..errors import SqsCosimError
 from ..vehicle.params import N_THRUSTER_SLOTS
 
 from . import messages
+from .end_of_run import says_poweroff, send_end_of_run
 from .link import Link
 from ..cosim.state_codec import encode_state
 
@@ -109,7 +109,7 @@ class VehicleLink:
                     self._diagnostics[message.time_usec] = output
             elif msgid == messages.HEARTBEAT:
                 stats["controller_heartbeats"] += 1
-                if not self.connected and message.system_status != mavlink2.MAV_STATE_POWEROFF:
+                if not self.connected and not says_poweroff(message):  # leaving, not arriving
                     self.connected = self.link.follow(source)  # the controller is there: answer it
                 elif source == self.link.transport.peer:
                     self.link.follow(source)  # the peer is alive; a heartbeat never moves it
@@ -132,10 +132,8 @@ class VehicleLink:
         return output
 
     def finish(self) -> None:
-        """Tell the controller the run is over: HEARTBEAT with MAV_STATE_POWEROFF (a few, for loss)."""
-        message = messages.vehicle_heartbeat(mavlink2.MAV_STATE_POWEROFF)
-        for _ in range(3):
-            self.link.send(message)
+        """Tell the controller the run is over (`end_of_run`)."""
+        send_end_of_run(self.link, messages.vehicle_heartbeat)
 
     def report(self) -> dict:
         report = dict(self.link.counters_dict()) | self.stats | {"setpoint_sources": len(self._setpoint_sources)}

@@ -41,6 +41,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from ...errors import AutopilotError
 from ...vehicle.params import VehicleParams
+from ..end_of_run import REASON as END_OF_RUN
+from ..end_of_run import EndOfRun
 from ..link import Link
 from ..vehicle_link import LinkError
 from . import constants as c
@@ -82,7 +84,6 @@ class ArduSubStation:
         self.vehicle_id = vehicle_id
         self.period_us = period_us
         self.duration_s = duration_s
-        self.poweroffs_needed = 1 if signed else 2
         self.log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
         self.should_stop = should_stop
         self.passthrough = options.input == "rc_passthrough"
@@ -98,7 +99,7 @@ class ArduSubStation:
         self.t0_ms: int | None = None
         self._heartbeat = None           # the vehicle's newest HEARTBEAT
         self._acks: list = []
-        self._poweroffs = 0
+        self._end = EndOfRun(signed)
         self._armed_sent = False
         self._errors: list[tuple[float, float]] = []
         self._next_heartbeat = 0.0
@@ -118,8 +119,7 @@ class ArduSubStation:
                 self.stats.vehicle_heartbeats += 1
                 self.link.follow(source)
                 self._heartbeat = message
-                if message.system_status == mavlink2.MAV_STATE_POWEROFF:
-                    self._poweroffs += 1
+                self._end.hear(message)
             elif self.assembler.add(message):
                 self.stats.states += 1
             elif msgid == mavlink2.MAVLINK_MSG_ID_COMMAND_ACK:
@@ -313,8 +313,8 @@ class ArduSubStation:
         while not self.should_stop():
             self._poll(0.005)
             now = time.monotonic()
-            if self._poweroffs >= self.poweroffs_needed:
-                self.reason = "the vehicle ended the run"
+            if self._end.over:
+                self.reason = END_OF_RUN
                 return self.reason
             hb = self._heartbeat
             armed = bool(hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)

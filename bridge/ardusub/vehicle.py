@@ -23,7 +23,6 @@ import time
 from typing import Any
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink2
 
 from ...controller.offline_design import Design
 from ...cosim.execution import Outcome
@@ -32,6 +31,7 @@ from ...errors import ConfigError
 from ...experiment import Experiment
 from ...run_setup import initial_state
 from ...vehicle.params import ArduSubMotors
+from ..end_of_run import send_end_of_run
 from ..link import Link
 from ..messages import DEFAULT_ORIGIN
 from ..options import LinkOptions, VehicleOptions, write_port_file
@@ -44,7 +44,6 @@ from .params import load_parameters
 
 PROFILE = "ardusub"
 PRE_RUN_PERIOD_S = 0.01
-POWEROFF_HEARTBEATS = 3
 
 
 class VehicleClock:
@@ -146,8 +145,7 @@ class ArduSubMode:
         summary: dict[str, Any] = {}
         if autopilot is None:
             return summary
-        for _ in range(POWEROFF_HEARTBEATS):  # the emulation's own word that the run is over
-            self._link.send(autopilot.heartbeat(system_status=mavlink2.MAV_STATE_POWEROFF))
+        send_end_of_run(self._link, autopilot.heartbeat)  # the emulation's own word that the run is over
         offset = self._clock.offset_ms
         events = [dict(event, t_s=round((event.pop("ms") - offset) / 1000.0, 3)) for event in autopilot.events]
         counters = autopilot.report()
