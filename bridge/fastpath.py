@@ -53,6 +53,15 @@ else:  # pragma: no cover - fastcrc is a pymavlink dependency on every platform 
         return crc.crc
 
 
+def c_string(raw: bytes | str) -> str:
+    """A char[N] field as text: up to the first NUL (none when the field is full), ASCII with
+    undecodable bytes replaced. That is how pymavlink's dialect decodes char arrays; a field
+    still in bytes (a FastMessage's, an older pymavlink's) is decoded the same way."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return raw.split("\x00", 1)[0]
+
+
 class Payload(NamedTuple):
     """A message's payload ready for framing (trailing zeros not yet stripped)."""
 
@@ -140,8 +149,7 @@ def _decoding(cls, fields: tuple[_Field, ...]) -> tuple[struct.Struct, type]:
             raise ValueError(f"{cls.msgname}.{field.name} would hide FastMessage.{field.name}")
         if field.code == "s":
             codes.append(f"{field.width}s")
-            # a C string: up to the first NUL (pymavlink's decoding of char arrays)
-            accessor = property(lambda self, i=index: self[i].split(b"\0", 1)[0].decode("ascii", "replace"))
+            accessor = property(lambda self, i=index: c_string(self[i]))
             items = 1
         elif field.count == 1:
             codes.append(field.code)

@@ -36,12 +36,13 @@ from pymavlink.dialects.v20 import common as mavlink2
 from ...vehicle.kinematics import euler_to_quaternion, rotation_body_to_ned
 from ...vehicle.params import ArduSubMotors
 from .. import messages
+from ..fastpath import c_string
 from ..link import Link
 from . import constants as c
 from .failsafe import GcsFailsafe, PilotInputFailsafe
 from .joystick import F32, PilotInputs, RcCalibration, initial_gain, manual_mode_inputs, transform
 from .mixer import N_MOTORS, SpoolLogic, mix, thrust_to_pwm, throttle_bidirectional
-from .params import ARMING_CHECK_ALL, ARMING_CHECK_RC, EmulationSettings, Parameters, decode_param_id, param_id
+from .params import ARMING_CHECK_ALL, ARMING_CHECK_RC, EmulationSettings, Parameters, param_id
 from .rc import RcChannels
 from .streams import GROUPS, SENDABLE, StreamSchedule, stream_param
 
@@ -335,7 +336,7 @@ class EmulatedArduSub:
                 self._param_queue = list(range(len(self.params)))
         elif msgid == mavlink2.MAVLINK_MSG_ID_PARAM_REQUEST_READ:
             if self._for_me(message.target_system):
-                name = decode_param_id(message.param_id)
+                name = c_string(message.param_id)
                 index = message.param_index
                 if 0 <= index < len(self.params):
                     self._send_param(self.params.names[index])
@@ -343,7 +344,7 @@ class EmulatedArduSub:
                     self._send_param(name)
         elif msgid == mavlink2.MAVLINK_MSG_ID_PARAM_SET:
             if self._for_me(message.target_system):
-                self._param_set(decode_param_id(message.param_id), message.param_value)
+                self._param_set(c_string(message.param_id), message.param_value)
         elif msgid == mavlink2.MAVLINK_MSG_ID_REQUEST_DATA_STREAM:
             if self._for_me(message.target_system):
                 for group in self.streams.request_data_stream(message.req_stream_id, message.req_message_rate,

@@ -186,9 +186,3 @@ def load_parameters(motors: ArduSubMotors, file: str | Path | None = None) -> tu
 def param_id(name: str) -> bytes:
     """PARAM_VALUE's param_id: 16 chars, NUL-padded (not terminated when 16 long)."""
     return name.encode("ascii")[:16]
-
-
-def decode_param_id(raw) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode("ascii", "replace")
-    return raw.split("\x00", 1)[0]

@@ -43,10 +43,12 @@ from ...errors import AutopilotError
 from ...vehicle.params import VehicleParams
 from ..end_of_run import REASON as END_OF_RUN
 from ..end_of_run import EndOfRun
+from ..fastpath import c_string
 from ..link import Link
 from ..vehicle_link import LinkError
 from . import constants as c
 from .inputs import ManualControlMapper, PassthroughMapper
+from .params import param_id
 from .state import StateAssembler
 
 PARAM_TRIES, PARAM_WAIT_S = 3, 0.5
@@ -125,15 +127,12 @@ class ArduSubStation:
             elif msgid == mavlink2.MAVLINK_MSG_ID_COMMAND_ACK:
                 self._acks.append((message.command, message.result, self.assembler.newest_ms))
             elif msgid == mavlink2.MAVLINK_MSG_ID_PARAM_VALUE:
-                name = message.param_id if isinstance(message.param_id, str) else message.param_id.decode()
-                self.params[name.split("\x00", 1)[0]] = float(message.param_value)
+                self.params[c_string(message.param_id)] = float(message.param_value)
             elif msgid == mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
-                name = message.name if isinstance(message.name, str) else message.name.decode()
-                if name.split("\x00", 1)[0] == "PilotGain":
+                if c_string(message.name) == "PilotGain":
                     self.pilot_gain = float(message.value)
             elif msgid == mavlink2.MAVLINK_MSG_ID_STATUSTEXT:
-                text = message.text if isinstance(message.text, str) else message.text.decode("utf-8", "replace")
-                text = text.split("\x00", 1)[0]
+                text = c_string(message.text)
                 self.texts.append(text)
                 self.stats.statustexts += 1
                 self.log(f"vehicle: {text}")
@@ -169,7 +168,7 @@ class ArduSubStation:
     def _read_param(self, name: str) -> float | None:
         for _ in range(PARAM_TRIES):
             self.link.send(mavlink2.MAVLink_param_request_read_message(self.vehicle_id, c.AUTOPILOT_COMPONENT,
-                                                                       name.encode(), -1))
+                                                                       param_id(name), -1))
             if self._wait(lambda: name in self.params, PARAM_WAIT_S):
                 return self.params[name]
         return None
