@@ -90,7 +90,7 @@ def run_plant(experiment: Experiment, out_dir: Path, link_options: LinkOptions, 
     if options.autopilot == "ardusub":
         from .ardusub.vehicle import ArduSubMode
 
-        mode = ArduSubMode(link_options, options, experiment.vehicle().ardusub)
+        mode = ArduSubMode(link_options, options, experiment.vehicle())
         factor = options.realtime_factor if options.realtime_factor is not None else 1.0
     else:
         mode, factor = VehicleLinkMode(link_options, options), options.realtime_factor

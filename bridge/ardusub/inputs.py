@@ -28,11 +28,11 @@ import math
 
 import numpy as np
 
-from ...errors import ConfigError
 from ...vehicle.params import VehicleParams
 from .constants import RC_IGNORE, RC_RELEASE
 from .joystick import F32, scales, transform
 from .mixer import VECTORED_6DOF
+from .table import require_ardusub_table
 
 M = VECTORED_6DOF.astype(float)
 AXES = ("roll", "pitch", "yaw", "throttle", "forward", "lateral")
@@ -64,9 +64,7 @@ class InputCounters:
 
 
 def _motor_map(vehicle: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
-    motors = vehicle.ardusub
-    if motors is None:
-        raise ConfigError("the vehicle file has no [ardusub] table: ArduSub's motor numbering is unknown")
+    motors = require_ardusub_table(vehicle)
     return np.array(motors.motor_thruster) - 1, np.array(motors.motor_direction, dtype=float)
 
 

@@ -50,6 +50,7 @@ from . import constants as c
 from .inputs import ManualControlMapper, PassthroughMapper
 from .params import param_id
 from .state import StateAssembler
+from .table import require_ardusub_table
 
 PARAM_TRIES, PARAM_WAIT_S = 3, 0.5
 COMMAND_TRIES, COMMAND_WAIT_S = 3, 1.0
@@ -209,7 +210,7 @@ class ArduSubStation:
             raise AutopilotError(f"the vehicle takes MANUAL_CONTROL and RC overrides only from its GCS, {name} = "
                                  f"{int(gcs)}; this station is system {own}: run with --ids {int(gcs)},190 "
                                  f"or PARAM_SET {name} {own}")
-        motors = self.vehicle.ardusub
+        motors = require_ardusub_table(self.vehicle)
         frame = int(self._need_param("FRAME_CONFIG"))
         if frame != motors.frame_config:
             raise AutopilotError(f"the vehicle's FRAME_CONFIG is {frame}, the vehicle file's {motors.frame_config}: "

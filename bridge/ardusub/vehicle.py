@@ -30,7 +30,7 @@ from ...cosim.timebase import Timebase
 from ...errors import ConfigError
 from ...experiment import Experiment
 from ...run_setup import initial_state
-from ...vehicle.params import ArduSubMotors
+from ...vehicle.params import VehicleParams
 from ..end_of_run import send_end_of_run
 from ..link import Link
 from ..messages import DEFAULT_ORIGIN
@@ -41,6 +41,7 @@ from ..transport import open_transport
 from ..vehicle_link import LinkError
 from .autopilot import EmulatedArduSub, VehicleState, velocity_ned
 from .params import load_parameters
+from .table import require_ardusub_table
 
 PROFILE = "ardusub"
 PRE_RUN_PERIOD_S = 0.01
@@ -72,11 +73,9 @@ class ArduSubMode:
 
     name = PROFILE
 
-    def __init__(self, link_options: LinkOptions, options: VehicleOptions, motors: ArduSubMotors | None, log=None):
-        """motors: the experiment vehicle's [ardusub] table (None: a vehicle ArduSub cannot drive)."""
-        if motors is None:
-            raise ConfigError("the vehicle file has no [ardusub] table: which thruster each of ArduSub's motors "
-                              "drives is not known (docs/ardusub.md says how to write one)")
+    def __init__(self, link_options: LinkOptions, options: VehicleOptions, vehicle: VehicleParams, log=None):
+        """vehicle: the experiment's; ArduSub drives it through its [ardusub] table."""
+        motors = require_ardusub_table(vehicle)
         if options.gcs:
             raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground "
                               "stations on its own link (route it to them, e.g. with MAVProxy)")
