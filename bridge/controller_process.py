@@ -1,8 +1,16 @@
 """`sqs-cosim controller`: the SQS-adaptive controller alone, served over a MAVLink link.
 
-It needs nothing but MAVLink from the vehicle: ODOMETRY in, HIL_ACTUATOR_CONTROLS out.
-The experiment file gives it the trajectory and its own settings (nominal model, gains,
-layout), as it would on a real vehicle's companion computer.
+It needs nothing but MAVLink from the vehicle. The experiment file gives it the trajectory and
+its own settings (nominal model, gains, layout), as it would on a real vehicle's companion
+computer.
+
+One skeleton, `run_controller`, serves every profile: the design and the controller, the
+link, SIGTERM/SIGINT as a clean stop, the port file, and the report however the run ends. A
+`ControllerProfile` brings what is done on the link in between, as a `ControllerMode` brings
+its controller slave to the run skeleton (`sqs_cosim.tracking_run`):
+
+    GenericProfile                 ODOMETRY in, HIL_ACTUATOR_CONTROLS out (`ControllerLink`)
+    ardusub.station.ArduSubProfile ArduSub's surface station: setup, arming, driving, the watchdog
 """
 
 from __future__ import annotations
@@ -11,6 +19,7 @@ import json
 import os
 import signal
 from pathlib import Path
+from typing import Any, Callable, Protocol
 
 from ..controller.offline_design import Design
 from ..cosim.timebase import Timebase
@@ -18,7 +27,61 @@ from ..experiment import Experiment
 from ..run_setup import make_controller, make_design
 from . import messages
 from .controller_link import ControllerLink
+from .link import Link
 from .options import LinkOptions, write_port_file
+
+
+class ControllerProfile(Protocol):
+    """What a profile brings to the controller process's skeleton (`run_controller`)."""
+
+    heartbeat: Callable[[], Any] | None  # what the link sends at 1 Hz (None: the profile sends its own)
+
+    def check(self, experiment: Experiment) -> None:
+        """Refuse an experiment this profile cannot serve, before anything is opened."""
+
+    def start(self, experiment: Experiment, link_options: LinkOptions, link: Link, controller, period_us: int,
+              should_stop: Callable[[], bool]) -> None:
+        """Take the opened link and the controller; should_stop() turns true on a signal."""
+
+    def serve(self) -> None:
+        """Until the run ends. An error is raised (the skeleton still writes the report)."""
+
+    def stopped(self, why: str) -> None:
+        """A signal ended the run: `why` is the report's reason."""
+
+    def finish(self) -> dict[str, Any]:
+        """The report, after the run however it ended (the link is still open)."""
+
+
+class GenericProfile:
+    """The sqs-cosim profile: each state answered by one step of the law (`ControllerLink`)."""
+
+    heartbeat = staticmethod(messages.controller_heartbeat)
+
+    def __init__(self, lockstep: bool, idle_s: float):
+        """lockstep: answer with the lockstep flag; idle_s: see `ControllerLink`."""
+        self.lockstep = lockstep
+        self.idle_s = idle_s
+        self._served: ControllerLink | None = None
+        self._should_stop: Callable[[], bool] = lambda: False
+
+    def check(self, experiment: Experiment) -> None:
+        pass
+
+    def start(self, experiment: Experiment, link_options: LinkOptions, link: Link, controller, period_us: int,
+              should_stop: Callable[[], bool]) -> None:
+        self._served = ControllerLink(link, controller, period_us, lockstep=self.lockstep, idle_s=self.idle_s,
+                                      signed=link.signed)
+        self._should_stop = should_stop
+
+    def serve(self) -> None:
+        self._served.serve(self._should_stop)
+
+    def stopped(self, why: str) -> None:
+        self._served.reason = why
+
+    def finish(self) -> dict[str, Any]:
+        return self._served.report()
 
 
 def _stop_on_signals():
@@ -44,72 +107,26 @@ def _write_report(path: str, result: dict) -> None:
     os.replace(tmp, path)
 
 
-def run_controller(experiment: Experiment, link_options: LinkOptions, design: Design | None = None,
-                   lockstep: bool = True, idle_s: float = 10.0, report: str | None = None,
-                   port_file: str | None = None) -> dict:
+def run_controller(experiment: Experiment, link_options: LinkOptions, profile: ControllerProfile, *,
+                   design: Design | None = None, report: str | None = None, port_file: str | None = None) -> dict:
+    """Serve one run on `profile`'s terms; returns the report, also written to `report`. An
+    error is raised again once the report is written."""
     design = design if design is not None else make_design(experiment)
+    profile.check(experiment)
     controller = make_controller(experiment, design)
-    link = link_options.open(messages.controller_heartbeat)
+    link = link_options.open(profile.heartbeat)
     stop, previous = _stop_on_signals()
     period_us = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s).controller_period_us
-    served = ControllerLink(link, controller, period_us, lockstep=lockstep, idle_s=idle_s,
-                            signed=link_options.signing_key_file is not None)
+    profile.start(experiment, link_options, link, controller, period_us, lambda: bool(stop["why"]))
     try:
         if port_file:
             write_port_file(port_file, link)
-        served.serve(lambda: bool(stop["why"]))
+        profile.serve()
         if stop["why"]:
-            served.reason = stop["why"]
+            profile.stopped(stop["why"])
     finally:
         _restore(previous)
-        result = served.report()
-        link.close()
-        if report:
-            _write_report(report, result)
-    return result
-
-
-def run_ardusub_controller(experiment: Experiment, link_options: LinkOptions, station_options, *,
-                           design: Design | None = None, report: str | None = None,
-                           port_file: str | None = None) -> dict:
-    """The controller on a (real or emulated) ArduSub's terms: `ardusub.station`. However the
-    run ends the watchdog runs (neutral, release, disarm) and the report is written (also to
-    `report`); an error is raised again after that."""
-    from ..errors import ConfigError
-    from .ardusub.station import ArduSubStation, StationStopped
-
-    design = design if design is not None else make_design(experiment)
-    vehicle = experiment.vehicle()
-    if vehicle.ardusub is None:
-        raise ConfigError("the experiment's vehicle file has no [ardusub] table: ArduSub's motor numbering on "
-                          "it is unknown (docs/ardusub.md)")
-    controller = make_controller(experiment, design)
-    link = link_options.open(None)
-    stop, previous = _stop_on_signals()
-    period_us = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s).controller_period_us
-    station = ArduSubStation(link, controller, vehicle, station_options, link_options.peer_system_id, period_us,
-                             experiment.duration_s, signed=link_options.signing_key_file is not None,
-                             should_stop=lambda: bool(stop["why"]))
-    try:
-        if port_file:
-            write_port_file(port_file, link)
-        station.setup()
-        station.arm()
-        station.drive()
-        if stop["why"]:
-            station.reason = stop["why"]
-    except StationStopped:
-        station.reason = stop["why"]
-    except BaseException as exc:
-        station.reason = str(exc) or type(exc).__name__
-        raise
-    finally:
-        _restore(previous)
-        try:
-            watchdog = station.safe_stop()
-        except OSError as exc:  # the link itself failed: nothing more can be sent
-            watchdog = {"error": str(exc)}
-        result = station.report() | {"watchdog": watchdog}
+        result = profile.finish()
         link.close()
         if report:
             _write_report(report, result)

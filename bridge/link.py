@@ -106,6 +106,11 @@ class Link:
     def system_id(self) -> int:
         return self._packer.system_id
 
+    @property
+    def signed(self) -> bool:
+        """Whether this link signs what it sends and refuses what is unsigned."""
+        return self._signed
+
     # -- sending ---------------------------------------------------------------------
 
     def pack(self, message) -> bytes:

@@ -16,5 +16,7 @@ each module names the files), and none of ArduPilot's code is used. One job per 
     vehicle     `ArduSubMode`: the emulation as the run skeleton's controller slave
     state       controller side: the 12-state from ATTITUDE and LOCAL_POSITION_NED
     inputs      controller side: the law's output as MANUAL_CONTROL or passthrough PWM
-    station     controller side: the surface station (setup, driving, the watchdog)
+    station     controller side: the surface station (setup, driving, the watchdog), and
+                `ArduSubProfile`, the station in the controller process
+    table       both sides: the vehicle file's [ardusub] table, `require_ardusub_table`
 """

@@ -27,7 +27,8 @@ signal; a state older than --ardusub-stale-ms, a vehicle that disarms or leaves 
 changed pilot gain ends it with an error. However it ends (the watchdog, in `finally`):
 neutral input (MANUAL_CONTROL centred; passthrough 1500 on channels 9..16, then 65534,
 which releases them), each sent for 100 ms of vehicle time so that ArduSub's 50 Hz RC read
-takes the neutral before the release, then a disarm.
+takes the neutral before the release, then a disarm. `ArduSubProfile` runs the station in the
+controller process (`controller_process.run_controller`).
 """
 
 from __future__ import annotations
@@ -40,11 +41,13 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from ...errors import AutopilotError
+from ...experiment import Experiment
 from ...vehicle.params import VehicleParams
 from ..end_of_run import REASON as END_OF_RUN
 from ..end_of_run import EndOfRun
 from ..fastpath import c_string
 from ..link import Link
+from ..options import LinkOptions, StationOptions
 from ..vehicle_link import LinkError
 from . import constants as c
 from .inputs import ManualControlMapper, PassthroughMapper
@@ -425,6 +428,50 @@ class ArduSubStation:
             if theta_hat is not None:
                 report["theta_hat_final"] = [float(x) for x in theta_hat]
         return report
+
+
+class ArduSubProfile:
+    """The station as the controller process's profile (`controller_process.run_controller`):
+    setup, arming and driving; however they end, the watchdog runs before the report is made,
+    and an error is noted as the reason before it is raised again."""
+
+    heartbeat = None  # the station sends its own, at the vehicle's pace
+
+    def __init__(self, options: StationOptions):
+        self.options = options
+        self.station: ArduSubStation | None = None
+
+    def check(self, experiment: Experiment) -> None:
+        require_ardusub_table(experiment.vehicle())
+
+    def start(self, experiment: Experiment, link_options: LinkOptions, link: Link, controller, period_us: int,
+              should_stop) -> None:
+        self.station = ArduSubStation(link, controller, experiment.vehicle(), self.options,
+                                      link_options.peer_system_id, period_us, experiment.duration_s,
+                                      signed=link.signed, should_stop=should_stop)
+
+    def serve(self) -> None:
+        station = self.station
+        try:
+            station.setup()
+            station.arm()
+            station.drive()
+        except StationStopped:
+            pass  # a signal: the skeleton makes it the reason
+        except BaseException as exc:
+            station.reason = str(exc) or type(exc).__name__
+            raise
+
+    def stopped(self, why: str) -> None:
+        self.station.reason = why
+
+    def finish(self) -> dict:
+        station = self.station
+        try:
+            watchdog = station.safe_stop()
+        except OSError as exc:  # the link itself failed: nothing more can be sent
+            watchdog = {"error": str(exc)}
+        return station.report() | {"watchdog": watchdog}
 
 
 def _result_name(result: int) -> str:

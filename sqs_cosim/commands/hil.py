@@ -102,7 +102,7 @@ def _plant(args: argparse.Namespace) -> int:
 
 
 def _controller(args: argparse.Namespace) -> int:
-    from ..bridge.controller_process import run_ardusub_controller, run_controller
+    from ..bridge.controller_process import GenericProfile, run_controller
 
     flags.check_outputs(args)
     flags.check_autopilot_flags(args)
@@ -111,17 +111,18 @@ def _controller(args: argparse.Namespace) -> int:
     if args.cpu is not None:
         pin_this_process(args.cpu)
     if args.autopilot == "ardusub":
+        from ..bridge.ardusub.station import ArduSubProfile
+
         station = flags.station_options_from(args)
         link_options = _link_options(args, 2, ARDUSUB_STATION_IDS, ARDUSUB_VEHICLE_IDS)
-        report = run_ardusub_controller(experiment, link_options, station, design=flags.design_from(args),
-                                        report=args.report, port_file=args.port_file)
+        report = run_controller(experiment, link_options, ArduSubProfile(station), design=flags.design_from(args),
+                                report=args.report, port_file=args.port_file)
         print(f"controller (ArduSub, {station.input}): {report['steps']} steps driven, {report['dropped']} packets "
               f"refused; ended: {report['reason']}")
         return 0
     report = run_controller(experiment, _link_options(args, 2, DEFAULT_CONTROLLER_IDS, DEFAULT_PLANT_IDS),
-                            design=flags.design_from(args),
-                            lockstep=args.realtime is None, idle_s=args.idle_s, report=args.report,
-                            port_file=args.port_file)
+                            GenericProfile(lockstep=args.realtime is None, idle_s=args.idle_s),
+                            design=flags.design_from(args), report=args.report, port_file=args.port_file)
     print(f"controller: {report['steps']} steps answered, {report['dropped']} packets refused; "
           f"ended: {report['reason']}")
     return 0
