@@ -52,8 +52,9 @@ CONTROLLER_TYPE = mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
 
 
 def heartbeat(mav_type: int, autopilot: int, system_status: int = mavlink2.MAV_STATE_ACTIVE,
-              base_mode: int = 0):
-    return mavlink2.MAVLink_heartbeat_message(mav_type, autopilot, base_mode, 0, system_status, 3)
+              base_mode: int = 0, custom_mode: int = 0):
+    """Every HEARTBEAT the bridge sends, of either profile and either side (mavlink_version 3)."""
+    return mavlink2.MAVLink_heartbeat_message(mav_type, autopilot, base_mode, custom_mode, system_status, 3)
 
 
 def vehicle_heartbeat(system_status: int = mavlink2.MAV_STATE_ACTIVE):

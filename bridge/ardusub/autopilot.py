@@ -444,8 +444,7 @@ class EmulatedArduSub:
                 system_status = mavlink2.MAV_STATE_CRITICAL
             else:
                 system_status = mavlink2.MAV_STATE_ACTIVE if self.armed else mavlink2.MAV_STATE_STANDBY
-        return mavlink2.MAVLink_heartbeat_message(c.MAV_TYPE_SUBMARINE, c.MAV_AUTOPILOT_ARDUPILOTMEGA, base,
-                                                  self.mode, system_status, 3)
+        return messages.heartbeat(c.MAV_TYPE_SUBMARINE, c.MAV_AUTOPILOT_ARDUPILOTMEGA, system_status, base, self.mode)
 
     def _telemetry(self, now_ms: int) -> None:
         if now_ms >= self._next_heartbeat:

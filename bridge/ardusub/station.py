@@ -43,10 +43,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 from ...errors import AutopilotError
 from ...experiment import Experiment
 from ...vehicle.params import VehicleParams
+from .. import messages
 from ..end_of_run import REASON as END_OF_RUN
 from ..end_of_run import EndOfRun
 from ..fastpath import c_string
-from ..link import Link
+from ..link import HEARTBEAT_PERIOD_S, Link
 from ..options import LinkOptions, StationOptions
 from ..vehicle_link import LinkError
 from . import constants as c
@@ -109,15 +110,14 @@ class ArduSubStation:
         self._armed_sent = False
         self._errors: list[tuple[float, float]] = []
         self._next_heartbeat = 0.0
-        self._gcs_heartbeat = mavlink2.MAVLink_heartbeat_message(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID,
-                                                                 0, 0, mavlink2.MAV_STATE_ACTIVE, 3)
+        self._gcs_heartbeat = messages.heartbeat(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID)
 
     # -- receiving ---------------------------------------------------------------------
 
     def _poll(self, timeout_s: float) -> None:
         now = time.monotonic()
         if now >= self._next_heartbeat:
-            self._next_heartbeat = now + 1.0 / max(1.0, self.factor)
+            self._next_heartbeat = now + HEARTBEAT_PERIOD_S / max(1.0, self.factor)
             self.link.send(self._gcs_heartbeat)
         for message, source in self.link.receive(timeout_s):
             msgid = message.get_msgId()
@@ -158,14 +158,15 @@ class ArduSubStation:
 
     # -- setup -------------------------------------------------------------------------
 
-    def _command(self, command: int, *params: float) -> int:
-        """COMMAND_LONG until its ACK (COMMAND_TRIES, COMMAND_WAIT_S each); the result, or -1 unanswered."""
+    def _command(self, command: int, *params: float, tries: int = COMMAND_TRIES, wait_s: float = COMMAND_WAIT_S,
+                 stoppable: bool = True) -> int:
+        """COMMAND_LONG until its ACK (`tries`, `wait_s` each); the result, or -1 unanswered."""
         values = list(params) + [0.0] * (7 - len(params))
-        for attempt in range(COMMAND_TRIES):
+        for attempt in range(tries):
             self._acks.clear()
             self.link.send(mavlink2.MAVLink_command_long_message(self.vehicle_id, c.AUTOPILOT_COMPONENT, command,
                                                                  attempt, *values))
-            if self._wait(lambda: any(a[0] == command for a in self._acks), COMMAND_WAIT_S):
+            if self._wait(lambda: any(a[0] == command for a in self._acks), wait_s, stoppable):
                 return next(a[1] for a in self._acks if a[0] == command)
         return -1
 
@@ -395,14 +396,8 @@ class ArduSubStation:
                 self._override(PassthroughMapper.release())
                 sent["release"] += 1
                 self._poll(pause)
-        self._acks.clear()
-        self.link.send(mavlink2.MAVLink_command_long_message(self.vehicle_id, c.AUTOPILOT_COMPONENT,
-                                                             mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0,
-                                                             0, 0, 0, 0, 0, 0))
-        self._wait(lambda: any(a[0] == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM for a in self._acks), 0.5,
-                   stoppable=False)
-        ack = next((a[1] for a in self._acks if a[0] == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM), None)
-        sent["disarm"] = _result_name(ack) if ack is not None else "sent, no ACK"
+        result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, tries=1, wait_s=0.5, stoppable=False)
+        sent["disarm"] = _result_name(result) if result != -1 else "sent, no ACK"
         return sent
 
     # -- the report --------------------------------------------------------------------

@@ -39,6 +39,7 @@ from ..signing import STDIN, load_key
 from ..tlog import TlogWriter
 from ..transport import open_transport
 from ..vehicle_link import LinkError
+from . import constants as c
 from .autopilot import EmulatedArduSub, VehicleState, velocity_ned
 from .params import load_parameters
 from .table import require_ardusub_table
@@ -97,8 +98,8 @@ class ArduSubMode:
         key = load_key(link_options.signing_key_file) if link_options.signing_key_file else None
         tlog = TlogWriter(link_options.tlog) if link_options.tlog else None
         # ArduSub listens to everyone (peers None); what it accepts from whom is its own rule.
-        self._link = Link(open_transport(link_options.url), params.integer("SYSID_THISMAV"), 1, None,
-                          signing_key=key, link_id=link_options.link_id, tlog=tlog)
+        self._link = Link(open_transport(link_options.url), params.integer("SYSID_THISMAV"), c.AUTOPILOT_COMPONENT,
+                          None, signing_key=key, link_id=link_options.link_id, tlog=tlog)
         self._clock = VehicleClock(self.factor)
         self.autopilot = EmulatedArduSub(self._link, params, settings, self._motors,
                                          options.origin or DEFAULT_ORIGIN, self.log)
