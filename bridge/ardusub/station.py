@@ -27,7 +27,8 @@ signal; a state older than --ardusub-stale-ms, a vehicle that disarms or leaves 
 changed pilot gain ends it with an error. However it ends (the watchdog, in `finally`):
 neutral input (MANUAL_CONTROL centred; passthrough 1500 on channels 9..16, then 65534,
 which releases them), each sent for 100 ms of vehicle time so that ArduSub's 50 Hz RC read
-takes the neutral before the release, then a disarm.
+takes the neutral before the release, then a disarm. `ArduSubProfile` runs the station in the
+controller process (`controller_process.run_controller`).
 """
 
 from __future__ import annotations
@@ -40,12 +41,20 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from ...errors import AutopilotError, StationStopped
+from ...experiment import Experiment
 from ...vehicle.params import VehicleParams
-from ..link import Link
+from .. import messages
+from ..end_of_run import REASON as END_OF_RUN
+from ..end_of_run import EndOfRun
+from ..fastpath import c_string
+from ..link import HEARTBEAT_PERIOD_S, Link
+from ..options import LinkOptions, StationOptions
 from ..vehicle_link import LinkError
 from . import constants as c
 from .inputs import ManualControlMapper, PassthroughMapper
+from .params import param_id
 from .state import StateAssembler
+from .table import require_ardusub_table
 
 PARAM_TRIES, PARAM_WAIT_S = 3, 0.5
 COMMAND_TRIES, COMMAND_WAIT_S = 3, 1.0
@@ -78,7 +87,6 @@ class ArduSubStation:
         self.vehicle_id = vehicle_id
         self.period_us = period_us
         self.duration_s = duration_s
-        self.poweroffs_needed = 1 if signed else 2
         self.log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
         self.should_stop = should_stop
         self.passthrough = options.input == "rc_passthrough"
@@ -94,19 +102,18 @@ class ArduSubStation:
         self.t0_ms: int | None = None
         self._heartbeat = None           # the vehicle's newest HEARTBEAT
         self._acks: list = []
-        self._poweroffs = 0
+        self._end = EndOfRun(signed)
         self._armed_sent = False
         self._errors: list[tuple[float, float]] = []
         self._next_heartbeat = 0.0
-        self._gcs_heartbeat = mavlink2.MAVLink_heartbeat_message(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID,
-                                                                 0, 0, mavlink2.MAV_STATE_ACTIVE, 3)
+        self._gcs_heartbeat = messages.heartbeat(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID)
 
     # -- receiving ---------------------------------------------------------------------
 
     def _poll(self, timeout_s: float) -> None:
         now = time.monotonic()
         if now >= self._next_heartbeat:
-            self._next_heartbeat = now + 1.0 / max(1.0, self.factor)
+            self._next_heartbeat = now + HEARTBEAT_PERIOD_S / max(1.0, self.factor)
             self.link.send(self._gcs_heartbeat)
         for message, source in self.link.receive(timeout_s):
             msgid = message.get_msgId()
@@ -114,22 +121,18 @@ class ArduSubStation:
                 self.stats.vehicle_heartbeats += 1
                 self.link.follow(source)
                 self._heartbeat = message
-                if message.system_status == mavlink2.MAV_STATE_POWEROFF:
-                    self._poweroffs += 1
+                self._end.hear(message)
             elif self.assembler.add(message):
                 self.stats.states += 1
             elif msgid == mavlink2.MAVLINK_MSG_ID_COMMAND_ACK:
                 self._acks.append((message.command, message.result, self.assembler.newest_ms))
             elif msgid == mavlink2.MAVLINK_MSG_ID_PARAM_VALUE:
-                name = message.param_id if isinstance(message.param_id, str) else message.param_id.decode()
-                self.params[name.split("\x00", 1)[0]] = float(message.param_value)
+                self.params[c_string(message.param_id)] = float(message.param_value)
             elif msgid == mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
-                name = message.name if isinstance(message.name, str) else message.name.decode()
-                if name.split("\x00", 1)[0] == "PilotGain":
+                if c_string(message.name) == "PilotGain":
                     self.pilot_gain = float(message.value)
             elif msgid == mavlink2.MAVLINK_MSG_ID_STATUSTEXT:
-                text = message.text if isinstance(message.text, str) else message.text.decode("utf-8", "replace")
-                text = text.split("\x00", 1)[0]
+                text = c_string(message.text)
                 self.texts.append(text)
                 self.stats.statustexts += 1
                 self.log(f"vehicle: {text}")
@@ -151,21 +154,22 @@ class ArduSubStation:
 
     # -- setup -------------------------------------------------------------------------
 
-    def _command(self, command: int, *params: float) -> int:
-        """COMMAND_LONG until its ACK (COMMAND_TRIES, COMMAND_WAIT_S each); the result, or -1 unanswered."""
+    def _command(self, command: int, *params: float, tries: int = COMMAND_TRIES, wait_s: float = COMMAND_WAIT_S,
+                 stoppable: bool = True) -> int:
+        """COMMAND_LONG until its ACK (`tries`, `wait_s` each); the result, or -1 unanswered."""
         values = list(params) + [0.0] * (7 - len(params))
-        for attempt in range(COMMAND_TRIES):
+        for attempt in range(tries):
             self._acks.clear()
             self.link.send(mavlink2.MAVLink_command_long_message(self.vehicle_id, c.AUTOPILOT_COMPONENT, command,
                                                                  attempt, *values))
-            if self._wait(lambda: any(a[0] == command for a in self._acks), COMMAND_WAIT_S):
+            if self._wait(lambda: any(a[0] == command for a in self._acks), wait_s, stoppable):
                 return next(a[1] for a in self._acks if a[0] == command)
         return -1
 
     def _read_param(self, name: str) -> float | None:
         for _ in range(PARAM_TRIES):
             self.link.send(mavlink2.MAVLink_param_request_read_message(self.vehicle_id, c.AUTOPILOT_COMPONENT,
-                                                                       name.encode(), -1))
+                                                                       param_id(name), -1))
             if self._wait(lambda: name in self.params, PARAM_WAIT_S):
                 return self.params[name]
         return None
@@ -206,7 +210,7 @@ class ArduSubStation:
             raise AutopilotError(f"the vehicle takes MANUAL_CONTROL and RC overrides only from its GCS, {name} = "
                                  f"{int(gcs)}; this station is system {own}: run with --ids {int(gcs)},190 "
                                  f"or PARAM_SET {name} {own}")
-        motors = self.vehicle.ardusub
+        motors = require_ardusub_table(self.vehicle)
         frame = int(self._need_param("FRAME_CONFIG"))
         if frame != motors.frame_config:
             raise AutopilotError(f"the vehicle's FRAME_CONFIG is {frame}, the vehicle file's {motors.frame_config}: "
@@ -309,8 +313,8 @@ class ArduSubStation:
         while not self.should_stop():
             self._poll(0.005)
             now = time.monotonic()
-            if self._poweroffs >= self.poweroffs_needed:
-                self.reason = "the vehicle ended the run"
+            if self._end.over:
+                self.reason = END_OF_RUN
                 return self.reason
             hb = self._heartbeat
             armed = bool(hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -388,14 +392,8 @@ class ArduSubStation:
                 self._override(PassthroughMapper.release())
                 sent["release"] += 1
                 self._poll(pause)
-        self._acks.clear()
-        self.link.send(mavlink2.MAVLink_command_long_message(self.vehicle_id, c.AUTOPILOT_COMPONENT,
-                                                             mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0,
-                                                             0, 0, 0, 0, 0, 0))
-        self._wait(lambda: any(a[0] == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM for a in self._acks), 0.5,
-                   stoppable=False)
-        ack = next((a[1] for a in self._acks if a[0] == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM), None)
-        sent["disarm"] = _result_name(ack) if ack is not None else "sent, no ACK"
+        result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, tries=1, wait_s=0.5, stoppable=False)
+        sent["disarm"] = _result_name(result) if result != -1 else "sent, no ACK"
         return sent
 
     # -- the report --------------------------------------------------------------------
@@ -421,6 +419,50 @@ class ArduSubStation:
             if theta_hat is not None:
                 report["theta_hat_final"] = [float(x) for x in theta_hat]
         return report
+
+
+class ArduSubProfile:
+    """The station as the controller process's profile (`controller_process.run_controller`):
+    setup, arming and driving; however they end, the watchdog runs before the report is made,
+    and an error is noted as the reason before it is raised again."""
+
+    heartbeat = None  # the station sends its own, at the vehicle's pace
+
+    def __init__(self, options: StationOptions):
+        self.options = options
+        self.station: ArduSubStation | None = None
+
+    def check(self, experiment: Experiment) -> None:
+        require_ardusub_table(experiment.vehicle())
+
+    def start(self, experiment: Experiment, link_options: LinkOptions, link: Link, controller, period_us: int,
+              should_stop) -> None:
+        self.station = ArduSubStation(link, controller, experiment.vehicle(), self.options,
+                                      link_options.peer_system_id, period_us, experiment.duration_s,
+                                      signed=link.signed, should_stop=should_stop)
+
+    def serve(self) -> None:
+        station = self.station
+        try:
+            station.setup()
+            station.arm()
+            station.drive()
+        except StationStopped:
+            pass  # a signal: the skeleton makes it the reason
+        except BaseException as exc:
+            station.reason = str(exc) or type(exc).__name__
+            raise
+
+    def stopped(self, why: str) -> None:
+        self.station.reason = why
+
+    def finish(self) -> dict:
+        station = self.station
+        try:
+            watchdog = station.safe_stop()
+        except OSError as exc:  # the link itself failed: nothing more can be sent
+            watchdog = {"error": str(exc)}
+        return station.report() | {"watchdog": watchdog}
 
 
 def _result_name(result: int) -> str:

@@ -23,7 +23,6 @@ import time
 from typing import Any
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink2
 
 from ...controller.offline_design import Design
 from ...cosim.execution import Outcome
@@ -31,7 +30,8 @@ from ...cosim.timebase import Timebase
 from ...errors import ConfigError
 from ...experiment import Experiment
 from ...run_setup import initial_state
-from ...vehicle.params import ArduSubMotors
+from ...vehicle.params import VehicleParams
+from ..end_of_run import send_end_of_run
 from ..link import Link
 from ..messages import DEFAULT_ORIGIN
 from ..options import LinkOptions, VehicleOptions, write_port_file
@@ -39,12 +39,13 @@ from ..signing import STDIN, load_key
 from ..tlog import TlogWriter
 from ..transport import open_transport
 from ..vehicle_link import LinkError
+from . import constants as c
 from .autopilot import EmulatedArduSub, VehicleState, velocity_ned
 from .params import load_parameters
+from .table import require_ardusub_table
 
 PROFILE = "ardusub"
 PRE_RUN_PERIOD_S = 0.01
-POWEROFF_HEARTBEATS = 3
 
 
 class VehicleClock:
@@ -73,11 +74,9 @@ class ArduSubMode:
 
     name = PROFILE
 
-    def __init__(self, link_options: LinkOptions, options: VehicleOptions, motors: ArduSubMotors | None, log=None):
-        """motors: the experiment vehicle's [ardusub] table (None: a vehicle ArduSub cannot drive)."""
-        if motors is None:
-            raise ConfigError("the vehicle file has no [ardusub] table: which thruster each of ArduSub's motors "
-                              "drives is not known (docs/ardusub.md says how to write one)")
+    def __init__(self, link_options: LinkOptions, options: VehicleOptions, vehicle: VehicleParams, log=None):
+        """vehicle: the experiment's; ArduSub drives it through its [ardusub] table."""
+        motors = require_ardusub_table(vehicle)
         if options.gcs:
             raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground "
                               "stations on its own link (route it to them, e.g. with MAVProxy)")
@@ -99,8 +98,8 @@ class ArduSubMode:
         key = load_key(link_options.signing_key_file) if link_options.signing_key_file else None
         tlog = TlogWriter(link_options.tlog) if link_options.tlog else None
         # ArduSub listens to everyone (peers None); what it accepts from whom is its own rule.
-        self._link = Link(open_transport(link_options.url), params.integer("SYSID_THISMAV"), 1, None,
-                          signing_key=key, link_id=link_options.link_id, tlog=tlog)
+        self._link = Link(open_transport(link_options.url), params.integer("SYSID_THISMAV"), c.AUTOPILOT_COMPONENT,
+                          None, signing_key=key, link_id=link_options.link_id, tlog=tlog)
         self._clock = VehicleClock(self.factor)
         self.autopilot = EmulatedArduSub(self._link, params, settings, self._motors,
                                          options.origin or DEFAULT_ORIGIN, self.log)
@@ -146,8 +145,7 @@ class ArduSubMode:
         summary: dict[str, Any] = {}
         if autopilot is None:
             return summary
-        for _ in range(POWEROFF_HEARTBEATS):  # the emulation's own word that the run is over
-            self._link.send(autopilot.heartbeat(system_status=mavlink2.MAV_STATE_POWEROFF))
+        send_end_of_run(self._link, autopilot.heartbeat)  # the emulation's own word that the run is over
         offset = self._clock.offset_ms
         events = [dict(event, t_s=round((event.pop("ms") - offset) / 1000.0, 3)) for event in autopilot.events]
         counters = autopilot.report()
