@@ -77,6 +77,11 @@ def broken(plant_fmus, tmp_path_factory) -> dict[str, tuple[Path, Path | None, s
             rezip(ours, out / "fmi1.fmu", lambda n, d: d.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"')
                   if n == "modelDescription.xml" else d), None,
             "fmi1.fmu is an FMI 1.0 FMU; sqs-cosim runs FMI 2.0 and 3.0 FMUs"),
+        "no fmiVersion": (
+            rezip(ours, out / "no_version.fmu", lambda n, d: d.replace(b'fmiVersion="2.0"', b"")
+                  if n == "modelDescription.xml" else d), None,
+            "no_version.fmu: its modelDescription.xml has no fmiVersion attribute; an FMI 2.0 or 3.0 FMU "
+            "declares it on <fmiModelDescription>"),
         "model exchange only, wrapper unavailable": (
             rezip(ours, out / "me_events.fmu", model_exchange_with_events), None,
             "me_events.fmu is a model-exchange-only FMU with 1 event indicator(s)"),
@@ -94,7 +99,7 @@ def broken(plant_fmus, tmp_path_factory) -> dict[str, tuple[Path, Path | None, s
 
 
 CASES = ["missing file", "not a zip", "no modelDescription.xml", "no binary for this platform",
-         "a missing FMI symbol", "FMI 1.0", "model exchange only, wrapper unavailable",
+         "a missing FMI symbol", "FMI 1.0", "no fmiVersion", "model exchange only, wrapper unavailable",
          "a mapping naming an absent variable", "a mapping using a parameter as an input", "a unit mismatch"]
 
 
@@ -117,7 +122,7 @@ def test_fmu_check_lists_the_problem_and_fails(broken, case, capsys):
     fmu, mapping, message = broken[case]
     code = main(["fmu", "check", str(fmu)] + (["--mapping", str(mapping)] if mapping else []))
     captured = capsys.readouterr()
-    if case == "FMI 1.0":  # not an FMU it can look into: the one-line error
+    if case in ("FMI 1.0", "no fmiVersion"):  # not an FMU it can look into: the one-line error
         assert code == 2 and message in captured.err
         return
     assert code == 1

@@ -36,7 +36,7 @@ def check_archive(path: Path) -> str | None:
     with open_archive(path, path.name, ArchiveLimits.from_environment(), DESCRIPTION) as archive:
         if DESCRIPTION not in archive.namelist():
             raise FmuError(f"{path} is not an FMU (no modelDescription.xml at its top level)")
-        return _fmi_version(read_member(archive, DESCRIPTION, path.name))
+        return _fmi_version(read_member(archive, DESCRIPTION, path.name), path.name)
 
 
 def read_description(path: str | Path):
@@ -84,14 +84,19 @@ def validation_findings(path: str | Path) -> tuple[list[str], list[str]]:
     return errors, warnings
 
 
-def _fmi_version(xml: bytes) -> str | None:
-    """The fmiVersion attribute, read before fmpy parses the file by that version's schema."""
+def _fmi_version(xml: bytes, name: str) -> str | None:
+    """The fmiVersion attribute, read before fmpy parses the file by that version's schema
+    (None: the XML does not parse, which fmpy's reader then explains); FmuError without one."""
     import xml.etree.ElementTree as ElementTree
 
     try:
-        return ElementTree.fromstring(xml).get("fmiVersion")
+        version = ElementTree.fromstring(xml).get("fmiVersion")
     except ElementTree.ParseError:
-        return None  # fmpy's reader says what is wrong with it
+        return None
+    if not version:
+        raise FmuError(f"{name}: its modelDescription.xml has no fmiVersion attribute; an FMI 2.0 or 3.0 FMU "
+                       "declares it on <fmiModelDescription>")
+    return version
 
 
 def interface_of(md) -> str:

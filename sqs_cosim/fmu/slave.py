@@ -31,8 +31,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
 from ..errors import FmuError
-from .archive import DESCRIPTION
-from .unpack import ArchiveLimits, check_archive_file, extract_archive
+from .archive import check_archive
+from .unpack import ArchiveLimits, extract_archive
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _FIRST_FAILING_STATUS = 2  # Discard and worse stop the co-simulation
@@ -89,7 +89,7 @@ class FmuSlave:
         path = Path(fmu_path).resolve()  # fmpy changes directory while loading: absolute paths only
         limits = ArchiveLimits.from_environment()
         if path.is_file():  # else fmpy's reader says what is wrong
-            check_archive_file(path, path.name, DESCRIPTION, limits)  # before fmpy reads any of it
+            check_archive(path)  # its directory and fmiVersion, before fmpy reads any of it
         try:
             self.model_description = read_model_description(str(path))
         except Exception as exc:  # fmpy raises bare Exceptions for malformed FMUs
