@@ -111,6 +111,7 @@ import numpy as np
 from ..errors import ConfigError, NonFiniteError
 from ..trajectory import Trajectory
 from ..vehicle.kinematics import (
+    STATE_NAMES,
     euler_rate_matrix_inverse,
     jacobian,
     jacobian_derivative,
@@ -420,7 +421,6 @@ def count_at_bound(estimate: np.ndarray, lower: np.ndarray | None, upper: np.nda
     return int(np.count_nonzero(free & ((estimate <= lower) | (estimate >= upper))))
 
 
-STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 NON_FINITE_ESTIMATE = ("the adaptation update at t = {t_s:g} s would make an estimate non-finite; "
                        "refused, the estimates keep their last finite values")
 

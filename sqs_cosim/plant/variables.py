@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Literal
 
+from ..vehicle.kinematics import STATE_NAMES  # re-exported: the FMU's state outputs
 from ..vehicle.params import (
     ADDED_MASS_KEYS,
     LINEAR_DAMPING_KEYS,
@@ -22,7 +23,6 @@ Causality = Literal["parameter", "input", "output"]
 VarType = Literal["Real", "Integer", "Boolean"]
 
 DEFAULT_INTERNAL_STEP_S = 1e-3
-STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
 DOF_FORCE_ROWS = ("X", "Y", "Z", "K", "M", "N")
 
 

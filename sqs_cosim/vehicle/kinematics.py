@@ -11,6 +11,10 @@ import numpy as np
 
 from ..errors import SingularityError
 
+# The names of the 12 state components, eta then nu: the plant FMU's outputs and the
+# controller's error messages use these.
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+
 # |theta| within this of 90 degrees is treated as the Euler singularity (cos(theta) < ~1.7e-3).
 PITCH_SINGULARITY_MARGIN_RAD = math.radians(0.1)
 
