@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .controller.adaptive_controller import SqsAdaptiveController, controller_from_config, nominal_params
+from .controller.adaptive_controller import SqsAdaptiveController, nominal_params
 from .controller.offline_design import Design, design_controller
 from .cosim.fmu_plant import FmuPlant
 from .cosim.mapped_plant import MappedPlant, mapping_problem
@@ -147,5 +147,5 @@ def check_design(experiment: Experiment, design: Design) -> None:
 def make_controller(experiment: Experiment, design: Design) -> SqsAdaptiveController:
     check_design(experiment, design)
     config = experiment.controller
-    return controller_from_config(config, design, nominal_params(config, experiment.vehicle()),
-                                  experiment.trajectory())
+    return SqsAdaptiveController(design, nominal_params(config, experiment.vehicle()), config,
+                                 experiment.trajectory())

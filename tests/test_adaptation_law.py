@@ -11,13 +11,12 @@ import math
 import numpy as np
 import pytest
 
+from paper_law import paper_settings
 from sqs_cosim.controller.adaptive_controller import (
     EXCITED_RMS_M_S2, SqsAdaptiveController, nominal_params,
 )
 from sqs_cosim.controller.config import ControllerConfig, controller_config_from_dict, nominal_vehicle_path
-from sqs_cosim.controller.law import (
-    LawSettings, LawState, adaptation_increment, law_step, leak,
-)
+from sqs_cosim.controller.law import LawState, adaptation_increment, law_step, leak
 from sqs_cosim.controller.model import NominalModel
 from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.controller.regressor import (
@@ -58,7 +57,7 @@ def test_normalized_increment_caps_the_adaptation_loop_whatever_the_gain(helix, 
     bound), and it is Euler's where alpha Y Gamma Y^T << I."""
     Y = transient_regressor(helix, nominal)
     s = np.array([0.3, -0.2, 0.25, 0.1, -0.15, 0.2])
-    settings = LawSettings(gamma=design.gamma, adaptation_gain=2e3, dt_s=DT_S, update="normalized")
+    settings = paper_settings(design, nominal, adaptation_gain=2e3, dt_s=DT_S, adaptation_update="normalized")
     alpha = settings.normalization
     assert alpha == pytest.approx((4.0 / design.gamma) ** 2)
     cap = DT_S / alpha  # the per-step gain from s to the change of tau_Theta, at most
@@ -86,7 +85,7 @@ def test_normalized_increment_caps_the_adaptation_loop_whatever_the_gain(helix, 
 def test_euler_update_is_the_papers(helix, nominal, design):
     """adaptation_update = "euler" without e-modification, box or disturbance: Eq. 42 by Euler."""
     model = NominalModel.from_params(nominal)
-    settings = LawSettings(gamma=design.gamma, adaptation_gain=2e3, dt_s=DT_S, update="euler")
+    settings = paper_settings(design, nominal, adaptation_gain=2e3, dt_s=DT_S, adaptation_update="euler")
     assert settings.normalization == 0.0
     eta, nu = on_reference(helix, 7.0)
     eta = eta + 0.02
@@ -95,7 +94,7 @@ def test_euler_update_is_the_papers(helix, nominal, design):
     np.testing.assert_allclose(new.theta_hat, DT_S * 2e3 * (terms.Y.T @ s), rtol=1e-12)
     np.testing.assert_array_equal(new.disturbance_hat, np.zeros(6))
     with pytest.raises(ConfigError, match="adaptation_update"):
-        LawSettings(gamma=1.0, adaptation_gain=0.0, dt_s=DT_S, update="implicit")
+        ControllerConfig(adaptation_update="implicit")
 
 
 # --- e-modification --------------------------------------------------------------------------
@@ -153,9 +152,10 @@ def test_restoring_estimate_equal_to_the_buoyancy_error_cancels_it(vehicle, heli
     true = dataclasses.replace(vehicle, r_b_m=r_b, buoyancy_n=1.05 * vehicle.buoyancy_n)
     design = design_controller(helix, nominal, 15.0, 5.0)
     model = NominalModel.from_params(nominal)
-    on = LawSettings(gamma=design.gamma, adaptation_gain=0.0, dt_s=DT_S, restoring_gain=0.0,
-                     buoyancy_centre_m=nominal.r_b_m, restoring_scale=nominal.buoyancy_n)
-    off = LawSettings(gamma=design.gamma, adaptation_gain=0.0, dt_s=DT_S)
+    on = paper_settings(design, nominal, adaptation_gain=0.0, dt_s=DT_S, restoring_adaptation=True,
+                        restoring_gain=0.0)
+    np.testing.assert_array_equal(on.buoyancy_centre_m, r_b)
+    off = paper_settings(design, nominal, adaptation_gain=0.0, dt_s=DT_S)
     t = design.t_nominal_s[2]
     eta, nu = on_reference(helix, t)
     delta_b = restoring_error(true, nominal)
@@ -186,7 +186,8 @@ def test_restoring_estimate_joins_the_update_box_and_leakage(helix, nominal, des
     assert restoring_box(nominal, 50.0) == (-b0, 49.0 * b0)
     with pytest.raises(ValueError):
         restoring_box(nominal, 0.5)
-    ctrl = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=np.linspace(1e3, 3e3, 18))
+    ctrl = SqsAdaptiveController(design, nominal,
+                                 ControllerConfig(layout="six", adaptation_gain=np.linspace(1e3, 3e3, 18)))
     settings = ctrl.settings
     assert settings.restoring_gain == pytest.approx(2e3) and settings.restoring_scale == b0
     np.testing.assert_array_equal(settings.buoyancy_centre_m, nominal.r_b_m)
@@ -212,10 +213,11 @@ def test_restoring_estimate_joins_the_update_box_and_leakage(helix, nominal, des
     weight = plain.restoring_gain * 1e3 * float(np.linalg.norm(s)) / b0**2
     assert leaked == pytest.approx(new.restoring_hat / (1.0 + DT_S * weight), rel=1e-12)
     # Gamma = 0 is the fixed-gain law: no estimate moves, delta_B_hat included.
-    fixed = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=0.0)
+    fixed = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=0.0))
     fixed.step(t, eta, nu)
     assert fixed.restoring_hat == 0.0 and fixed.settings.restoring_gain == 0.0
-    off = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3, restoring_adaptation=False)
+    off = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=2e3,
+                                                                  restoring_adaptation=False))
     off.step(t, eta, nu)
     assert off.restoring_hat is None and off.settings.estimate_gain().shape == (18,)
     assert off.adaptation_summary()["adaptation"]["restoring_hat_final"] is None
@@ -227,8 +229,9 @@ def test_disturbance_estimate_equal_to_the_disturbance_cancels_it(vehicle, helix
     """Sign check of Phi_d: d_hat = the true [f_NED; m_body] (with the true Theta) makes the
     true vehicle, pushed by that disturbance, follow the reference acceleration."""
     model = NominalModel.from_params(nominal)
-    settings = LawSettings(gamma=design.gamma, adaptation_gain=0.0, dt_s=DT_S,
-                           disturbance_gain=np.zeros(6))
+    settings = paper_settings(design, nominal, adaptation_gain=0.0, dt_s=DT_S, disturbance_adaptation=True,
+                              disturbance_gain=0.0)
+    np.testing.assert_array_equal(settings.disturbance_gain, np.zeros(6))
     f_ned, m_body = np.array([4.0, -2.5, -5.7]), np.array([0.3, -0.2, 0.1])
     theta = theta_error(vehicle, nominal)
     t = design.t_nominal_s[2]
@@ -296,7 +299,7 @@ def refused_in_one_line(tmp_path, capsys, experiment_text: str) -> str:
     return err
 
 
-def test_a_bad_restoring_setting_is_refused_in_one_line(tmp_path, capsys, design, nominal):
+def test_a_bad_restoring_setting_is_refused_in_one_line(tmp_path, capsys):
     """restoring_adaptation = "yes" in an experiment file: one line naming the key, exit 2,
     no results folder; a negative restoring gain or a malformed Gamma (whose mean would be
     the restoring gain) is a ConfigError naming what is wrong."""
@@ -307,10 +310,10 @@ def test_a_bad_restoring_setting_is_refused_in_one_line(tmp_path, capsys, design
     err = refused_in_one_line(tmp_path, capsys, shipped.replace("restoring_adaptation = true",
                                                                 'restoring_adaptation = "yes"'))
     assert err.endswith("[controller]: 'restoring_adaptation' must be true or false, got 'yes'"), err
-    with pytest.raises(ConfigError, match=r"^controller: the restoring gain must be a number >= 0, got -1\.0$"):
-        SqsAdaptiveController(design, nominal, restoring_gain=-1.0)
+    with pytest.raises(ConfigError, match=r"^controller: 'restoring_gain' must be >= 0, got -1\.0$"):
+        ControllerConfig(restoring_gain=-1.0)
     with pytest.raises(ConfigError, match=r"^controller: 'adaptation_gain' must be a scalar or 18 values$"):
-        SqsAdaptiveController(design, nominal, adaptation_gain=[1.0, 2.0, 3.0])
+        ControllerConfig(adaptation_gain=[1.0, 2.0, 3.0])
 
 
 def test_restoring_gain_key_sets_gamma_b_and_its_absence_is_the_mean_of_gamma(tmp_path, capsys):
@@ -373,9 +376,9 @@ def test_adaptation_summary_counts_bounds_drift_and_excitation(helix, nominal, d
     """Near the helix: the record counts every step, finds a constant estimate to have no
     drift, the helix to excite some directions of Theta but not all 18 (its body velocity is
     nearly constant), and steps with an estimate on a face of a tight box."""
-    frozen = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=0.0)
-    boxed = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e4,
-                                  theta_bound_factor=1.0, e_modification=0.0)
+    frozen = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=0.0))
+    boxed = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=1e4,
+                                                                    theta_bound_factor=1.0, e_modification=0.0))
     n = 1500  # 15 s: one complete excitation window of 10 s
     for k in range(n):
         t = k * DT_S
@@ -463,7 +466,7 @@ def test_the_regressor_on_the_reference_sees_the_reference_alone():
     nominal = load_vehicle().scaled(0.5, 0.5)
     design = design_controller(helix, nominal, 20.0, 5.0)
     model = NominalModel.from_params(nominal)
-    on_ref = LawSettings(gamma=design.gamma, adaptation_gain=2e3, dt_s=0.01, regressor_state="reference")
+    on_ref = paper_settings(design, nominal, adaptation_gain=2e3, dt_s=0.01, regressor_state="reference")
     on_measured = dataclasses.replace(on_ref, regressor_state="measured")
     t = 7.0
     eta_r, eta_dot_r, _ = helix.evaluate(t)

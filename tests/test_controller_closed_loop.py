@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from sqs_cosim.controller.adaptive_controller import SqsAdaptiveController
+from sqs_cosim.controller.config import ControllerConfig
 from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.trajectory import Helix
 from sqs_cosim.vehicle.dynamics import mass_matrix, state_derivative
@@ -153,8 +154,8 @@ def simulate(factor, adaptation_gain, duration_s, initial_error=None, plant=None
     true = load_vehicle() if plant is None else plant
     helix = Helix(**HELIX)
     design = design_controller(helix, nominal, duration_s, SPACING_S)
-    ctrl = SqsAdaptiveController(design, nominal, layout=LAYOUT, adaptation_gain=adaptation_gain,
-                                 dt_s=CONTROL_DT_S, **controller_kw)
+    config = ControllerConfig(layout=LAYOUT, adaptation_gain=adaptation_gain, dt_s=CONTROL_DT_S, **controller_kw)
+    ctrl = SqsAdaptiveController(design, nominal, config)
     _, rk4 = _fast_plant(true)
     T = configuration_matrix(true, LAYOUT)
     mask = installed_mask(true, LAYOUT)
@@ -268,14 +269,14 @@ def test_without_projection_the_papers_euler_step_needs_the_saturation_freeze():
     loop is unstable at 10 ms once the transient's regressor is large, not the saturation;
     the normalized update converges without either guard, next test.)"""
     e0 = np.linalg.norm(INITIAL_ERROR[:3])
-    frozen = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR, theta_bound_factor=None,
+    frozen = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR, theta_bound_factor=math.inf,
                       **PAPERS_UPDATE)
     final = frozen.pos_norm_m()[-100:].max()
     print(f"\n50 %, Gamma=2e3, e0={e0:.3f} m, Euler, no projection, freeze on saturation: "
           f"final |e|={final * 1e3:.3f} mm, saturated steps={frozen.n_saturated_steps}")
     assert frozen.n_saturated_steps > 0
     assert final < 0.01 * e0
-    free = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR, theta_bound_factor=None,
+    free = simulate(0.5, 2e3, 30.0, initial_error=-INITIAL_ERROR, theta_bound_factor=math.inf,
                     freeze_adaptation_on_saturation=False, **PAPERS_UPDATE)
     assert free.pos_norm_m()[-100:].max() > 0.5 * e0
 
@@ -285,7 +286,7 @@ def test_normalized_update_needs_neither_projection_nor_freeze(sign):
     """The default (normalized) update, no projection, no freeze, both signs of the error
     that made the Euler step diverge: the loop converges."""
     e0 = np.linalg.norm(INITIAL_ERROR[:3])
-    run = simulate(0.5, 2e3, 30.0, initial_error=sign * INITIAL_ERROR, theta_bound_factor=None,
+    run = simulate(0.5, 2e3, 30.0, initial_error=sign * INITIAL_ERROR, theta_bound_factor=math.inf,
                    freeze_adaptation_on_saturation=False)
     final = run.pos_norm_m()[-100:].max()
     print(f"\n50 %, Gamma=2e3, error={sign:+g} E0, normalized, no projection, no freeze: "

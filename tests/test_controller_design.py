@@ -11,7 +11,6 @@ from sqs_cosim.controller import quadratic_stabilization
 from sqs_cosim.controller.config import (
     ControllerConfig,
     controller_config_from_dict,
-    load_controller_config,
 )
 from sqs_cosim.controller.offline_design import Design, design_controller, nominal_times
 from sqs_cosim.controller.linearize import linearize_analytic, linearize_numeric
@@ -320,21 +319,29 @@ def test_config_errors_name_the_key(table, message):
         controller_config_from_dict(table, origin="exp.toml [controller]")
 
 
+def read_controller_table(path):
+    """The [controller] table of a TOML file, as an experiment file's is read."""
+    import tomllib
+
+    return controller_config_from_dict(tomllib.loads(path.read_text())["controller"],
+                                       origin=f"{path} [controller]")
+
+
 def test_config_from_toml(tmp_path):
     path = tmp_path / "exp.toml"
     path.write_text(
         "[controller]\nadaptation_gain = 5000.0\nspacing_s = 2.5\nlayout = \"six\"\n"
         "R = [[1,0,0,0,0,0],[0,1,0,0,0,0],[0,0,1,0,0,0],[0,0,0,1,0,0],[0,0,0,0,1,0],[0,0,0,0,0,2]]\n"
     )
-    c = load_controller_config(path)
+    c = read_controller_table(path)
     assert c.adaptation_gain == 5000.0 and c.spacing_s == 2.5 and c.layout == "six"
     assert c.choices().R[5, 5] == 2.0
     path.write_text("[controller]\ntheta_bound_factor = inf\nfreeze_adaptation_on_saturation = false\n")
-    c = load_controller_config(path)
+    c = read_controller_table(path)
     assert c.theta_bound_factor == float("inf") and c.freeze_adaptation_on_saturation is False
     path.write_text("[controller]\ntheta_bound_factor = 0.5\n")
     with pytest.raises(ConfigError, match=r"exp.toml \[controller\].*'theta_bound_factor'"):
-        load_controller_config(path)
+        read_controller_table(path)
     path.write_text("[controller]\nR = 0.0\n")
     with pytest.raises(ConfigError, match=r"exp.toml \[controller\].*'R'"):
-        load_controller_config(path)
+        read_controller_table(path)

@@ -8,15 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from paper_law import paper_settings
+from sqs_cosim.controller.adaptive_controller import SqsAdaptiveController
 from sqs_cosim.controller.config import ControllerConfig
-from sqs_cosim.controller.adaptive_controller import (
-    SqsAdaptiveController,
-    build_controller,
-    controller_from_config,
-)
-from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.controller.law import (
-    LawSettings,
     LawState,
     actuate,
     adaptation_update,
@@ -25,6 +20,7 @@ from sqs_cosim.controller.law import (
     project_theta,
     tracking_errors,
 )
+from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.controller.model import NominalModel, unforced_acceleration
 from sqs_cosim.controller.regressor import regressor, theta_box, theta_error
 from sqs_cosim.errors import ConfigError, SingularityError
@@ -80,7 +76,7 @@ def test_feedforward_is_zero_at_nominal_points_and_second_order_between(helix, n
 
 def test_on_reference_the_law_is_the_nominal_input(helix, nominal, design):
     model = NominalModel.from_params(nominal)
-    settings = LawSettings(gamma=design.gamma, adaptation_gain=2e3, dt_s=DT_S)
+    settings = paper_settings(design, nominal, adaptation_gain=2e3, dt_s=DT_S)
     t = design.t_nominal_s[2]
     eta, nu = on_reference(helix, t)
     terms, state = law_step(t, eta, nu, LawState.initial(), design, model, helix, settings)
@@ -102,7 +98,7 @@ def test_adaptive_term_with_the_true_theta_cancels_the_model_error(vehicle, heli
     """Sign check of Eq. 44: Theta_hat = true - nominal makes the TRUE vehicle follow the
     reference acceleration; Theta_hat = 0 does not."""
     model = NominalModel.from_params(nominal)
-    settings = LawSettings(gamma=design.gamma, adaptation_gain=0.0, dt_s=DT_S)
+    settings = paper_settings(design, nominal, adaptation_gain=0.0, dt_s=DT_S)
     theta = theta_error(vehicle, nominal)
     for t in (design.t_nominal_s[1], design.t_nominal_s[1] + 2.3):
         eta, nu = on_reference(helix, t)
@@ -123,7 +119,7 @@ def test_adaptive_term_with_the_true_theta_cancels_the_model_error(vehicle, heli
 def test_adaptation_update_direction_and_purity(helix, nominal, design):
     model = NominalModel.from_params(nominal)
     gain = np.linspace(100.0, 1800.0, 18)
-    settings = LawSettings(gamma=design.gamma, adaptation_gain=gain, dt_s=DT_S)
+    settings = paper_settings(design, nominal, adaptation_gain=gain, dt_s=DT_S)
     t = 7.0
     eta, nu = on_reference(helix, t)
     eta = eta + np.array([0.02, -0.01, 0.03, 0.0, 0.0, 0.01])
@@ -147,8 +143,8 @@ def test_adaptation_update_direction_and_purity(helix, nominal, design):
 
 def test_measured_acceleration_option_uses_the_last_nu(helix, nominal, design):
     model = NominalModel.from_params(nominal)
-    settings = LawSettings(gamma=design.gamma, adaptation_gain=0.0, dt_s=DT_S,
-                           acceleration_source="measured")
+    settings = paper_settings(design, nominal, adaptation_gain=0.0, dt_s=DT_S,
+                              acceleration_source="measured")
     eta, nu = on_reference(helix, 3.0)
     theta_hat = np.ones(18)
     state = LawState(theta_hat=theta_hat, nu_prev=nu - 0.001)
@@ -157,9 +153,9 @@ def test_measured_acceleration_option_uses_the_last_nu(helix, nominal, design):
     np.testing.assert_allclose(terms.tau_theta, Y @ theta_hat, rtol=1e-9)
     np.testing.assert_array_equal(new.nu_prev, nu)
     with pytest.raises(ConfigError, match="acceleration_source"):
-        LawSettings(gamma=1.0, adaptation_gain=0.0, dt_s=DT_S, acceleration_source="imu")
+        ControllerConfig(acceleration_source="imu")
     with pytest.raises(ConfigError, match="adaptation_gain"):
-        LawSettings(gamma=1.0, adaptation_gain=-1.0, dt_s=DT_S)
+        ControllerConfig(adaptation_gain=-1.0)
 
 
 @pytest.mark.parametrize("layout", ["six", "heavy8"])
@@ -180,9 +176,9 @@ def test_actuation_delivers_the_wrench_unless_saturated(vehicle, nominal, layout
 
 
 def test_controller_is_deterministic_and_checks_its_inputs(vehicle, helix, nominal, design):
-    a = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3, dt_s=DT_S)
-    b = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3, dt_s=DT_S,
-                              trajectory=Helix(5.0, 0.05, 0.05))
+    config = ControllerConfig(layout="six", adaptation_gain=2e3, dt_s=DT_S)
+    a = SqsAdaptiveController(design, nominal, config)
+    b = SqsAdaptiveController(design, nominal, config, trajectory=Helix(5.0, 0.05, 0.05))
     rng = np.random.default_rng(2)
     for k in range(20):
         t = k * DT_S
@@ -197,16 +193,16 @@ def test_controller_is_deterministic_and_checks_its_inputs(vehicle, helix, nomin
     a.reset()
     np.testing.assert_array_equal(a.theta_hat, np.zeros(18))
     with pytest.raises(ConfigError, match="nominal model"):
-        SqsAdaptiveController(design, vehicle)
+        SqsAdaptiveController(design, vehicle, config)
     with pytest.raises(ConfigError, match="trajectory"):
-        SqsAdaptiveController(design, nominal, trajectory=Helix(4.0, 0.05, 0.05))
+        SqsAdaptiveController(design, nominal, config, trajectory=Helix(4.0, 0.05, 0.05))
     with pytest.raises(ConfigError, match="layout"):
-        SqsAdaptiveController(design, nominal, layout="quad")
+        SqsAdaptiveController(design, nominal, ControllerConfig(layout="quad"))
 
 
 def test_wrapped_and_unwrapped_heading_give_the_same_commands(helix, nominal, design):
-    a = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3)
-    b = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3)
+    a = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=2e3))
+    b = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=2e3))
     t = 52.0  # psi_r = pi/2 + 2.6 > pi
     eta, nu = on_reference(helix, t)
     eta = eta + np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.02])
@@ -219,9 +215,9 @@ def test_wrapped_and_unwrapped_heading_give_the_same_commands(helix, nominal, de
 def test_adaptation_freezes_while_saturated(helix, nominal, design):
     far = np.array([3.0, 3.0, 3.0, 0.0, 0.0, 0.0])
     eta, nu = on_reference(helix, 1.0)
-    frozen = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3)
-    free = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3,
-                                 freeze_adaptation_on_saturation=False)
+    frozen = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=2e3))
+    free = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=2e3,
+                                                                   freeze_adaptation_on_saturation=False))
     out = frozen.step(1.0, eta + far, nu)
     free.step(1.0, eta + far, nu)
     assert out.saturated
@@ -229,31 +225,34 @@ def test_adaptation_freezes_while_saturated(helix, nominal, design):
     assert np.abs(free.theta_hat).max() > 0.0
 
 
-def test_build_controller_from_config(vehicle, helix):
+def test_the_controller_takes_every_setting_from_its_config(vehicle, helix):
+    """The defaults of ControllerConfig are the controller's: Gamma, the box of c = 50, the
+    freeze, the normalized update with e-modification, no disturbance estimate."""
     config = ControllerConfig(adaptation_gain=5e3, layout="six", spacing_s=10.0)
-    ctrl = build_controller(config, vehicle, helix, duration_s=40.0)
-    assert ctrl.design.n_points == 5
-    assert ctrl.design.matches(vehicle.scaled(0.5, 0.5))
+    nominal = vehicle.scaled(0.5, 0.5)
+    design = design_controller(helix, nominal, 40.0, config.spacing_s, config.gamma_margin, config.choices())
+    ctrl = SqsAdaptiveController(design, nominal, config, helix)
+    assert ctrl.design.n_points == 5 and ctrl.config is config
     np.testing.assert_array_equal(ctrl.settings.adaptation_gain, np.full(18, 5e3))
     eta, nu = on_reference(helix, 0.0)
     out = ctrl.step(0.0, eta, nu)
     assert out.interval == 0 and not out.saturated
     lower, upper = ctrl.theta_box
-    nominal = vehicle.scaled(0.5, 0.5)
     p0 = np.concatenate([nominal.added_mass, nominal.linear_damping, nominal.quadratic_damping])
     np.testing.assert_array_equal(upper, -p0)  # theta_bound_factor 50: [49 p0, -p0]
     np.testing.assert_allclose(lower, 49.0 * p0, rtol=1e-15)
-    assert ctrl.freeze_adaptation_on_saturation
     assert ctrl.settings.update == "normalized" and ctrl.settings.e_modification == 1e-4
-    assert not ctrl.disturbance_adaptation and ctrl.disturbance_hat is None
-    other = build_controller(
-        ControllerConfig(layout="six", spacing_s=10.0, theta_bound_factor=float("inf"),
-                         freeze_adaptation_on_saturation=False), vehicle, helix, duration_s=40.0)
-    assert other.theta_box is None and not other.freeze_adaptation_on_saturation
-    again = controller_from_config(ControllerConfig(layout="six", theta_bound_factor=2.0),
-                                   ctrl.design, ctrl.nominal, helix)
+    assert ctrl.disturbance_hat is None and ctrl.settings.disturbance_gain is None
+    assert ctrl.beyond_paper == config.beyond_paper()
+    other = SqsAdaptiveController(
+        design, nominal, ControllerConfig(layout="six", theta_bound_factor=float("inf"),
+                                          freeze_adaptation_on_saturation=False), helix)
+    assert other.theta_box is None and "freeze on saturation" not in other.beyond_paper
+    again = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", theta_bound_factor=2.0), helix)
     np.testing.assert_array_equal(again.theta_box[0], p0)
-    assert again.settings.adaptation_gain[0] == 2000.0 and again.layout == "six"
+    assert again.settings.adaptation_gain[0] == 2000.0
+    with pytest.raises(TypeError, match="ControllerConfig"):
+        SqsAdaptiveController(design, nominal, "six")
 
 
 # --- parameter projection ------------------------------------------------------------------
@@ -300,9 +299,9 @@ def test_law_step_projects_the_update(helix, nominal, design):
     """A big error pushes Theta_hat out of the box: the law clips exactly those components."""
     model = NominalModel.from_params(nominal)
     lower, upper = theta_box(nominal, 3.0)
-    free = LawSettings(gamma=design.gamma, adaptation_gain=2e5, dt_s=DT_S)
-    boxed = LawSettings(gamma=design.gamma, adaptation_gain=2e5, dt_s=DT_S,
-                        theta_lower=lower, theta_upper=upper)
+    free = paper_settings(design, nominal, adaptation_gain=2e5, dt_s=DT_S)
+    boxed = paper_settings(design, nominal, adaptation_gain=2e5, dt_s=DT_S, theta_bound_factor=3.0)
+    np.testing.assert_array_equal(boxed.theta_lower, lower)
     t = 7.0
     eta, nu = on_reference(helix, t)
     eta = eta + np.array([0.3, -0.2, 0.3, 0.05, -0.05, 0.1])
@@ -314,20 +313,18 @@ def test_law_step_projects_the_update(helix, nominal, design):
     np.testing.assert_array_equal(projected.theta_hat,
                                   np.clip(unprojected.theta_hat, lower, upper))
     np.testing.assert_array_equal(projected.theta_hat[~out], unprojected.theta_hat[~out])
-    with pytest.raises(ConfigError, match="box"):
-        LawSettings(gamma=1.0, adaptation_gain=0.0, dt_s=DT_S, theta_lower=upper, theta_upper=lower)
-    with pytest.raises(ConfigError, match="both"):
-        LawSettings(gamma=1.0, adaptation_gain=0.0, dt_s=DT_S, theta_lower=lower)
 
 
 def test_controller_projection_options(helix, nominal, design):
     far = np.array([3.0, 3.0, 3.0, 0.3, 0.3, 0.3])
     eta, nu = on_reference(helix, 1.0)
     nu = nu + 0.5
-    boxed = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e6,
-                                  freeze_adaptation_on_saturation=False, theta_bound_factor=3.0)
-    free = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e6,
-                                 freeze_adaptation_on_saturation=False, theta_bound_factor=None)
+    def config(bound: float) -> ControllerConfig:
+        return ControllerConfig(layout="six", adaptation_gain=1e6, freeze_adaptation_on_saturation=False,
+                                theta_bound_factor=bound)
+
+    boxed = SqsAdaptiveController(design, nominal, config(3.0))
+    free = SqsAdaptiveController(design, nominal, config(math.inf))
     assert free.theta_box is None
     lower, upper = boxed.theta_box
     np.testing.assert_array_equal(lower, theta_box(nominal, 3.0)[0])
@@ -336,13 +333,10 @@ def test_controller_projection_options(helix, nominal, design):
         free.step(1.0, eta + far, nu)
     assert np.any(free.theta_hat < lower) or np.any(free.theta_hat > upper)
     assert np.all(lower <= boxed.theta_hat) and np.all(boxed.theta_hat <= upper)
-    same = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=1e6,
-                                 freeze_adaptation_on_saturation=False, theta_bound_factor=math.inf)
-    assert same.theta_box is None
     with pytest.raises(ConfigError, match="theta_bound_factor"):
-        SqsAdaptiveController(design, nominal, theta_bound_factor=0.5)
+        ControllerConfig(theta_bound_factor=0.5)
     with pytest.raises(ConfigError, match="theta_hat0"):
-        SqsAdaptiveController(design, nominal, theta_hat0=np.full(18, 100.0))
+        SqsAdaptiveController(design, nominal, ControllerConfig(), theta_hat0=np.full(18, 100.0))
 
 
 # --- the fast step ---------------------------------------------------------------------------
@@ -402,14 +396,13 @@ def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze,
     nominal = dataclasses.replace(nominal, r_b_m=np.array([0.01, -0.02, -0.03]))
     for trajectory in (Helix(5.0, 0.05, 0.05), Lawnmower(20.0, 5.0, 3, 0.5)):
         d = design_controller(trajectory, nominal, 60.0, SPACING_S)
-        fast, ref = (SqsAdaptiveController(d, nominal, layout=layout, adaptation_gain=gain,
-                                           trajectory=trajectory, acceleration_source=source,
-                                           regressor_state=regressor_state,
-                                           freeze_adaptation_on_saturation=freeze,
-                                           theta_bound_factor=bound, adaptation_update=update,
-                                           e_modification=e_mod, disturbance_adaptation=disturbance,
-                                           disturbance_gain=50.0, restoring_adaptation=restoring,
-                                           restoring_gain=3e4) for _ in range(2))
+        config = ControllerConfig(layout=layout, adaptation_gain=gain, acceleration_source=source,
+                                  regressor_state=regressor_state, freeze_adaptation_on_saturation=freeze,
+                                  theta_bound_factor=math.inf if bound is None else bound,
+                                  adaptation_update=update, e_modification=e_mod,
+                                  disturbance_adaptation=disturbance, disturbance_gain=50.0,
+                                  restoring_adaptation=restoring, restoring_gain=3e4)
+        fast, ref = (SqsAdaptiveController(d, nominal, config, trajectory) for _ in range(2))
         n_saturated = n_at_bound = 0
         for k in range(150):
             t = float(rng.uniform(-1.0, 65.0))
@@ -445,8 +438,8 @@ def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze,
 
 
 def test_fast_step_is_deterministic_and_accepts_lists(helix, nominal, design):
-    a = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3)
-    b = SqsAdaptiveController(design, nominal, layout="six", adaptation_gain=2e3)
+    a = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=2e3))
+    b = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six", adaptation_gain=2e3))
     eta, nu = on_reference(helix, 4.0)
     eta = eta + 0.02
     for k in range(5):

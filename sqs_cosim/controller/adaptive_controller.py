@@ -1,14 +1,12 @@
 """`SqsAdaptiveController`: the stateful object around the pure law (no I/O, deterministic).
 
-    ctrl = SqsAdaptiveController(design, nominal_params, layout="six",
-                                 adaptation_gain=2e3, dt_s=0.01)
+    ctrl = SqsAdaptiveController(design, nominal, ControllerConfig(layout="six"))
     out = ctrl.step(t_s, eta, nu)      # eta with psi wrapped or not; nu body velocities
     out.commands                        # 8 thruster commands in [-1, 1], 0 where uninstalled
 
-`build_controller(config, vehicle, trajectory, duration_s)` makes the nominal model from the
-true vehicle (or the config's `nominal_vehicle`) and the config's factors, runs the offline
-design and builds the controller; `ctrl.adaptation_summary()` gives summary.json's keys;
-`controller_from_config(config, design, nominal, trajectory)` builds it for a given design.
+Every setting comes from the one validated `ControllerConfig`; `nominal_params(config,
+vehicle)` makes the nominal model from the true vehicle (or the config's `nominal_vehicle`)
+and the config's factors; `ctrl.adaptation_summary()` gives summary.json's keys.
 """
 
 from __future__ import annotations
@@ -22,16 +20,16 @@ from ..errors import ConfigError
 from ..trajectory import Trajectory, trajectory_from_spec
 from ..vehicle.params import VehicleParams, load_vehicle
 from ..vehicle.thrusters import allocation_matrix, installed_mask
-from .config import ControllerConfig, beyond_paper, nominal_vehicle_path
-from .offline_design import Design, design_controller
-from .law import LawSettings, LawState, actuate, count_at_bound, law_step
+from .config import ControllerConfig, nominal_vehicle_path
+from .law import LawState, actuate, count_at_bound, law_settings, law_step
+from .offline_design import Design
 from .fast import (
     OUT_COMMANDS, OUT_DIST_USED, OUT_ETA_DOT_ERR, OUT_ETA_ERR, OUT_INTERVAL, OUT_N_AT_BOUND,
     OUT_N_SATURATED, OUT_TAU_BODY, OUT_TAU_BREVE, OUT_TAU_DIST, OUT_TAU_FB, OUT_TAU_FF,
     OUT_RESTORING_USED, OUT_TAU_R, OUT_TAU_THETA, OUT_THETA_USED, OUT_THRUST, OUT_V1, FastLaw,
 )
 from .model import NominalModel
-from .regressor import N_DISTURBANCE, N_THETA, disturbance_box, restoring_box, theta_box, theta_scale
+from .regressor import N_DISTURBANCE, N_THETA, theta_scale
 
 # Adaptation health (`SqsAdaptiveController.adaptation_summary`): the excitation Gram is taken
 # over windows of PE_WINDOW_S, Theta_hat is sampled every SNAPSHOT_S for its drift, and a
@@ -90,45 +88,42 @@ class SqsAdaptiveController:
     """The SQS-adaptive tracking controller (Kumar, Dasgupta & Kumar 2008).
 
     design: the offline `Design` (made for `nominal`); nominal: the controller's nominal
-    vehicle model; trajectory: the reference (default: rebuilt from the design's spec; if
-    given, its spec must equal the design's); layout: installed thrusters; adaptation_gain:
-    Gamma (scalar or 18 values); dt_s: the controller period used to integrate Theta_hat;
-    theta_hat0: the initial estimate (default 0, the nominal model; inside the box below).
+    vehicle model; config: every setting (`ControllerConfig`: gain, period, layout, and
+    the additions below); trajectory: the reference (default: rebuilt from the design's
+    spec; if given, its spec must equal the design's); theta_hat0: the initial estimate
+    (default 0, the nominal model; inside the projection box).
 
-    Additions of ours, not in the paper (see `law` for the equations, docs/design.md for
-    the measurements that chose them); the defaults are the shipped experiment's:
+    Additions of ours, not in the paper, each a setting of `ControllerConfig` (see `law` for
+    the equations, docs/design.md for the measurements that chose them):
 
-    adaptation_update (default "normalized"; "euler": the paper's forward Euler of Eq. 42):
-    the update normalized by N = I + (4/gamma)^2 Y Gamma Y^T, stable at the controller step
-    whatever dt Gamma Phi^T Phi is.
+    adaptation_update ("euler": the paper's forward Euler of Eq. 42): "normalized" divides
+    the update by N = I + (4/gamma)^2 Y Gamma Y^T, stable at the controller step whatever
+    dt Gamma Phi^T Phi is.
 
-    e_modification (default 1e-4 m/s^2; 0: off): leakage of Theta_hat towards the nominal
-    model at a rate nu_e |s|, weighted by each derivative's nominal size: keeps Theta_hat
-    bounded under sensor noise without any box.
+    e_modification (0: off): leakage of Theta_hat towards the nominal model at a rate
+    nu_e |s|, weighted by each derivative's nominal size: keeps Theta_hat bounded under
+    sensor noise without any box.
 
-    theta_bound_factor (default 50; None or inf: off): parameter projection (Ioannou & Sun,
-    Sec. 8.5) onto the box of `regressor.theta_box`: every true derivative has the nominal
-    one's sign (added mass and damping are dissipative) and at most theta_bound_factor times
-    its magnitude. Needs theta_bound_factor >= (true / nominal) for the true Theta to be
-    inside: 2 for the 50 % model, 20 for a vehicle with ten times the damping.
+    theta_bound_factor (inf: off): parameter projection (Ioannou & Sun, Sec. 8.5) onto the
+    box of `regressor.theta_box`: every true derivative has the nominal one's sign (added
+    mass and damping are dissipative) and at most theta_bound_factor times its magnitude.
+    Needs theta_bound_factor >= (true / nominal) for the true Theta to be inside: 2 for the
+    50 % model, 20 for a vehicle with ten times the damping.
 
-    freeze_adaptation_on_saturation (default True): in a step where any thruster command
-    saturates, no estimate is updated (conditional integration). With the normalized update
-    neither the box nor the freeze is needed for convergence from large errors; both stay as
-    guards.
+    freeze_adaptation_on_saturation: in a step where any thruster command saturates, no
+    estimate is updated (conditional integration). With the normalized update neither the
+    box nor the freeze is needed for convergence from large errors; both stay as guards.
 
-    restoring_adaptation (default True) with restoring_gain Gamma_B (default None: the mean
-    of diag(Gamma), Gamma itself for a scalar gain): also estimates the buoyancy error
-    delta_B = B - B0 as one more vehicle parameter (`regressor.restoring_regressor`, Fossen
-    Eq. 4.6, the centre of buoyancy the nominal vehicle's), in the box 0 <= B <= c B0 of the
-    same prior when theta_bound_factor is finite. Adapted by Gamma like Theta, so Gamma = 0 is
-    still the fixed-gain law.
+    restoring_adaptation with restoring_gain Gamma_B (None: the mean of diag(Gamma)): also
+    estimates the buoyancy error delta_B = B - B0 as one more vehicle parameter
+    (`regressor.restoring_regressor`, Fossen Eq. 4.6, the centre of buoyancy the nominal
+    vehicle's), in the box 0 <= B <= c B0 of the same prior when theta_bound_factor is
+    finite. Adapted by Gamma like Theta, so Gamma = 0 is still the fixed-gain law.
 
-    disturbance_adaptation (default False) with disturbance_gain k_d (1/s^2, default 30):
-    also estimates a constant force in NED and moment in body axes
-    (`regressor.disturbance_regressor`), gain Gamma_d = k_d diag(M0)^2 (so k_d is the same
-    integral gain in acceleration units on every axis), kept within what the thrusters can
-    hold (`regressor.disturbance_box`).
+    disturbance_adaptation with disturbance_gain k_d (1/s^2): also estimates a constant
+    force in NED and moment in body axes (`regressor.disturbance_regressor`), gain
+    Gamma_d = k_d diag(M0)^2 (so k_d is the same integral gain in acceleration units on
+    every axis), kept within what the thrusters can hold (`regressor.disturbance_box`).
 
     `step` evaluates the law with `fast.FastLaw` (in C, precomputed constants);
     `step_reference` does the same step with the pure functions of `law`, the readable
@@ -139,22 +134,12 @@ class SqsAdaptiveController:
         self,
         design: Design,
         nominal: VehicleParams,
-        layout: str = "heavy8",
-        adaptation_gain: float | np.ndarray = 0.0,
-        dt_s: float = 0.01,
+        config: ControllerConfig,
         trajectory: Trajectory | None = None,
-        acceleration_source: str = "reference",
-        regressor_state: str = "measured",
         theta_hat0: np.ndarray | None = None,
-        freeze_adaptation_on_saturation: bool = True,
-        theta_bound_factor: float | None = 50.0,
-        adaptation_update: str = "normalized",
-        e_modification: float = 1e-4,
-        disturbance_adaptation: bool = False,
-        disturbance_gain: float = 30.0,
-        restoring_adaptation: bool = True,
-        restoring_gain: float | None = None,
     ) -> None:
+        if not isinstance(config, ControllerConfig):  # the settings are checked there, once
+            raise TypeError(f"controller: config must be a ControllerConfig, got {type(config).__name__}")
         if not design.matches(nominal):
             raise ConfigError(
                 "controller: the design was made for another nominal model (its added mass or "
@@ -166,79 +151,31 @@ class SqsAdaptiveController:
             raise ConfigError("controller: the trajectory is not the one the design was made for")
         self.design = design
         self.nominal = nominal
+        self.config = config
         self.model = NominalModel.from_params(nominal)
         self.trajectory = trajectory
-        self.layout = layout
-        if theta_bound_factor is None or theta_bound_factor == math.inf:
-            lower = upper = b_lower = b_upper = None
-        else:
-            try:
-                lower, upper = theta_box(nominal, theta_bound_factor)
-                b_lower, b_upper = restoring_box(nominal, theta_bound_factor)
-            except (TypeError, ValueError):
-                raise ConfigError(
-                    f"controller: 'theta_bound_factor' must be a number >= 1 (or None / inf for "
-                    f"no projection), got {theta_bound_factor!r}"
-                ) from None
-        self.theta_bound_factor = theta_bound_factor
-        self._allocation = allocation_matrix(nominal, layout)
-        self._installed = installed_mask(nominal, layout)
-        if not (isinstance(disturbance_gain, (int, float)) and math.isfinite(disturbance_gain)
-                and disturbance_gain >= 0):
-            raise ConfigError(f"controller: 'disturbance_gain' must be >= 0, got {disturbance_gain!r}")
-        self.disturbance_adaptation = bool(disturbance_adaptation)
-        self.disturbance_gain = float(disturbance_gain)
-        d_gain = d_lower = d_upper = None
-        if self.disturbance_adaptation:
-            d_gain = self.disturbance_gain * np.diag(self.model.mass) ** 2
-            d_lower, d_upper = disturbance_box(nominal, self._installed)
-        self.restoring_adaptation = bool(restoring_adaptation)
-        self.restoring_gain_setting = restoring_gain  # None: Gamma_B is the mean of diag(Gamma)
-        b_gain = None
-        if self.restoring_adaptation:
-            if restoring_gain is None:  # Gamma_B: the mean of diag(Gamma), as LawSettings checks it
-                b_gain = float(np.mean(LawSettings(gamma=design.gamma, adaptation_gain=adaptation_gain,
-                                                   dt_s=dt_s).adaptation_gain))
-            elif isinstance(restoring_gain, (int, float)) and math.isfinite(restoring_gain) and restoring_gain >= 0:
-                b_gain = float(restoring_gain)
-            else:
-                raise ConfigError(f"controller: the restoring gain must be a number >= 0, got {restoring_gain!r}")
+        self._allocation = allocation_matrix(nominal, config.layout)
+        self._installed = installed_mask(nominal, config.layout)
         self._theta_scale = theta_scale(nominal)
-        self.settings = LawSettings(
-            gamma=design.gamma, adaptation_gain=adaptation_gain, dt_s=dt_s,
-            acceleration_source=acceleration_source, regressor_state=regressor_state,
-            theta_lower=lower, theta_upper=upper,
-            update=adaptation_update, e_modification=e_modification,
-            leakage_scale=self._theta_scale, disturbance_gain=d_gain,
-            disturbance_lower=d_lower, disturbance_upper=d_upper,
-            restoring_gain=b_gain, buoyancy_centre_m=nominal.r_b_m, restoring_scale=nominal.buoyancy_n,
-            restoring_lower=b_lower if b_gain is not None else None,
-            restoring_upper=b_upper if b_gain is not None else None,
-        )
+        self.settings = law_settings(config, design.gamma, nominal)
         initial = LawState.initial(theta_hat0)
-        if lower is not None and (np.any(initial.theta_hat < lower)
-                                  or np.any(initial.theta_hat > upper)):
+        if self.settings.projects and (np.any(initial.theta_hat < self.settings.theta_lower)
+                                       or np.any(initial.theta_hat > self.settings.theta_upper)):
             raise ConfigError(
                 "controller: theta_hat0 is outside the box of 'theta_bound_factor' (see "
                 "regressor.theta_box)"
             )
         self._theta_hat0 = initial.theta_hat.copy()
-        self.freeze_adaptation_on_saturation = bool(freeze_adaptation_on_saturation)
         self._fast = FastLaw(design, self.model, nominal, self.settings, self._allocation,
-                             self._installed, self.freeze_adaptation_on_saturation, self._theta_scale)
-        self._snapshot_steps = max(1, int(round(SNAPSHOT_S / dt_s)))
-        self._window_steps = max(1, int(round(PE_WINDOW_S / dt_s)))
+                             self._installed, config.freeze_adaptation_on_saturation, self._theta_scale)
+        self._snapshot_steps = max(1, int(round(SNAPSHOT_S / config.dt_s)))
+        self._window_steps = max(1, int(round(PE_WINDOW_S / config.dt_s)))
         self.reset()
 
     @property
     def beyond_paper(self) -> list[str]:
         """What this controller uses that the paper's law does not have (empty: the paper's)."""
-        return beyond_paper(self.settings.update, self.settings.e_modification,
-                            self.theta_bound_factor, self.freeze_adaptation_on_saturation,
-                            self.disturbance_gain if self.disturbance_adaptation else None,
-                            self.restoring_adaptation,
-                            self.restoring_gain_setting if self.restoring_adaptation else None,
-                            self.settings.regressor_state)
+        return self.config.beyond_paper()
 
     @property
     def theta_box(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -291,13 +228,13 @@ class SqsAdaptiveController:
     @property
     def disturbance_hat(self) -> np.ndarray | None:
         """[f_NED (N); m_body (N m)], or None without disturbance adaptation."""
-        return np.array(self._fast.disturbance_hat) if self.disturbance_adaptation else None
+        return np.array(self._fast.disturbance_hat) if self.config.disturbance_adaptation else None
 
     @property
     def restoring_hat(self) -> float | None:
         """delta_B_hat, the buoyancy-error estimate (N, positive: more buoyant than the
         nominal vehicle), or None without restoring adaptation."""
-        return self._fast.restoring_hat if self.restoring_adaptation else None
+        return self._fast.restoring_hat if self.config.restoring_adaptation else None
 
     def _record(self, n_at_bound: int) -> None:
         """The adaptation record after each step (both paths)."""
@@ -385,7 +322,7 @@ class SqsAdaptiveController:
         )
         act = actuate(self.model, self.nominal, np.asarray(eta, dtype=float), terms.tau_breve,
                       self._allocation, self._installed)
-        if act.n_saturated and self.freeze_adaptation_on_saturation:
+        if act.n_saturated and self.config.freeze_adaptation_on_saturation:
             new_state = dataclasses.replace(new_state, theta_hat=theta_used,
                                             disturbance_hat=state.disturbance_hat,
                                             restoring_hat=state.restoring_hat)
@@ -429,32 +366,3 @@ def nominal_params(config: ControllerConfig, vehicle: VehicleParams) -> VehicleP
     if config.nominal_vehicle:
         vehicle = load_vehicle(nominal_vehicle_path(config.nominal_vehicle, config.origin))
     return vehicle.scaled(config.nominal_added_mass_factor, config.nominal_damping_factor)
-
-
-def controller_from_config(
-    config: ControllerConfig, design: Design, nominal: VehicleParams,
-    trajectory: Trajectory | None = None,
-) -> SqsAdaptiveController:
-    """The controller for an existing design, with every setting of `config` (gain, period,
-    layout, acceleration source, regressor state, update, e-modification, projection, freeze on saturation,
-    restoring and disturbance adaptation)."""
-    return SqsAdaptiveController(
-        design, nominal, layout=config.layout, adaptation_gain=config.gamma_vector(),
-        dt_s=config.dt_s, trajectory=trajectory, acceleration_source=config.acceleration_source,
-        regressor_state=config.regressor_state, freeze_adaptation_on_saturation=config.freeze_adaptation_on_saturation,
-        theta_bound_factor=config.theta_bound_factor, adaptation_update=config.adaptation_update,
-        e_modification=config.e_modification, disturbance_adaptation=config.disturbance_adaptation,
-        disturbance_gain=config.disturbance_gain, restoring_adaptation=config.restoring_adaptation,
-        restoring_gain=config.restoring_gain,
-    )
-
-
-def build_controller(
-    config: ControllerConfig, vehicle: VehicleParams, trajectory: Trajectory, duration_s: float
-) -> SqsAdaptiveController:
-    """Nominal model from `vehicle` and `config`, offline design over [0, duration_s], controller."""
-    nominal = nominal_params(config, vehicle)
-    design = design_controller(
-        trajectory, nominal, duration_s, config.spacing_s, config.gamma_margin, config.choices()
-    )
-    return controller_from_config(config, design, nominal, trajectory)

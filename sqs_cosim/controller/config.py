@@ -1,4 +1,8 @@
-"""Controller settings: a frozen, validated dataclass, loadable from a TOML table.
+"""Controller settings: the one validated settings type, loadable from a TOML table.
+
+`ControllerConfig` is where every controller setting is defined, defaulted and checked,
+once; the controller (`SqsAdaptiveController`) takes it whole, and the law's constants
+(`law.LawSettings`) are derived from it by `law.law_settings` without checking again.
 
 Keys of the table (all optional; defaults in brackets):
 
@@ -54,11 +58,14 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..tomlfile import read_toml
 from ..vehicle.params import vehicle_file
-from .law import ACCELERATION_SOURCES, ADAPTATION_UPDATES, REGRESSOR_STATES
-from .regressor import N_THETA
 from .quadratic_stabilization import SqsChoices
+from .regressor import N_THETA
+
+# The values each choice may take (the first of each is not necessarily its default).
+ACCELERATION_SOURCES = ("reference", "measured")
+REGRESSOR_STATES = ("measured", "reference")
+ADAPTATION_UPDATES = ("normalized", "euler")
 
 
 def nominal_vehicle_path(value: str, origin: str = "controller") -> Path:
@@ -180,34 +187,30 @@ class ControllerConfig:
         return SqsChoices(F=self.F, Q0=self.Q0, R=self.R)
 
     def beyond_paper(self) -> list[str]:
-        """What these settings add to the paper's law (empty: the paper's law)."""
-        return beyond_paper(self.adaptation_update, self.e_modification, self.theta_bound_factor,
-                            self.freeze_adaptation_on_saturation,
-                            self.disturbance_gain if self.disturbance_adaptation else None,
-                            self.restoring_adaptation, self.restoring_gain, self.regressor_state)
+        """Short labels of what these settings add to the paper's law, for figure titles and
+        summary.json (empty: the paper's law)."""
+        labels = []
+        if self.regressor_state == "reference":
+            labels.append("regressor on the reference")
+        if self.adaptation_update != "euler":
+            labels.append(f"{self.adaptation_update} update")
+        if self.e_modification > 0.0:
+            labels.append(f"e-modification {self.e_modification:g}")
+        if self.projects:
+            labels.append(f"projection c = {self.theta_bound_factor:g}")
+        if self.freeze_adaptation_on_saturation:
+            labels.append("freeze on saturation")
+        if self.restoring_adaptation:
+            labels.append("buoyancy adaptation" if self.restoring_gain is None
+                          else f"buoyancy adaptation Gamma_B = {self.restoring_gain:g}")
+        if self.disturbance_adaptation:
+            labels.append(f"disturbance adaptation k_d = {self.disturbance_gain:g}")
+        return labels
 
-
-def beyond_paper(update: str, e_modification: float, theta_bound_factor: float | None,
-                 freeze: bool, disturbance_gain: float | None, restoring: bool = False,
-                 restoring_gain: float | None = None, regressor_state: str = "measured") -> list[str]:
-    """Short labels of the additions to the paper's law, for figure titles and summary.json
-    (restoring_gain: Gamma_B when set apart from the mean of Gamma)."""
-    labels = []
-    if regressor_state == "reference":
-        labels.append("regressor on the reference")
-    if update != "euler":
-        labels.append(f"{update} update")
-    if e_modification > 0.0:
-        labels.append(f"e-modification {e_modification:g}")
-    if theta_bound_factor is not None and math.isfinite(theta_bound_factor):
-        labels.append(f"projection c = {theta_bound_factor:g}")
-    if freeze:
-        labels.append("freeze on saturation")
-    if restoring:
-        labels.append("buoyancy adaptation" if restoring_gain is None else f"buoyancy adaptation Gamma_B = {restoring_gain:g}")
-    if disturbance_gain is not None:
-        labels.append(f"disturbance adaptation k_d = {disturbance_gain:g}")
-    return labels
+    @property
+    def projects(self) -> bool:
+        """True if the estimates are projected onto the box of theta_bound_factor (finite)."""
+        return math.isfinite(self.theta_bound_factor)
 
 
 _KEYS = tuple(f.name for f in dataclasses.fields(ControllerConfig) if f.name != "origin")
@@ -222,9 +225,3 @@ def controller_config_from_dict(table: dict[str, Any], origin: str = "controller
             raise ConfigError(f"{origin}: unknown key '{key}'; expected one of {', '.join(_KEYS)}")
     return ControllerConfig(**table, origin=origin)
 
-
-def load_controller_config(path: str | Path, table: str = "controller") -> ControllerConfig:
-    """Load the `table` table of a TOML file (an absent table gives the defaults)."""
-    file = Path(path)
-    data = read_toml(file, "controller file")
-    return controller_config_from_dict(data.get(table, {}), origin=f"{file} [{table}]")

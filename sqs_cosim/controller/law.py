@@ -71,14 +71,14 @@ leakage is stepped implicitly (Theta_hat+ = (Theta_hat + increment) / (1 + dt Ga
 noise, whose correlation between the measured nu in Phi and in s otherwise drives the
 unexcited damping estimates (roll, pitch) towards negative damping.
 
-Restoring adaptation (our addition, off unless `restoring_gain` is given): the buoyancy
+Restoring adaptation (our addition; the settings' restoring_gain is None without it): the buoyancy
 error delta_B = B - B0 (N) is one more parameter of the vehicle, linear in the model through
 phi_B(eta) = dg/dB (`regressor.restoring_regressor`, Fossen Eq. 4.6). With Y_B = J M0^-1 phi_B
 it joins Theta in everything: tau_Theta = Y Theta_hat + Y_B delta_B_hat, the same Lyapunov
 cross term, hence the same update (stacked, one normalization N), its own gain Gamma_B, the
 e-modification with the weight 1 / B0^2 and a box 0 <= B <= c B0 from the same prior.
 
-Disturbance adaptation (our addition, off unless `disturbance_gain` is given): d = [f_NED;
+Disturbance adaptation (our addition; disturbance_gain is None without it): d = [f_NED;
 m_body] with Y_d = J M0^-1 Phi_d (`regressor.disturbance_regressor`) is estimated by the same
 update, stacked with Theta (one normalization N over both), gain Gamma_d, no leakage, and
 tau_d = Y_d d_hat is added to tau_breve.
@@ -120,141 +120,61 @@ from ..vehicle.kinematics import (
     wrap_angle,
 )
 from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
-from ..vehicle.thrusters import command_from_thrust, thrust_from_command
-from .offline_design import Design
+from ..vehicle.thrusters import command_from_thrust, installed_mask, thrust_from_command
+from .config import ControllerConfig
 from .model import NominalModel
+from .offline_design import Design
 from .regressor import (
-    N_DISTURBANCE, N_RESTORING, N_THETA, disturbance_regressor, regressor, restoring_regressor,
+    N_DISTURBANCE, N_RESTORING, N_THETA, disturbance_box, disturbance_regressor, regressor,
+    restoring_box, restoring_regressor, theta_box, theta_scale,
 )
 
-ACCELERATION_SOURCES = ("reference", "measured")
-REGRESSOR_STATES = ("measured", "reference")
-ADAPTATION_UPDATES = ("normalized", "euler")
 # The normalized update caps the adaptation loop's natural frequency at gamma / NORMALIZATION_RATIO.
 NORMALIZATION_RATIO = 4.0
 
 
-def _vector(value, n: int, name: str, allow_none: bool = False) -> np.ndarray | None:
-    if value is None and allow_none:
-        return None
-    array = np.array(value, dtype=float)
-    if array.ndim == 0:
-        array = np.full(n, float(array))
-    if array.shape != (n,) or np.any(np.isnan(array)):
-        raise ConfigError(f"controller: '{name}' must be a scalar or {n} values")
+def _frozen(values) -> np.ndarray:
+    """A read-only float copy (LawSettings is frozen, its arrays too)."""
+    array = np.array(values, dtype=float)
     array.setflags(write=False)
     return array
 
 
-def _box(lower, upper, n: int, what: str) -> tuple[np.ndarray | None, np.ndarray | None]:
-    if (lower is None) != (upper is None):
-        raise ConfigError(f"controller: give both lower and upper bounds of the {what} box, or neither")
-    if lower is None:
-        return None, None
-    lo = np.array(lower, dtype=float)
-    hi = np.array(upper, dtype=float)
-    if lo.shape != (n,) or hi.shape != (n,) or np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
-        raise ConfigError(f"controller: the {what} box must be {n} lower <= upper bounds")
-    lo.setflags(write=False)
-    hi.setflags(write=False)
-    return lo, hi
-
-
 @dataclasses.dataclass(frozen=True)
 class LawSettings:
-    """gamma (feedback gain), adaptation_gain = diag(Gamma) (18), dt_s, acceleration_source;
-    theta_lower, theta_upper (18 each, or both None): the projection box of Theta_hat
-    (None: no projection, the paper's law); update: "euler" (the paper's, the default here)
-    or "normalized"; e_modification: nu_e >= 0 (m/s^2, 0: none) with leakage_scale (18: the
-    a-priori size |p0_k| of each Theta_k, Sigma = diag(1 / scale^2); default ones);
-    restoring_gain: Gamma_B of the buoyancy error delta_B, or None for no restoring estimate,
-    with buoyancy_centre_m (r_b, 3; default the CO), restoring_scale (|B0|: Sigma = 1 /
-    B0^2) and its box restoring_lower, restoring_upper (floats, or None);
-    disturbance_gain: diag(Gamma_d) (6), or None for no disturbance estimate, with its box
-    disturbance_lower, disturbance_upper (6 each, or None). The estimates are stacked in this
-    order: Theta (18), delta_B (1, if estimated), d (6, if estimated)."""
+    """The law's constants, derived from the validated `ControllerConfig` by `law_settings`
+    (which checks nothing again: every setting is checked once, in the config).
+
+    gamma (the feedback gain, the design's); adaptation_gain = diag(Gamma) (18); dt_s;
+    acceleration_source; regressor_state; update ("euler", the paper's, or "normalized");
+    e_modification nu_e (m/s^2, 0: none) with leakage_scale (18: the a-priori size |p0_k| of
+    each Theta_k, Sigma = diag(1 / scale^2)); theta_lower, theta_upper (18 each, or both
+    None: no projection, the paper's law); restoring_gain: Gamma_B of the buoyancy error
+    delta_B, or None for no restoring estimate, with buoyancy_centre_m (r_b, 3),
+    restoring_scale (|B0|: Sigma = 1 / B0^2) and its box restoring_lower, restoring_upper
+    (floats, or None); disturbance_gain: diag(Gamma_d) (6), or None for no disturbance
+    estimate, with its box disturbance_lower, disturbance_upper (6 each, or None). The
+    estimates are stacked in this order: Theta (18), delta_B (1, if estimated), d (6, if
+    estimated)."""
 
     gamma: float
     adaptation_gain: np.ndarray
     dt_s: float
-    acceleration_source: str = "reference"
-    regressor_state: str = "measured"
-    theta_lower: np.ndarray | None = None
-    theta_upper: np.ndarray | None = None
-    update: str = "euler"
-    e_modification: float = 0.0
-    leakage_scale: np.ndarray | None = None
-    disturbance_gain: np.ndarray | None = None
-    disturbance_lower: np.ndarray | None = None
-    disturbance_upper: np.ndarray | None = None
-    restoring_gain: float | None = None
-    buoyancy_centre_m: np.ndarray | None = None
-    restoring_scale: float = 1.0
-    restoring_lower: float | None = None
-    restoring_upper: float | None = None
-
-    def __post_init__(self) -> None:
-        gain = _vector(self.adaptation_gain, N_THETA, "adaptation_gain")
-        if not np.all(np.isfinite(gain)) or np.any(gain < 0):
-            raise ConfigError(
-                f"controller: 'adaptation_gain' must be a non-negative scalar or {N_THETA} values"
-            )
-        object.__setattr__(self, "adaptation_gain", gain)
-        if not (np.isfinite(self.gamma) and self.gamma > 0):
-            raise ConfigError(f"controller: 'gamma' must be positive, got {self.gamma!r}")
-        if not (np.isfinite(self.dt_s) and self.dt_s > 0):
-            raise ConfigError(f"controller: 'dt_s' must be positive, got {self.dt_s!r}")
-        if self.acceleration_source not in ACCELERATION_SOURCES:
-            raise ConfigError(
-                f"controller: 'acceleration_source' must be one of {ACCELERATION_SOURCES}, "
-                f"got {self.acceleration_source!r}"
-            )
-        if self.regressor_state not in REGRESSOR_STATES:
-            raise ConfigError(
-                f"controller: 'regressor_state' must be one of {', '.join(REGRESSOR_STATES)}, "
-                f"got {self.regressor_state!r}"
-            )
-        if self.regressor_state == "reference" and self.acceleration_source == "measured":
-            raise ConfigError("controller: regressor_state = \"reference\" evaluates the regressor on the reference, "
-                              "its acceleration included; it cannot take acceleration_source = \"measured\"")
-        if self.update not in ADAPTATION_UPDATES:
-            raise ConfigError(
-                f"controller: 'adaptation_update' must be one of {ADAPTATION_UPDATES}, got {self.update!r}"
-            )
-        if not (np.isfinite(self.e_modification) and self.e_modification >= 0):
-            raise ConfigError(f"controller: 'e_modification' must be >= 0, got {self.e_modification!r}")
-        scale = _vector(np.ones(N_THETA) if self.leakage_scale is None else self.leakage_scale,
-                        N_THETA, "leakage_scale")
-        if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-            raise ConfigError("controller: the leakage scales must be positive")
-        object.__setattr__(self, "leakage_scale", scale)
-        lower, upper = _box(self.theta_lower, self.theta_upper, N_THETA, "Theta")
-        object.__setattr__(self, "theta_lower", lower)
-        object.__setattr__(self, "theta_upper", upper)
-        d_gain = _vector(self.disturbance_gain, N_DISTURBANCE, "disturbance_gain", allow_none=True)
-        if d_gain is not None and (not np.all(np.isfinite(d_gain)) or np.any(d_gain < 0)):
-            raise ConfigError("controller: 'disturbance_gain' must be >= 0")
-        object.__setattr__(self, "disturbance_gain", d_gain)
-        d_lower, d_upper = _box(self.disturbance_lower, self.disturbance_upper, N_DISTURBANCE, "disturbance")
-        object.__setattr__(self, "disturbance_lower", d_lower)
-        object.__setattr__(self, "disturbance_upper", d_upper)
-        if self.restoring_gain is not None:
-            b_gain = float(self.restoring_gain)
-            if not (math.isfinite(b_gain) and b_gain >= 0):
-                raise ConfigError("controller: the restoring gain must be >= 0")
-            object.__setattr__(self, "restoring_gain", b_gain)
-        r_b = _vector(np.zeros(3) if self.buoyancy_centre_m is None else self.buoyancy_centre_m, 3,
-                      "buoyancy_centre_m")
-        if not np.all(np.isfinite(r_b)):
-            raise ConfigError("controller: the centre of buoyancy must be finite")
-        object.__setattr__(self, "buoyancy_centre_m", r_b)
-        if not (math.isfinite(self.restoring_scale) and self.restoring_scale > 0):
-            raise ConfigError("controller: the restoring scale must be positive")
-        b_lower, b_upper = _box(None if self.restoring_lower is None else [self.restoring_lower],
-                                None if self.restoring_upper is None else [self.restoring_upper],
-                                N_RESTORING, "restoring")
-        object.__setattr__(self, "restoring_lower", None if b_lower is None else float(b_lower[0]))
-        object.__setattr__(self, "restoring_upper", None if b_upper is None else float(b_upper[0]))
+    acceleration_source: str
+    regressor_state: str
+    update: str
+    e_modification: float
+    leakage_scale: np.ndarray
+    theta_lower: np.ndarray | None
+    theta_upper: np.ndarray | None
+    restoring_gain: float | None
+    buoyancy_centre_m: np.ndarray
+    restoring_scale: float
+    restoring_lower: float | None
+    restoring_upper: float | None
+    disturbance_gain: np.ndarray | None
+    disturbance_lower: np.ndarray | None
+    disturbance_upper: np.ndarray | None
 
     @property
     def projects(self) -> bool:
@@ -305,6 +225,43 @@ class LawSettings:
             return None, None
         return (np.concatenate([np.full(g[0], -np.inf) if g[2] is None else g[2] for g in groups]),
                 np.concatenate([np.full(g[0], np.inf) if g[3] is None else g[3] for g in groups]))
+
+
+def law_settings(config: ControllerConfig, gamma: float, nominal: VehicleParams) -> LawSettings:
+    """The law's constants for `config` (validated), the design's feedback gain `gamma` and the
+    nominal vehicle: Gamma as 18 values; the boxes of Theta (`regressor.theta_box`) and of
+    delta_B (`regressor.restoring_box`) from theta_bound_factor when it is finite; Gamma_B
+    the mean of diag(Gamma) unless restoring_gain sets it; Gamma_d = k_d diag(M0)^2 and the
+    disturbance box of what the installed thrusters hold. Pure: no check of its own."""
+    gain = config.gamma_vector()
+    scale = theta_scale(nominal)
+    lower = upper = None
+    b_lower = b_upper = None
+    if config.projects:
+        lower, upper = theta_box(nominal, config.theta_bound_factor)
+        b_lower, b_upper = restoring_box(nominal, config.theta_bound_factor)
+    b_gain = None
+    if config.restoring_adaptation:
+        b_gain = float(np.mean(gain)) if config.restoring_gain is None else float(config.restoring_gain)
+    d_gain = d_lower = d_upper = None
+    if config.disturbance_adaptation:
+        d_gain = config.disturbance_gain * np.diag(NominalModel.from_params(nominal).mass) ** 2
+        d_lower, d_upper = disturbance_box(nominal, installed_mask(nominal, config.layout))
+    return LawSettings(
+        gamma=float(gamma), adaptation_gain=_frozen(gain), dt_s=config.dt_s,
+        acceleration_source=config.acceleration_source, regressor_state=config.regressor_state,
+        update=config.adaptation_update, e_modification=config.e_modification,
+        leakage_scale=_frozen(scale),
+        theta_lower=None if lower is None else _frozen(lower),
+        theta_upper=None if upper is None else _frozen(upper),
+        restoring_gain=b_gain, buoyancy_centre_m=_frozen(nominal.r_b_m),
+        restoring_scale=float(nominal.buoyancy_n),
+        restoring_lower=None if b_gain is None or b_lower is None else float(b_lower),
+        restoring_upper=None if b_gain is None or b_upper is None else float(b_upper),
+        disturbance_gain=None if d_gain is None else _frozen(d_gain),
+        disturbance_lower=None if d_lower is None else _frozen(d_lower),
+        disturbance_upper=None if d_upper is None else _frozen(d_upper),
+    )
 
 
 @dataclasses.dataclass(frozen=True)
