@@ -26,9 +26,7 @@ def test_the_library_is_built_once_per_source_and_rebuilt_when_it_changes(tmp_pa
     assert second != first and second.is_file() and not first.exists()  # the old build is removed
     assert not list(out.glob(".building-*"))
     # What was built is a working law: the layout the Python mirror expects.
-    sizes = (ctypes.c_int * 3)()
-    ctypes.CDLL(str(second)).sqs_law_layout(sizes)
-    assert tuple(sizes) == (ctypes.sizeof(fast.SqsLaw), ctypes.sizeof(fast.SqsLawState), fast.OUT_SIZE)
+    assert fast.library_layout(ctypes.CDLL(str(second))) == fast.mirror_layout()
 
 
 def test_a_compile_error_names_gcc_error_and_leaves_no_library(tmp_path):
@@ -52,4 +50,41 @@ def test_missing_sources_and_missing_gcc_are_actionable_errors(tmp_path, monkeyp
 def test_the_loaded_library_matches_the_python_mirror():
     library = load_law_library()
     assert load_law_library() is library  # loaded once per process
-    fast._bind(library)  # raises if the struct layouts disagree
+    table = fast.library_layout(library)
+    assert table == fast.mirror_layout()
+    # Every field of both structs, by name, and every constant fast.py uses.
+    for struct in (fast.SqsLaw, fast.SqsLawState):
+        for name, _ in struct._fields_:
+            assert f"{struct.__name__}.{name}" in table and f"{struct.__name__}.{name}:size" in table
+    assert table["SQS_OUT_TAU_FB"] == fast.OUT_TAU_FB and table["SQS_REF_ETA_DDOT"] == fast.REF_ETA_DDOT
+    fast._bind(library)
+
+
+def _patched(tmp_path, name: str, old: str, new: str):
+    """The C law built from a copy of its sources with one edit to `name`."""
+    src = copy_c_sources(source_dir(), tmp_path / "src")
+    text = (src / name).read_text()
+    assert text.count(old) == 1, old
+    (src / name).write_text(text.replace(old, new))
+    return ctypes.CDLL(str(build_law_library(tmp_path / "build", src)))
+
+
+@pytest.mark.parametrize("old, new, named", [
+    # Two fields of one size swapped: sizeof unchanged, both offsets wrong.
+    ("double half_gamma, dt_s;", "double dt_s, half_gamma;", "SqsLaw.dt_s is 96 in the C library, 104 in fast.py"),
+    # A field of the state moved ahead of another.
+    ("    double nu_prev[6];\n    int has_nu_prev;", "    int has_nu_prev;\n    double nu_prev[6];",
+     "SqsLawState.nu_prev"),
+    # Two output offsets swapped.
+    ("SQS_OUT_TAU_FF = 18,       /* 6: Eq. 24 */\n    SQS_OUT_TAU_FB = 24,",
+     "SQS_OUT_TAU_FF = 24,       /* 6: Eq. 24 */\n    SQS_OUT_TAU_FB = 18,",
+     "SQS_OUT_TAU_FB is 18 in the C library, 24 in fast.py"),
+    # The reference input reordered.
+    ("SQS_REF_ETA_DOT = 6, SQS_REF_ETA_DDOT = 12", "SQS_REF_ETA_DOT = 12, SQS_REF_ETA_DDOT = 6",
+     "SQS_REF_ETA_DOT is 12 in the C library, 6 in fast.py"),
+])
+def test_a_field_moved_in_c_but_not_in_python_is_refused_by_name(tmp_path, old, new, named):
+    library = _patched(tmp_path, "sqs_law.h", old, new)
+    with pytest.raises(NativeBuildError, match="disagree") as info:
+        fast._bind(library)
+    assert named in str(info.value), str(info.value)

@@ -13,9 +13,15 @@ evaluates the same equations in c_law/sqs_law.c, reordered for speed only:
   the excitation Gram sum dt Ybar^T Ybar that `SqsAdaptiveController` reads per window.
 
 The reference trajectory stays a Python object (any `Trajectory`): its eta, eta_dot,
-eta_ddot at t go in with the state. Results equal the pure law's to rounding (a test
-checks ~1e-12 relative over random steps, saturating or not); the arithmetic is fixed
-(no fused multiply-add), so runs are deterministic.
+eta_ddot at t go in with the state.
+
+The ctypes structs and the offsets below mirror sqs_law.h by hand; the library exports its
+own layout (every field's name, offsetof and sizeof, and the header's constants), and
+`_bind` refuses a library whose table differs from `mirror_layout()` in any entry.
+
+Results equal the pure law's to rounding (a test checks ~1e-12 relative over random steps,
+saturating or not); the arithmetic is fixed (no fused multiply-add), so runs are
+deterministic.
 """
 
 from __future__ import annotations
@@ -25,13 +31,13 @@ import math
 
 import numpy as np
 
+from ..errors import NativeBuildError, NonFiniteError
 from ..vehicle.kinematics import PITCH_SINGULARITY_MARGIN_RAD, check_pitch, pitch_singularity_error
 from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from .c_library import load_law_library
-from .offline_design import INTERVAL_TOLERANCE, Design
-from ..errors import NonFiniteError
 from .law import NON_FINITE_ESTIMATE, LawSettings, non_finite_state_error
 from .model import NominalModel
+from .offline_design import INTERVAL_TOLERANCE, Design
 from .regressor import N_DISTURBANCE, N_RESTORING, N_THETA
 
 _double_p = ctypes.POINTER(ctypes.c_double)
@@ -41,13 +47,13 @@ OUT_ETA_ERR, OUT_ETA_DOT_ERR, OUT_TAU_R, OUT_TAU_FF, OUT_TAU_FB = 0, 6, 12, 18, 
 OUT_TAU_THETA, OUT_TAU_BREVE, OUT_TAU_BODY, OUT_COMMANDS, OUT_THRUST = 30, 36, 42, 48, 56
 OUT_THETA_USED, OUT_V1, OUT_N_SATURATED, OUT_INTERVAL, OUT_N_AT_BOUND = 64, 82, 83, 84, 85
 OUT_TAU_DIST, OUT_DIST_USED, OUT_RESTORING_USED, OUT_SIZE = 86, 92, 98, 99
+# Offsets of the reference input (eta_r, eta_dot_r, eta_ddot_r).
+REF_ETA, REF_ETA_DOT, REF_ETA_DDOT, REF_SIZE = 0, 6, 12, 18
 # The estimates' slots (sqs_law.h): Theta (18), delta_B (1), d (6).
 I_RESTORING = N_THETA
 I_DISTURBANCE = N_THETA + N_RESTORING
 N_EST = I_DISTURBANCE + N_DISTURBANCE
-_SINGULAR_PITCH = 1      # the statuses of sqs_law_step (sqs_law.h)
-_NON_FINITE_STATE = 2
-_NON_FINITE_ESTIMATE = 3
+_OK, _SINGULAR_PITCH, _NON_FINITE_STATE, _NON_FINITE_ESTIMATE = 0, 1, 2, 3  # sqs_law_step's statuses
 
 
 class SqsLaw(ctypes.Structure):
@@ -102,12 +108,76 @@ class SqsLawState(ctypes.Structure):
     ]
 
 
+class _LayoutEntry(ctypes.Structure):
+    _fields_ = [("name", ctypes.c_char_p), ("value", ctypes.c_int)]
+
+
+def mirror_layout() -> dict[str, int]:
+    """This module's mirror of sqs_law.h, in the names of the C library's layout table: each
+    struct field's offset and size, the structs' sizes, and the header's constants."""
+    table: dict[str, int] = {}
+    for struct in (SqsLaw, SqsLawState):
+        table[f"sizeof({struct.__name__})"] = ctypes.sizeof(struct)
+        for name, _ in struct._fields_:
+            field = getattr(struct, name)
+            table[f"{struct.__name__}.{name}"] = field.offset
+            table[f"{struct.__name__}.{name}:size"] = field.size
+    numbers = {
+        "N_THETA": N_THETA, "N_RESTORING": N_RESTORING, "N_DISTURBANCE": N_DISTURBANCE,
+        "I_RESTORING": I_RESTORING, "I_DISTURBANCE": I_DISTURBANCE, "N_EST": N_EST,
+        "N_SLOTS": N_THRUSTER_SLOTS,
+        "OUT_ETA_ERR": OUT_ETA_ERR, "OUT_ETA_DOT_ERR": OUT_ETA_DOT_ERR, "OUT_TAU_R": OUT_TAU_R,
+        "OUT_TAU_FF": OUT_TAU_FF, "OUT_TAU_FB": OUT_TAU_FB, "OUT_TAU_THETA": OUT_TAU_THETA,
+        "OUT_TAU_BREVE": OUT_TAU_BREVE, "OUT_TAU_BODY": OUT_TAU_BODY, "OUT_COMMANDS": OUT_COMMANDS,
+        "OUT_THRUST": OUT_THRUST, "OUT_THETA_USED": OUT_THETA_USED, "OUT_V1": OUT_V1,
+        "OUT_N_SATURATED": OUT_N_SATURATED, "OUT_INTERVAL": OUT_INTERVAL,
+        "OUT_N_AT_BOUND": OUT_N_AT_BOUND, "OUT_TAU_DIST": OUT_TAU_DIST,
+        "OUT_DIST_USED": OUT_DIST_USED, "OUT_RESTORING_USED": OUT_RESTORING_USED,
+        "OUT_SIZE": OUT_SIZE,
+        "REF_ETA": REF_ETA, "REF_ETA_DOT": REF_ETA_DOT, "REF_ETA_DDOT": REF_ETA_DDOT,
+        "REF_SIZE": REF_SIZE,
+        "LAW_OK": _OK, "LAW_SINGULAR_PITCH": _SINGULAR_PITCH,
+        "LAW_NON_FINITE_STATE": _NON_FINITE_STATE, "LAW_NON_FINITE_ESTIMATE": _NON_FINITE_ESTIMATE,
+    }
+    table.update({f"SQS_{name}": value for name, value in numbers.items()})
+    return table
+
+
+def library_layout(library: ctypes.CDLL) -> dict[str, int]:
+    """The C library's own layout table (sqs_law_layout: offsetof, sizeof, the constants)."""
+    layout = library.sqs_law_layout
+    layout.restype = ctypes.POINTER(_LayoutEntry)
+    layout.argtypes = []
+    entries = layout()
+    table = {}
+    k = 0
+    while entries[k].name is not None:
+        table[entries[k].name.decode()] = entries[k].value
+        k += 1
+    return table
+
+
+def layout_differences(c_table: dict[str, int], mirror: dict[str, int]) -> list[str]:
+    """Each entry where the C table and the Python mirror disagree, one line each."""
+    lines = []
+    for name in sorted(c_table.keys() | mirror.keys()):
+        ours, theirs = mirror.get(name), c_table.get(name)
+        if theirs is None:
+            lines.append(f"{name} is {ours} in fast.py and absent from the C library")
+        elif ours is None:
+            lines.append(f"{name} is {theirs} in the C library and absent from fast.py")
+        elif ours != theirs:
+            lines.append(f"{name} is {theirs} in the C library, {ours} in fast.py")
+    return lines
+
+
 def _bind(library: ctypes.CDLL):
-    sizes = (ctypes.c_int * 3)()
-    library.sqs_law_layout(sizes)
-    expected = (ctypes.sizeof(SqsLaw), ctypes.sizeof(SqsLawState), OUT_SIZE)
-    if tuple(sizes) != expected:  # a stale or foreign build: refuse rather than corrupt memory
-        raise RuntimeError(f"sqs_law library layout {tuple(sizes)} does not match fast.py's {expected}")
+    """sqs_law_step of `library`, once its layout equals this mirror entry for entry: a stale,
+    foreign or edited build is refused rather than let corrupt memory."""
+    differences = layout_differences(library_layout(library), mirror_layout())
+    if differences:
+        raise NativeBuildError("the controller's C step (c_law/sqs_law.h) and its Python mirror "
+                               f"(controller/fast.py) disagree: {'; '.join(differences)}")
     step = library.sqs_law_step
     step.restype = ctypes.c_int
     step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p,
@@ -196,12 +266,13 @@ class FastLaw:
         self._law_address = ctypes.addressof(law)
         self._state = SqsLawState()
         self._state_address = ctypes.addressof(self._state)
-        # Inputs (eta, nu, then eta_r, eta_dot_r, eta_ddot_r) and the output, reused per step.
-        self._inputs = np.zeros(30)
+        # Inputs (eta, nu, then the reference at offsets REF_*) and the output, reused per step.
+        self._inputs = np.zeros(12 + REF_SIZE)
         self._out = np.zeros(OUT_SIZE)
         self._eta_address = self._inputs.ctypes.data
         self._nu_address = self._eta_address + 6 * self._inputs.itemsize
-        self._ref_address = self._eta_address + 12 * self._inputs.itemsize
+        self._ref = self._inputs[12:]
+        self._ref_address = self._ref.ctypes.data
         self._out_address = self._out.ctypes.data
 
     # -- the law's state ---------------------------------------------------------------
@@ -259,9 +330,10 @@ class FastLaw:
         inputs[0:6] = eta
         inputs[6:12] = nu
         eta_r, eta_dot_r, eta_ddot_r = trajectory.evaluate(t_s)
-        inputs[12:18] = eta_r
-        inputs[18:24] = eta_dot_r
-        inputs[24:30] = eta_ddot_r
+        ref = self._ref
+        ref[REF_ETA:REF_ETA + 6] = eta_r
+        ref[REF_ETA_DOT:REF_ETA_DOT + 6] = eta_dot_r
+        ref[REF_ETA_DDOT:REF_ETA_DDOT + 6] = eta_ddot_r
         status = self._step(self._law_address, self._state_address, t_s, self._eta_address,
                             self._nu_address, self._ref_address, self._out_address)
         if status == _SINGULAR_PITCH:

@@ -4,15 +4,46 @@
 #include "sqs_law.h"
 
 #include <math.h>
+#include <stddef.h>
 
 #define PI 3.14159265358979323846
 #define TWO_PI (2.0 * PI)
 
-__attribute__((visibility("default"))) void sqs_law_layout(int sizes[3]) {
-    sizes[0] = (int)sizeof(SqsLaw);
-    sizes[1] = (int)sizeof(SqsLawState);
-    sizes[2] = SQS_OUT_SIZE;
-}
+/* The field's name, offset and size come from the same tokens, so the table cannot name a
+ * field the struct does not have, nor misstate where it is. */
+#define FIELD(type, f) {#type "." #f, (int)offsetof(type, f)}, {#type "." #f ":size", (int)sizeof(((type *)0)->f)}
+#define NUMBER(name) {#name, (int)(name)}
+
+static const SqsLayoutEntry LAYOUT[] = {
+    {"sizeof(SqsLaw)", (int)sizeof(SqsLaw)},
+    FIELD(SqsLaw, n_points), FIELD(SqsLaw, n_installed), FIELD(SqsLaw, slots),
+    FIELD(SqsLaw, measured_acceleration), FIELD(SqsLaw, projects), FIELD(SqsLaw, freeze_on_saturation),
+    FIELD(SqsLaw, n_estimates), FIELD(SqsLaw, restoring), FIELD(SqsLaw, desired_compensation),
+    FIELD(SqsLaw, t0_s), FIELD(SqsLaw, spacing_s), FIELD(SqsLaw, interval_tolerance),
+    FIELD(SqsLaw, sin_pitch_margin), FIELD(SqsLaw, half_gamma), FIELD(SqsLaw, dt_s),
+    FIELD(SqsLaw, normalization), FIELD(SqsLaw, e_modification), FIELD(SqsLaw, omega_max_rad_s),
+    FIELD(SqsLaw, c_th_n_s2), FIELD(SqsLaw, max_thrust_n), FIELD(SqsLaw, r_b), FIELD(SqsLaw, mass),
+    FIELD(SqsLaw, mass_inv), FIELD(SqsLaw, alloc), FIELD(SqsLaw, gain), FIELD(SqsLaw, leak_weight),
+    FIELD(SqsLaw, lower), FIELD(SqsLaw, upper), FIELD(SqsLaw, pe_scale), FIELD(SqsLaw, w_inv),
+    FIELD(SqsLaw, xi_r), FIELD(SqsLaw, eta_ddot_r), FIELD(SqsLaw, tau_r), FIELD(SqsLaw, a2),
+    {"sizeof(SqsLawState)", (int)sizeof(SqsLawState)},
+    FIELD(SqsLawState, theta_hat), FIELD(SqsLawState, nu_prev), FIELD(SqsLawState, has_nu_prev),
+    FIELD(SqsLawState, gram),
+    NUMBER(SQS_N_THETA), NUMBER(SQS_N_RESTORING), NUMBER(SQS_N_DISTURBANCE), NUMBER(SQS_I_RESTORING),
+    NUMBER(SQS_I_DISTURBANCE), NUMBER(SQS_N_EST), NUMBER(SQS_N_SLOTS),
+    NUMBER(SQS_OUT_ETA_ERR), NUMBER(SQS_OUT_ETA_DOT_ERR), NUMBER(SQS_OUT_TAU_R), NUMBER(SQS_OUT_TAU_FF),
+    NUMBER(SQS_OUT_TAU_FB), NUMBER(SQS_OUT_TAU_THETA), NUMBER(SQS_OUT_TAU_BREVE), NUMBER(SQS_OUT_TAU_BODY),
+    NUMBER(SQS_OUT_COMMANDS), NUMBER(SQS_OUT_THRUST), NUMBER(SQS_OUT_THETA_USED), NUMBER(SQS_OUT_V1),
+    NUMBER(SQS_OUT_N_SATURATED), NUMBER(SQS_OUT_INTERVAL), NUMBER(SQS_OUT_N_AT_BOUND),
+    NUMBER(SQS_OUT_TAU_DIST), NUMBER(SQS_OUT_DIST_USED), NUMBER(SQS_OUT_RESTORING_USED),
+    NUMBER(SQS_OUT_SIZE),
+    NUMBER(SQS_REF_ETA), NUMBER(SQS_REF_ETA_DOT), NUMBER(SQS_REF_ETA_DDOT), NUMBER(SQS_REF_SIZE),
+    NUMBER(SQS_LAW_OK), NUMBER(SQS_LAW_SINGULAR_PITCH), NUMBER(SQS_LAW_NON_FINITE_STATE),
+    NUMBER(SQS_LAW_NON_FINITE_ESTIMATE),
+    {NULL, 0},
+};
+
+__attribute__((visibility("default"))) const SqsLayoutEntry *sqs_law_layout(void) { return LAYOUT; }
 
 /* Python's (x + pi) % (2 pi) - pi: the result takes the divisor's sign, so [-pi, pi). */
 static double wrap_angle(double x) {
@@ -202,13 +233,14 @@ static int actuate(const SqsLaw *law, const Kinematics *k, const double tau_brev
 
 __attribute__((visibility("default")))
 int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double eta[6],
-                 const double nu[6], const double ref[18], double out[SQS_OUT_SIZE]) {
+                 const double nu[6], const double ref[SQS_REF_SIZE], double out[SQS_OUT_SIZE]) {
     for (int i = 0; i < 6; ++i)
         if (!isfinite(eta[i]) || !isfinite(nu[i])) return SQS_LAW_NON_FINITE_STATE;
     if (fabs(cos(eta[4])) < law->sin_pitch_margin) return SQS_LAW_SINGULAR_PITCH;
     Kinematics k;
     kinematics(eta[3], eta[4], eta[5], &k);
-    const double *eta_r = ref, *eta_dot_r = ref + 6, *eta_ddot_r = ref + 12;
+    const double *eta_r = ref + SQS_REF_ETA, *eta_dot_r = ref + SQS_REF_ETA_DOT;
+    const double *eta_ddot_r = ref + SQS_REF_ETA_DDOT;
     double eta_dot[6];
     j_times(&k, nu, eta_dot);
 

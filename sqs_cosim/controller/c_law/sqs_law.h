@@ -38,6 +38,9 @@ enum {
     SQS_OUT_SIZE = 99
 };
 
+/* Offsets into ref, the reference input of sqs_law_step (all doubles). */
+enum { SQS_REF_ETA = 0, SQS_REF_ETA_DOT = 6, SQS_REF_ETA_DDOT = 12, SQS_REF_SIZE = 18 };
+
 /* A refused step leaves the state as it was (the outputs are then meaningless). */
 enum { SQS_LAW_OK = 0, SQS_LAW_SINGULAR_PITCH = 1, SQS_LAW_NON_FINITE_STATE = 2, SQS_LAW_NON_FINITE_ESTIMATE = 3 };
 
@@ -81,12 +84,21 @@ typedef struct {
     double gram[SQS_N_THETA * SQS_N_THETA];  /* sum of dt Ybar^T Ybar since Python reset it */
 } SqsLawState;
 
-/* ref: eta_r, eta_dot_r, eta_ddot_r at t_s (18). Updates state (the estimates unless frozen,
- * nu_prev, gram) and fills out; on SQS_LAW_SINGULAR_PITCH nothing is written. */
+/* ref: eta_r, eta_dot_r, eta_ddot_r at t_s (offsets SQS_REF_*). Updates state (the estimates
+ * unless frozen, nu_prev, gram) and fills out; on SQS_LAW_SINGULAR_PITCH nothing is written. */
 int sqs_law_step(const SqsLaw *law, SqsLawState *state, double t_s, const double eta[6],
-                 const double nu[6], const double ref[18], double out[SQS_OUT_SIZE]);
+                 const double nu[6], const double ref[SQS_REF_SIZE], double out[SQS_OUT_SIZE]);
 
-/* sizeof(SqsLaw), sizeof(SqsLawState), SQS_OUT_SIZE: the Python side checks its mirror. */
-void sqs_law_layout(int sizes[3]);
+/* One named number of the layout the Python side mirrors by hand (controller/fast.py). */
+typedef struct {
+    const char *name;
+    int value;
+} SqsLayoutEntry;
+
+/* The whole layout, name by name, ended by a NULL name: "SqsLaw.<field>" (its offset) and
+ * "SqsLaw.<field>:size" (bytes) for every field of both structs, "sizeof(SqsLaw)" and
+ * "sizeof(SqsLawState)", and every constant of this header (SQS_OUT_*, SQS_REF_*, the slots,
+ * the statuses). fast.py refuses a library whose table differs from its mirror in any entry. */
+const SqsLayoutEntry *sqs_law_layout(void);
 
 #endif
