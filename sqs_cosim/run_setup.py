@@ -110,10 +110,8 @@ def make_plant(experiment: Experiment, fmu_path: Path | None, mapping: PlantMapp
 def make_design(experiment: Experiment) -> Design:
     """The offline design (Sec. 2-3) for the experiment's trajectory and nominal model."""
     config = experiment.controller
-    return design_controller(
-        experiment.trajectory(), nominal_params(config, experiment.vehicle()),
-        experiment.duration_s, config.spacing_s, config.gamma_margin, config.choices(),
-    )
+    return design_controller(experiment.trajectory(), nominal_params(config, experiment.vehicle()),
+                             experiment.duration_s, config)
 
 
 def design_mismatches(experiment: Experiment, design: Design) -> list[str]:

@@ -109,9 +109,10 @@ def nominal(vehicle):
 
 @pytest.fixture(scope="session")
 def design(helix, nominal):
+    from sqs_cosim.controller.config import ControllerConfig
     from sqs_cosim.controller.offline_design import design_controller
 
-    return design_controller(helix, nominal, 60.0, 5.0)
+    return design_controller(helix, nominal, 60.0, ControllerConfig(spacing_s=5.0))
 
 
 @pytest.fixture

@@ -150,7 +150,7 @@ def test_restoring_estimate_equal_to_the_buoyancy_error_cancels_it(vehicle, heli
     r_b = np.array([0.01, -0.01, -0.03])
     nominal = dataclasses.replace(vehicle, r_b_m=r_b).scaled(0.5, 0.5)
     true = dataclasses.replace(vehicle, r_b_m=r_b, buoyancy_n=1.05 * vehicle.buoyancy_n)
-    design = design_controller(helix, nominal, 15.0, 5.0)
+    design = design_controller(helix, nominal, 15.0, ControllerConfig(spacing_s=5.0))
     model = NominalModel.from_params(nominal)
     on = paper_settings(design, nominal, adaptation_gain=0.0, dt_s=DT_S, restoring_adaptation=True,
                         restoring_gain=0.0)
@@ -464,7 +464,7 @@ def test_the_regressor_on_the_reference_sees_the_reference_alone():
 
     helix = Helix(5.0, 0.05, 0.05)
     nominal = load_vehicle().scaled(0.5, 0.5)
-    design = design_controller(helix, nominal, 20.0, 5.0)
+    design = design_controller(helix, nominal, 20.0, ControllerConfig(spacing_s=5.0))
     model = NominalModel.from_params(nominal)
     on_ref = paper_settings(design, nominal, adaptation_gain=2e3, dt_s=0.01, regressor_state="reference")
     on_measured = dataclasses.replace(on_ref, regressor_state="measured")

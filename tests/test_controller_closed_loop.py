@@ -153,7 +153,7 @@ def simulate(factor, adaptation_gain, duration_s, initial_error=None, plant=None
     nominal = load_vehicle().scaled(factor, factor)
     true = load_vehicle() if plant is None else plant
     helix = Helix(**HELIX)
-    design = design_controller(helix, nominal, duration_s, SPACING_S)
+    design = design_controller(helix, nominal, duration_s, ControllerConfig(spacing_s=SPACING_S))
     config = ControllerConfig(layout=LAYOUT, adaptation_gain=adaptation_gain, dt_s=CONTROL_DT_S, **controller_kw)
     ctrl = SqsAdaptiveController(design, nominal, config)
     _, rk4 = _fast_plant(true)

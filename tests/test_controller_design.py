@@ -3,6 +3,7 @@ the Design file, and the controller config."""
 
 from __future__ import annotations
 
+import dataclasses
 
 import numpy as np
 import pytest
@@ -104,18 +105,23 @@ def test_paper_choices_give_the_papers_w():
 
 
 def test_choices_are_validated():
+    def choices(**changes):
+        return dataclasses.replace(quadratic_stabilization.PAPER_CHOICES, **changes)
+
     with pytest.raises(ConfigError, match="'F' must be Hurwitz"):
-        quadratic_stabilization.SqsChoices(F=np.diag([-1, -1, -1, -1, -1, 0.1]))
+        choices(F=np.diag([-1, -1, -1, -1, -1, 0.1]))
     with pytest.raises(ConfigError, match="'Q0' must be negative definite"):
-        quadratic_stabilization.SqsChoices(Q0=np.diag([-2, -2, -2, -2, -2, 1.0]))
+        choices(Q0=np.diag([-2, -2, -2, -2, -2, 1.0]))
     with pytest.raises(ConfigError, match="'R' must be positive definite"):
-        quadratic_stabilization.SqsChoices(R=0.0)
+        choices(R=0.0)
     with pytest.raises(ConfigError, match="'R' must be symmetric"):
-        quadratic_stabilization.SqsChoices(R=I6 + np.triu(np.ones((6, 6)), 1))
+        choices(R=I6 + np.triu(np.ones((6, 6)), 1))
     with pytest.raises(ConfigError, match="'A12' must be invertible"):
-        quadratic_stabilization.SqsChoices(A12=0.0)
+        choices(A12=0.0)
     with pytest.raises(ConfigError, match="6x6"):
-        quadratic_stabilization.SqsChoices(F=np.eye(3))
+        choices(F=np.eye(3))
+    with pytest.raises(ConfigError, match="'Q0' must be a scalar or a 6x6 matrix, got 'big'"):
+        choices(Q0="big")
 
 
 def helix_linearizations(vehicle, helix, factor):
@@ -167,16 +173,15 @@ def test_general_algorithm_with_other_choices(vehicle, helix):
 def test_choose_gamma():
     assert quadratic_stabilization.choose_gamma(np.array([3.0, 5.0, 4.0]), 1.1) == pytest.approx(5.5)
     assert quadratic_stabilization.choose_gamma(np.array([-3.0, -1.0]), 1.5) == 1.5
-    with pytest.raises(ConfigError, match="gamma_margin"):
-        quadratic_stabilization.choose_gamma(np.array([1.0]), 1.0)
+    with pytest.raises(ConfigError, match="gamma_margin"):  # checked once, in the settings
+        ControllerConfig(gamma_margin=1.0)
 
 
 # --- design ------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def helix_design(vehicle, helix):
-    return design_controller(helix, vehicle.scaled(0.5, 0.5), duration_s=60.0, spacing_s=5.0,
-                             gamma_margin=1.1)
+    return design_controller(helix, vehicle.scaled(0.5, 0.5), 60.0, ControllerConfig(spacing_s=5.0, gamma_margin=1.1))
 
 
 def test_design_satisfies_eq4_at_every_nominal_point(helix_design):
@@ -226,8 +231,8 @@ def test_interval_index_and_nominal_times(helix_design):
     assert d.interval_index(1e4) == d.n_points - 1
     np.testing.assert_allclose(nominal_times(12.0, 5.0), [0.0, 5.0, 10.0, 15.0])
     np.testing.assert_allclose(nominal_times(10.0, 5.0), [0.0, 5.0, 10.0])
-    with pytest.raises(ConfigError, match="spacing_s"):
-        nominal_times(10.0, 0.0)
+    with pytest.raises(ConfigError, match="spacing_s"):  # checked once, in the settings
+        ControllerConfig(spacing_s=0.0)
 
 
 def test_design_rejects_a_trajectory_through_90_degrees_pitch(vehicle):
@@ -239,7 +244,7 @@ def test_design_rejects_a_trajectory_through_90_degrees_pitch(vehicle):
             return {"kind": "pitching"}
 
     with pytest.raises(ConfigError, match="pitch"):
-        design_controller(Pitching(), vehicle, duration_s=20.0, spacing_s=5.0)
+        design_controller(Pitching(), vehicle, 20.0, ControllerConfig(spacing_s=5.0))
 
 
 # --- regressor ---------------------------------------------------------------------------

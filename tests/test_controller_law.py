@@ -230,7 +230,7 @@ def test_the_controller_takes_every_setting_from_its_config(vehicle, helix):
     freeze, the normalized update with e-modification, no disturbance estimate."""
     config = ControllerConfig(adaptation_gain=5e3, layout="six", spacing_s=10.0)
     nominal = vehicle.scaled(0.5, 0.5)
-    design = design_controller(helix, nominal, 40.0, config.spacing_s, config.gamma_margin, config.choices())
+    design = design_controller(helix, nominal, 40.0, config)
     ctrl = SqsAdaptiveController(design, nominal, config, helix)
     assert ctrl.design.n_points == 5 and ctrl.config is config
     np.testing.assert_array_equal(ctrl.settings.adaptation_gain, np.full(18, 5e3))
@@ -395,7 +395,7 @@ def test_fast_step_equals_the_pure_law(vehicle, nominal, layout, source, freeze,
     gain = np.linspace(500.0, 5000.0, 18)
     nominal = dataclasses.replace(nominal, r_b_m=np.array([0.01, -0.02, -0.03]))
     for trajectory in (Helix(5.0, 0.05, 0.05), Lawnmower(20.0, 5.0, 3, 0.5)):
-        d = design_controller(trajectory, nominal, 60.0, SPACING_S)
+        d = design_controller(trajectory, nominal, 60.0, ControllerConfig(spacing_s=SPACING_S))
         config = ControllerConfig(layout=layout, adaptation_gain=gain, acceleration_source=source,
                                   regressor_state=regressor_state, freeze_adaptation_on_saturation=freeze,
                                   theta_bound_factor=math.inf if bound is None else bound,

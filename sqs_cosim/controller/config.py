@@ -1,4 +1,5 @@
-"""Controller settings: the one validated settings type, loadable from a TOML table.
+"""Controller settings: the one validated settings type, made from an experiment file's
+[controller] table (`controller_config_from_dict`) or directly.
 
 `ControllerConfig` is where every controller setting is defined, defaulted and checked,
 once; the controller (`SqsAdaptiveController`) takes it whole, and the law's constants
@@ -59,7 +60,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..vehicle.params import vehicle_file
-from .quadratic_stabilization import SqsChoices
+from .quadratic_stabilization import PAPER_F, PAPER_Q0, PAPER_R, SqsChoices
 from .regressor import N_THETA
 
 # The values each choice may take (the first of each is not necessarily its default).
@@ -93,9 +94,9 @@ class ControllerConfig:
     layout: str = "heavy8"
     acceleration_source: str = "reference"
     regressor_state: str = "measured"
-    F: Any = -1.0
-    Q0: Any = -2.0
-    R: Any = 1.0
+    F: Any = PAPER_F
+    Q0: Any = PAPER_Q0
+    R: Any = PAPER_R
     adaptation_update: str = "normalized"
     e_modification: float = 1e-4
     theta_bound_factor: float = 50.0
@@ -173,11 +174,9 @@ class ControllerConfig:
             raise ConfigError(f"{o}: regressor_state = \"reference\" evaluates the regressor on the reference, its "
                               "acceleration included: drop acceleration_source = \"measured\"")
         try:
-            self.choices()
+            self.choices()  # F, Q0 and R are checked there, once
         except ConfigError as exc:
             raise ConfigError(f"{o}: {exc}") from None
-        except (TypeError, ValueError):
-            raise ConfigError(f"{o}: 'F', 'Q0' and 'R' must be numbers or 6x6 lists") from None
 
     def gamma_vector(self) -> np.ndarray:
         """diag(Gamma) as 18 values."""

@@ -25,6 +25,7 @@ from ..errors import ConfigError
 from ..trajectory import Trajectory, check_pitch_range
 from ..vehicle.params import VehicleParams
 from . import quadratic_stabilization
+from .config import ControllerConfig
 from .linearize import linearize_analytic
 from .model import NominalModel, unforced_acceleration
 
@@ -162,11 +163,10 @@ class Design:
 
 
 def nominal_times(duration_s: float, spacing_s: float) -> np.ndarray:
-    """t_i = i * spacing_s for i = 0 .. ceil(duration / spacing): the last covers the end."""
+    """t_i = i * spacing_s for i = 0 .. ceil(duration / spacing): the last covers the end
+    (spacing_s: ControllerConfig's, checked there)."""
     if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
         raise ConfigError(f"controller design: 'duration_s' must be positive, got {duration_s!r}")
-    if not (isinstance(spacing_s, (int, float)) and math.isfinite(spacing_s) and spacing_s > 0):
-        raise ConfigError(f"controller design: 'spacing_s' must be positive, got {spacing_s!r}")
     n = int(math.ceil(duration_s / spacing_s - 1e-9)) + 1
     return np.arange(n) * float(spacing_s)
 
@@ -181,11 +181,11 @@ def design_controller(
     trajectory: Trajectory,
     nominal: VehicleParams,
     duration_s: float,
-    spacing_s: float,
-    gamma_margin: float = 1.1,
-    choices: quadratic_stabilization.SqsChoices = quadratic_stabilization.PAPER_CHOICES,
+    config: ControllerConfig,
 ) -> Design:
-    """The offline SQS design of the controller for `trajectory` and the nominal model."""
+    """The offline SQS design of the controller for `trajectory` and the nominal model over
+    [0, duration_s], with the config's spacing_s, gamma_margin and SQS choices (F, Q0, R)."""
+    spacing_s, gamma_margin, choices = config.spacing_s, config.gamma_margin, config.choices()
     t = nominal_times(duration_s, spacing_s)
     check_pitch_range(trajectory, float(t[0]), float(t[-1]))
     model = NominalModel.from_params(nominal)

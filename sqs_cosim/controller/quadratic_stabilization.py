@@ -48,7 +48,10 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 def _as_block(value, name: str) -> np.ndarray:
     """A scalar (times I6) or a 6 x 6 matrix."""
-    a = np.asarray(value, dtype=float)
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"SQS design: '{name}' must be a scalar or a {N}x{N} matrix, got {value!r}") from None
     if a.ndim == 0:
         a = float(a) * np.eye(N)
     if a.shape != (N, N):
@@ -63,18 +66,24 @@ def _symmetric(a: np.ndarray, name: str) -> None:
         raise ConfigError(f"SQS design: '{name}' must be symmetric")
 
 
+# The paper's choices of F, Q0 and R (each times I6): the defaults of ControllerConfig's.
+PAPER_F, PAPER_Q0, PAPER_R = -1.0, -2.0, 1.0
+
+
 @dataclasses.dataclass(frozen=True)
 class SqsChoices:
-    """The designer's choices of Eqs. 6-9 (defaults: the paper's A11=0, A12=I, F=-I, Q0=-2I, R=I).
+    """The designer's choices of Eqs. 6-9: F, Q0, R (settings of `ControllerConfig`) and the
+    regular form A11, A12 (default the paper's 0 and I).
 
-    Each may be given as a scalar (times I6) or a 6 x 6 matrix; validated on construction.
+    Each may be given as a scalar (times I6) or a 6 x 6 matrix; validated on construction
+    (the one check of F, Q0 and R: the config builds its choices through this).
     """
 
+    F: np.ndarray
+    Q0: np.ndarray
+    R: np.ndarray
     A11: np.ndarray = 0.0
     A12: np.ndarray = 1.0
-    F: np.ndarray = -1.0
-    Q0: np.ndarray = -2.0
-    R: np.ndarray = 1.0
 
     def __post_init__(self) -> None:
         for name in ("A11", "A12", "F", "Q0", "R"):
@@ -100,15 +109,10 @@ class SqsChoices:
             )
 
     def is_paper_choice(self) -> bool:
-        I = np.eye(N)
-        return (
-            np.array_equal(self.A11, 0 * I) and np.array_equal(self.A12, I)
-            and np.array_equal(self.F, -I) and np.array_equal(self.Q0, -2 * I)
-            and np.array_equal(self.R, I)
-        )
+        return all(np.array_equal(getattr(self, k), getattr(PAPER_CHOICES, k)) for k in ("A11", "A12", "F", "Q0", "R"))
 
 
-PAPER_CHOICES = SqsChoices()
+PAPER_CHOICES = SqsChoices(F=PAPER_F, Q0=PAPER_Q0, R=PAPER_R)
 
 
 def input_matrix() -> np.ndarray:
@@ -163,12 +167,11 @@ def stability_margin(
 
 
 def choose_gamma(gamma_i: np.ndarray, margin: float) -> float:
-    """gamma = margin * max_i gamma_i (margin > 1 keeps Eq. 4 strict).
+    """gamma = margin * max_i gamma_i (margin > 1, ControllerConfig's gamma_margin, keeps Eq. 4
+    strict).
 
     If every gamma_i <= 0 the linearizations are stable as they stand and any gamma > 0
     satisfies Eq. 4; we then return gamma = margin (so that feedback remains).
     """
-    if not margin > 1.0:
-        raise ConfigError(f"SQS design: 'gamma_margin' must be > 1, got {margin!r}")
     g = float(np.max(gamma_i))
     return margin * g if g > 0.0 else float(margin)
