@@ -16,5 +16,6 @@ One job per module:
 - `fast`: the same step in C (`c_law/sqs_law.c`) with precomputed constants (what `step` runs).
 - `c_library`: builds that C step with gcc on first use and loads it.
 - `adaptive_controller`: `SqsAdaptiveController`, the stateful object around the law.
-- `config`: `ControllerConfig`, validated settings loadable from TOML.
+- `config`: `ControllerConfig`, the one validated settings type (each setting defined,
+  defaulted and checked there once; `law.law_settings` derives the law's constants from it).
 """
