@@ -21,14 +21,14 @@ from ..trajectory import Trajectory, trajectory_from_spec
 from ..vehicle.params import VehicleParams, load_vehicle
 from ..vehicle.thrusters import allocation_matrix, installed_mask
 from .config import ControllerConfig, nominal_vehicle_path
-from .law import LawState, actuate, count_at_bound, law_settings, law_step
-from .offline_design import Design
 from .fast import (
     OUT_COMMANDS, OUT_DIST_USED, OUT_ETA_DOT_ERR, OUT_ETA_ERR, OUT_INTERVAL, OUT_N_AT_BOUND,
     OUT_N_SATURATED, OUT_TAU_BODY, OUT_TAU_BREVE, OUT_TAU_DIST, OUT_TAU_FB, OUT_TAU_FF,
     OUT_RESTORING_USED, OUT_TAU_R, OUT_TAU_THETA, OUT_THETA_USED, OUT_THRUST, OUT_V1, FastLaw,
 )
+from .law import LawState, actuate, count_at_bound, law_settings, law_step
 from .model import NominalModel
+from .offline_design import Design
 from .regressor import N_DISTURBANCE, N_THETA, theta_scale
 
 # Adaptation health (`SqsAdaptiveController.adaptation_summary`): the excitation Gram is taken
