@@ -13,7 +13,7 @@ from sqs_cosim.cosim.execution import ConstantCommands, run_execution
 from sqs_cosim.cosim.fmu_plant import COMMAND_NAMES, CURRENT_NAMES, QUATERNION_NAMES, THRUST_NAMES, FmuPlant
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.plant.build import ensure_plant_fmu
-from sqs_cosim.plant.variables import STATE_NAMES
+from sqs_cosim.vehicle.kinematics import STATE_NAMES
 
 from .loops import FmpyListLoop, FmuSlaveLoop
 from .timing import alternate, report

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .controller.adaptive_controller import SqsAdaptiveController, controller_from_config, nominal_params
+from .controller.adaptive_controller import SqsAdaptiveController, nominal_params
 from .controller.offline_design import Design, design_controller
 from .cosim.fmu_plant import FmuPlant
 from .mapping.mapped_plant import MappedPlant, mapping_problem
@@ -111,10 +111,8 @@ def make_plant(experiment: Experiment, fmu_path: Path | None, mapping: PlantMapp
 def make_design(experiment: Experiment) -> Design:
     """The offline design (Sec. 2-3) for the experiment's trajectory and nominal model."""
     config = experiment.controller
-    return design_controller(
-        experiment.trajectory(), nominal_params(config, experiment.vehicle()),
-        experiment.duration_s, config.spacing_s, config.gamma_margin, config.choices(),
-    )
+    return design_controller(experiment.trajectory(), nominal_params(config, experiment.vehicle()),
+                             experiment.duration_s, config)
 
 
 def design_mismatches(experiment: Experiment, design: Design) -> list[str]:
@@ -148,5 +146,5 @@ def check_design(experiment: Experiment, design: Design) -> None:
 def make_controller(experiment: Experiment, design: Design) -> SqsAdaptiveController:
     check_design(experiment, design)
     config = experiment.controller
-    return controller_from_config(config, design, nominal_params(config, experiment.vehicle()),
-                                  experiment.trajectory())
+    return SqsAdaptiveController(design, nominal_params(config, experiment.vehicle()), config,
+                                 experiment.trajectory())

@@ -3,6 +3,7 @@ the Design file, and the controller config."""
 
 from __future__ import annotations
 
+import dataclasses
 
 import numpy as np
 import pytest
@@ -11,7 +12,6 @@ from sqs_cosim.controller import quadratic_stabilization
 from sqs_cosim.controller.config import (
     ControllerConfig,
     controller_config_from_dict,
-    load_controller_config,
 )
 from sqs_cosim.controller.offline_design import Design, design_controller, nominal_times
 from sqs_cosim.controller.linearize import linearize_analytic, linearize_numeric
@@ -105,18 +105,23 @@ def test_paper_choices_give_the_papers_w():
 
 
 def test_choices_are_validated():
+    def choices(**changes):
+        return dataclasses.replace(quadratic_stabilization.PAPER_CHOICES, **changes)
+
     with pytest.raises(ConfigError, match="'F' must be Hurwitz"):
-        quadratic_stabilization.SqsChoices(F=np.diag([-1, -1, -1, -1, -1, 0.1]))
+        choices(F=np.diag([-1, -1, -1, -1, -1, 0.1]))
     with pytest.raises(ConfigError, match="'Q0' must be negative definite"):
-        quadratic_stabilization.SqsChoices(Q0=np.diag([-2, -2, -2, -2, -2, 1.0]))
+        choices(Q0=np.diag([-2, -2, -2, -2, -2, 1.0]))
     with pytest.raises(ConfigError, match="'R' must be positive definite"):
-        quadratic_stabilization.SqsChoices(R=0.0)
+        choices(R=0.0)
     with pytest.raises(ConfigError, match="'R' must be symmetric"):
-        quadratic_stabilization.SqsChoices(R=I6 + np.triu(np.ones((6, 6)), 1))
+        choices(R=I6 + np.triu(np.ones((6, 6)), 1))
     with pytest.raises(ConfigError, match="'A12' must be invertible"):
-        quadratic_stabilization.SqsChoices(A12=0.0)
+        choices(A12=0.0)
     with pytest.raises(ConfigError, match="6x6"):
-        quadratic_stabilization.SqsChoices(F=np.eye(3))
+        choices(F=np.eye(3))
+    with pytest.raises(ConfigError, match="'Q0' must be a scalar or a 6x6 matrix, got 'big'"):
+        choices(Q0="big")
 
 
 def helix_linearizations(vehicle, helix, factor):
@@ -168,16 +173,15 @@ def test_general_algorithm_with_other_choices(vehicle, helix):
 def test_choose_gamma():
     assert quadratic_stabilization.choose_gamma(np.array([3.0, 5.0, 4.0]), 1.1) == pytest.approx(5.5)
     assert quadratic_stabilization.choose_gamma(np.array([-3.0, -1.0]), 1.5) == 1.5
-    with pytest.raises(ConfigError, match="gamma_margin"):
-        quadratic_stabilization.choose_gamma(np.array([1.0]), 1.0)
+    with pytest.raises(ConfigError, match="gamma_margin"):  # checked once, in the settings
+        ControllerConfig(gamma_margin=1.0)
 
 
 # --- design ------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def helix_design(vehicle, helix):
-    return design_controller(helix, vehicle.scaled(0.5, 0.5), duration_s=60.0, spacing_s=5.0,
-                             gamma_margin=1.1)
+    return design_controller(helix, vehicle.scaled(0.5, 0.5), 60.0, ControllerConfig(spacing_s=5.0, gamma_margin=1.1))
 
 
 def test_design_satisfies_eq4_at_every_nominal_point(helix_design):
@@ -227,8 +231,8 @@ def test_interval_index_and_nominal_times(helix_design):
     assert d.interval_index(1e4) == d.n_points - 1
     np.testing.assert_allclose(nominal_times(12.0, 5.0), [0.0, 5.0, 10.0, 15.0])
     np.testing.assert_allclose(nominal_times(10.0, 5.0), [0.0, 5.0, 10.0])
-    with pytest.raises(ConfigError, match="spacing_s"):
-        nominal_times(10.0, 0.0)
+    with pytest.raises(ConfigError, match="spacing_s"):  # checked once, in the settings
+        ControllerConfig(spacing_s=0.0)
 
 
 def test_design_rejects_a_trajectory_through_90_degrees_pitch(vehicle):
@@ -240,7 +244,7 @@ def test_design_rejects_a_trajectory_through_90_degrees_pitch(vehicle):
             return {"kind": "pitching"}
 
     with pytest.raises(ConfigError, match="pitch"):
-        design_controller(Pitching(), vehicle, duration_s=20.0, spacing_s=5.0)
+        design_controller(Pitching(), vehicle, 20.0, ControllerConfig(spacing_s=5.0))
 
 
 # --- regressor ---------------------------------------------------------------------------
@@ -320,21 +324,29 @@ def test_config_errors_name_the_key(table, message):
         controller_config_from_dict(table, origin="exp.toml [controller]")
 
 
+def read_controller_table(path):
+    """The [controller] table of a TOML file, as an experiment file's is read."""
+    import tomllib
+
+    return controller_config_from_dict(tomllib.loads(path.read_text())["controller"],
+                                       origin=f"{path} [controller]")
+
+
 def test_config_from_toml(tmp_path):
     path = tmp_path / "exp.toml"
     path.write_text(
         "[controller]\nadaptation_gain = 5000.0\nspacing_s = 2.5\nlayout = \"six\"\n"
         "R = [[1,0,0,0,0,0],[0,1,0,0,0,0],[0,0,1,0,0,0],[0,0,0,1,0,0],[0,0,0,0,1,0],[0,0,0,0,0,2]]\n"
     )
-    c = load_controller_config(path)
+    c = read_controller_table(path)
     assert c.adaptation_gain == 5000.0 and c.spacing_s == 2.5 and c.layout == "six"
     assert c.choices().R[5, 5] == 2.0
     path.write_text("[controller]\ntheta_bound_factor = inf\nfreeze_adaptation_on_saturation = false\n")
-    c = load_controller_config(path)
+    c = read_controller_table(path)
     assert c.theta_bound_factor == float("inf") and c.freeze_adaptation_on_saturation is False
     path.write_text("[controller]\ntheta_bound_factor = 0.5\n")
     with pytest.raises(ConfigError, match=r"exp.toml \[controller\].*'theta_bound_factor'"):
-        load_controller_config(path)
+        read_controller_table(path)
     path.write_text("[controller]\nR = 0.0\n")
     with pytest.raises(ConfigError, match=r"exp.toml \[controller\].*'R'"):
-        load_controller_config(path)
+        read_controller_table(path)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fmu.slave import FmuSlave
-from ..plant.variables import STATE_NAMES
+from ..vehicle.kinematics import STATE_NAMES
 from ..vehicle.params import N_THRUSTER_SLOTS
 
 COMMAND_NAMES = tuple(f"thruster_cmd_{k}" for k in range(1, N_THRUSTER_SLOTS + 1))

@@ -21,7 +21,7 @@ from ..errors import ConfigError
 from ..fmu.me_slave import DEFAULT_STEP_S as ME_DEFAULT_STEP_S
 from ..fmu.me_slave import MIN_STEP_S as ME_MIN_STEP_S
 from ..tomlfile import read_toml
-from ..plant.variables import STATE_NAMES
+from ..vehicle.kinematics import STATE_NAMES
 from ..vehicle.params import N_THRUSTER_SLOTS
 from .conventions import BODY_FRAMES, WORLD_FRAMES
 

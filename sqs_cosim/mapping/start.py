@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..plant.variables import STATE_NAMES
+from ..vehicle.kinematics import STATE_NAMES
 from ..vehicle.kinematics import wrap_angle
 from .plant_mapping import PlantMapping
 
