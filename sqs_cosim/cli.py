@@ -7,6 +7,7 @@ calls sys.exit, the console-script wrapper turns `main`'s return value into the 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from . import __version__
@@ -15,10 +16,10 @@ from .commands import hil as hil_commands
 from .commands import paper as paper_commands
 from .commands import run as run_commands
 from .commands import sweep as sweep_commands
-from .cosim.stop_signals import RunStopped
-from .errors import SqsCosimError
+from .errors import RunStopped, SqsCosimError
 
 EXIT_USER_ERROR = 2
+EXIT_BROKEN_PIPE = 128 + 13  # as a shell reports a process ended by SIGPIPE
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,6 +51,17 @@ def main(argv: list[str] | None = None) -> int:
     except RunStopped as exc:  # SIGTERM before a run had anything to keep
         print(f"sqs-cosim: {exc}", file=sys.stderr)
         return 143
+    except BrokenPipeError:  # `sqs-cosim fmu info X | head`: the reader has all it wanted
+        _drop_stdout()
+        return EXIT_BROKEN_PIPE
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's final flush of what is still
+    buffered does not fail on the closed pipe (and print a traceback) after `main` returns."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
 
 
 if __name__ == "__main__":

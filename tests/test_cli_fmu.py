@@ -52,3 +52,21 @@ def test_user_mistakes_give_one_line_and_exit_2(tmp_path):
         assert result.returncode == 2
         assert result.stderr == f"sqs-cosim: error: {message}\n"
         assert "Traceback" not in result.stderr
+
+
+@pytest.mark.processes
+def test_info_into_a_pipe_closed_early_ends_quietly(plant_fmus):
+    """`sqs-cosim fmu info X | head -1` (issue #27: a BrokenPipeError traceback): the status a
+    shell gives a process ended by SIGPIPE, and nothing on stderr. The pipe's reading end is
+    closed before the command writes, so every write meets the closed pipe (no race)."""
+    import os
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        result = subprocess.run([sys.executable, "-m", "sqs_cosim", "fmu", "info", str(plant_fmus[2])],
+                                stdout=write_end, stderr=subprocess.PIPE, timeout=60)
+    finally:
+        os.close(write_end)
+    assert result.returncode == 141
+    assert result.stderr == b""
