@@ -56,6 +56,27 @@ _NEUTRAL = PilotInputs(*(F32(0),) * 3, F32(0), F32(0), F32(0))
 _ARMING_CHANNELS = (("Roll", 2), ("Pitch", 1), ("Throttle", 3), ("Yaw", 4))  # AP_Arming rc_checks_copter_sub
 
 
+# The COMMAND_LONG / COMMAND_INT params the emulation reads, each with the range of what it
+# means (a mode's flags and number, a message id, an interval in us); a param outside its range,
+# NaN or inf included, refuses the command (MAV_RESULT_DENIED) before any is used.
+_MESSAGE_ID = (0, (1 << 24) - 1)  # MAVLink 2's message ids
+_PARAM_RANGES = {
+    mavlink2.MAV_CMD_COMPONENT_ARM_DISARM: {1: (-math.inf, math.inf), 2: (-math.inf, math.inf)},
+    mavlink2.MAV_CMD_DO_SET_MODE: {1: (0, 255), 2: (0, (1 << 32) - 1)},
+    mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL: {1: _MESSAGE_ID, 2: (-1, (1 << 31) - 1)},
+    mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL: {1: (0, (1 << 16) - 1)},  # MESSAGE_INTERVAL's message_id is uint16
+    mavlink2.MAV_CMD_REQUEST_MESSAGE: {1: _MESSAGE_ID},
+}
+
+
+def _params_valid(message, command: int) -> bool:
+    for n, (low, high) in _PARAM_RANGES.get(command, {}).items():
+        value = getattr(message, f"param{n}")
+        if not (math.isfinite(value) and low <= value <= high):
+            return False
+    return True
+
+
 class VehicleState(NamedTuple):
     """The plant's state as the autopilot's estimator would give it."""
 
@@ -364,7 +385,9 @@ class EmulatedArduSub:
         command = message.command
         result = mavlink2.MAV_RESULT_ACCEPTED
         p1, p2 = message.param1, message.param2
-        if command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+        if not _params_valid(message, command):
+            result = mavlink2.MAV_RESULT_DENIED  # MAVLink's answer to invalid parameters
+        elif command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
             if p1 == 1.0:
                 ok, why = self.arm(now_ms, force=p2 == c.ARM_FORCE_MAGIC)
                 if not ok:
@@ -401,8 +424,8 @@ class EmulatedArduSub:
         self.link.send(messages.command_ack(command, result, message.get_srcSystem(), message.get_srcComponent()))
 
     def _param_set(self, name: str, value: float) -> None:
-        if name not in self.params:
-            return  # ArduPilot ignores an unknown name
+        if name not in self.params or not math.isfinite(value):
+            return  # ArduPilot ignores an unknown name, and a NaN or inf value (GCS_Param.cpp)
         if name == "FRAME_CONFIG" and int(value) != self.params.integer("FRAME_CONFIG"):
             self.send_text(mavlink2.MAV_SEVERITY_WARNING, "sqs-cosim: only FRAME_CONFIG 2 is emulated")
         else:

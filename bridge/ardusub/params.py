@@ -40,6 +40,9 @@ from .constants import N_RC_CHANNELS, N_SERVOS, servo_motor
 INT8, INT16, INT32, REAL32 = (mavlink2.MAV_PARAM_TYPE_INT8, mavlink2.MAV_PARAM_TYPE_INT16,
                               mavlink2.MAV_PARAM_TYPE_INT32, mavlink2.MAV_PARAM_TYPE_REAL32)
 _INT_RANGE = {INT8: (-128, 127), INT16: (-32768, 32767), INT32: (-2**31, 2**31 - 1)}
+# A MAVLink system id is one byte: a value beyond it (an INT16 parameter takes it) would leave the
+# vehicle deaf to every message addressed to it, so the emulation refuses it (ArduPilot's @Range).
+_NAMED_RANGE = {"SYSID_THISMAV": (1, 255), "SYSID_MYGCS": (1, 255)}
 STREAM_PARAMS = ("SR0_RAW_SENS", "SR0_EXT_STAT", "SR0_RC_CHAN", "SR0_RAW_CTRL", "SR0_POSITION",
                  "SR0_EXTRA1", "SR0_EXTRA2", "SR0_EXTRA3", "SR0_PARAMS")
 FRAME_VECTORED = 1          # ArduSub's default FRAME_CONFIG (SUB_FRAME_VECTORED)
@@ -123,7 +126,7 @@ class Parameters:
         if not math.isfinite(value):
             return False, self._values[name]
         if kind in _INT_RANGE:
-            low, high = _INT_RANGE[kind]
+            low, high = _NAMED_RANGE.get(name, _INT_RANGE[kind])
             value = float(math.trunc(value))
             if not low <= value <= high:
                 return False, self._values[name]
