@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import FmuError
 from ..plant.slave import FmuSlave
 from ..plant.variables import STATE_NAMES
 from ..vehicle.params import N_THRUSTER_SLOTS
@@ -56,6 +57,16 @@ class FmuPlant:
         self.slave.write(self._inputs)
         self.slave.do_step(time_s, step_s)
         self.slave.read(self._outputs)
+
+    @property
+    def clamped_steps(self) -> int | None:
+        """summary.json's clamped_steps: our FMU's own count of steps with a clamped command
+        (an output only it has); None from an FMU without it, or in its error state, which
+        refuses even this read."""
+        try:
+            return self.slave.get_value("clamped_steps")
+        except FmuError:
+            return None
 
     def close(self) -> None:
         self.slave.close()

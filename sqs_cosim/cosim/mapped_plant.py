@@ -215,6 +215,9 @@ class MappedPlant:
             if problem is not None:
                 raise FmuError(problem)
 
+    # summary.json's clamped_steps: an output of our FMU that a mapping has no role for.
+    clamped_steps: int | None = None
+
     def close(self) -> None:
         self.slave.close()
 

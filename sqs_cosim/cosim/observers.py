@@ -14,6 +14,7 @@ from ..trajectory import Trajectory
 from ..vehicle.kinematics import wrap_angle
 from .execution import Outcome, StepRecord
 from .recorder import CsvRecorder
+from .summary_schema import Key, Section
 
 ETA_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 NU_NAMES = ("u", "v", "w", "p", "q", "r")
@@ -37,6 +38,19 @@ def tracking_error(eta_ref: np.ndarray, eta: np.ndarray) -> list[float]:
     floats (a third of numpy's cost on three elements)."""
     ex, ey, ez, ephi, etheta, epsi = (eta_ref - eta).tolist()
     return [ex, ey, ez, wrap_angle(ephi), wrap_angle(etheta), wrap_angle(epsi)]
+
+
+_FINISHED = frozenset({"finished"})
+RECORDER_SECTION = Section("recorder", "TrackingRecorder.metrics", (
+    Key("rms_position_error_m", "number|null", "m", "RMS of |position error| over the periods (null: none)",
+        when=_FINISHED),
+    Key("rms_position_error_final_third_m", "number|null", "m", "the same over the final third of the time",
+        when=_FINISHED),
+    Key("max_position_error_m", "number|null", "m", "the largest |position error|", when=_FINISHED),
+    Key("final_position_error_m", "number|null", "m", "|position error| of the last period", when=_FINISHED),
+    Key("rms_attitude_error_rad", "number|null", "rad", "RMS of |attitude error| (angles wrapped)", when=_FINISHED),
+    Key("saturated_steps", "integer", "", "controller periods in which some command saturated", when=_FINISHED),
+))
 
 
 class TrackingRecorder:
@@ -92,16 +106,16 @@ class TrackingRecorder:
         """The summary's tracking figures (NaN where no step was recorded)."""
         if not self._errors:
             nan = math.nan
-            return dict(rms_position_error_m=nan, rms_position_error_final_third_m=nan,
-                        max_position_error_m=nan, final_position_error_m=nan,
-                        rms_attitude_error_rad=nan, saturated_steps=0)
+            return RECORDER_SECTION.values(rms_position_error_m=nan, rms_position_error_final_third_m=nan,
+                                           max_position_error_m=nan, final_position_error_m=nan,
+                                           rms_attitude_error_rad=nan, saturated_steps=0)
         errors = np.array(self._errors)
         times = np.array(self._times)
         position = np.linalg.norm(errors[:, :3], axis=1)
         attitude = np.linalg.norm(errors[:, 3:], axis=1)
         final_third = times >= times[0] + (times[-1] - times[0]) * 2.0 / 3.0
         rms = lambda values: float(np.sqrt(np.mean(values**2)))  # noqa: E731
-        return dict(
+        return RECORDER_SECTION.values(
             rms_position_error_m=rms(position),
             rms_position_error_final_third_m=rms(position[final_third]),
             max_position_error_m=float(position.max()),
