@@ -27,10 +27,10 @@ from typing import Any
 from ..controller.offline_design import Design
 from ..cpu_affinity import AUTO, allowed_cpus, check_cpu, choose_loop_cpu, format_cpus
 from ..errors import ConfigError
-from ..cosim.summary import ENDED_EARLY, RUNNING, write_summary
 from ..experiment import Experiment
 from ..output_paths import check_output_file, check_output_folder, make_output_folder
 from ..run_setup import check_design, check_plant, check_system, make_design
+from .launch_summary import merge_results
 from .options import StationOptions, VehicleOptions
 from .signing import STDIN, load_key, new_key
 from .transport import parse_endpoint
@@ -347,39 +347,9 @@ def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict
 
 def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interrupted: str,
                    placement: dict[str, Any]) -> dict[str, Any]:
-    """summary.json with the controller's report and each process's exit merged in."""
-    summary_path = out / "summary.json"
-    try:
-        summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        summary = {"mode": _mode_name(options),
-                   "complete": False, "reason": "the plant wrote no summary"}
-    report = out / "controller.json"
-    if report.exists():
-        try:
-            controller = json.loads(report.read_text(encoding="utf-8"))
-            for key in ("theta_hat_final", "adaptation"):  # the controller's summary keys
-                if key in controller:
-                    summary[key] = controller.pop(key)
-            if "ardusub" in summary and "quantization" in controller:  # the station's half of the counters
-                summary["ardusub"].setdefault("quantization", {})["controller"] = controller["quantization"]
-            summary.setdefault("link", {})["controller"] = controller
-        except ValueError:
-            pass
-        report.unlink()
-    summary["processes"] = {side: {"exit": code} for side, code in codes.items()}
-    summary["cpu_affinity"] = placement
-    if died is not None:
-        side, why = died
-        summary["complete"] = False
-        summary["reason"] = f"{side} process died ({why})"
-        summary["processes"][side]["died"] = why
-    elif interrupted:
-        summary["complete"] = False
-        if summary.get("reason") in (None, "", RUNNING, ENDED_EARLY):  # keep the plant's own, more exact reason
-            summary["reason"] = interrupted
-    write_summary(summary_path, summary)
-    return summary
+    """summary.json with the controller's report and each process's exit merged in (`launch_summary`)."""
+    return merge_results(out / "summary.json", out / "controller.json", _mode_name(options), codes, died,
+                         interrupted, placement)
 
 
 def _mode_name(options: LaunchOptions) -> str:

@@ -22,8 +22,8 @@ from ..tracking_run import run_tracking
 from . import messages
 from .gcs import GcsStream
 from .link import Link
+from .link_summary import link_summary, remote_controller_summary
 from .options import LinkOptions, VehicleOptions, write_port_file
-from .signing import STDIN
 from .transport import open_transport
 from .vehicle_link import LockstepControllerProxy, RealtimeControllerProxy, VehicleLink
 
@@ -66,11 +66,8 @@ class VehicleLinkMode:
         output = self._proxy.last_output if self._proxy is not None else None
         if self._connected:
             self._vehicle.finish()  # tells the controller the run is over
-        key = self.link_options.signing_key_file
-        link = {"url": self.link_options.url, "signing": key is not None,
-                "signing_key": None if key is None else ("per run, on stdin" if key == STDIN else key)}
-        return {"link": link | self._vehicle.report(),
-                "theta_hat_final": output.theta_hat if output is not None else None}
+        return (link_summary(self.link_options.url, self.link_options.signing_key_file, self._vehicle.report())
+                | remote_controller_summary(output.theta_hat if output is not None else None))
 
     def close(self) -> None:
         if self._link is not None:

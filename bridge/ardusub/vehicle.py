@@ -31,16 +31,19 @@ from ...cosim.timebase import Timebase
 from ...errors import ConfigError
 from ...experiment import Experiment
 from ...run_setup import initial_state
+from ...tracking_run import MODE_SECTION
 from ...vehicle.params import ArduSubMotors
 from ..link import Link
+from ..link_summary import link_summary, remote_controller_summary
 from ..messages import DEFAULT_ORIGIN
 from ..options import LinkOptions, VehicleOptions, write_port_file
-from ..signing import STDIN, load_key
+from ..signing import load_key
 from ..tlog import TlogWriter
 from ..transport import open_transport
 from ..vehicle_link import LinkError
 from .autopilot import EmulatedArduSub, VehicleState, velocity_ned
 from .params import load_parameters
+from .summary import ardusub_summary
 
 PROFILE = "ardusub"
 PRE_RUN_PERIOD_S = 0.01
@@ -143,9 +146,8 @@ class ArduSubMode:
 
     def finish(self, outcome: Outcome) -> dict[str, Any]:
         autopilot = self.autopilot
-        summary: dict[str, Any] = {}
         if autopilot is None:
-            return summary
+            return {}
         for _ in range(POWEROFF_HEARTBEATS):  # the emulation's own word that the run is over
             self._link.send(autopilot.heartbeat(system_status=mavlink2.MAV_STATE_POWEROFF))
         offset = self._clock.offset_ms
@@ -153,24 +155,19 @@ class ArduSubMode:
         counters = autopilot.report()
         driven_by = ("rc_passthrough" if counters["passthrough_overrides"] else
                      "manual_control" if counters["manual_control"] else None)
-        key = self.link_options.signing_key_file
-        summary["mode"] = f"{PROFILE}-{driven_by}" if driven_by else PROFILE
-        summary["ardusub"] = {
-            "input": driven_by,
-            "armed_time_s": self._armed_us / 1e6,
-            "failsafe_events": [e for e in events if e["event"] == "failsafe"],
-            "mode_changes": [e for e in events if e["event"] == "mode"],
-            "arming": [e for e in events if e["event"] in ("armed", "disarmed")],
-            "quantization": {k: counters[k] for k in ("inputs_sampled", "inputs_superseded", "mixer_normalized",
-                                                      "motors_clipped")},
-            "vehicle": counters,
-            "sitl": autopilot.settings.sitl,
-        }
-        summary["link"] = {"url": self.link_options.url, "signing": key is not None,
-                           "signing_key": None if key is None else ("per run, on stdin" if key == STDIN else key),
-                           **self._link.counters_dict()}
-        summary["theta_hat_final"] = None
-        return summary
+        return (MODE_SECTION.values(mode=f"{PROFILE}-{driven_by}" if driven_by else PROFILE)
+                | ardusub_summary(
+                    input=driven_by,
+                    armed_time_s=self._armed_us / 1e6,
+                    failsafe_events=[e for e in events if e["event"] == "failsafe"],
+                    mode_changes=[e for e in events if e["event"] == "mode"],
+                    arming=[e for e in events if e["event"] in ("armed", "disarmed")],
+                    quantization={k: counters[k] for k in ("inputs_sampled", "inputs_superseded", "mixer_normalized",
+                                                           "motors_clipped")},
+                    vehicle=counters,
+                    sitl=autopilot.settings.sitl)
+                | link_summary(self.link_options.url, self.link_options.signing_key_file, self._link.counters_dict())
+                | remote_controller_summary(None))  # the controller's own, from its report (the launcher)
 
     def close(self) -> None:
         if self._link is not None:

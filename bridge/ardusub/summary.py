@@ -1,0 +1,116 @@
+"""summary.json's keys of the ArduSub profile (`cosim.summary_schema`): the emulated
+vehicle's `ardusub` section (`ArduSubMode.finish`), and what the station, the controller's
+end, reports under `link.controller` (`ArduSubStation.report`, merged in by the launcher)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ...cosim.summary_schema import ARDUSUB, Group, Key, Section
+
+_A = frozenset({ARDUSUB})
+
+
+def _count(name: str, meaning: str) -> Key:
+    return Key(name, "integer", "", meaning, modes=_A)
+
+
+# The station's own account of the input it sent (`inputs.InputCounters`), also copied to
+# ardusub.quantization.controller by the launcher.
+STATION_QUANTIZATION = Group("station's input counters", "What the controller's station counts of the input it "
+                             "made (`bridge.ardusub.inputs.InputCounters`): under `link.controller.quantization` "
+                             "and, beside the vehicle's own, under `ardusub.quantization.controller`.", (
+    _count("steps", "controller steps turned into an input"),
+    _count("saturated_steps", "steps with an axis clipped to its limit"),
+    Key("saturated", "object", "", "steps clipped, by axis", modes=_A),
+    Key("quantization_rms_us", "number", "us", "RMS of |the PWM the vehicle makes - the PWM wanted|", modes=_A),
+    Key("quantization_max_us", "number", "us", "the largest such difference", modes=_A),
+    _count("unsolved", "steps whose wrench the Newton steps did not meet to 1e-3 N"),
+))
+
+VEHICLE_COUNTERS = (  # the emulated ArduSub's (`autopilot.Counters`, `EmulatedArduSub.report`)
+    _count("manual_control", "MANUAL_CONTROL messages accepted"),
+    _count("manual_control_ignored", "MANUAL_CONTROL from another system, or aimed at another vehicle"),
+    _count("rc_override", "RC_CHANNELS_OVERRIDE messages accepted"),
+    _count("rc_override_ignored", "RC_CHANNELS_OVERRIDE ignored"),
+    _count("passthrough_overrides", "overrides that set or released a channel 9..16"),
+    _count("passthrough_released", "overrides that released a channel 9..16"),
+    _count("inputs_sampled", "50 Hz reads that took a new pilot input"),
+    _count("inputs_superseded", "pilot inputs overwritten before any read took them"),
+    _count("mixer_normalized", "loops where a mixer group was scaled down"),
+    _count("motors_clipped", "motor outputs clamped to +-1"),
+    _count("commands", "COMMAND_LONGs received"),
+    _count("commands_unsupported", "COMMAND_LONGs answered UNSUPPORTED"),
+    _count("params_set", "PARAM_SETs applied"),
+    _count("heartbeats_from_gcs", "the ground station's HEARTBEATs"),
+    _count("statustexts", "STATUSTEXTs sent"),
+    _count("other_messages", "other messages received"),
+    Key("gain", "number", "", "the pilot gain at the end", modes=_A),
+    Key("armed", "boolean", "", "armed at the end", modes=_A),
+    Key("mode", "string", "", "the flight mode at the end", modes=_A),
+    Key("servo_functions", "array", "", "SERVO1..8_FUNCTION", modes=_A),
+)
+
+ARDUSUB_FIELDS = (
+    Key("input", "string|null", "", "the input that drove the vehicle: manual_control, rc_passthrough, or null",
+        modes=_A),
+    Key("armed_time_s", "number", "s", "simulated time the vehicle was armed", modes=_A),
+    Key("failsafe_events", "array", "", "failsafes: event, failsafe, action, t_s (s of the run)", modes=_A),
+    Key("mode_changes", "array", "", "flight-mode changes: event, from, to, t_s", modes=_A),
+    Key("arming", "array", "", "arming and disarming: event, why, t_s", modes=_A),
+    Key("quantization", "object", "", "the vehicle's input counters, and the station's under controller",
+        modes=_A, fields=(
+            _count("inputs_sampled", "as under ardusub.vehicle"),
+            _count("inputs_superseded", "as under ardusub.vehicle"),
+            _count("mixer_normalized", "as under ardusub.vehicle"),
+            _count("motors_clipped", "as under ardusub.vehicle"),
+            Key("controller", "object", "", "the station's input counters", modes=_A,
+                when=frozenset({"reported"}), fields=(STATION_QUANTIZATION,)),
+        )),
+    Key("vehicle", "object", "", "the emulated ArduSub's counters and state at the end", modes=_A,
+        fields=VEHICLE_COUNTERS),
+    Key("sitl", "boolean", "", "the emulation behaves as ArduSub SITL (no pilot-input failsafe)", modes=_A),
+)
+
+ARDUSUB_KEY = Key("ardusub", "object", "", "the emulated ArduSub: armed time, events, the input's counters, the "
+                  "vehicle's", modes=_A, when=frozenset({"finished"}), fields=ARDUSUB_FIELDS)
+ARDUSUB_SECTION = Section("autopilot", "ArduSubMode.finish (bridge/ardusub/vehicle.py)", (ARDUSUB_KEY,))
+
+STATION_FIELDS = (  # under link.controller: the station's report (`ArduSubStation.report`) and its watchdog
+    _count("states", "states assembled and handed to the law"),
+    _count("steps", "controller steps made"),
+    _count("inputs_sent", "inputs sent to the vehicle"),
+    _count("stale_states", "states older than the last"),
+    _count("statustexts", "the vehicle's STATUSTEXTs"),
+    Key("input", "string", "", "the input the station drove with (--ardusub-input)", modes=_A),
+    Key("stream_method", "string|null", "", "how the station asked for the vehicle's streams", modes=_A),
+    Key("pilot_gain", "number|null", "", "the vehicle's pilot gain the station read", modes=_A),
+    Key("t0_ms", "integer|null", "ms", "the vehicle's time_boot_ms at the run's t = 0", modes=_A),
+    Key("vehicle_texts", "array", "", "the vehicle's last 10 STATUSTEXTs", modes=_A),
+    Key("state", "object", "", "the state assembly's counters (`ardusub.state.StateCounters`)", modes=_A, fields=(
+        _count("attitudes", "ATTITUDE messages taken"),
+        _count("positions", "LOCAL_POSITION_NED messages taken"),
+        _count("stale", "messages older than the newest of their kind"),
+        _count("non_finite", "messages with NaN or infinite values"),
+        _count("skewed", "pairs further apart in time than the skew limit"),
+        _count("states", "states handed to the law"),
+    )),
+    Key("quantization", "object", "", "the station's input counters", modes=_A, fields=(STATION_QUANTIZATION,)),
+    Key("controller_view", "object", "", "the tracking error as the station saw it, from the vehicle's telemetry",
+        modes=_A, fields=(
+            Key("rms_position_error_m", "number", "m", "RMS of |position error|", modes=_A),
+            Key("rms_position_error_final_third_m", "number", "m", "the same over the final third", modes=_A),
+        )),
+    Key("watchdog", "object", "", "what the station's end-of-run watchdog sent", modes=_A, fields=(
+        _count("neutral", "neutral inputs sent"),
+        _count("release", "passthrough releases sent"),
+        Key("disarm", "string|null", "", "the disarm command's answer", modes=_A),
+        Key("error", "string", "", "the link failed, nothing more could be sent", modes=_A,
+            when=frozenset({"died"})),
+    )),
+)
+
+
+def ardusub_summary(**values: Any) -> dict[str, Any]:
+    """The `ardusub` section; a key it does not declare is a TypeError."""
+    return ARDUSUB_SECTION.values(ardusub=ARDUSUB_KEY.build(**values))

@@ -1,0 +1,98 @@
+"""What the launcher of a MAVLink run (`sqs-cosim run`) adds to the plant's summary.json:
+its section (`processes`, `cpu_affinity`, and the controller's report under
+`link.controller`), and the merge that puts the controller's report (controller.json) where
+the sections declare its parts: the controller's own keys (`tracking_run.CONTROLLER_SECTION`)
+at the top, the rest under `link.controller`, and, in the ArduSub profile, the station's input
+counters beside the vehicle's."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from ..cosim.summary import ENDED_EARLY, RUNNING, write_summary
+from ..cosim.summary_schema import MAVLINK, Key, Section
+from ..tracking_run import CONTROLLER_SECTION, MODE_SECTION, RUN_SECTION
+from .ardusub.summary import STATION_FIELDS
+from .link_summary import CONTROLLER_FIELDS
+
+_M, _LAUNCHED, _REPORTED = frozenset(MAVLINK), frozenset({"launched"}), frozenset({"reported"})
+
+PROCESS_FIELDS = (
+    Key("exit", "integer", "", "its exit status (negative: killed by that signal)", modes=_M),
+    Key("died", "string", "", "how it died, where it ended the run", modes=_M, when=frozenset({"died"})),
+)
+PROCESSES_KEY = Key("processes", "object", "", "how each of the two processes exited", modes=_M, when=_LAUNCHED,
+                    fields=(Key("plant", "object", "", "the plant process", modes=_M, fields=PROCESS_FIELDS),
+                            Key("controller", "object", "", "the controller process (once started)", modes=_M,
+                                fields=PROCESS_FIELDS)))
+CPU_AFFINITY_KEY = Key("cpu_affinity", "object", "", "where the processes were allowed to run", modes=_M,
+                       when=_LAUNCHED, fields=(
+    Key("plant_and_controller", "integer|null", "", "the CPU the plant and the controller shared; null: not pinned",
+        modes=_M),
+    Key("result_writer", "string|null", "", "the CPUs left to the plant's result writer (a list such as 0,2-3); "
+        "null: not pinned", modes=_M),
+))
+LINK_CONTROLLER_KEY = Key("controller", "object", "", "the controller's end of the link: its counters, steps and "
+                          "why it stopped (controller.json, less the controller's own keys)", modes=_M,
+                          fields=CONTROLLER_FIELDS + STATION_FIELDS)
+
+LAUNCH_SECTION = Section("launcher", "bridge/launch_summary.merge_results", (
+    Key("link", "object", "", "(the launcher's part of it)", modes=_M, when=_REPORTED, fields=(LINK_CONTROLLER_KEY,)),
+    PROCESSES_KEY,
+    CPU_AFFINITY_KEY,
+))
+
+
+def _plant_summary(path: Path, mode: str) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return MODE_SECTION.values(mode=mode) | RUN_SECTION.part(complete=False, reason="the plant wrote no summary")
+
+
+def _controller_report(path: Path) -> dict[str, Any] | None:
+    """controller.json, once: the file is removed (None if there is none, or it is not JSON)."""
+    if not path.exists():
+        return None
+    try:
+        report = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError:
+        report = None
+    path.unlink()
+    return report
+
+
+def _merge_report(summary: dict[str, Any], report: dict[str, Any]) -> None:
+    """The controller's own keys to the top, where the in-process controller writes them; the
+    rest is its end of the link; the station's input counters also beside the vehicle's."""
+    own = {name: report.pop(name) for name in CONTROLLER_SECTION.names() if name in report}
+    summary.update(CONTROLLER_SECTION.part(**own))
+    if "ardusub" in summary and "quantization" in report:
+        summary["ardusub"].setdefault("quantization", {})["controller"] = report["quantization"]
+    summary.setdefault("link", {})[LINK_CONTROLLER_KEY.name] = report  # what it reports is the bridge's to say
+
+
+def merge_results(summary_path: Path, report_path: Path, mode: str, codes: dict[str, int],
+                  died: tuple[str, str] | None, interrupted: str, placement: dict[str, Any]) -> dict[str, Any]:
+    """summary.json with the controller's report and each process's exit merged in, written
+    back; `mode`: the summary's mode if the plant wrote none; `died`: (side, why) of a process
+    that died; `interrupted`: the launcher's own reason, if a signal stopped it."""
+    summary = _plant_summary(summary_path, mode)
+    report = _controller_report(report_path)
+    if report is not None:
+        _merge_report(summary, report)
+    processes = {side: dict(exit=code) for side, code in codes.items()}
+    summary.update(LAUNCH_SECTION.part(processes=PROCESSES_KEY.build(**processes),
+                                       cpu_affinity=CPU_AFFINITY_KEY.build(**placement)))
+    if died is not None:
+        side, why = died
+        summary.update(RUN_SECTION.part(complete=False, reason=f"{side} process died ({why})"))
+        summary["processes"][side]["died"] = why
+    elif interrupted:
+        summary["complete"] = False
+        if summary.get("reason") in (None, "", RUNNING, ENDED_EARLY):  # keep the plant's own, more exact reason
+            summary["reason"] = interrupted
+    write_summary(summary_path, summary)
+    return summary
