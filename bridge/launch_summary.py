@@ -19,14 +19,17 @@ from .link_summary import CONTROLLER_FIELDS
 
 _M, _LAUNCHED, _REPORTED = frozenset(MAVLINK), frozenset({"launched"}), frozenset({"reported"})
 
-PROCESS_FIELDS = (
-    Key("exit", "integer", "", "its exit status (negative: killed by that signal)", modes=_M),
-    Key("died", "string", "", "how it died, where it ended the run", modes=_M, when=frozenset({"died"})),
-)
+
+def _process(side: str, meaning: str) -> Key:
+    return Key(side, "object", "", meaning, modes=_M, fields=(
+        Key("exit", "integer", "", "its exit status (negative: killed by that signal)", modes=_M),
+        Key("died", "string", "", "how it died", modes=_M, when=frozenset({f"{side} died"})),
+    ))
+
+
 PROCESSES_KEY = Key("processes", "object", "", "how each of the two processes exited", modes=_M, when=_LAUNCHED,
-                    fields=(Key("plant", "object", "", "the plant process", modes=_M, fields=PROCESS_FIELDS),
-                            Key("controller", "object", "", "the controller process (once started)", modes=_M,
-                                fields=PROCESS_FIELDS)))
+                    fields=(_process("plant", "the plant process"),
+                            _process("controller", "the controller process (once started)")))
 CPU_AFFINITY_KEY = Key("cpu_affinity", "object", "", "where the processes were allowed to run", modes=_M,
                        when=_LAUNCHED, fields=(
     Key("plant_and_controller", "integer|null", "", "the CPU the plant and the controller shared; null: not pinned",

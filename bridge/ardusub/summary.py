@@ -106,7 +106,7 @@ STATION_FIELDS = (  # under link.controller: the station's report (`ArduSubStati
         _count("release", "passthrough releases sent"),
         Key("disarm", "string|null", "", "the disarm command's answer", modes=_A),
         Key("error", "string", "", "the link failed, nothing more could be sent", modes=_A,
-            when=frozenset({"died"})),
+            when=frozenset({"link failed"})),
     )),
 )
 

@@ -37,7 +37,9 @@ CONDITIONS = {
     "reported": "the controller's own report is in: always in process; in a MAVLink mode, when the launcher "
                 "found the controller's report (controller.json)",
     "gcs": "with --gcs",
-    "died": "a process of the run died",
+    "plant died": "the plant process died, and so ended the run",
+    "controller died": "the controller process died, and so ended the run",
+    "link failed": "the controller's link failed as the run ended",
 }
 
 JSON_TYPES = ("integer", "number", "string", "boolean", "array", "object", "null")
@@ -228,18 +230,21 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def _rows(entries: Iterable[Entry], path: str, producer: str, groups: dict[str, Group]) -> Iterator[str]:
+def _rows(entries: Iterable[Entry], path: str, producer: str, groups: dict[str, Group],
+          when: frozenset[str] = frozenset()) -> Iterator[str]:
+    """Rows of the keys under `path`; `when`: the conditions of the object that holds them."""
     for entry in entries:
         if isinstance(entry, Group):
             groups.setdefault(entry.name, entry)
-            yield (f"| `{path}*` | | | | {producer} | the {entry.name} ([below](#{_anchor(entry.name)})) |")
+            yield f"| `{path}*` | | | | {producer} | the {entry.name} ([below](#{_anchor(entry.name)})) |"
             continue
         key = entry
-        present = _modes_text(key.modes) + "".join(f"; {c}" for c in sorted(key.when))
+        conditions = key.when | when
+        present = _modes_text(key.modes) + (f" ({', '.join(sorted(conditions))})" if conditions else "")
         yield (f"| `{path}{key.name}` | {_cell(key.type)} | {key.unit} | {present} | {producer} | "
                f"{_cell(key.meaning)} |")
         if key.fields is not None:
-            yield from _rows(key.fields, f"{path}{key.name}.", producer, groups)
+            yield from _rows(key.fields, f"{path}{key.name}.", producer, groups, conditions)
 
 
 def _anchor(heading: str) -> str:
@@ -251,12 +256,14 @@ HEADER = ("| key | type | unit | present in | producer | meaning |\n"
 
 
 def markdown(sections: Iterable[Section]) -> str:
-    """The summary's keys as one Markdown table per section list, then one per shared group."""
+    """The conditions, the table of every key, then one table per shared group of keys."""
     groups: dict[str, Group] = {}
-    lines = [HEADER]
+    lines = [f"- *{name}*: {meaning};" for name, meaning in CONDITIONS.items()]
+    lines[-1] = lines[-1][:-1] + "."
+    lines += ["", HEADER]
     for section in sections:
         lines += _rows(section.keys, "", section.producer, groups)
     for group in groups.values():
         lines += ["", f"### {group.name[0].upper()}{group.name[1:]}", "", group.meaning, "", HEADER]
-        lines += _rows(group.keys, "", "(as above)", {})
+        lines += _rows(group.keys, "", "(where it is used)", {})
     return "\n".join(lines) + "\n"
