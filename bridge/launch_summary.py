@@ -11,9 +11,9 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..cosim.run_summary import CONTROLLER_SECTION, MODE_SECTION, RUN_SECTION
 from ..cosim.summary import ENDED_EARLY, RUNNING, write_summary
 from ..cosim.summary_schema import MAVLINK, Key, Section
-from ..tracking_run import CONTROLLER_SECTION, MODE_SECTION, RUN_SECTION
 from .ardusub.summary import STATION_FIELDS
 from .link_summary import CONTROLLER_FIELDS
 

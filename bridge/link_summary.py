@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..cosim.run_summary import CONTROLLER_SECTION
 from ..cosim.summary_schema import GENERIC, MAVLINK, REALTIME, Group, Key, Section
-from ..tracking_run import CONTROLLER_SECTION
 from .signing import STDIN
 
 

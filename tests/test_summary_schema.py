@@ -17,7 +17,7 @@ from sqs_cosim.bridge.summary_schema import SECTIONS, table
 from sqs_cosim.cli import main
 from sqs_cosim.cosim import observers
 from sqs_cosim.cosim.summary_schema import Key, Section, problems
-from sqs_cosim.tracking_run import CONTROLLER_SECTION
+from sqs_cosim.cosim.run_summary import CONTROLLER_SECTION
 
 from conftest import CRASH_VARIABLE
 from mavlink_tools import PYTHON
@@ -181,3 +181,12 @@ def test_docs_results_is_the_schemas_table():
 def test_the_pages_that_describe_summary_json_link_the_table():
     for page in ("README.md", "experiments.md", "mavlink-hil.md"):
         assert "results.md" in (ROOT / "docs" / page).read_text(encoding="utf-8"), page
+
+
+def test_the_keys_a_sweep_reads_are_declared():
+    """cases.csv's figures are summary keys of an in-process run (a sweep's case)."""
+    from sqs_cosim.sweep.task import FIGURES, failed_figures
+
+    declared = {key.name for section in SECTIONS for key in section.keys if "in-process" in getattr(key, "modes", ())}
+    assert set(FIGURES) <= declared
+    assert set(failed_figures("x")) == set(FIGURES)

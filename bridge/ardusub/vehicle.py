@@ -27,11 +27,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from ...controller.offline_design import Design
 from ...cosim.execution import Outcome
+from ...cosim.run_summary import MODE_SECTION
 from ...cosim.timebase import Timebase
 from ...errors import ConfigError
 from ...experiment import Experiment
 from ...run_setup import initial_state
-from ...tracking_run import MODE_SECTION
 from ...vehicle.params import ArduSubMotors
 from ..link import Link
 from ..link_summary import link_summary, remote_controller_summary
