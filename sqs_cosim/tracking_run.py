@@ -27,8 +27,10 @@ from .cosim.observers import ProgressObserver, TrackingRecorder
 from .cosim.pacing import RealTimePacer
 from .cosim.stop_signals import STUCK_GRACE_S, RunStopped, stop_on_sigterm
 from .cosim.summary import RUNNING, write_summary
+from .cosim.run_summary import (CONTROLLER_SECTION, EXPERIMENT_SECTION, MODE_SECTION, PACING_SECTION,
+                                PLANT_SECTION, RUN_SECTION)
 from .cosim.timebase import Timebase
-from .errors import FmuError, SqsCosimError
+from .errors import SqsCosimError
 from .experiment import Experiment
 from .output_paths import check_output_folder, make_output_folder
 from .plant.build import ensure_plant_fmu
@@ -74,8 +76,8 @@ class InProcessMode:
 
     def finish(self, outcome: Outcome) -> dict[str, Any]:
         if self._controller is None:
-            return {"theta_hat_final": None, "adaptation": None}
-        return self._controller.adaptation_summary()
+            return CONTROLLER_SECTION.values(theta_hat_final=None, adaptation=None)
+        return CONTROLLER_SECTION.values(**self._controller.adaptation_summary())
 
     def close(self) -> None:
         pass
@@ -83,49 +85,59 @@ class InProcessMode:
 
 def base_summary(experiment: Experiment, design: Design, mode: str) -> dict[str, Any]:
     config = experiment.controller
-    return {
-        "mode": mode,
-        "complete": False,
-        "reason": RUNNING,
-        "experiment": experiment.name,
-        "experiment_file": experiment.origin,
-        "fmi_version": experiment.fmi_version,
-        "layout": config.layout,
-        "gamma": design.gamma,
-        "gamma_i_min": float(design.gamma_i.min()),
-        "gamma_i_max": float(design.gamma_i.max()),
-        "Gamma": config.adaptation_gain,
-        "nominal_added_mass_factor": config.nominal_added_mass_factor,
-        "nominal_damping_factor": config.nominal_damping_factor,
-        "initial_error_eta": experiment.initial_error,
-        "trajectory": experiment.trajectory_spec,
-        "controller_period_s": config.dt_s,
-        "plant_step_s": experiment.plant_step_s,
-        "duration_s": experiment.duration_s,
-    }
+    return (MODE_SECTION.values(mode=mode) | RUN_SECTION.part(complete=False, reason=RUNNING)
+            | EXPERIMENT_SECTION.values(
+                experiment=experiment.name,
+                experiment_file=experiment.origin,
+                fmi_version=experiment.fmi_version,
+                layout=config.layout,
+                gamma=design.gamma,
+                gamma_i_min=float(design.gamma_i.min()),
+                gamma_i_max=float(design.gamma_i.max()),
+                Gamma=config.adaptation_gain,
+                nominal_added_mass_factor=config.nominal_added_mass_factor,
+                nominal_damping_factor=config.nominal_damping_factor,
+                initial_error_eta=experiment.initial_error,
+                trajectory=experiment.trajectory_spec,
+                controller_period_s=config.dt_s,
+                plant_step_s=experiment.plant_step_s,
+                duration_s=experiment.duration_s,
+                manipulators=list(experiment.manipulators),
+            ))
+
+
+def plant_summary(plant, fmu_path: Path | None, ssp_path: Path | None, mapping: PlantMapping | None) -> dict[str, Any]:
+    """The plant's keys known at the start (clamped_steps comes at the end)."""
+    return PLANT_SECTION.part(
+        fmu=str(fmu_path) if fmu_path is not None else None,
+        ssp=plant.slave.summary() if ssp_path is not None else None,  # the system, its scheme
+        mapping=mapping.origin if mapping is not None else "built-in",
+        plant_start=plant.initial_state.summary(),  # the state t = 0 starts from
+        warnings=list(plant.initial_state.warnings),
+    )
+
+
+def pacing_summary(pacer: RealTimePacer | None) -> dict[str, Any]:
+    return {} if pacer is None else PACING_SECTION.part(realtime_factor=pacer.factor)
 
 
 def outcome_summary(outcome: Outcome) -> dict[str, Any]:
-    paced = {} if outcome.overruns is None else {
-        "overruns": outcome.overruns, "max_lateness_ms": outcome.max_lateness_s * 1e3}
-    return paced | {
-        "complete": outcome.complete,
-        "reason": outcome.reason if not outcome.complete else "",
-        "steps": outcome.controller_steps,
-        "plant_steps": outcome.plant_steps,
-        "sim_time_s": outcome.sim_time_s,
-        "wall_time_s": outcome.wall_time_s,
-        "real_time_factor": outcome.real_time_factor,
-    }
+    paced = {} if outcome.overruns is None else PACING_SECTION.part(
+        overruns=outcome.overruns, max_lateness_ms=outcome.max_lateness_s * 1e3)
+    return paced | RUN_SECTION.values(
+        complete=outcome.complete,
+        reason=outcome.reason if not outcome.complete else "",
+        steps=outcome.controller_steps,
+        plant_steps=outcome.plant_steps,
+        sim_time_s=outcome.sim_time_s,
+        wall_time_s=outcome.wall_time_s,
+        real_time_factor=outcome.real_time_factor,
+    )
 
 
-def _clamped_steps(plant) -> int | None:
-    """Our FMU's count of clamped commands; None for a plant that has no such output, or an
-    FMU in its error state that refuses even this read."""
-    try:
-        return plant.slave.get_value("clamped_steps")
-    except FmuError:
-        return None
+def _clamped_steps(plant) -> dict[str, Any]:
+    """The plant's own count of clamped commands, through its interface (FmuPlant, MappedPlant)."""
+    return PLANT_SECTION.part(clamped_steps=plant.clamped_steps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -209,15 +221,8 @@ def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
             make_output_folder(out_dir)
             design = plan.design if plan.design is not None else make_design(experiment)
             design.save(out_dir / "design.npz")
-            summary = base_summary(experiment, design, mode.name)
-            summary["fmu"] = str(plan.fmu_path) if plan.fmu_path is not None else None
-            summary["ssp"] = plant.slave.summary() if plan.ssp_path is not None else None  # the system, its scheme
-            summary["mapping"] = plan.mapping.origin if plan.mapping is not None else "built-in"
-            summary["manipulators"] = list(experiment.manipulators)
-            summary["plant_start"] = plant.initial_state.summary()  # the state t = 0 starts from
-            summary["warnings"] = list(plant.initial_state.warnings)
-            if pacer is not None:
-                summary["realtime_factor"] = pacer.factor
+            summary = (base_summary(experiment, design, mode.name)
+                       | plant_summary(plant, plan.fmu_path, plan.ssp_path, plan.mapping) | pacing_summary(pacer))
             write_summary(plan.summary_path, summary)  # complete: false until the run says otherwise
             try:
                 _run_periods(plan, design, plant, summary)
@@ -243,7 +248,7 @@ def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any])
         on_stuck = None if plan.when_stuck is None else _on_stuck(plan, summary, recorder, time.perf_counter())
         outcome = run_execution(plant, slave, timebase, plan.plant_steps, observers, pacer=plan.pacer,
                                 manipulators=make_manipulators(experiment.manipulators), on_stuck=on_stuck)
-    summary["clamped_steps"] = _clamped_steps(plant)
+    summary.update(_clamped_steps(plant))
     summary.update(outcome_summary(outcome))
     summary.update(recorder.metrics())
     summary.update(mode.finish(outcome))
@@ -262,7 +267,7 @@ def _on_stuck(plan: _RunPlan, summary: dict[str, Any], recorder: TrackingRecorde
                           controller_steps=steps, plant_steps=steps * timebase.decimation,
                           sim_time_s=timebase.time_s(steps * timebase.decimation),
                           wall_time_s=time.perf_counter() - started)
-        summary["clamped_steps"] = None
+        summary.update(PLANT_SECTION.part(clamped_steps=None))  # the stuck plant is not asked
         summary.update(outcome_summary(outcome))
         try:
             recorder.on_finish(outcome)  # waits for the result writer: every row sent is on disk

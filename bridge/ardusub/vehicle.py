@@ -26,6 +26,7 @@ import numpy as np
 
 from ...controller.offline_design import Design
 from ...cosim.execution import Outcome
+from ...cosim.run_summary import MODE_SECTION
 from ...cosim.timebase import Timebase
 from ...errors import ConfigError
 from ...experiment import Experiment
@@ -33,15 +34,17 @@ from ...run_setup import initial_state
 from ...vehicle.params import VehicleParams
 from ..end_of_run import send_end_of_run
 from ..link import Link
+from ..link_summary import link_summary, remote_controller_summary
 from ..messages import DEFAULT_ORIGIN
 from ..options import LinkOptions, VehicleOptions, write_port_file
-from ..signing import STDIN, load_key
+from ..signing import load_key
 from ..tlog import TlogWriter
 from ..transport import open_transport
 from ..vehicle_link import LinkError
 from . import constants as c
 from .autopilot import EmulatedArduSub, VehicleState, velocity_ned
 from .params import load_parameters
+from .summary import ardusub_summary
 from .table import require_ardusub_table
 
 PROFILE = "ardusub"
@@ -142,33 +145,27 @@ class ArduSubMode:
 
     def finish(self, outcome: Outcome) -> dict[str, Any]:
         autopilot = self.autopilot
-        summary: dict[str, Any] = {}
         if autopilot is None:
-            return summary
+            return {}
         send_end_of_run(self._link, autopilot.heartbeat)  # the emulation's own word that the run is over
         offset = self._clock.offset_ms
         events = [dict(event, t_s=round((event.pop("ms") - offset) / 1000.0, 3)) for event in autopilot.events]
         counters = autopilot.report()
         driven_by = ("rc_passthrough" if counters["passthrough_overrides"] else
                      "manual_control" if counters["manual_control"] else None)
-        key = self.link_options.signing_key_file
-        summary["mode"] = f"{PROFILE}-{driven_by}" if driven_by else PROFILE
-        summary["ardusub"] = {
-            "input": driven_by,
-            "armed_time_s": self._armed_us / 1e6,
-            "failsafe_events": [e for e in events if e["event"] == "failsafe"],
-            "mode_changes": [e for e in events if e["event"] == "mode"],
-            "arming": [e for e in events if e["event"] in ("armed", "disarmed")],
-            "quantization": {k: counters[k] for k in ("inputs_sampled", "inputs_superseded", "mixer_normalized",
-                                                      "motors_clipped")},
-            "vehicle": counters,
-            "sitl": autopilot.settings.sitl,
-        }
-        summary["link"] = {"url": self.link_options.url, "signing": key is not None,
-                           "signing_key": None if key is None else ("per run, on stdin" if key == STDIN else key),
-                           **self._link.counters_dict()}
-        summary["theta_hat_final"] = None
-        return summary
+        return (MODE_SECTION.values(mode=f"{PROFILE}-{driven_by}" if driven_by else PROFILE)
+                | ardusub_summary(
+                    input=driven_by,
+                    armed_time_s=self._armed_us / 1e6,
+                    failsafe_events=[e for e in events if e["event"] == "failsafe"],
+                    mode_changes=[e for e in events if e["event"] == "mode"],
+                    arming=[e for e in events if e["event"] in ("armed", "disarmed")],
+                    quantization={k: counters[k] for k in ("inputs_sampled", "inputs_superseded", "mixer_normalized",
+                                                           "motors_clipped")},
+                    vehicle=counters,
+                    sitl=autopilot.settings.sitl)
+                | link_summary(self.link_options.url, self.link_options.signing_key_file, self._link.counters_dict())
+                | remote_controller_summary(None))  # the controller's own, from its report (the launcher)
 
     def close(self) -> None:
         if self._link is not None:
