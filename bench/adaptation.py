@@ -47,7 +47,8 @@ from sqs_cosim.controller.regressor import regressor
 from sqs_cosim.cosim.manipulators import validate_manipulator
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plots import read_result
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 from sqs_cosim.vehicle.kinematics import jacobian, jacobian_derivative, jacobian_inverse
 
 DAMPED = "bluerov2_heavy_damped"
@@ -84,7 +85,7 @@ def loop_gain(experiment, result: dict[str, np.ndarray]) -> tuple[float, float]:
 
 def one_run(label: str, experiment, work: Path) -> dict[str, Any]:
     out = work / label.replace(" ", "_").replace("/", "-").replace("=", "")
-    summary = run_in_process(experiment, out, plots=False, progress=False)
+    summary = run_tracking(experiment, out, InProcessMode(), options=RunOptions(plots=False, progress=False))
     result = read_result(out / "result.csv")
     gain_max, gain_median = loop_gain(experiment, result)
     theta = summary.get("theta_hat_final")

@@ -18,7 +18,8 @@ from fmpy import simulate_fmu
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plant.build import ensure_plant_fmu
 from sqs_cosim.run_setup import make_controller, make_design
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 from sqs_cosim.vehicle.kinematics import jacobian_inverse
 
 from .timing import report
@@ -60,7 +61,7 @@ def run(rounds: int, steps: int) -> int:
 
     def cosim_run(duration_s: float) -> float:
         experiment = base.with_changes(duration_s=duration_s)
-        summary = run_in_process(experiment, work / "run", plots=False, progress=False)
+        summary = run_tracking(experiment, work / "run", InProcessMode(), options=RunOptions(plots=False, progress=False))
         return summary["wall_time_s"]  # the stepping loop alone
 
     slopes: dict[str, list[float]] = {"fmpy simulate_fmu (constant inputs)": [], "in-process co-simulation": []}

@@ -159,19 +159,20 @@ class BridgeLockstep:
         from sqs_cosim.bridge.link import Link
         from sqs_cosim.bridge.messages import vehicle_heartbeat
         from sqs_cosim.bridge.transport import open_transport
+        from sqs_cosim.bridge.options import VehicleOptions
         from sqs_cosim.bridge.vehicle_link import LockstepControllerProxy, VehicleLink
         from sqs_cosim.experiment import load_experiment
-        from sqs_cosim.plant.build import ensure_plant_fmu
+        from sqs_cosim.run_plan import PlantSource
         from sqs_cosim.run_setup import make_plant
 
         experiment = load_experiment()  # our FMU of the experiment's FMI version, started as a run starts it
-        self.plant = make_plant(experiment, ensure_plant_fmu(experiment.fmi_version))
+        self.plant = make_plant(experiment, PlantSource.ours(experiment.fmi_version))
         link = Link(open_transport("udp:127.0.0.1:0"), 1, 1, {(1, 191)}, heartbeat=vehicle_heartbeat)
         port = link.transport.local_address[1]
         self.child = subprocess.Popen([sys.executable, "-m", "bench.link", "bridge-controller", str(port)])
         self.vehicle = VehicleLink(link)
         self.vehicle.wait_for_controller(60.0)
-        self.slave = LockstepControllerProxy(self.vehicle)
+        self.slave = LockstepControllerProxy(self.vehicle, VehicleOptions.retry_ms, VehicleOptions.max_retries)
         self.k = 0
 
     def __call__(self, steps: int) -> None:

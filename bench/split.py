@@ -69,10 +69,10 @@ def _controller():
 
 def _plant(experiment):
     """Our plant FMU, started as `sqs-cosim run` starts it."""
-    from sqs_cosim.plant.build import ensure_plant_fmu
+    from sqs_cosim.run_plan import PlantSource
     from sqs_cosim.run_setup import make_plant
 
-    return make_plant(experiment, ensure_plant_fmu(experiment.fmi_version))
+    return make_plant(experiment, PlantSource.ours(experiment.fmi_version))
 
 
 class _Steps:

@@ -1,6 +1,6 @@
 """python -m bench sweep: eight 30 s cases through the sweep engine on an embedded Dask
 LocalCluster of 1 and of 2 workers, against the same eight experiments run one after the
-other by `run_in_process` in a process of their own, on the same FMU file (what `sqs-cosim
+other by `run_tracking` in process, in a process of their own, on the same FMU file (what `sqs-cosim
 run --in-process --fmu FILE` does after its start-up), in the same run.
 
 Two figures:
@@ -27,7 +27,8 @@ from pathlib import Path
 from sqs_cosim.sweep.cluster import ClusterOptions, dask_client
 from sqs_cosim.sweep.engine import run_cases
 from sqs_cosim.sweep.study import prepare
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import PlantSource, RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 CASES = 8
 DURATION_S = 30.0
@@ -59,7 +60,7 @@ _CASES: list = []
 
 
 def in_process_batch(sweep_file: str) -> tuple[float, float, float]:
-    """The eight cases one after the other by run_in_process, on the FMU the cases carry
+    """The eight cases one after the other in process, on the FMU the cases carry
     (no rebuild check); (wall s, run CPU s per case, writer CPU s per case)."""
     if not _CASES:
         _CASES.extend(prepare(Path(sweep_file))[1])
@@ -68,8 +69,8 @@ def in_process_batch(sweep_file: str) -> tuple[float, float, float]:
     start = time.perf_counter()
     for i, case in enumerate(_CASES):
         # Read anew each time, as `run` reads its experiment file (and the vehicle file).
-        run_in_process(case.experiment(), work / f"in-process-{i}", plots=False, progress=False,
-                       fmu_path=case.fmu_path)
+        run_tracking(case.experiment(), work / f"in-process-{i}", InProcessMode(), PlantSource.fmu(case.fmu_path),
+                     RunOptions(plots=False, progress=False))
     elapsed = time.perf_counter() - start
     after = _cpu_s()
     return elapsed, (after["run"] - before["run"]) / CASES, (after["writer"] - before["writer"]) / CASES

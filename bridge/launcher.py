@@ -1,7 +1,9 @@
 """`sqs-cosim run` (MAVLink): the plant and the controller as two processes on loopback.
 
-Ports are never guessed: the plant binds udp:127.0.0.1:0, the kernel picks a free port,
-the plant writes it to a file, and only then is the controller started, pointed at it.
+Each child is handed its part of the checked plan (`launch_plan.LaunchPlan`) as one JSON
+document on its stdin (`sqs-cosim plant --plan -`), followed by the run's key. Ports are never
+guessed: the plant binds udp:127.0.0.1:0, the kernel picks a free port, the plant writes it to
+a file, and only then is the controller started, pointed at it.
 Both children die with the launcher (PR_SET_PDEATHSIG) and are stopped by it on any exit,
 so no process outlives the run and no port stays bound. If one side dies, the other is
 stopped, the partial results stay, summary.json says which side died and why, and the
@@ -15,7 +17,6 @@ design.npz, plots, and plant.log / controller.log with what each side printed.
 from __future__ import annotations
 
 import ctypes
-import dataclasses
 import json
 import signal
 import subprocess
@@ -25,15 +26,12 @@ from pathlib import Path
 from typing import Any
 
 from ..controller.offline_design import Design
-from ..cpu_affinity import AUTO, allowed_cpus, check_cpu, choose_loop_cpu, format_cpus
-from ..errors import ConfigError
 from ..cosim.summary import ENDED_EARLY, RUNNING, write_summary
-from ..experiment import Experiment
-from ..output_paths import check_output_file, check_output_folder, make_output_folder
-from ..run_setup import check_design, check_plant, check_system, make_design
-from .options import StationOptions, VehicleOptions
-from .signing import STDIN, load_key, new_key
-from .transport import parse_endpoint
+from ..cpu_affinity import AUTO, allowed_cpus, check_cpu, choose_loop_cpu, format_cpus
+from ..output_paths import make_output_folder
+from ..run_setup import check_design, make_design
+from .launch_plan import LaunchPlan, document_line
+from .signing import new_key
 
 START_TIMEOUT_S = 60.0
 GRACE_S = 5.0
@@ -62,20 +60,18 @@ def _how_it_ended(code: int, log: Path) -> str:
 
 
 class Child:
-    def __init__(self, name: str, argv: list[str], log: Path, stdin_line: bytes | None = None):
-        """stdin_line: one line handed to the child on its standard input (the run's key), then closed."""
+    def __init__(self, name: str, argv: list[str], log: Path, stdin_lines: bytes):
+        """stdin_lines: handed to the child on its standard input (its plan, the run's key), then closed."""
         self.name = name
         self.log = log
         self._log_file = open(log, "wb")
-        self.process = subprocess.Popen(argv, stdin=subprocess.DEVNULL if stdin_line is None else subprocess.PIPE,
-                                        stdout=self._log_file, stderr=subprocess.STDOUT,
+        self.process = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=self._log_file, stderr=subprocess.STDOUT,
                                         preexec_fn=_die_with_parent)
-        if stdin_line is not None:
-            try:
-                self.process.stdin.write(stdin_line + b"\n")
-                self.process.stdin.close()
-            except BrokenPipeError:  # the child died at once; its exit says why
-                pass
+        try:
+            self.process.stdin.write(stdin_lines)
+            self.process.stdin.close()
+        except BrokenPipeError:  # the child died at once; its exit says why
+            pass
 
     @property
     def pid(self) -> int:
@@ -110,61 +106,21 @@ def _finishes(child: "Child", timeout_s: float) -> bool:
     return True
 
 
-@dataclasses.dataclass(frozen=True)
-class LaunchOptions:
-    """What `sqs-cosim run` (MAVLink) passes on to its two children."""
-
-    out_dir: Path
-    vehicle: VehicleOptions = VehicleOptions()
-    experiment_file: Path | None = None  # None: the packaged default
-    duration_s: float | None = None      # overrides the experiment's duration_s
-    design_file: Path | None = None      # None: design now, once, for both sides
-    fmu: Path | None = None              # a third-party plant FMU (default: ours)
-    ssp: Path | None = None              # or an SSP system of FMUs as the plant
-    mapping: Path | None = None          # its mapping file (default: the built-in mapping)
-    tlog: Path | None = None
-    signing_key_file: Path | None = None  # None: a fresh random key for this run, unless not signing
-    signing: bool = True                  # False: an unsigned link (--no-signing)
-    plots: bool = True
-    station: StationOptions | None = None  # the controller's, with vehicle.autopilot "ardusub"
-    cpu: int | str | None = AUTO          # the plant's and the controller's CPU: AUTO, a number, None: unpinned
-
-
-def _absolute(path) -> str:
-    return str(Path(path).resolve())
-
-
-def _common_argv(options: LaunchOptions, design_path: Path) -> list[str]:
-    """The flags both children get: the same experiment, design and key."""
-    argv = ["--design", str(design_path)]
-    if options.experiment_file is not None:
-        argv += ["--config", _absolute(options.experiment_file)]
-    if options.duration_s is not None:
-        argv += ["--duration", repr(float(options.duration_s))]
-    if options.signing_key_file is not None:
-        argv += ["--signing-key-file", _absolute(options.signing_key_file)]
-    elif options.signing:
-        argv += ["--signing-key-file", STDIN]  # the run's own key, on each child's stdin
-    if options.vehicle.realtime:
-        argv += ["--realtime", repr(float(options.vehicle.realtime_factor))]
-    if options.vehicle.autopilot != "generic":
-        argv += ["--autopilot", options.vehicle.autopilot]
-    return argv
-
-
 ARDUSUB_PARAMS_NAME = "ardusub_params.toml"  # the emulated vehicle's setup for the run, in its folder
 
 
-def _ardusub_params(options: LaunchOptions, out: Path) -> Path | None:
+def _ardusub_params(plan: LaunchPlan) -> Path | None:
     """The emulated ArduSub's parameter file for the run: the user's, and for rc_passthrough
     SERVO1..8_FUNCTION = RCIN9..16 unless the user's file sets them (the setup a user makes
     on a real vehicle before passthrough)."""
     from ..tomlfile import read_toml
     from .ardusub.constants import servo_rcin
 
-    user = options.vehicle.ardusub_params
-    if options.station is None or options.station.input != "rc_passthrough":
-        return Path(user) if user else None
+    user = plan.vehicle.ardusub_params
+    if plan.vehicle.autopilot != "ardusub":
+        return None
+    if plan.station is None or plan.station.input != "rc_passthrough":
+        return Path(user).resolve() if user else None
     data = read_toml(user, "ArduSub parameter file") if user else {}
     params = {f"SERVO{n}_FUNCTION": servo_rcin(8 + n) for n in range(1, 9)} | dict(data.get("params") or {})
     lines = ["# written by sqs-cosim run --ardusub-input rc_passthrough: outputs 1..8 follow RCIN9..RCIN16",
@@ -172,46 +128,21 @@ def _ardusub_params(options: LaunchOptions, out: Path) -> Path | None:
     emulation = data.get("emulation") or {}
     if emulation:
         lines += ["", "[emulation]"] + [f"{key} = {'true' if value else 'false'}" for key, value in emulation.items()]
-    path = out / ARDUSUB_PARAMS_NAME
+    path = plan.out_dir / ARDUSUB_PARAMS_NAME
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
 
-def _plant_argv(options: LaunchOptions, port_file: Path) -> list[str]:
-    vehicle = options.vehicle
-    argv = ["plant", "--link", "udp:127.0.0.1:0", "--port-file", str(port_file), "--out", str(options.out_dir),
-            "--no-plots", "--retry-ms", repr(vehicle.retry_ms), "--max-retries", str(vehicle.max_retries),
-            "--loss-s", repr(vehicle.loss_s), "--gcs-rate-hz", repr(vehicle.gcs_rate_hz)]
-    for flag, value in (("--timeout-ms", vehicle.timeout_ms), ("--gcs", vehicle.gcs)):
-        if value is not None:
-            argv += [flag, str(value)]
-    for flag, path in (("--tlog", options.tlog), ("--fmu", options.fmu), ("--ssp", options.ssp),
-                       ("--mapping", options.mapping)):
-        if path is not None:
-            argv += [flag, _absolute(path)]
-    if vehicle.origin is not None:
-        argv += ["--origin", ",".join(repr(float(v)) for v in vehicle.origin)]
-    return argv
-
-
-def _controller_argv(options: LaunchOptions) -> list[str]:
-    station = options.station
-    if options.vehicle.autopilot != "ardusub" or station is None:
-        return []
-    return ["--ardusub-input", station.input, "--ardusub-gain", repr(station.gain),
-            "--ardusub-stale-ms", repr(station.stale_ms)]
-
-
-def _loop_cpu(options: LaunchOptions, allowed: frozenset[int] | None) -> int | None:
+def _loop_cpu(plan: LaunchPlan, allowed: frozenset[int] | None) -> int | None:
     """The CPU the plant and the controller share (`sqs_cosim.cpu_affinity`), None: unpinned.
     AUTO pins only where it helps: a generic lockstep run (the two sides take turns) on a
     machine with CPUs to spare for the result writer. `allowed`: this process's CPUs."""
-    if options.cpu is None:
+    if plan.cpu is None:
         return None
-    if options.cpu != AUTO:
-        check_cpu(options.cpu, allowed)
-        return options.cpu
-    lockstep = options.vehicle.autopilot == "generic" and not options.vehicle.realtime
+    if plan.cpu != AUTO:
+        check_cpu(plan.cpu, allowed)
+        return plan.cpu
+    lockstep = plan.vehicle.autopilot == "generic" and not plan.run.realtime
     if not lockstep or allowed is None or len(allowed) < 2:
         return None
     return choose_loop_cpu(allowed)
@@ -225,127 +156,133 @@ def _placement(loop_cpu: int | None, allowed: frozenset[int] | None) -> dict[str
     return {"plant_and_controller": loop_cpu, "result_writer": format_cpus(writer) if writer else None}
 
 
-def launch(experiment: Experiment, options: LaunchOptions, mapping=None) -> dict[str, Any]:
-    """Run both sides into options.out_dir; the summary (also in summary.json). `experiment`
-    is the one the children will load from options (loaded here to check it first);
-    `mapping` is the loaded options.mapping, checked against options.fmu here."""
-    check_output_folder(options.out_dir)  # errors stop us before any process starts
-    if options.tlog is not None:
-        check_output_file(options.tlog, "--tlog")
-    if options.signing_key_file is not None:
-        load_key(options.signing_key_file)
-    if options.vehicle.gcs is not None:
-        parse_endpoint(options.vehicle.gcs)
-    if options.vehicle.autopilot == "ardusub":
-        if options.vehicle.gcs is not None:
-            raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground stations on "
-                              "its own link (route it with MAVProxy: docs/ardusub.md)")
-        if experiment.vehicle().ardusub is None:
-            raise ConfigError("the experiment's vehicle file has no [ardusub] table: ArduSub's motor numbering on it "
-                              "is unknown (docs/ardusub.md)")
-        if options.vehicle.ardusub_params is not None:
-            from .ardusub.params import load_parameters
-            load_parameters(experiment.vehicle().ardusub, options.vehicle.ardusub_params)
-    if options.fmu is not None:
-        check_plant(options.fmu, mapping)
-    if options.ssp is not None:
-        check_system(options.ssp, mapping)
-    allowed = allowed_cpus()
-    loop_cpu = _loop_cpu(options, allowed)
-    out = options.out_dir.resolve()
-    options = dataclasses.replace(options, out_dir=out)
-    if options.design_file:
-        design = Design.load(options.design_file)
-        check_design(experiment, design)
+def _prepare_folder(plan: LaunchPlan) -> Path:
+    """The design both sides use (the given one, checked against the experiment, or made now,
+    once), then the results folder without a previous run's files; the design file's path."""
+    if plan.run.design_file is not None:
+        design = Design.load(plan.run.design_file)
+        check_design(plan.experiment, design)
     else:
-        design = make_design(experiment)
-    make_output_folder(out)
-    for stale in ("summary.json", "result.csv", "controller.json"):
-        (out / stale).unlink(missing_ok=True)
-    design_path = out / "design.npz"
-    design.save(design_path)
+        design = make_design(plan.experiment)
+    make_output_folder(plan.out_dir)
+    for stale in ("summary.json", "result.csv", "controller.json", PORT_FILE_NAME):
+        (plan.out_dir / stale).unlink(missing_ok=True)
+    design_file = plan.out_dir / "design.npz"
+    design.save(design_file)
+    return design_file
 
-    python = [sys.executable, "-m", "sqs_cosim"]
-    common = _common_argv(options, design_path)
-    if loop_cpu is not None:
-        common += ["--cpu", str(loop_cpu)]
-    # Inside the results folder, so that nothing outside it outlives a run (even a SIGKILLed one).
-    port_file = out / PORT_FILE_NAME
-    port_file.unlink(missing_ok=True)
-    plant_argv = python + _plant_argv(options, port_file) + common
-    if options.vehicle.autopilot == "ardusub":
-        params_file = _ardusub_params(options, out)
-        if params_file is not None:
-            plant_argv += ["--ardusub-params", _absolute(params_file)]
-    # A fresh key per run, handed to both children on their stdin: never on disk or in argv.
-    key_line = new_key().hex().encode() if options.signing and options.signing_key_file is None else None
 
-    children: dict[str, Child] = {}
-    died = None  # (side, why)
-    interrupted = ""
-    def on_sigterm(signum, frame):
-        raise KeyboardInterrupt
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
-    try:
-        children["plant"] = plant = Child("plant", plant_argv, out / "plant.log", key_line)
+
+class _Supervision:
+    """The two children of one run: started in turn, watched, stopped. `died` names the side
+    that died and why; `interrupted` says so when a signal stopped the launcher."""
+
+    def __init__(self, out: Path, key_line: bytes):
+        self.out, self.key_line = out, key_line
+        self.children: dict[str, Child] = {}
+        self.died: tuple[str, str] | None = None
+        self.interrupted = ""
+        self.codes: dict[str, int] = {}  # each child's exit status, once stopped
+
+    def start(self, side: str, document: dict[str, Any]) -> Child:
+        argv = [sys.executable, "-m", "sqs_cosim", side, "--plan", "-"]
+        self.children[side] = Child(side, argv, self.out / f"{side}.log", document_line(document) + self.key_line)
+        return self.children[side]
+
+    def plant_address(self, plant: Child, port_file: Path) -> str | None:
+        """HOST:PORT the plant bound, once it has written it (None: it died or never did)."""
         deadline = time.monotonic() + START_TIMEOUT_S
         while not port_file.exists():
             if plant.poll() is not None:
-                died = ("plant", _how_it_ended(plant.poll(), plant.log))
-                break
+                self.died = ("plant", _how_it_ended(plant.poll(), plant.log))
+                return None
             if time.monotonic() > deadline:
-                died = ("plant", f"did not open its link within {START_TIMEOUT_S:g} s")
-                break
+                self.died = ("plant", f"did not open its link within {START_TIMEOUT_S:g} s")
+                return None
             time.sleep(0.02)
-        if died is None:
-            host, port = port_file.read_text().split()[0].rsplit(":", 1)
-            port_file.unlink()
-            controller_argv = python + ["controller", "--link", f"udpout:{host}:{port}",
-                                        "--report", str(out / "controller.json")] + common + _controller_argv(options)
-            children["controller"] = controller = Child("controller", controller_argv, out / "controller.log",
-                                                        key_line)
-            (out / "processes.json").write_text(json.dumps(
-                {name: child.pid for name, child in children.items()}) + "\n", encoding="utf-8")
-            while True:
-                code = plant.poll()
-                if code is not None:
-                    if code != 0 and code != 1:
-                        died = ("plant", _how_it_ended(code, plant.log))
-                    break
-                code = controller.poll()
-                if code is not None:
-                    # A controller that exits cleanly has seen the vehicle end the run; the
-                    # plant may still be writing its results, so give it time to finish.
-                    if code == 0 and _finishes(plant, PLANT_FINISH_S):
-                        continue
-                    died = ("controller", _how_it_ended(code, controller.log))
-                    break
-                time.sleep(POLL_S)
-    except KeyboardInterrupt:
-        interrupted = "interrupted (launcher stopped by a signal)"
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        codes = {}
-        if "plant" in children:  # the plant first: it flushes results and tells the controller
-            codes["plant"] = children["plant"].stop(30.0)
-        if "controller" in children:
+        address = port_file.read_text().split()[0]
+        port_file.unlink()
+        return address
+
+    def watch(self, plant: Child, controller: Child) -> None:
+        """Until the plant exits, or either side dies."""
+        (self.out / "processes.json").write_text(json.dumps(
+            {name: child.pid for name, child in self.children.items()}) + "\n", encoding="utf-8")
+        while True:
+            code = plant.poll()
+            if code is not None:
+                if code != 0 and code != 1:
+                    self.died = ("plant", _how_it_ended(code, plant.log))
+                return
+            code = controller.poll()
+            if code is not None:
+                # A controller that exits cleanly has seen the vehicle end the run; the
+                # plant may still be writing its results, so give it time to finish.
+                if code == 0 and _finishes(plant, PLANT_FINISH_S):
+                    continue
+                self.died = ("controller", _how_it_ended(code, controller.log))
+                return
+            time.sleep(POLL_S)
+
+    def stop(self) -> None:
+        """Stop both, the plant first (it flushes results and tells the controller); `codes`."""
+        codes = self.codes
+        if "plant" in self.children:
+            codes["plant"] = self.children["plant"].stop(30.0)
+        if "controller" in self.children:
             # After a plant that ended the run, the controller leaves by itself on the
             # plant's final heartbeat: let it, before stopping it.
             if "plant" in codes and codes["plant"] in (0, 1):
-                _finishes(children["controller"], GRACE_S)
-            codes["controller"] = children["controller"].stop()
+                _finishes(self.children["controller"], GRACE_S)
+            codes["controller"] = self.children["controller"].stop()
+
+
+def _run_children(plan: LaunchPlan, design_file: Path, loop_cpu: int | None) -> _Supervision:
+    """Start the plant, then the controller pointed at the port it bound; watch both; stop both."""
+    # Inside the results folder, so that nothing outside it outlives a run (even a SIGKILLed one).
+    port_file = plan.out_dir / PORT_FILE_NAME
+    # A fresh key per run, handed to both children on their stdin: never on disk or in argv.
+    key_line = new_key().hex().encode() + b"\n" if plan.signing and plan.signing_key_file is None else b""
+    supervision = _Supervision(plan.out_dir, key_line)
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        plant = supervision.start("plant", plan.plant_document(design_file, port_file, _ardusub_params(plan),
+                                                               loop_cpu))
+        address = supervision.plant_address(plant, port_file)
+        if address is not None:
+            controller = supervision.start("controller", plan.controller_document(
+                design_file, address, plan.out_dir / "controller.json", loop_cpu))
+            supervision.watch(plant, controller)
+    except KeyboardInterrupt:
+        supervision.interrupted = "interrupted (launcher stopped by a signal)"
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        supervision.stop()
         port_file.unlink(missing_ok=True)
         port_file.with_name(port_file.name + ".tmp").unlink(missing_ok=True)
-    summary = _merge_results(options, out, codes, died, interrupted, _placement(loop_cpu, allowed))
-    if options.plots and summary.get("steps") and (out / "result.csv").exists():
+    return supervision
+
+
+def launch(plan: LaunchPlan) -> dict[str, Any]:
+    """Run both sides into plan.out_dir (the plan is checked: `LaunchPlan`); the summary,
+    also in summary.json."""
+    allowed = allowed_cpus()
+    loop_cpu = _loop_cpu(plan, allowed)
+    design_file = _prepare_folder(plan)
+    done = _run_children(plan, design_file, loop_cpu)
+    out = plan.out_dir
+    summary = _merge_results(plan, out, done.codes, done.died, done.interrupted, _placement(loop_cpu, allowed))
+    if plan.run.plots and summary.get("steps") and (out / "result.csv").exists():
         from ..plots import plot_run
 
-        plot_run(out / "result.csv", out, title=f"{experiment.name}: {summary['mode']}")
+        plot_run(out / "result.csv", out, title=f"{plan.experiment.name}: {summary['mode']}")
     return summary
 
 
-def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interrupted: str,
+def _merge_results(options: LaunchPlan, out: Path, codes: dict, died, interrupted: str,
                    placement: dict[str, Any]) -> dict[str, Any]:
     """summary.json with the controller's report and each process's exit merged in."""
     summary_path = out / "summary.json"
@@ -382,7 +319,7 @@ def _merge_results(options: LaunchOptions, out: Path, codes: dict, died, interru
     return summary
 
 
-def _mode_name(options: LaunchOptions) -> str:
+def _mode_name(options: LaunchPlan) -> str:
     """summary.json's mode when the plant wrote none."""
     if options.vehicle.autopilot == "ardusub":
         return f"ardusub-{options.station.input}" if options.station is not None else "ardusub"

@@ -1,7 +1,8 @@
 """`sqs-cosim plant`: the plant FMU and the master, with the controller across a MAVLink link.
 
 The run is the one skeleton of every mode (`sqs_cosim.tracking_run.run_tracking`); this
-module supplies only its controller slave, `VehicleLinkMode`: the vehicle's end of the link
+module supplies only its controller slave, `VehicleLinkMode` (`vehicle_mode` picks it or the
+emulated ArduSub): the vehicle's end of the link
 and the proxy that stands for the remote controller in lockstep or in real time. The results
 folder is therefore the in-process mode's, with `mode` = "mavlink-lockstep" or
 "mavlink-realtime" and a `link` section: the endpoint, signing, and what the link sent,
@@ -10,15 +11,12 @@ received, re-sent and refused (in real time also the failsafe figures).
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from ..controller.offline_design import Design
 from ..cosim.execution import Outcome
-from ..cosim.mapping import PlantMapping
 from ..cosim.timebase import Timebase
 from ..experiment import Experiment
-from ..tracking_run import run_tracking
 from . import messages
 from .gcs import GcsStream
 from .link import Link
@@ -79,21 +77,12 @@ class VehicleLinkMode:
             self._gcs.close()
 
 
-def run_plant(experiment: Experiment, out_dir: Path, link_options: LinkOptions, options: VehicleOptions, *,
-              design: Design | None = None, fmu_path: Path | None = None, mapping: PlantMapping | None = None,
-              ssp_path: Path | None = None, plots: bool = True, progress: bool = False,
-              writer_cpus: frozenset[int] | None = None, when_stuck=None) -> dict[str, Any]:
-    """The vehicle side of a MAVLink run; returns the summary (also in summary.json). With
-    options.autopilot "ardusub" the vehicle is an emulated ArduSub (`ardusub.vehicle`), paced
-    on the wall clock (x realtime_factor, 1 by default: ArduSub is never lockstepped).
-    when_stuck: see `run_tracking`."""
+def vehicle_mode(link_options: LinkOptions, options: VehicleOptions, experiment: Experiment):
+    """The plant side's controller mode: the link to a controller process (`VehicleLinkMode`),
+    or with options.autopilot "ardusub" an emulated ArduSub (`ardusub.vehicle.ArduSubMode`).
+    The master paces it at `options.pacing`."""
     if options.autopilot == "ardusub":
         from .ardusub.vehicle import ArduSubMode
 
-        mode = ArduSubMode(link_options, options, experiment.vehicle().ardusub)
-        factor = options.realtime_factor if options.realtime_factor is not None else 1.0
-    else:
-        mode, factor = VehicleLinkMode(link_options, options), options.realtime_factor
-    return run_tracking(experiment, out_dir, mode, design=design, fmu_path=fmu_path, mapping=mapping,
-                        ssp_path=ssp_path, realtime_factor=factor, plots=plots, progress=progress,
-                        writer_cpus=writer_cpus, when_stuck=when_stuck)
+        return ArduSubMode(link_options, options, experiment.vehicle().ardusub)
+    return VehicleLinkMode(link_options, options)

@@ -150,7 +150,7 @@ class VehicleLink:
 class LockstepControllerProxy:
     """The remote controller in lockstep (see the module doc)."""
 
-    def __init__(self, vehicle: VehicleLink, retry_ms: float = 50.0, max_retries: int = 100):
+    def __init__(self, vehicle: VehicleLink, retry_ms: float, max_retries: int):  # defaults: VehicleOptions
         self.vehicle = vehicle
         self.retry_s = retry_ms / 1000.0
         self.max_retries = max_retries
@@ -195,8 +195,8 @@ class LockstepControllerProxy:
 class RealtimeControllerProxy:
     """The remote controller in real time, with the zero-thrust failsafe (see the module doc)."""
 
-    def __init__(self, vehicle: VehicleLink, controller_period_us: int, timeout_ms: float | None = None,
-                 loss_s: float = 3.0):
+    def __init__(self, vehicle: VehicleLink, controller_period_us: int, timeout_ms: float | None,
+                 loss_s: float):  # defaults: VehicleOptions (timeout_ms None: 3 controller periods)
         self.vehicle = vehicle
         self.timeout_us = int(round((timeout_ms * 1000) if timeout_ms is not None else 3 * controller_period_us))
         self.loss_us = int(round(loss_s * 1e6))

@@ -18,9 +18,11 @@ from .cosim.mapping_check import check_mapping
 from .cosim.mapping_start import settle_initial_state
 from .errors import ConfigError, FmuError
 from .experiment import Experiment
+from .plant.build import ensure_plant_fmu
 from .plant.fmu_file import preflight
 from .plant.ssp import SspSystem, read_system
 from .plant.variables import STATE_NAMES, plant_variables
+from .run_plan import FMU, OURS, SSP, PlantSource
 from .vehicle.kinematics import jacobian_inverse
 from .vehicle.params import VehicleParams
 from .vehicle.thrusters import installed_mask
@@ -59,12 +61,8 @@ def check_plant(fmu_path: Path, mapping: PlantMapping | None = None) -> None:
         raise mapping_problem(chosen, problems, Path(fmu_path))
 
 
-def check_system(ssp_path: Path, mapping: PlantMapping | None) -> None:
-    """`check_plant` for an SSP system (`--ssp`): it must come with a mapping of its connectors."""
-    if mapping is None or mapping.builtin:
-        raise ConfigError("--ssp needs --mapping: a mapping file that names the system's connectors "
-                          "(docs/swapping-fmus.md#systems-of-fmus-ssp)")
-    mapping.require_complete()
+def _check_system(ssp_path: Path, mapping: PlantMapping) -> None:
+    """`check_plant` for an SSP system (`--ssp`), through the mapping of its connectors."""
     system = read_system(ssp_path)
     try:
         problems = check_mapping(system.model_description, mapping)
@@ -74,24 +72,41 @@ def check_system(ssp_path: Path, mapping: PlantMapping | None) -> None:
         raise mapping_problem(mapping, problems, Path(ssp_path))
 
 
-def make_plant(experiment: Experiment, fmu_path: Path | None, mapping: PlantMapping | None = None,
-               checked: bool = False, ssp_path: Path | None = None):
+def check_plant_source(source: PlantSource) -> None:
+    """A one-line error unless a user-given plant can be the experiment's plant through its
+    mapping (`check_plant`); ours needs no check. Reads descriptions only: it runs before any
+    file is written or process started."""
+    if source.kind == SSP:
+        _check_system(source.path, source.mapping)
+    elif source.kind == FMU:
+        check_plant(source.path, source.mapping)
+
+
+def plant_fmu_path(source: PlantSource) -> Path | None:
+    """The FMU file the plant runs: ours (built now if missing or stale), the given one, or
+    None for an SSP system (its FMUs are inside it)."""
+    if source.kind == OURS:
+        return ensure_plant_fmu(source.fmi_version)
+    return source.path if source.kind == FMU else None
+
+
+def make_plant(experiment: Experiment, source: PlantSource, checked: bool = True):
     """The plant slave: our FMU on the fast path (`FmuPlant`, built-in mapping), any other
     through its mapping (`MappedPlant`), initialized, its state settled against the
     experiment's initial state (`plant.initial_state`, `cosim.mapping_start`). `checked`: hold
-    a user-given FMU to its mapping first (`check_plant`), so a foreign FMU without a mapping
-    fails with the variable it lacks. `ssp_path`: the plant is that SSP system of FMUs, seen
-    through `mapping` (`plant.ssp.SspSystem`, stepped by the mapping's `ssp_scheme`)."""
-    if ssp_path is not None:
-        check_system(ssp_path, mapping)
-    elif checked:
-        check_plant(fmu_path, mapping)
+    a user-given plant to its mapping first (`check_plant_source`), so a foreign FMU without a
+    mapping fails with the variable it lacks. An SSP system is stepped by its mapping's
+    `ssp_scheme` (`plant.ssp.SspSystem`)."""
+    if checked:
+        check_plant_source(source)
     eta0, nu0 = initial_state(experiment)
     vehicle = experiment.vehicle()
-    if ssp_path is not None:
-        system = SspSystem(ssp_path, scheme=mapping.ssp_scheme, model_exchange_step_s=mapping.model_exchange_step_s)
+    mapping = source.mapping
+    if source.kind == SSP:
+        system = SspSystem(source.path, scheme=mapping.ssp_scheme, model_exchange_step_s=mapping.model_exchange_step_s)
         return MappedPlant(system, mapping, vehicle, eta0, nu0)
-    if mapping is None or mapping.builtin:
+    fmu_path = plant_fmu_path(source)
+    if mapping is None:
         plant = FmuPlant(fmu_path, plant_start_values(vehicle, experiment.controller.layout, eta0, nu0))
         try:
             plant.initial_state = settle_initial_state(builtin_mapping(), eta0, nu0, plant.eta, plant.nu,
@@ -103,7 +118,6 @@ def make_plant(experiment: Experiment, fmu_path: Path | None, mapping: PlantMapp
             plant.close()
             raise
         return plant
-    mapping.require_complete()
     return MappedPlant(fmu_path, mapping, vehicle, eta0, nu0)
 
 

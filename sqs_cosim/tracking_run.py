@@ -31,8 +31,8 @@ from .cosim.timebase import Timebase
 from .errors import FmuError, SqsCosimError
 from .experiment import Experiment
 from .output_paths import check_output_folder, make_output_folder
-from .plant.build import ensure_plant_fmu
-from .run_setup import check_design, make_controller, make_design, make_plant
+from .run_plan import SSP, PlantSource, RunOptions
+from .run_setup import check_design, make_controller, make_design, make_plant, plant_fmu_path
 
 IN_PROCESS = "in-process"
 
@@ -135,62 +135,56 @@ class _RunPlan:
     experiment: Experiment
     out_dir: Path
     mode: ControllerMode
-    design: Design | None
-    fmu_path: Path | None
-    ssp_path: Path | None
-    mapping: PlantMapping | None
-    user_plant: bool
+    plant: PlantSource
+    options: RunOptions
+    design: Design | None  # None: design now
+    fmu_path: Path | None  # the FMU file the plant runs (None: an SSP system)
     timebase: Timebase
-    plant_steps: int
     pacer: RealTimePacer | None
-    progress: bool
-    result_csv: bool
-    writer_cpus: frozenset[int] | None
-    when_stuck: Callable[[dict[str, Any]], None] | None = None
 
     @property
     def summary_path(self) -> Path:
         return self.out_dir / "summary.json"
 
+    @property
+    def plant_steps(self) -> int:
+        return self.timebase.steps_for(self.experiment.duration_s)
 
-def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, *, design: Design | None = None,
-                 fmu_path: Path | None = None, mapping: PlantMapping | None = None,
-                 realtime_factor: float | None = None, plots: bool = True, progress: bool = True,
-                 ssp_path: Path | None = None, result_csv: bool = True,
-                 writer_cpus: frozenset[int] | None = None,
-                 when_stuck: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Run the experiment with `mode`'s controller; return the summary (also in summary.json).
+    @property
+    def ssp_path(self) -> Path | None:
+        return self.plant.path if self.plant.kind == SSP else None
 
-    `fmu_path` and `mapping` swap in another plant FMU (default: our FMU of the experiment's
-    FMI version, built-in mapping), `ssp_path` and `mapping` an SSP system of FMUs;
-    `realtime_factor` paces the run to wall time x factor; `result_csv` False keeps the
-    figures but writes no result.csv (nor plots); `writer_cpus` places the result writer's
-    process (`sqs_cosim.cpu_affinity`: off the CPU a lockstep plant is pinned to).
+    @property
+    def mapping(self) -> PlantMapping | None:
+        return self.plant.mapping
 
-    `when_stuck(summary)`: for a command-line run. When a Ctrl-C or SIGTERM finds the loop
-    inside a call that does not return (a plant FMU's doStep that hangs: no Python code runs in
-    that thread again), the results folder is finished from another thread anyway (result.csv
-    flushed, summary.json incomplete with the reason) and when_stuck gets the summary, to
-    report it and end the process."""
+    @property
+    def when_stuck(self) -> Callable[[dict[str, Any]], None] | None:
+        return self.options.when_stuck
+
+
+def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, plant: PlantSource | None = None,
+                 options: RunOptions = RunOptions()) -> dict[str, Any]:
+    """Run the experiment with `mode`'s controller on `plant` (None: our FMU of the
+    experiment's FMI version); return the summary (also in summary.json).
+
+    `options.when_stuck(summary)`: for a command-line run. When a Ctrl-C or SIGTERM finds the
+    loop inside a call that does not return (a plant FMU's doStep that hangs: no Python code
+    runs in that thread again), the results folder is finished from another thread anyway
+    (result.csv flushed, summary.json incomplete with the reason) and when_stuck gets the
+    summary, to report it and end the process."""
     check_output_folder(out_dir)
-    timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
-    user_plant = fmu_path is not None or ssp_path is not None  # held to its mapping first
-    if ssp_path is not None:
-        ssp_path = Path(ssp_path).resolve()
-    elif fmu_path is not None:
-        fmu_path = Path(fmu_path).resolve()
-    else:
-        fmu_path = ensure_plant_fmu(experiment.fmi_version)
-    if design is not None:
+    plant = plant if plant is not None else PlantSource.ours(experiment.fmi_version)
+    design = None
+    if options.design_file is not None:
+        design = Design.load(options.design_file)
         check_design(experiment, design)  # a wrong design file fails before any file is written
-    plan = _RunPlan(experiment, out_dir, mode, design, fmu_path, ssp_path, mapping,
-                    user_plant=user_plant,
-                    timebase=timebase, plant_steps=timebase.steps_for(experiment.duration_s),
-                    pacer=RealTimePacer(realtime_factor) if realtime_factor is not None else None,
-                    progress=progress, result_csv=result_csv, writer_cpus=writer_cpus, when_stuck=when_stuck)
+    plan = _RunPlan(experiment, out_dir, mode, plant, options, design, fmu_path=plant_fmu_path(plant),
+                    timebase=Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s),
+                    pacer=RealTimePacer(options.realtime_factor) if options.realtime else None)
     with stop_on_sigterm():  # from here a SIGTERM unwinds (FMU freed, summary written once there is one)
         summary = _run_with_files(plan)
-    if plots and result_csv and summary["steps"]:
+    if options.plots and options.result_csv and summary["steps"]:
         from .plots import plot_run
 
         plot_run(out_dir / "result.csv", out_dir, title=f"{experiment.name}: {mode.name}")
@@ -203,8 +197,7 @@ def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
     experiment, out_dir, mode, pacer = plan.experiment, plan.out_dir, plan.mode, plan.pacer
     mode.open()
     try:
-        plant = make_plant(experiment, plan.fmu_path, plan.mapping, checked=plan.user_plant,
-                           ssp_path=plan.ssp_path)  # and a bad FMU
+        plant = make_plant(experiment, plan.plant)  # and a bad FMU
         with plant:
             make_output_folder(out_dir)
             design = plan.design if plan.design is not None else make_design(experiment)
@@ -231,9 +224,10 @@ def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
 def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any]) -> None:
     """Connect the mode's controller, run the periods, and put the outcome into `summary`."""
     experiment, mode, timebase = plan.experiment, plan.mode, plan.timebase
-    recorder = TrackingRecorder(plan.out_dir / "result.csv" if plan.result_csv else None, experiment.trajectory(),
-                                plan.writer_cpus, plan.summary_path)
-    observers = [recorder] + ([ProgressObserver(plan.plant_steps // timebase.decimation)] if plan.progress else [])
+    options = plan.options
+    recorder = TrackingRecorder(plan.out_dir / "result.csv" if options.result_csv else None, experiment.trajectory(),
+                                options.writer_cpus, plan.summary_path)
+    observers = [recorder] + ([ProgressObserver(plan.plant_steps // timebase.decimation)] if options.progress else [])
     try:
         slave = mode.connect(experiment, design, timebase)
     except (SqsCosimError, RunStopped, KeyboardInterrupt) as exc:
@@ -273,14 +267,3 @@ def _on_stuck(plan: _RunPlan, summary: dict[str, Any], recorder: TrackingRecorde
             plan.when_stuck(summary)
 
     return on_stuck
-
-
-def run_in_process(experiment: Experiment, out_dir: Path, design: Design | None = None, plots: bool = True,
-                   progress: bool = True, *, fmu_path: Path | None = None, mapping: PlantMapping | None = None,
-                   realtime_factor: float | None = None, ssp_path: Path | None = None,
-                   result_csv: bool = True,
-                   when_stuck: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """`run_tracking` with the controller in this process."""
-    return run_tracking(experiment, out_dir, InProcessMode(), design=design, fmu_path=fmu_path, mapping=mapping,
-                        realtime_factor=realtime_factor, plots=plots, progress=progress, ssp_path=ssp_path,
-                        result_csv=result_csv, when_stuck=when_stuck)

@@ -16,7 +16,8 @@ from sqs_cosim.controller.config import ControllerConfig, nominal_vehicle_path
 from sqs_cosim.cosim.manipulators import validate_manipulator
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plots import read_result
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 from sqs_cosim.vehicle.params import load_vehicle
 
 pytestmark = pytest.mark.slow  # 150-600 s of simulated time per run, 1.5-6 s of wall time
@@ -29,7 +30,7 @@ NO_GUARDS = {"theta_bound_factor": math.inf, "freeze_adaptation_on_saturation": 
 
 def run(tmp_path, name, experiment_changes=None, **controller):
     experiment = load_experiment().with_changes(**(experiment_changes or {}), controller=controller)
-    return run_in_process(experiment, tmp_path / name, plots=False, progress=False)
+    return run_tracking(experiment, tmp_path / name, InProcessMode(), options=RunOptions(plots=False, progress=False))
 
 
 def rms_final_third(summary) -> float:

@@ -19,7 +19,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plots import read_result
 from sqs_cosim.run_setup import make_design
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 from mavlink_tools import launched_run, start_controller, start_plant
 
@@ -152,8 +153,8 @@ def _final_third(summary) -> float:
 @pytest.fixture(scope="module")
 def generic_15s(tmp_path_factory):
     """The generic profile on the same experiment (in process = MAVLink lockstep, bit for bit)."""
-    return run_in_process(load_experiment().with_changes(duration_s=15.0), tmp_path_factory.mktemp("generic") / "run",
-                          plots=False, progress=False)
+    return run_tracking(load_experiment().with_changes(duration_s=15.0), tmp_path_factory.mktemp("generic") / "run",
+                        InProcessMode(), options=RunOptions(plots=False, progress=False))
 
 
 @pytest.mark.parametrize("ardusub_input, aim", [("manual_control", 3.0), ("rc_passthrough", 1.5)])

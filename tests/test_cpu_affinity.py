@@ -94,7 +94,7 @@ def test_pinned_and_unpinned_runs_give_the_same_results_and_say_where_they_ran(t
 @pytest.mark.parametrize("flags, message", [
     (["--cpu", "4096"], "--cpu 4096: this process may run only on CPUs "),
     (["--cpu", "first"], "bad --cpu 'first': expected auto, none or a CPU number"),
-    (["--in-process", "--cpu", "0"], "--cpu is a MAVLink flag; drop it or drop --in-process"),
+    (["--in-process", "--cpu", "0"], "--cpu has no effect with --in-process"),
 ])
 def test_a_bad_cpu_flag_is_one_line_before_anything_starts(tmp_path, flags, message):
     out = tmp_path / "run"

@@ -18,6 +18,7 @@ LAYERS = (
     ("sqs_cosim.controller", "sqs_cosim.plant"),
     ("sqs_cosim.cosim",),               # the master: slaves, algorithm, observers, manipulators
     ("sqs_cosim.experiment",),
+    ("sqs_cosim.run_plan",),            # what a run is asked to do: the plant, the run's options
     ("sqs_cosim.run_setup", "sqs_cosim.plots"),
     ("sqs_cosim.tracking_run",),        # the one run skeleton of every mode
     ("sqs_cosim.sweep",),               # many runs on Dask (sweeps, Monte Carlo, the paper's six)

@@ -17,7 +17,8 @@ from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import default_experiment_path, load_experiment
 from sqs_cosim.plots import read_result
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 
 class CountingPlant:
@@ -45,7 +46,7 @@ def test_multirate_plant_1ms_x10_equals_10ms_x1_bit_for_bit(tmp_path):
     ten 1 ms doSteps do exactly the arithmetic of one 10 ms doStep, so the runs are identical."""
     base = load_experiment().with_changes(duration_s=3.0, initial_error=np.array([0.2, 0.0, 0.1, 0.0, 0.05, 0.1]))
     for name, step in (("fine", 0.001), ("coarse", 0.01)):
-        summary = run_in_process(base.with_changes(plant_step_s=step), tmp_path / name, plots=False, progress=False)
+        summary = run_tracking(base.with_changes(plant_step_s=step), tmp_path / name, InProcessMode(), options=RunOptions(plots=False, progress=False))
         assert summary["steps"] == 300 and summary["plant_steps"] == 300 * round(0.01 / step)
     assert (tmp_path / "fine" / "result.csv").read_bytes() == (tmp_path / "coarse" / "result.csv").read_bytes()
 
@@ -140,9 +141,10 @@ def test_sensor_noise_is_seeded_recorded_and_leaves_the_true_state_in_the_csv(tm
                                     'attitude_std_rad = 0.001\n[[manipulator]]\nkind = "current"\n'
                                     'velocity_ned_m_s = [0.05, 0.0, 0.0]\n')
     experiment = load_experiment(config).with_changes(duration_s=2.0)
-    a = run_in_process(experiment, tmp_path / "a", plots=False, progress=False)
-    b = run_in_process(experiment, tmp_path / "b", plots=False, progress=False)
-    clean = run_in_process(experiment.with_changes(manipulators=()), tmp_path / "clean", plots=False, progress=False)
+    a = run_tracking(experiment, tmp_path / "a", InProcessMode(), options=RunOptions(plots=False, progress=False))
+    b = run_tracking(experiment, tmp_path / "b", InProcessMode(), options=RunOptions(plots=False, progress=False))
+    clean = run_tracking(experiment.with_changes(manipulators=()), tmp_path / "clean",
+                         InProcessMode(), options=RunOptions(plots=False, progress=False))
     assert (tmp_path / "a" / "result.csv").read_bytes() == (tmp_path / "b" / "result.csv").read_bytes()
     assert (tmp_path / "a" / "result.csv").read_bytes() != (tmp_path / "clean" / "result.csv").read_bytes()
     on_disk = json.loads((tmp_path / "a" / "summary.json").read_text())

@@ -192,11 +192,12 @@ class _Held:
 def test_setpoints_that_arrive_with_the_answer_are_counted_too():
     """A replayed old setpoint and a second, different answer in the same receive as the
     genuine answer: the first answer is taken, the other two counted (not dropped unseen)."""
+    from sqs_cosim.bridge.options import VehicleOptions
     from sqs_cosim.bridge.vehicle_link import LockstepControllerProxy, VehicleLink
 
     a, b = pair()
     vehicle = VehicleLink(a)
-    proxy = LockstepControllerProxy(vehicle, retry_ms=1000.0)
+    proxy = LockstepControllerProxy(vehicle, retry_ms=1000.0, max_retries=VehicleOptions.max_retries)
 
     def answer(stamp, value):
         return b.pack(messages.diagnostics(stamp, 0, THETA)) + b.pack(messages.actuator_controls(

@@ -12,7 +12,8 @@ left as a 0.27 mm depth offset: 0.21 and 0.11 mm for Gamma = 2e3 and 5e3
 import pytest
 
 from sqs_cosim.experiment import load_experiment
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 pytestmark = pytest.mark.slow  # 150 s of simulated time each
 
@@ -25,7 +26,7 @@ def test_final_third_error_matches_the_prototype(tmp_path, gamma):
     controller = {"adaptation_gain": gamma, "layout": "six", "restoring_adaptation": False}
     experiment = load_experiment().with_changes(controller=controller)
     assert experiment.duration_s == 150.0 and experiment.controller.spacing_s == 5.0
-    summary = run_in_process(experiment, tmp_path / "run", plots=False, progress=False)
+    summary = run_tracking(experiment, tmp_path / "run", InProcessMode(), options=RunOptions(plots=False, progress=False))
     assert summary["complete"] and summary["saturated_steps"] == 0
     assert "buoyancy adaptation" not in summary["adaptation"]["beyond_paper"]
     assert summary["rms_position_error_final_third_m"] == pytest.approx(PROTOTYPE[gamma], rel=0.15)

@@ -24,7 +24,10 @@ from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import default_experiment_path, load_experiment
 from sqs_cosim.plots import read_result
 from sqs_cosim.run_setup import initial_state
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import PlantSource, RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
+
+QUIET = RunOptions(plots=False, progress=False)
 
 from conftest import THIRD_PARTY_DIR
 from mavlink_tools import PYTHON, assert_same_trajectory
@@ -159,12 +162,10 @@ def test_late_outputs_take_the_written_start_values_or_are_refused():
 
 def test_the_late_plant_runs_closed_loop_with_no_bogus_first_sample(third_party_fmus, tmp_path):
     fmu = third_party_fmus["late"]
-    late = run_in_process(experiment(), tmp_path / "late", plots=False, progress=False, fmu_path=fmu,
-                          mapping=load_mapping(LATE_MAPPING))
+    late = run_tracking(experiment(), tmp_path / "late", InProcessMode(), PlantSource.fmu(fmu, LATE_MAPPING), QUIET)
     control = late_mapping(tmp_path, publish_at_init=None)
     control.write_text(control.read_text() + "\n[parameters]\npublish_at_init = true\n")
-    prompt = run_in_process(experiment(), tmp_path / "prompt", plots=False, progress=False, fmu_path=fmu,
-                            mapping=load_mapping(control))
+    prompt = run_tracking(experiment(), tmp_path / "prompt", InProcessMode(), PlantSource.fmu(fmu, control), QUIET)
     assert late["complete"] and late["steps"] == 200 and prompt["complete"]
     # The late plant's run is the run of the same plant publishing at initialization, bit for bit.
     assert (tmp_path / "late" / "result.csv").read_bytes() == (tmp_path / "prompt" / "result.csv").read_bytes()
@@ -186,12 +187,12 @@ def test_the_late_plant_is_refused_where_its_mapping_says_so(third_party_fmus, t
     with pytest.raises(ConfigError, match=r"starts away from the experiment's initial state .*"
                                           r"start.linear_velocity \(u, unmapped\): the plant reports 0 m/s, "
                                           r"the experiment starts at 0.25 m/s"):
-        run_in_process(experiment(), tmp_path / "a", plots=False, progress=False, fmu_path=fmu,
-                       mapping=load_mapping(late_mapping(tmp_path, accept_plant_initial_state=None)))
+        run_tracking(experiment(), tmp_path / "a", InProcessMode(),
+                     PlantSource.fmu(fmu, late_mapping(tmp_path, accept_plant_initial_state=None)), QUIET)
     with pytest.raises(ConfigError, match="publishes its outputs only after its first step; set "
                                           r'\[start\] late_outputs = "start_values"'):
-        run_in_process(experiment(), tmp_path / "b", plots=False, progress=False, fmu_path=fmu,
-                       mapping=load_mapping(late_mapping(tmp_path, late_outputs='"refuse"')))
+        run_tracking(experiment(), tmp_path / "b", InProcessMode(),
+                     PlantSource.fmu(fmu, late_mapping(tmp_path, late_outputs='"refuse"')), QUIET)
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # refused before any file
 
 
@@ -199,8 +200,8 @@ def test_a_start_value_the_plant_does_not_take_stops_the_run_after_its_first_ste
     swapped = late_mapping(tmp_path)
     swapped.write_text(swapped.read_text().replace('["start_north", "start_east", "start_down"]',
                                                    '["start_east", "start_north", "start_down"]'))
-    summary = run_in_process(experiment(), tmp_path / "run", plots=False, progress=False,
-                             fmu_path=third_party_fmus["late"], mapping=load_mapping(swapped))
+    summary = run_tracking(experiment(), tmp_path / "run", InProcessMode(),
+                           PlantSource.fmu(third_party_fmus["late"], swapped), QUIET)
     assert summary["complete"] is False and summary["steps"] == 0
     assert summary["reason"].startswith("LateHeadingPlant.fmu does not take start.position (x): written 5 m, "
                                         "it reports 0 after initialization and ")

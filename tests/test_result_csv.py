@@ -13,7 +13,8 @@ import numpy as np
 from sqs_cosim.cosim.observers import RESULT_COLUMNS
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plots import read_result
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "experiments.md"
 
@@ -25,8 +26,7 @@ def test_fmpy_reads_and_plots_result_csv(tmp_path, monkeypatch):
     # plot_result builds a plotly figure; writing it as an image would need kaleido's browser,
     # so the figure is kept as plotly's JSON instead.
     monkeypatch.setattr(go.Figure, "write_image", lambda figure, filename: Path(filename).write_text(figure.to_json()))
-    summary = run_in_process(load_experiment().with_changes(duration_s=0.5), tmp_path / "run", plots=False,
-                             progress=False)
+    summary = run_tracking(load_experiment().with_changes(duration_s=0.5), tmp_path / "run", InProcessMode(), options=RunOptions(plots=False, progress=False))
     csv = tmp_path / "run" / "result.csv"
     header = csv.read_text().splitlines()[0].split(",")
     assert header[0] == "time" and header == list(RESULT_COLUMNS)

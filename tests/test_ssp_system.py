@@ -21,7 +21,8 @@ from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plant.ssp import SspSystem, read_system
 from sqs_cosim.plots import read_result
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import PlantSource, RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 from conftest import THIRD_PARTY_DIR
 from mavlink_tools import PYTHON, assert_same_trajectory
@@ -75,9 +76,11 @@ def experiment(**changes):
     return load_experiment().with_changes(duration_s=DURATION_S, initial_error=INITIAL_ERROR, **changes)
 
 
-def run(tmp_path, name, **plant):
-    summary = run_in_process(experiment(**plant.pop("experiment", {})), tmp_path / name, plots=False,
-                             progress=False, **plant)
+def run(tmp_path, name, ssp_path=None, mapping=None, changes=None):
+    """A closed-loop run in process on the SSP system (None: our FMU)."""
+    plant = PlantSource.ssp(ssp_path, mapping) if ssp_path is not None else None
+    summary = run_tracking(experiment(**(changes or {})), tmp_path / name, InProcessMode(), plant,
+                           RunOptions(plots=False, progress=False))
     assert summary["complete"], summary["reason"]
     return summary, read_result(tmp_path / name / "result.csv")
 
@@ -118,9 +121,9 @@ def test_gauss_seidel_equals_our_single_fmu_and_jacobi_is_within_its_coupling_er
     assert 1e-5 < position < JACOBI_POSITION_BOUND_M and 1e-5 < attitude < JACOBI_ATTITUDE_BOUND_RAD
     # ... and it is first order in h: half the step, half the error (a lag of one step per command).
     fine = {"plant_step_s": 0.005}
-    _, ours_fine = run(tmp_path, "ours_fine", experiment=fine)
+    _, ours_fine = run(tmp_path, "ours_fine", changes=fine)
     _, jacobi_fine = run(tmp_path, "jacobi_fine", ssp_path=auv_ssp,
-                         mapping=load_mapping(mapping_with(tmp_path, "jacobi")), experiment=fine)
+                         mapping=load_mapping(mapping_with(tmp_path, "jacobi")), changes=fine)
     ratio = position / gaps(jacobi_fine, ours_fine)[0]
     assert 1.8 < ratio < 2.4, ratio  # measured 2.10
 
@@ -135,8 +138,8 @@ def test_a_bare_ssd_next_to_its_fmus_runs_as_the_package(system_fmus, auv_ssp, t
     experiment_ = experiment()
     from sqs_cosim.run_setup import make_plant
 
-    with make_plant(experiment_, None, mapping, ssp_path=folder / "auv.ssd") as bare, \
-            make_plant(experiment_, None, mapping, ssp_path=auv_ssp) as packed:
+    with make_plant(experiment_, PlantSource.ssp(folder / "auv.ssd", mapping)) as bare, \
+            make_plant(experiment_, PlantSource.ssp(auv_ssp, mapping)) as packed:
         for plant in (bare, packed):
             plant.set_commands(np.full(8, 0.4))
             for k in range(5):

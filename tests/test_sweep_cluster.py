@@ -21,7 +21,8 @@ from sqs_cosim.controller.c_library import build_law_library
 from sqs_cosim.sweep.results import read_cases
 from sqs_cosim.sweep.study import prepare
 from sqs_cosim.sweep.task import FIGURES
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 from conftest import CRASH_VARIABLE, HANG_VARIABLE
 
@@ -49,7 +50,7 @@ START_TIMEOUT_S = 60.0
 
 @pytest.fixture(scope="module")
 def small_grid(tmp_path_factory):
-    """The sweep file, and each case's figures from run_in_process in this process."""
+    """The sweep file, and each case's figures from an in-process run_tracking in this process."""
     build_law_library()  # once, before any worker could race to compile it inside a case's clock
     folder = tmp_path_factory.mktemp("small_grid")
     path = folder / "grid.toml"
@@ -57,7 +58,7 @@ def small_grid(tmp_path_factory):
     _, cases = prepare(path)
     single = {}
     for case in cases:
-        summary = run_in_process(case.experiment(), folder / case.id, plots=False, progress=False)
+        summary = run_tracking(case.experiment(), folder / case.id, InProcessMode(), options=RunOptions(plots=False, progress=False))
         single[case.id] = {name: summary[name] for name in TRACKING}
     return path, single
 

@@ -19,7 +19,8 @@ from sqs_cosim.cosim.mapping import load_mapping, mapping_from_dict
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plots import read_result
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import PlantSource, RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 from sqs_cosim.vehicle.kinematics import rotation_body_to_ned
 
 HERE = Path(__file__).parent / "third_party_fmus"
@@ -38,7 +39,7 @@ def our_runs(tmp_path_factory):
     out = tmp_path_factory.mktemp("ours")
     runs = {}
     for name, error in (("zero", np.zeros(6)), ("offset", INITIAL_ERROR)):
-        run_in_process(experiment(error), out / name, plots=False, progress=False)
+        run_tracking(experiment(error), out / name, InProcessMode(), options=RunOptions(plots=False, progress=False))
         runs[name] = read_result(out / name / "result.csv")
     return runs
 
@@ -52,8 +53,8 @@ def test_a_third_party_plant_tracks_the_helix_like_ours(third_party_fmus, our_ru
                                                        mapping_file, error):
     mapping = load_mapping(HERE / mapping_file)
     initial = INITIAL_ERROR if error == "offset" else np.zeros(6)
-    summary = run_in_process(experiment(initial), tmp_path / plant, plots=False, progress=False,
-                             fmu_path=third_party_fmus[plant], mapping=mapping)
+    summary = run_tracking(experiment(initial), tmp_path / plant, InProcessMode(),
+                           PlantSource.fmu(third_party_fmus[plant], mapping), RunOptions(plots=False, progress=False))
     assert summary["complete"] and summary["steps"] == 200
     assert summary["mapping"] == mapping.origin
     theirs, ours = read_result(tmp_path / plant / "result.csv"), our_runs[error]

@@ -15,7 +15,8 @@ import pytest
 from sqs_cosim.cli import main
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plots import read_result
-from sqs_cosim.tracking_run import run_in_process
+from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 INITIAL_ERROR = np.array([0.5, 0.5, 0.5, 0.1, 0.15, 0.2])
 SUMMARY_KEYS = {"mode", "complete", "steps", "sim_time_s", "wall_time_s", "real_time_factor", "gamma", "Gamma",
@@ -34,7 +35,7 @@ def experiment(duration_s, factor=0.5, gamma=0.0, initial_error=None, layout="si
 
 
 def run(tmp_path, name, **kwargs):
-    return run_in_process(experiment(**kwargs), tmp_path / name, plots=False, progress=False)
+    return run_tracking(experiment(**kwargs), tmp_path / name, InProcessMode(), options=RunOptions(plots=False, progress=False))
 
 
 def test_exact_model_tracks_the_helix_within_a_millimetre(tmp_path):
@@ -73,7 +74,7 @@ def test_adaptation_does_not_diverge_from_an_initial_error(tmp_path, sign):
 
 def test_results_folder_holds_csv_summary_design_and_plots(tmp_path):
     out = tmp_path / "run"
-    summary = run_in_process(experiment(5.0, gamma=2e3), out, plots=True, progress=False)
+    summary = run_tracking(experiment(5.0, gamma=2e3), out, InProcessMode(), options=RunOptions(progress=False))
     assert SUMMARY_KEYS <= set(summary)
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["mode"] == "in-process" and on_disk["complete"] is True and on_disk["steps"] == 500
@@ -197,9 +198,9 @@ def test_paper_command_draws_both_figures_and_the_table(tmp_path, capsys):
 
 def test_a_run_without_result_csv_gives_the_same_figures(tmp_path):
     """What a sweep asks for a case whose folder it does not keep: the figures, no file."""
-    with_file = run_in_process(experiment(3.0, gamma=2e3), tmp_path / "file", plots=False, progress=False)
-    without = run_in_process(experiment(3.0, gamma=2e3), tmp_path / "none", plots=False, progress=False,
-                             result_csv=False)
+    with_file = run_tracking(experiment(3.0, gamma=2e3), tmp_path / "file", InProcessMode(), options=RunOptions(plots=False, progress=False))
+    without = run_tracking(experiment(3.0, gamma=2e3), tmp_path / "none", InProcessMode(),
+                           options=RunOptions(plots=False, progress=False, result_csv=False))
     assert not (tmp_path / "none" / "result.csv").exists() and (tmp_path / "file" / "result.csv").exists()
     for key in ("steps", "rms_position_error_m", "rms_position_error_final_third_m", "max_position_error_m",
                 "final_position_error_m", "rms_attitude_error_rad", "saturated_steps", "theta_hat_final"):

@@ -1,5 +1,8 @@
-"""The flags that several subcommands share, each defined once with its check, and the one
-report of a finished run (`report_run`)."""
+"""The flags that several subcommands share, each defined once, and the one report of a
+finished run (`report_run`). A flag's default is its dataclass's (`bridge.options`,
+`run_plan.RunOptions`): argparse's default is None, meaning "not given, the dataclass
+default", so a command can also tell which flags were given (`given_options`). The checks
+are the dataclasses' own."""
 
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..bridge.options import StationOptions, VehicleOptions
 from ..errors import ConfigError
 
 
@@ -45,16 +49,17 @@ def add_link_record_flags(parser: argparse.ArgumentParser) -> None:
 
 def add_vehicle_link_flags(parser: argparse.ArgumentParser) -> None:
     """The vehicle side's protocol flags (`plant`, and `run` over MAVLink)."""
+    v = VehicleOptions
     parser.add_argument("--timeout-ms", type=float,
                         help="real time: setpoint age that triggers zero thrust (default 3 controller periods)")
-    parser.add_argument("--loss-s", type=float, default=3.0,
-                        help="real time: no fresh setpoint for this long ends the run (default 3 s)")
-    parser.add_argument("--retry-ms", type=float, default=50.0,
-                        help="lockstep: re-send the state after this long without its setpoint (default 50 ms)")
-    parser.add_argument("--max-retries", type=int, default=100,
-                        help="lockstep: re-sends of one state before the run stops (default 100)")
+    parser.add_argument("--loss-s", type=float,
+                        help=f"real time: no fresh setpoint for this long ends the run (default {v.loss_s:g} s)")
+    parser.add_argument("--retry-ms", type=float,
+                        help=f"lockstep: re-send the state after this long without its setpoint (default {v.retry_ms:g} ms)")
+    parser.add_argument("--max-retries", type=int,
+                        help=f"lockstep: re-sends of one state before the run stops (default {v.max_retries})")
     parser.add_argument("--gcs", metavar="URL", help="stream telemetry to a ground station, e.g. udpout:127.0.0.1:14550")
-    parser.add_argument("--gcs-rate-hz", type=float, default=10.0, help="GCS telemetry rate (default 10 Hz)")
+    parser.add_argument("--gcs-rate-hz", type=float, help=f"GCS telemetry rate (default {v.gcs_rate_hz:g} Hz)")
     parser.add_argument("--origin", metavar="LAT,LON[,ALT]",
                         help="where the local NED origin (home) is on Earth, for GLOBAL_POSITION_INT: degrees and "
                              "metres above sea level (default: ArduPilot SITL's home, -35.363261,149.165230,0)")
@@ -62,8 +67,8 @@ def add_vehicle_link_flags(parser: argparse.ArgumentParser) -> None:
 
 def add_autopilot_flag(parser: argparse.ArgumentParser) -> None:
     """`--autopilot`: whose MAVLink the side speaks (`plant`, `controller`, `run`)."""
-    parser.add_argument("--autopilot", choices=("generic", "ardusub"), default="generic",
-                        help="generic: sqs-cosim's own profile (ODOMETRY / HIL_ACTUATOR_CONTROLS); ardusub: ArduSub's "
+    parser.add_argument("--autopilot", choices=("generic", "ardusub"),
+                        help=f"(default {VehicleOptions.autopilot}) generic: sqs-cosim's own profile (ODOMETRY / HIL_ACTUATOR_CONTROLS); ardusub: ArduSub's "
                              "(the plant emulates ArduSub, the controller drives one: docs/ardusub.md)")
 
 
@@ -76,14 +81,16 @@ def add_ardusub_vehicle_flags(parser: argparse.ArgumentParser) -> None:
 
 def add_ardusub_station_flags(parser: argparse.ArgumentParser) -> None:
     """The controller's flags on ArduSub's terms (`controller`, `run`)."""
-    parser.add_argument("--ardusub-input", choices=("manual_control", "rc_passthrough"), default=None,
-                        help="ardusub: drive through MANUAL_CONTROL and ArduSub's mixer (default), or one PWM per "
-                             "thruster by RC_CHANNELS_OVERRIDE 9-16 (SERVO1..8_FUNCTION = 59..66)")
-    parser.add_argument("--ardusub-gain", type=float, default=None,
-                        help="ardusub: the joystick gain the vehicle reports (PilotGain; ArduSub's default 0.5)")
-    parser.add_argument("--ardusub-stale-ms", type=float, default=None,
+    station = StationOptions
+    parser.add_argument("--ardusub-input", choices=("manual_control", "rc_passthrough"),
+                        help=f"ardusub: drive through MANUAL_CONTROL and ArduSub's mixer, or one PWM per thruster by "
+                             f"RC_CHANNELS_OVERRIDE 9-16 (SERVO1..8_FUNCTION = 59..66); default {station.input}")
+    parser.add_argument("--ardusub-gain", type=float,
+                        help=f"ardusub: the joystick gain the vehicle reports (PilotGain; ArduSub's default "
+                             f"{station.gain:g})")
+    parser.add_argument("--ardusub-stale-ms", type=float,
                         help="ardusub: a state older than this (vehicle time) stops the controller: neutral, "
-                             "release, disarm (default 300 ms)")
+                             f"release, disarm (default {station.stale_ms:g} ms)")
 
 
 def check_outputs(args: argparse.Namespace) -> None:
@@ -97,56 +104,52 @@ def check_outputs(args: argparse.Namespace) -> None:
             check_output_file(Path(getattr(args, flag)), f"--{flag}")
 
 
+def given_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> list[argparse.Action]:
+    """The options of `parser` given on the command line: those whose value is not the
+    parser's default (None for every flag whose presence matters, so that a flag given with
+    its dataclass default still counts as given)."""
+    return [action for action in parser._actions
+            if action.option_strings and action.dest != "help" and getattr(args, action.dest, None) != action.default]
+
+
 def experiment_from(args: argparse.Namespace):
     """The experiment of --config, with --duration applied."""
-    from ..experiment import load_experiment
+    from ..run_plan import load_run_experiment
 
-    experiment = load_experiment(args.config)
-    if args.duration is not None:
-        if not args.duration > 0:
-            raise ConfigError(f"--duration must be positive, got {args.duration}")
-        experiment = experiment.with_changes(duration_s=args.duration)
-    return experiment
+    return load_run_experiment(args.config, args.duration)
 
 
-def design_from(args: argparse.Namespace):
-    from ..controller.offline_design import Design
+def plant_from(args: argparse.Namespace, experiment):
+    """The plant of --fmu / --ssp / --mapping (`run_plan.choose_plant`)."""
+    from ..run_plan import choose_plant
 
-    return Design.load(args.design) if args.design else None
-
-
-def mapping_from(args: argparse.Namespace):
-    """The loaded --mapping (None: the built-in one), checked to go with --fmu or --ssp."""
-    from ..cosim.mapping import load_mapping
-
-    ssp = getattr(args, "ssp", None)
-    if args.fmu is not None and ssp is not None:
-        raise ConfigError("--fmu and --ssp both name the plant; give one")
-    if args.mapping is not None and args.fmu is None and ssp is None:
-        raise ConfigError("--mapping needs --fmu: the mapping describes that FMU's variables "
-                          "(or --ssp: a system's connectors)")
-    if ssp is not None and args.mapping is None:
-        raise ConfigError("--ssp needs --mapping: a mapping file that names the system's connectors")
-    return load_mapping(args.mapping.resolve()) if args.mapping is not None else None
+    return choose_plant(experiment.fmi_version, args.fmu, getattr(args, "ssp", None), args.mapping)
 
 
-def realtime_factor_from(args: argparse.Namespace) -> float | None:
-    if args.realtime is not None and not args.realtime > 0:
-        raise ConfigError(f"--realtime factor must be positive, got {args.realtime}")
-    return args.realtime
+def run_options_from(args: argparse.Namespace, progress: bool = True, **given):
+    """The run's options of --realtime, --no-plots and --design (`run_plan.RunOptions`)."""
+    from ..run_plan import RunOptions
+
+    plots = getattr(args, "no_plots", None)
+    return RunOptions(realtime_factor=args.realtime, progress=progress, design_file=args.design,
+                      **({"plots": not plots} if plots is not None else {}), **given)
 
 
-def vehicle_options_from(args: argparse.Namespace, port_file: str | None = None, connect_timeout_s: float = 60.0):
+def _given(pairs) -> dict[str, Any]:
+    """The (name, value) pairs given (not None): passed on, the others left to their dataclass."""
+    return {name: value for name, value in pairs if value is not None}
+
+
+def vehicle_options_from(args: argparse.Namespace, run, **given):
+    """The vehicle side's options of its flags; its pace is the run's."""
     from ..bridge.messages import parse_origin
-    from ..bridge.options import VehicleOptions
 
     params = getattr(args, "ardusub_params", None)
-    return VehicleOptions(realtime_factor=realtime_factor_from(args), retry_ms=args.retry_ms,
-                          max_retries=args.max_retries, timeout_ms=args.timeout_ms, loss_s=args.loss_s,
-                          connect_timeout_s=connect_timeout_s, gcs=args.gcs, gcs_rate_hz=args.gcs_rate_hz,
-                          port_file=port_file, origin=parse_origin(args.origin) if args.origin else None,
-                          autopilot=getattr(args, "autopilot", "generic"),
-                          ardusub_params=str(params) if params is not None else None)
+    return VehicleOptions(realtime_factor=run.realtime_factor, **_given((
+        ("retry_ms", args.retry_ms), ("max_retries", args.max_retries), ("timeout_ms", args.timeout_ms),
+        ("loss_s", args.loss_s), ("gcs", args.gcs), ("gcs_rate_hz", args.gcs_rate_hz),
+        ("origin", parse_origin(args.origin) if args.origin else None), ("autopilot", getattr(args, "autopilot", None)),
+        ("ardusub_params", str(params) if params is not None else None))), **_given(given.items()))
 
 
 ARDUSUB_FLAGS = ("ardusub_params", "ardusub_input", "ardusub_gain", "ardusub_stale_ms")
@@ -161,15 +164,10 @@ def check_autopilot_flags(args: argparse.Namespace) -> None:
             raise ConfigError(f"--{flag.replace('_', '-')} needs --autopilot ardusub")
 
 
-def station_options_from(args: argparse.Namespace, connect_timeout_s: float = 30.0):
-    """The controller's options on ArduSub's terms (the vehicle's pace from --realtime)."""
-    from ..bridge.options import StationOptions
-
-    factor = realtime_factor_from(args)
-    given = {name: value for name, value in (("input", args.ardusub_input), ("gain", args.ardusub_gain),
-                                             ("stale_ms", args.ardusub_stale_ms)) if value is not None}
-    return StationOptions(connect_timeout_s=connect_timeout_s, realtime_factor=factor if factor is not None else 1.0,
-                          **given)
+def station_options_from(args: argparse.Namespace, run) -> StationOptions:
+    """The controller's options on ArduSub's terms (the vehicle's pace: the run's)."""
+    return StationOptions(realtime_factor=1.0 if run.realtime_factor is None else run.realtime_factor, **_given((
+        ("input", args.ardusub_input), ("gain", args.ardusub_gain), ("stale_ms", args.ardusub_stale_ms))))
 
 
 def end_when_stuck(out: Path):

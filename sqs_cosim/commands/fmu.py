@@ -118,11 +118,12 @@ def _check_system(path: Path, mapping, experiment) -> int:
 def _initialize(experiment, fmu: Path | None, mapping, ssp: Path | None = None) -> tuple[list[str], list[str]]:
     """(errors, warnings) of the plant's initialization with the experiment's initial state."""
     from ..errors import SqsCosimError
+    from ..run_plan import PlantSource
     from ..run_setup import make_plant
 
-    try:
-        plant = make_plant(experiment, fmu.resolve() if fmu is not None else None, mapping,
-                           ssp_path=ssp.resolve() if ssp is not None else None)
+    try:  # held to its mapping already: the findings above
+        source = PlantSource.ssp(ssp, mapping) if ssp is not None else PlantSource.fmu(fmu, mapping)
+        plant = make_plant(experiment, source, checked=False)
     except SqsCosimError as exc:
         return ([f"initialization (experiment {experiment.name}): {exc}"],
                 [f"initialization (experiment {experiment.name}): {w}" for w in getattr(exc, "warnings", ())])

@@ -4,17 +4,15 @@ alone (`sqs-cosim run` launches both on loopback)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
+import sys
 from pathlib import Path
 
+from ..bridge.options import CONTROLLER_IDS, PLANT_IDS, VehicleOptions, side_ids
 from ..cpu_affinity import pin_this_process
 from ..errors import ConfigError
 from . import flags
-
-DEFAULT_PLANT_IDS = (1, 1)          # MAV_COMP_ID_AUTOPILOT1: the vehicle
-DEFAULT_CONTROLLER_IDS = (1, 191)   # MAV_COMP_ID_ONBOARD_COMPUTER
-ARDUSUB_STATION_IDS = (255, 190)    # ArduSub's SYSID_MYGCS default; MAV_COMP_ID_MISSIONPLANNER
-ARDUSUB_VEHICLE_IDS = (1, 1)        # SYSID_THISMAV, the autopilot component
-
 
 def _ids(text: str) -> tuple[int, int]:
     try:
@@ -27,18 +25,19 @@ def _ids(text: str) -> tuple[int, int]:
 
 
 def _add_side_flags(parser: argparse.ArgumentParser, own: tuple[int, int], peer: tuple[int, int]) -> None:
-    parser.add_argument("--link", required=True, metavar="URL",
+    parser.add_argument("--plan", choices=("-",), help=argparse.SUPPRESS)  # the launcher's JSON document on stdin
+    parser.add_argument("--link", metavar="URL",  # required, unless --plan
                         help="MAVLink endpoint: udp:HOST:PORT (listen), udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT")
     flags.add_experiment_flags(parser)
     flags.add_realtime_flag(parser)
     flags.add_link_record_flags(parser)
     parser.add_argument("--ids", type=_ids, default=None, metavar="SYS,COMP",
                         help=f"this side's MAVLink system and component id (default {own[0]},{own[1]}"
-                             + ("; with --autopilot ardusub the GCS's, 255,190)" if own == DEFAULT_CONTROLLER_IDS else
+                             + ("; with --autopilot ardusub the GCS's, 255,190)" if own == CONTROLLER_IDS else
                                 "; the emulated ArduSub is SYSID_THISMAV, component 1)"))
     parser.add_argument("--peer-ids", type=_ids, default=None, metavar="SYS,COMP",
                         help=f"the only sender accepted (default {peer[0]},{peer[1]}"
-                             + ("; with --autopilot ardusub the vehicle, 1,1)" if own == DEFAULT_CONTROLLER_IDS else
+                             + ("; with --autopilot ardusub the vehicle, 1,1)" if own == CONTROLLER_IDS else
                                 "; the emulated ArduSub hears everyone)"))
     flags.add_autopilot_flag(parser)
     parser.add_argument("--link-id", type=int, default=None, help="signing link id (default: plant 1, controller 2)")
@@ -50,30 +49,33 @@ def _add_side_flags(parser: argparse.ArgumentParser, own: tuple[int, int], peer:
 
 def register(sub: argparse._SubParsersAction) -> None:
     plant = sub.add_parser("plant", help="run the plant FMU and master, the controller over MAVLink")
-    _add_side_flags(plant, DEFAULT_PLANT_IDS, DEFAULT_CONTROLLER_IDS)
+    _add_side_flags(plant, PLANT_IDS, CONTROLLER_IDS)
     flags.add_plant_fmu_flags(plant)
     flags.add_vehicle_link_flags(plant)
     flags.add_ardusub_vehicle_flags(plant)
     plant.add_argument("--out", type=Path, default=Path("results") / "plant", help="results folder (default results/plant)")
     plant.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    plant.add_argument("--connect-timeout-s", type=float, default=60.0,
-                       help="wait this long for the controller's HEARTBEAT (default 60 s)")
-    plant.set_defaults(handler=_plant)
+    plant.add_argument("--connect-timeout-s", type=float,
+                       help=f"wait this long for the controller's HEARTBEAT (default {VehicleOptions.connect_timeout_s:g} s)")
+    plant.set_defaults(handler=functools.partial(_plant, plant))
 
     controller = sub.add_parser("controller", help="run the SQS-adaptive controller alone, over MAVLink")
-    _add_side_flags(controller, DEFAULT_CONTROLLER_IDS, DEFAULT_PLANT_IDS)
-    controller.add_argument("--idle-s", type=float, default=10.0,
-                            help="exit after this long without a state, once states have come (default 10 s)")
+    _add_side_flags(controller, CONTROLLER_IDS, PLANT_IDS)
+    controller.add_argument("--idle-s", type=float,
+                            help="exit after this long without a state, once states have come (default: the "
+                                 "controller link's, docs/mavlink-hil.md#commands)")
     controller.add_argument("--report", help="write this side's link figures to a JSON file at exit")
     flags.add_ardusub_station_flags(controller)
-    controller.set_defaults(handler=_controller)
+    controller.set_defaults(handler=functools.partial(_controller, controller))
 
 
-def _link_options(args: argparse.Namespace, default_link_id: int, own: tuple[int, int], peer: tuple[int, int]):
-    from ..bridge.options import LinkOptions
+def _link_options(args: argparse.Namespace, side: str, autopilot: str):
+    from ..bridge.options import CONTROLLER_LINK_ID, PLANT_LINK_ID, LinkOptions
 
+    own, peer = side_ids(side, autopilot)
     ids = args.ids if args.ids is not None else own
     peer_ids = args.peer_ids if args.peer_ids is not None else peer
+    default_link_id = PLANT_LINK_ID if side == "plant" else CONTROLLER_LINK_ID
     return LinkOptions(url=args.link, system_id=ids[0], component_id=ids[1],
                        peer_system_id=peer_ids[0], peer_component_id=peer_ids[1],
                        signing_key_file=str(args.signing_key_file) if args.signing_key_file else None,
@@ -81,47 +83,86 @@ def _link_options(args: argparse.Namespace, default_link_id: int, own: tuple[int
                        tlog=str(args.tlog) if args.tlog else None)
 
 
-def _plant(args: argparse.Namespace) -> int:
-    from ..bridge.plant_process import run_plant
+def _from_plan_or_flags(parser: argparse.ArgumentParser, args: argparse.Namespace, side: str):
+    """The launcher's document (--plan -) when given, alone; else None, and --link is required."""
+    if args.plan is None:
+        if args.link is None:
+            raise ConfigError(f"{side} needs --link URL")
+        return None
+    others = [a.option_strings[0] for a in flags.given_options(parser, args) if a.dest != "plan"]
+    if others:
+        raise ConfigError(f"--plan is the whole run; {others[0]} cannot go with it")
+    from ..bridge.launch_plan import read_document
+
+    return read_document(sys.stdin.buffer, side)
+
+
+def _plant_side(args: argparse.Namespace):
+    """The plant side of the flags of `sqs-cosim plant`."""
+    from ..bridge.launch_plan import PlantSide
 
     flags.check_outputs(args)
     flags.check_autopilot_flags(args)
     experiment = flags.experiment_from(args)
-    mapping = flags.mapping_from(args)
-    options = flags.vehicle_options_from(args, port_file=args.port_file, connect_timeout_s=args.connect_timeout_s)
-    if options.autopilot == "ardusub" and (args.ids is not None or args.peer_ids is not None):
+    plant = flags.plant_from(args, experiment)
+    run = flags.run_options_from(args)
+    vehicle = flags.vehicle_options_from(args, run, port_file=args.port_file, connect_timeout_s=args.connect_timeout_s)
+    if vehicle.autopilot == "ardusub" and (args.ids is not None or args.peer_ids is not None):
         raise ConfigError("--ids and --peer-ids are not the emulated ArduSub's: it is SYSID_THISMAV, component 1, and "
                           "hears everyone (set SYSID_THISMAV / SYSID_MYGCS in --ardusub-params)")
-    link_options = _link_options(args, 1, DEFAULT_PLANT_IDS, DEFAULT_CONTROLLER_IDS)
+    return PlantSide(experiment, args.out, plant, run, vehicle, _link_options(args, "plant", vehicle.autopilot),
+                     args.cpu)
+
+
+def _plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from ..bridge.launch_plan import PlantSide
+    from ..bridge.plant_process import vehicle_mode
+    from ..tracking_run import run_tracking
+
+    document = _from_plan_or_flags(parser, args, "plant")
+    side = PlantSide.from_json(document) if document is not None else _plant_side(args)
     # Pinned, the plant hands the CPUs it leaves to its result writer.
-    writer_cpus = pin_this_process(args.cpu) if args.cpu is not None else None
-    summary = run_plant(experiment, args.out, link_options, options, design=flags.design_from(args),
-                        fmu_path=args.fmu, mapping=mapping, plots=not args.no_plots, progress=True,
-                        ssp_path=args.ssp, writer_cpus=writer_cpus, when_stuck=flags.end_when_stuck(args.out))
-    return flags.report_run(summary, args.out)
+    writer_cpus = pin_this_process(side.cpu) if side.cpu is not None else None
+    run = dataclasses.replace(side.run, realtime_factor=side.vehicle.pacing, writer_cpus=writer_cpus,
+                              when_stuck=flags.end_when_stuck(side.out_dir))
+    mode = vehicle_mode(side.link, side.vehicle, side.experiment)
+    summary = run_tracking(side.experiment, side.out_dir, mode, side.plant, run)
+    return flags.report_run(summary, side.out_dir)
 
 
-def _controller(args: argparse.Namespace) -> int:
-    from ..bridge.controller_process import run_ardusub_controller, run_controller
+def _controller_side(args: argparse.Namespace):
+    """The controller side of the flags of `sqs-cosim controller`."""
+    from ..bridge.launch_plan import ControllerSide
 
     flags.check_outputs(args)
     flags.check_autopilot_flags(args)
     experiment = flags.experiment_from(args)
-    flags.realtime_factor_from(args)  # the factor is the vehicle's to keep; the controller only answers
-    if args.cpu is not None:
-        pin_this_process(args.cpu)
-    if args.autopilot == "ardusub":
-        station = flags.station_options_from(args)
-        link_options = _link_options(args, 2, ARDUSUB_STATION_IDS, ARDUSUB_VEHICLE_IDS)
-        report = run_ardusub_controller(experiment, link_options, station, design=flags.design_from(args),
-                                        report=args.report, port_file=args.port_file)
-        print(f"controller (ArduSub, {station.input}): {report['steps']} steps driven, {report['dropped']} packets "
-              f"refused; ended: {report['reason']}")
+    run = flags.run_options_from(args)  # the pace is the vehicle's to keep; the controller only answers
+    autopilot = args.autopilot or VehicleOptions.autopilot
+    station = flags.station_options_from(args, run) if autopilot == "ardusub" else None
+    return ControllerSide(experiment, run, _link_options(args, "controller", autopilot), station,
+                          report=args.report, port_file=args.port_file, idle_s=args.idle_s, cpu=args.cpu)
+
+
+def _controller(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from ..bridge.controller_process import run_ardusub_controller, run_controller
+    from ..bridge.launch_plan import ControllerSide
+    from ..controller.offline_design import Design
+
+    document = _from_plan_or_flags(parser, args, "controller")
+    side = ControllerSide.from_json(document) if document is not None else _controller_side(args)
+    if side.cpu is not None:
+        pin_this_process(side.cpu)
+    design = Design.load(side.run.design_file) if side.run.design_file is not None else None
+    if side.station is not None:
+        report = run_ardusub_controller(side.experiment, side.link, side.station, design=design,
+                                        report=side.report, port_file=side.port_file)
+        print(f"controller (ArduSub, {side.station.input}): {report['steps']} steps driven, {report['dropped']} "
+              f"packets refused; ended: {report['reason']}")
         return 0
-    report = run_controller(experiment, _link_options(args, 2, DEFAULT_CONTROLLER_IDS, DEFAULT_PLANT_IDS),
-                            design=flags.design_from(args),
-                            lockstep=args.realtime is None, idle_s=args.idle_s, report=args.report,
-                            port_file=args.port_file)
+    idle = {"idle_s": side.idle_s} if side.idle_s is not None else {}
+    report = run_controller(side.experiment, side.link, design=design, lockstep=not side.run.realtime,
+                            report=side.report, port_file=side.port_file, **idle)
     print(f"controller: {report['steps']} steps answered, {report['dropped']} packets refused; "
           f"ended: {report['reason']}")
     return 0

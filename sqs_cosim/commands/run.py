@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import functools
 from pathlib import Path
 
-from ..errors import ConfigError
-from . import flags
+from . import flags, run_modes
 
 DEFAULT_RESULTS_DIR = Path("results")
 
@@ -19,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     design.set_defaults(handler=_design)
 
     run = sub.add_parser("run", help="run a tracking co-simulation and write results and plots")
-    run.add_argument("--in-process", action="store_true",
+    # Defaults of None: run_modes tells a given flag from an absent one by them.
+    run.add_argument("--in-process", action="store_true", default=None,
                      help="controller in this process, no sockets (same float32 quantization as MAVLink)")
     flags.add_experiment_flags(run)
     run.add_argument("--out", type=Path, default=DEFAULT_RESULTS_DIR / "run", help="results folder (default results/run)")
@@ -34,9 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--cpu", metavar="auto|none|N", default=None,
                      help="MAVLink: the CPU the plant and the controller share (default auto: in lockstep the "
                           "quietest CPU, the result writer on the others; none: the scheduler's choice)")
-    run.add_argument("--no-signing", action="store_true",
+    run.add_argument("--no-signing", action="store_true", default=None,
                      help="an unsigned link (default: signed with a fresh random key per run, or --signing-key-file)")
-    run.set_defaults(handler=_run)
+    run.set_defaults(handler=functools.partial(_run, run))
 
 
 def _design(args: argparse.Namespace) -> int:
@@ -57,34 +58,33 @@ def _design(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    mode = run_modes.mode_of(args)
+    run_modes.check_options_apply(flags.given_options(parser, args), mode)
     flags.check_outputs(args)  # every check before any file or process
-    flags.check_autopilot_flags(args)
     experiment = flags.experiment_from(args)
-    mapping = flags.mapping_from(args)
-    if args.in_process:
-        for flag in ("gcs", "tlog", "signing_key_file", "timeout_ms", "ardusub_params", "cpu"):
-            if getattr(args, flag) is not None:
-                raise ConfigError(f"--{flag.replace('_', '-')} is a MAVLink flag; drop it or drop --in-process")
-        if args.autopilot != "generic":
-            raise ConfigError("--autopilot ardusub is a MAVLink profile; drop it or drop --in-process")
-        from ..tracking_run import run_in_process
+    plant = flags.plant_from(args, experiment)
+    if mode == run_modes.IN_PROCESS:
+        from ..tracking_run import InProcessMode, run_tracking
 
-        summary = run_in_process(experiment, args.out, design=flags.design_from(args), plots=not args.no_plots,
-                                 fmu_path=args.fmu, mapping=mapping, realtime_factor=flags.realtime_factor_from(args),
-                                 ssp_path=args.ssp, when_stuck=flags.end_when_stuck(args.out))
+        options = flags.run_options_from(args, when_stuck=flags.end_when_stuck(args.out))
+        summary = run_tracking(experiment, args.out, InProcessMode(), plant, options)
     else:
-        from ..bridge.launcher import LaunchOptions, launch
-        from ..cpu_affinity import AUTO, parse_cpu_choice
-
-        if args.no_signing and args.signing_key_file is not None:
-            raise ConfigError("--no-signing and --signing-key-file contradict each other; give one")
-        cpu = parse_cpu_choice(args.cpu) if args.cpu is not None else AUTO
-        options = LaunchOptions(out_dir=args.out, cpu=cpu, vehicle=flags.vehicle_options_from(args),
-                                experiment_file=args.config, duration_s=args.duration, design_file=args.design,
-                                fmu=args.fmu, mapping=args.mapping, ssp=args.ssp, tlog=args.tlog,
-                                signing_key_file=args.signing_key_file, signing=not args.no_signing,
-                                plots=not args.no_plots,
-                                station=flags.station_options_from(args) if args.autopilot == "ardusub" else None)
-        summary = launch(experiment, options, mapping)  # two processes over MAVLink on loopback
+        summary = _launch(args, experiment, plant)  # two processes over MAVLink on loopback
     return flags.report_run(summary, args.out)
+
+
+def _launch(args: argparse.Namespace, experiment, plant):
+    """The MAVLink modes: the plan, checked before any process starts, then its two children."""
+    from ..bridge.launch_plan import LaunchPlan
+    from ..bridge.launcher import launch
+    from ..cpu_affinity import parse_cpu_choice
+
+    run = flags.run_options_from(args)
+    vehicle = flags.vehicle_options_from(args, run)
+    station = flags.station_options_from(args, run) if vehicle.autopilot == "ardusub" else None
+    cpu = {"cpu": parse_cpu_choice(args.cpu)} if args.cpu is not None else {}
+    plan = LaunchPlan(experiment, args.out, plant, run, vehicle, station, experiment_file=args.config,
+                      duration_s=args.duration, tlog=args.tlog, signing_key_file=args.signing_key_file,
+                      signing=not args.no_signing, **cpu)
+    return launch(plan)

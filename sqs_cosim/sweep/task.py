@@ -1,6 +1,6 @@
 """What a worker process runs for one case: the files of the task written on this machine,
 the experiment read from its resolved dict, and the run skeleton in process
-(`run_in_process`), in a temporary folder. The result carries the summary's figures back and,
+(`run_tracking` with `InProcessMode`), in a temporary folder. The result carries the summary's figures back and,
 when the case's folder is kept, that folder as a zip: no filesystem is shared with the client.
 
 A case that fails (an FMU error, a diverging run, its timeout, a bug) is a result with
@@ -41,7 +41,8 @@ from ..cosim.stop_signals import RunStopped
 from ..errors import SqsCosimError
 from ..plant.slave import remove_extractions_of_this_process
 from ..experiment import experiment_from_dict
-from ..tracking_run import InProcessMode, run_in_process, run_tracking
+from ..run_plan import PlantSource, RunOptions
+from ..tracking_run import InProcessMode, run_tracking
 from .files import FilePayload, materialize
 
 # The summary's figures that cases.csv keeps, in its column order.
@@ -159,13 +160,12 @@ def _run(task: CaseTask, out_dir: Path) -> dict[str, Any]:
     if task.nominal_vehicle is not None:
         data["controller"] = dict(data["controller"], nominal_vehicle=str(materialize(task.nominal_vehicle)))
     experiment = experiment_from_dict(data, origin=task.origin)
-    fmu_path = materialize(task.fmu)
     mapping = load_mapping(materialize(task.mapping)) if task.mapping is not None else None
+    plant = PlantSource.fmu(materialize(task.fmu), mapping)
     # A case whose folder is not kept needs its figures only: no result.csv, no writer process.
-    options = dict(fmu_path=fmu_path, mapping=mapping, plots=task.plots, progress=False, result_csv=task.keep)
-    if task.timeout_s is None:
-        return run_in_process(experiment, out_dir, **options)
-    return run_tracking(experiment, out_dir, DeadlineMode(task.timeout_s), **options)
+    options = RunOptions(plots=task.plots, progress=False, result_csv=task.keep)
+    mode = InProcessMode() if task.timeout_s is None else DeadlineMode(task.timeout_s)
+    return run_tracking(experiment, out_dir, mode, plant, options)
 
 
 class HungCaseWatchdog:

@@ -1,0 +1,58 @@
+"""Which of `sqs-cosim run`'s options belong to which mode: ONE table (`APPLIES`), read to
+refuse an option given with a mode it does not act in, in one line that names the mode.
+
+The mode is chosen by the flags themselves (`mode_of`): --in-process, else --autopilot
+ardusub, else --realtime (over MAVLink), else MAVLink lockstep. Each mode is named in the
+messages by the flag that chooses it. Every option of `run` has an entry, and every option
+whose entry is not "every mode" defaults to None in the parser, so that an option given with
+its default value is still seen as given (tests/test_cli_modes.py holds both).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import ConfigError
+
+IN_PROCESS = "--in-process"
+LOCKSTEP = "MAVLink lockstep"
+REALTIME = "--realtime"           # over MAVLink; --realtime with --in-process is the in-process mode
+ARDUSUB = "--autopilot ardusub"
+MODES = (IN_PROCESS, LOCKSTEP, REALTIME, ARDUSUB)
+MAVLINK = (LOCKSTEP, REALTIME, ARDUSUB)
+GENERIC_LINK = (LOCKSTEP, REALTIME)  # the sqs-cosim profile's own link and ground-station stream
+
+# option (its argparse dest) -> the modes it acts in
+APPLIES: dict[str, tuple[str, ...]] = {
+    "in_process": (IN_PROCESS,),
+    "config": MODES, "design": MODES, "duration": MODES, "out": MODES, "no_plots": MODES,
+    "fmu": MODES, "ssp": MODES, "mapping": MODES,
+    "realtime": (IN_PROCESS, REALTIME, ARDUSUB),  # ArduSub is paced at x 1 without it
+    "timeout_ms": (REALTIME,), "loss_s": (REALTIME,),
+    "retry_ms": (LOCKSTEP,), "max_retries": (LOCKSTEP,),
+    "gcs": GENERIC_LINK, "gcs_rate_hz": GENERIC_LINK,
+    "origin": MAVLINK,  # the ground-station stream's home, or the emulated ArduSub's
+    "tlog": MAVLINK, "signing_key_file": MAVLINK, "no_signing": MAVLINK, "cpu": MAVLINK,
+    "autopilot": MAVLINK,
+    "ardusub_params": (ARDUSUB,), "ardusub_input": (ARDUSUB,), "ardusub_gain": (ARDUSUB,),
+    "ardusub_stale_ms": (ARDUSUB,),
+}
+
+
+def mode_of(args: argparse.Namespace) -> str:
+    if args.in_process:
+        return IN_PROCESS
+    if args.autopilot == "ardusub":
+        return ARDUSUB
+    return REALTIME if args.realtime is not None else LOCKSTEP
+
+
+def refusal(option: str, mode: str) -> str:
+    return f"{option} has no effect with {mode}"
+
+
+def check_options_apply(given: list[argparse.Action], mode: str) -> None:
+    """A ConfigError naming the first given option that does not act in `mode`."""
+    for action in given:
+        if mode not in APPLIES[action.dest]:
+            raise ConfigError(refusal(action.option_strings[0], mode))
