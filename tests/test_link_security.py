@@ -184,8 +184,8 @@ def test_the_default_run_is_signed_with_a_key_that_never_touches_disk_or_argv(tm
         argv = {side: open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0") for side, pid in pids.items()}
         stdout, stderr = launcher.communicate(timeout=120)
     assert launcher.returncode == 0, stderr
-    for side in argv.values():
-        assert side[side.index(b"--signing-key-file") + 1] == b"-"  # read from stdin
+    for name, side in argv.items():  # the plan and the key come on stdin; argv names neither
+        assert side[-4:] == [name.encode(), b"--plan", b"-", b""], side
     summary = json.loads((out / "summary.json").read_text())
     assert summary["link"]["signing"] is True and summary["link"]["signing_key"] == "per run, on stdin"
     assert summary["link"]["unsigned_refused"] == 0 and summary["link"]["setpoints"] == 200
