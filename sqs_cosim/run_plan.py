@@ -51,11 +51,15 @@ class PlantSource:
         if self.kind == OURS:
             if mapping is not None:
                 raise ConfigError(MAPPING_NEEDS_PLANT)
-            if self.fmi_version not in (2, 3) or self.path is not None:
+            if self.fmi_version not in (2, 3):
                 raise ConfigError(f"our plant FMU is FMI 2 or 3, got fmi_version {self.fmi_version!r}")
+            if self.path is not None:
+                raise ConfigError("our plant FMU is built from our sources: it takes no path")
         else:
-            if self.path is None or self.fmi_version is not None:
-                raise ConfigError(f"a plant of kind {self.kind!r} is a file, and has no fmi_version of ours")
+            if self.path is None:
+                raise ConfigError(f"a plant of kind {self.kind!r} needs the path of its file")
+            if self.fmi_version is not None:
+                raise ConfigError("a given plant's FMI version is its own: fmi_version is for ours only")
             if self.kind == SSP and mapping is None:
                 raise ConfigError(SSP_NEEDS_MAPPING)
             object.__setattr__(self, "path", Path(self.path).resolve())
