@@ -3,9 +3,9 @@
 Each child is handed its part of the checked plan (`launch_plan.LaunchPlan`) as one JSON
 document on its stdin (`sqs-cosim plant --plan -`), followed by the run's key. Ports are never
 guessed: the plant binds udp:127.0.0.1:0, the kernel picks a free port, the plant writes it to
-a file, and only then is the controller started, pointed at it.
-Both children die with the launcher (PR_SET_PDEATHSIG) and are stopped by it on any exit,
-so no process outlives the run and no port stays bound. If one side dies, the other is
+a file, and only then is the controller started, pointed at it. Both children die with the
+launcher (`children`: PR_SET_PDEATHSIG) and are stopped by it on any exit, so no process
+outlives the run and no port stays bound. If one side dies, the other is
 stopped, the partial results stay, summary.json says which side died and why, and the
 exit status is 1.
 
@@ -16,12 +16,8 @@ design.npz, plots, and plant.log / controller.log with what each side printed.
 
 from __future__ import annotations
 
-import ctypes
 import json
 import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -30,82 +26,11 @@ from ..cosim.summary import ENDED_EARLY, RUNNING, write_summary
 from ..cpu_affinity import AUTO, allowed_cpus, check_cpu, choose_loop_cpu, format_cpus
 from ..output_paths import make_output_folder
 from ..run_setup import check_design, make_design
-from .launch_plan import LaunchPlan, document_line
+from .children import Supervision, interrupt
+from .launch_plan import LaunchPlan
 from .signing import new_key
 
-START_TIMEOUT_S = 60.0
-GRACE_S = 5.0
-POLL_S = 0.05
-PLANT_FINISH_S = 30.0  # after the controller's clean exit
 PORT_FILE_NAME = ".plant.port"  # the plant writes the port it bound here
-
-
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
-
-
-def _how_it_ended(code: int, log: Path) -> str:
-    if code < 0:
-        return f"killed by {signal.Signals(-code).name}"
-    last = ""
-    try:
-        lines = [line.strip() for line in log.read_text(encoding="utf-8", errors="replace").splitlines()]
-        last = next((line for line in reversed(lines) if line), "")
-    except OSError:
-        pass
-    return f"exit status {code}" + (f": {last}" if last else "")
-
-
-class Child:
-    def __init__(self, name: str, argv: list[str], log: Path, stdin_lines: bytes):
-        """stdin_lines: handed to the child on its standard input (its plan, the run's key), then closed."""
-        self.name = name
-        self.log = log
-        self._log_file = open(log, "wb")
-        self.process = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=self._log_file, stderr=subprocess.STDOUT,
-                                        preexec_fn=_die_with_parent)
-        try:
-            self.process.stdin.write(stdin_lines)
-            self.process.stdin.close()
-        except BrokenPipeError:  # the child died at once; its exit says why
-            pass
-
-    @property
-    def pid(self) -> int:
-        return self.process.pid
-
-    def poll(self):
-        return self.process.poll()
-
-    def stop(self, grace_s: float = GRACE_S) -> int:
-        """SIGTERM (and SIGCONT, should it be stopped), then SIGKILL after grace_s."""
-        if self.process.poll() is None:
-            try:
-                self.process.send_signal(signal.SIGTERM)
-                self.process.send_signal(signal.SIGCONT)
-            except ProcessLookupError:
-                pass
-            try:
-                self.process.wait(grace_s)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        self._log_file.close()
-        return self.process.returncode
-
-
-def _finishes(child: "Child", timeout_s: float) -> bool:
-    """True when the child exits within timeout_s."""
-    try:
-        child.process.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        return False
-    return True
-
-
 ARDUSUB_PARAMS_NAME = "ardusub_params.toml"  # the emulated vehicle's setup for the run, in its folder
 
 
@@ -172,82 +97,14 @@ def _prepare_folder(plan: LaunchPlan) -> Path:
     return design_file
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
-class _Supervision:
-    """The two children of one run: started in turn, watched, stopped. `died` names the side
-    that died and why; `interrupted` says so when a signal stopped the launcher."""
-
-    def __init__(self, out: Path, key_line: bytes):
-        self.out, self.key_line = out, key_line
-        self.children: dict[str, Child] = {}
-        self.died: tuple[str, str] | None = None
-        self.interrupted = ""
-        self.codes: dict[str, int] = {}  # each child's exit status, once stopped
-
-    def start(self, side: str, document: dict[str, Any]) -> Child:
-        argv = [sys.executable, "-m", "sqs_cosim", side, "--plan", "-"]
-        self.children[side] = Child(side, argv, self.out / f"{side}.log", document_line(document) + self.key_line)
-        return self.children[side]
-
-    def plant_address(self, plant: Child, port_file: Path) -> str | None:
-        """HOST:PORT the plant bound, once it has written it (None: it died or never did)."""
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while not port_file.exists():
-            if plant.poll() is not None:
-                self.died = ("plant", _how_it_ended(plant.poll(), plant.log))
-                return None
-            if time.monotonic() > deadline:
-                self.died = ("plant", f"did not open its link within {START_TIMEOUT_S:g} s")
-                return None
-            time.sleep(0.02)
-        address = port_file.read_text().split()[0]
-        port_file.unlink()
-        return address
-
-    def watch(self, plant: Child, controller: Child) -> None:
-        """Until the plant exits, or either side dies."""
-        (self.out / "processes.json").write_text(json.dumps(
-            {name: child.pid for name, child in self.children.items()}) + "\n", encoding="utf-8")
-        while True:
-            code = plant.poll()
-            if code is not None:
-                if code != 0 and code != 1:
-                    self.died = ("plant", _how_it_ended(code, plant.log))
-                return
-            code = controller.poll()
-            if code is not None:
-                # A controller that exits cleanly has seen the vehicle end the run; the
-                # plant may still be writing its results, so give it time to finish.
-                if code == 0 and _finishes(plant, PLANT_FINISH_S):
-                    continue
-                self.died = ("controller", _how_it_ended(code, controller.log))
-                return
-            time.sleep(POLL_S)
-
-    def stop(self) -> None:
-        """Stop both, the plant first (it flushes results and tells the controller); `codes`."""
-        codes = self.codes
-        if "plant" in self.children:
-            codes["plant"] = self.children["plant"].stop(30.0)
-        if "controller" in self.children:
-            # After a plant that ended the run, the controller leaves by itself on the
-            # plant's final heartbeat: let it, before stopping it.
-            if "plant" in codes and codes["plant"] in (0, 1):
-                _finishes(self.children["controller"], GRACE_S)
-            codes["controller"] = self.children["controller"].stop()
-
-
-def _run_children(plan: LaunchPlan, design_file: Path, loop_cpu: int | None) -> _Supervision:
+def _run_children(plan: LaunchPlan, design_file: Path, loop_cpu: int | None) -> Supervision:
     """Start the plant, then the controller pointed at the port it bound; watch both; stop both."""
     # Inside the results folder, so that nothing outside it outlives a run (even a SIGKILLed one).
     port_file = plan.out_dir / PORT_FILE_NAME
     # A fresh key per run, handed to both children on their stdin: never on disk or in argv.
     key_line = new_key().hex().encode() + b"\n" if plan.signing and plan.signing_key_file is None else b""
-    supervision = _Supervision(plan.out_dir, key_line)
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    supervision = Supervision(plan.out_dir, key_line)
+    previous = signal.signal(signal.SIGTERM, interrupt)
     try:
         plant = supervision.start("plant", plan.plant_document(design_file, port_file, _ardusub_params(plan),
                                                                loop_cpu))

@@ -155,7 +155,7 @@ class StationOptions:
 
     @classmethod
     def from_json(cls, data: dict[str, Any], realtime_factor: float | None) -> "StationOptions":
-        return cls(**data, realtime_factor=1.0 if realtime_factor is None else realtime_factor)
+        return cls(**data, **({} if realtime_factor is None else {"realtime_factor": realtime_factor}))
 
 
 def write_port_file(path: str, link: Link) -> None:

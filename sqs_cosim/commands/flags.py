@@ -126,12 +126,12 @@ def plant_from(args: argparse.Namespace, experiment):
     return choose_plant(experiment.fmi_version, args.fmu, getattr(args, "ssp", None), args.mapping)
 
 
-def run_options_from(args: argparse.Namespace, progress: bool = True, **given):
+def run_options_from(args: argparse.Namespace, **given):
     """The run's options of --realtime, --no-plots and --design (`run_plan.RunOptions`)."""
     from ..run_plan import RunOptions
 
     plots = getattr(args, "no_plots", None)
-    return RunOptions(realtime_factor=args.realtime, progress=progress, design_file=args.design,
+    return RunOptions(realtime_factor=args.realtime, design_file=args.design,
                       **({"plots": not plots} if plots is not None else {}), **given)
 
 
@@ -166,8 +166,8 @@ def check_autopilot_flags(args: argparse.Namespace) -> None:
 
 def station_options_from(args: argparse.Namespace, run) -> StationOptions:
     """The controller's options on ArduSub's terms (the vehicle's pace: the run's)."""
-    return StationOptions(realtime_factor=1.0 if run.realtime_factor is None else run.realtime_factor, **_given((
-        ("input", args.ardusub_input), ("gain", args.ardusub_gain), ("stale_ms", args.ardusub_stale_ms))))
+    return StationOptions(**_given((("realtime_factor", run.realtime_factor), ("input", args.ardusub_input),
+                                    ("gain", args.ardusub_gain), ("stale_ms", args.ardusub_stale_ms))))
 
 
 def end_when_stuck(out: Path):
