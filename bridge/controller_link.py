@@ -46,15 +46,19 @@ class ControllerStats:
     other_messages: int = 0
 
 
+DEFAULT_IDLE_S = 10.0  # no state for this long, once states have come, ends the controller
+
+
 class ControllerLink:
-    def __init__(self, link: Link, controller, period_us: int, lockstep: bool = True, idle_s: float = 10.0,
+    def __init__(self, link: Link, controller, period_us: int, lockstep: bool = True, idle_s: float | None = None,
                  signed: bool = False):
         """controller: anything with step(t_s, eta, nu) -> output (commands, n_saturated, theta_hat);
-        period_us: the controller period, by which lockstep stamps advance."""
+        period_us: the controller period, by which lockstep stamps advance; idle_s: None is
+        DEFAULT_IDLE_S (`--idle-s`, whose one default this is)."""
         self.link = link
         self.controller = controller
         self.lockstep = lockstep
-        self.idle_s = idle_s
+        self.idle_s = idle_s if idle_s is not None else DEFAULT_IDLE_S
         self.max_jump_us = period_us if lockstep else MAX_STAMP_JUMP_US
         self.signed = signed
         self.stats = ControllerStats()

@@ -58,8 +58,8 @@ class GenericProfile:
 
     heartbeat = staticmethod(messages.controller_heartbeat)
 
-    def __init__(self, lockstep: bool, idle_s: float):
-        """lockstep: answer with the lockstep flag; idle_s: see `ControllerLink`."""
+    def __init__(self, lockstep: bool, idle_s: float | None):
+        """lockstep: answer with the lockstep flag; idle_s: see `ControllerLink` (None: its default)."""
         self.lockstep = lockstep
         self.idle_s = idle_s
         self._served: ControllerLink | None = None
