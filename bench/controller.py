@@ -17,8 +17,8 @@ from fmpy import simulate_fmu
 
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plant.build import ensure_plant_fmu
-from sqs_cosim.run_setup import make_controller, make_design
 from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.run_setup import make_controller, make_design
 from sqs_cosim.tracking_run import InProcessMode, run_tracking
 from sqs_cosim.vehicle.kinematics import jacobian_inverse
 

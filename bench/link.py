@@ -158,8 +158,8 @@ class BridgeLockstep:
     def __init__(self):
         from sqs_cosim.bridge.link import Link
         from sqs_cosim.bridge.messages import vehicle_heartbeat
-        from sqs_cosim.bridge.transport import open_transport
         from sqs_cosim.bridge.options import VehicleOptions
+        from sqs_cosim.bridge.transport import open_transport
         from sqs_cosim.bridge.vehicle_link import LockstepControllerProxy, VehicleLink
         from sqs_cosim.experiment import load_experiment
         from sqs_cosim.run_plan import PlantSource

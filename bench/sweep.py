@@ -24,10 +24,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from sqs_cosim.run_plan import PlantSource, RunOptions
 from sqs_cosim.sweep.cluster import ClusterOptions, dask_client
 from sqs_cosim.sweep.engine import run_cases
 from sqs_cosim.sweep.study import prepare
-from sqs_cosim.run_plan import PlantSource, RunOptions
 from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 CASES = 8

@@ -25,12 +25,12 @@ from __future__ import annotations
 import dataclasses
 import time
 
+from ..cosim.state_codec import AngleUnwrapper, decode_state, to_float32
 from . import messages
 from .end_of_run import REASON, EndOfRun
+from .link import Link
 
 MAX_STAMP_JUMP_US = 10_000_000  # real time: a state at most 10 s of vehicle time after the last
-from .link import Link
-from ..cosim.state_codec import AngleUnwrapper, decode_state, to_float32
 
 
 @dataclasses.dataclass

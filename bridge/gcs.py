@@ -24,7 +24,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 from . import messages
 from .link import Link
 
-
 _ONCE_A_SECOND_S = 1.0
 _ORIGIN_MESSAGES = (mavlink2.MAVLINK_MSG_ID_HOME_POSITION, mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
 

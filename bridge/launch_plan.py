@@ -28,7 +28,8 @@ from ..experiment import Experiment
 from ..output_paths import check_output_file, check_output_folder
 from ..run_plan import PlantSource, RunOptions, load_run_experiment
 from ..run_setup import check_plant_source
-from .options import (CONTROLLER_LINK_ID, PLANT_LINK_ID, LinkOptions, StationOptions, VehicleOptions, side_ids)
+from .ardusub.table import require_ardusub_table
+from .options import CONTROLLER_LINK_ID, PLANT_LINK_ID, LinkOptions, StationOptions, VehicleOptions, side_ids
 from .signing import STDIN, load_key
 from .transport import parse_endpoint
 
@@ -79,10 +80,7 @@ class LaunchPlan:
         if self.vehicle.gcs is not None:
             raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground stations on "
                               "its own link (route it with MAVProxy: docs/ardusub.md)")
-        motors = self.experiment.vehicle().ardusub
-        if motors is None:
-            raise ConfigError("the experiment's vehicle file has no [ardusub] table: ArduSub's motor numbering on it "
-                              "is unknown (docs/ardusub.md)")
+        motors = require_ardusub_table(self.experiment.vehicle())
         if self.vehicle.ardusub_params is not None:
             from .ardusub.params import load_parameters
 

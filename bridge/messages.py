@@ -29,10 +29,9 @@ from typing import NamedTuple
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from ..vehicle.kinematics import rotation_body_to_ned
-
-from .fastpath import FastMessage, Payload, Template
 from ..cosim.state_codec import StateMessage, float32_layout, to_float32
+from ..vehicle.kinematics import rotation_body_to_ned
+from .fastpath import FastMessage, Payload, Template
 
 N_CONTROLS = 16
 NAN_COVARIANCE = [math.nan] + [0.0] * 20

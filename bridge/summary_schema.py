@@ -5,8 +5,14 @@ and tests/test_summary_schema.py holds both the table and real runs of each mode
 from __future__ import annotations
 
 from ..cosim.observers import RECORDER_SECTION
-from ..cosim.run_summary import (CONTROLLER_SECTION, EXPERIMENT_SECTION, MODE_SECTION, PACING_SECTION,
-                                 PLANT_SECTION, RUN_SECTION)
+from ..cosim.run_summary import (
+    CONTROLLER_SECTION,
+    EXPERIMENT_SECTION,
+    MODE_SECTION,
+    PACING_SECTION,
+    PLANT_SECTION,
+    RUN_SECTION,
+)
 from ..cosim.summary_schema import Section, markdown
 from .ardusub.summary import ARDUSUB_SECTION
 from .launch_summary import LAUNCH_SECTION

@@ -31,14 +31,12 @@ import time
 import numpy as np
 
 from ..controller.regressor import N_THETA
+from ..cosim.state_codec import encode_state
 from ..errors import LinkError
 from ..vehicle.params import N_THRUSTER_SLOTS
-
 from . import messages
 from .end_of_run import says_poweroff, send_end_of_run
 from .link import Link
-from ..cosim.state_codec import encode_state
-
 
 
 class VehicleLink:

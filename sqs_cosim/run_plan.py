@@ -13,9 +13,9 @@ import dataclasses
 from pathlib import Path
 from typing import Any, Callable
 
-from .mapping.plant_mapping import PlantMapping, load_mapping
 from .errors import ConfigError
 from .experiment import Experiment, load_experiment
+from .mapping.plant_mapping import PlantMapping, load_mapping
 
 OURS = "ours"  # our plant FMU, built from our C sources for the experiment's FMI version
 FMU = "fmu"    # a given FMU file, through its mapping (None: the built-in mapping of our FMU)

@@ -12,15 +12,15 @@ import numpy as np
 from .controller.adaptive_controller import SqsAdaptiveController, nominal_params
 from .controller.offline_design import Design, design_controller
 from .cosim.fmu_plant import FmuPlant
-from .mapping.mapped_plant import MappedPlant, mapping_problem
-from .mapping.plant_mapping import PlantMapping, builtin_mapping
-from .mapping.check import check_mapping
-from .mapping.start import settle_initial_state
+from .cosim.ssp_system import SspSystem
 from .errors import ConfigError, FmuError
 from .experiment import Experiment
-from .cosim.ssp_system import SspSystem
 from .fmu.archive import preflight
 from .fmu.ssd import read_system
+from .mapping.check import check_mapping
+from .mapping.mapped_plant import MappedPlant, mapping_problem
+from .mapping.plant_mapping import PlantMapping, builtin_mapping
+from .mapping.start import settle_initial_state
 from .plant.build import ensure_plant_fmu
 from .plant.variables import plant_variables
 from .run_plan import FMU, OURS, SSP, PlantSource

@@ -22,18 +22,24 @@ from typing import Any, Callable, Protocol
 from .controller.offline_design import Design
 from .cosim.execution import ControllerSlave, InProcessController, Outcome, run_execution
 from .cosim.manipulators import make_manipulators
-from .mapping.plant_mapping import PlantMapping
 from .cosim.observers import ProgressObserver, TrackingRecorder
 from .cosim.pacing import RealTimePacer
+from .cosim.run_summary import (
+    CONTROLLER_SECTION,
+    EXPERIMENT_SECTION,
+    MODE_SECTION,
+    PACING_SECTION,
+    PLANT_SECTION,
+    RUN_SECTION,
+)
 from .cosim.stop_signals import STUCK_GRACE_S, RunStopped, stop_on_sigterm
 from .cosim.summary import RUNNING, write_summary
-from .cosim.run_summary import (CONTROLLER_SECTION, EXPERIMENT_SECTION, MODE_SECTION, PACING_SECTION,
-                                PLANT_SECTION, RUN_SECTION)
 from .cosim.timebase import Timebase
 from .errors import SqsCosimError
 from .experiment import Experiment
+from .mapping.plant_mapping import PlantMapping
 from .output_paths import check_output_folder, make_output_folder
-from .run_plan import SSP, PlantSource, RunOptions
+from .run_plan import PlantSource, RunOptions
 from .run_setup import check_design, make_controller, make_design, make_plant, plant_fmu_path
 
 IN_PROCESS = "in-process"
@@ -106,11 +112,11 @@ def base_summary(experiment: Experiment, design: Design, mode: str) -> dict[str,
             ))
 
 
-def plant_summary(plant, fmu_path: Path | None, ssp_path: Path | None, mapping: PlantMapping | None) -> dict[str, Any]:
+def plant_summary(plant, fmu_path: Path | None, mapping: PlantMapping | None) -> dict[str, Any]:
     """The plant's keys known at the start (clamped_steps comes at the end)."""
     return PLANT_SECTION.part(
         fmu=str(fmu_path) if fmu_path is not None else None,
-        ssp=plant.slave.summary() if ssp_path is not None else None,  # the system, its scheme
+        ssp=plant.ssp_summary,  # the system, its scheme; None for one FMU
         mapping=mapping.origin if mapping is not None else "built-in",
         plant_start=plant.initial_state.summary(),  # the state t = 0 starts from
         warnings=list(plant.initial_state.warnings),
@@ -163,10 +169,6 @@ class _RunPlan:
         return self.timebase.steps_for(self.experiment.duration_s)
 
     @property
-    def ssp_path(self) -> Path | None:
-        return self.plant.path if self.plant.kind == SSP else None
-
-    @property
     def mapping(self) -> PlantMapping | None:
         return self.plant.mapping
 
@@ -215,7 +217,7 @@ def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
             design = plan.design if plan.design is not None else make_design(experiment)
             design.save(out_dir / "design.npz")
             summary = (base_summary(experiment, design, mode.name)
-                       | plant_summary(plant, plan.fmu_path, plan.ssp_path, plan.mapping) | pacing_summary(pacer))
+                       | plant_summary(plant, plan.fmu_path, plan.mapping) | pacing_summary(pacer))
             write_summary(plan.summary_path, summary)  # complete: false until the run says otherwise
             try:
                 _run_periods(plan, design, plant, summary)

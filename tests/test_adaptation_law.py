@@ -10,26 +10,38 @@ import math
 
 import numpy as np
 import pytest
-
 from paper_law import paper_settings
+
 from sqs_cosim.controller.adaptive_controller import (
-    EXCITED_RMS_M_S2, SqsAdaptiveController, nominal_params,
+    EXCITED_RMS_M_S2,
+    SqsAdaptiveController,
+    nominal_params,
 )
 from sqs_cosim.controller.config import ControllerConfig, controller_config_from_dict, nominal_vehicle_path
 from sqs_cosim.controller.law import LawState, adaptation_increment, law_step, leak
 from sqs_cosim.controller.model import NominalModel
 from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.controller.regressor import (
-    disturbance_box, disturbance_regressor, nominal_derivatives, regressor, restoring_box,
-    restoring_error, restoring_regressor, theta_error, theta_scale,
+    disturbance_box,
+    disturbance_regressor,
+    nominal_derivatives,
+    regressor,
+    restoring_box,
+    restoring_error,
+    restoring_regressor,
+    theta_error,
+    theta_scale,
 )
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.vehicle import dynamics
 from sqs_cosim.vehicle.kinematics import (
-    jacobian, jacobian_derivative, jacobian_inverse, rotation_body_to_ned,
+    jacobian,
+    jacobian_derivative,
+    jacobian_inverse,
+    rotation_body_to_ned,
 )
-from sqs_cosim.vehicle.vehicle_file import load_vehicle
 from sqs_cosim.vehicle.thrusters import installed_mask
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 DT_S = 0.01
 

@@ -13,7 +13,7 @@ from sqs_cosim.bridge.ardusub.autopilot import EmulatedArduSub, VehicleState
 from sqs_cosim.bridge.ardusub.failsafe import GcsFailsafe, PilotInputFailsafe
 from sqs_cosim.bridge.ardusub.inputs import ManualControlMapper, PassthroughMapper
 from sqs_cosim.bridge.ardusub.joystick import F32, RcCalibration, manual_mode_inputs, transform
-from sqs_cosim.bridge.ardusub.mixer import mix, thrust_to_pwm, throttle_bidirectional
+from sqs_cosim.bridge.ardusub.mixer import mix, throttle_bidirectional, thrust_to_pwm
 from sqs_cosim.bridge.ardusub.params import DEFAULTS, EmulationSettings, Parameters, load_parameters
 from sqs_cosim.bridge.ardusub.state import StateAssembler
 from sqs_cosim.bridge.ardusub.streams import StreamSchedule
@@ -452,7 +452,7 @@ def test_the_state_from_attitude_and_local_position_ned():
     from sqs_cosim.vehicle.kinematics import rotation_body_to_ned
     v_body = np.array([0.3, -0.1, 0.05])
     v_ned = rotation_body_to_ned(roll, pitch, yaw) @ v_body
-    assert not assembler.add(arriving(messages.attitude(100, (roll, pitch, yaw), (0.01, 0.02, 0.03)), (1, 1))[0]) is False
+    assert assembler.add(arriving(messages.attitude(100, (roll, pitch, yaw), (0.01, 0.02, 0.03)), (1, 1))[0]) is not False
     assert assembler.missing() == ["LOCAL_POSITION_NED"] and assembler.take() is None
     assembler.add(arriving(messages.local_position(100, (1, 2, 3), v_ned), (1, 1))[0])
     stamp, eta, nu = assembler.take()

@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 
 from sqs_cosim.bridge.ardusub.joystick import (
-    F32, RcCalibration, initial_gain, manual_mode_inputs, norm_input, scales, transform)
-from sqs_cosim.bridge.ardusub.mixer import (
-    VECTORED_6DOF, Spool, SpoolLogic, mix, throttle_bidirectional, thrust_to_pwm)
+    F32,
+    RcCalibration,
+    initial_gain,
+    manual_mode_inputs,
+    norm_input,
+    scales,
+    transform,
+)
+from sqs_cosim.bridge.ardusub.mixer import VECTORED_6DOF, Spool, SpoolLogic, mix, throttle_bidirectional, thrust_to_pwm
 from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 # ArduSub 4.5's calibration: every RCn 1100..1900 about 1500, but RC3_TRIM 1100 (Sub::load_parameters)

@@ -12,7 +12,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from mavlink_tools import PYTHON, wait_for_file
 from test_mavlink_peers import _first_line
 

@@ -14,15 +14,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mavlink_tools import launched_run, start_controller, start_plant
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.plots import read_result
-from sqs_cosim.run_setup import make_design
 from sqs_cosim.run_plan import RunOptions
+from sqs_cosim.run_setup import make_design
 from sqs_cosim.tracking_run import InProcessMode, run_tracking
-
-from mavlink_tools import launched_run, start_controller, start_plant
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes]
 

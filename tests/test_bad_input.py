@@ -12,11 +12,10 @@ import subprocess
 import time
 
 import pytest
+from mavlink_tools import PYTHON, launched_run, result_rows, wait_for_file, writer_of
 
 from sqs_cosim.cli import main
 from sqs_cosim.experiment import default_experiment_path
-
-from mavlink_tools import PYTHON, launched_run, result_rows, wait_for_file, writer_of
 
 
 def _refused(argv, message, capsys):

@@ -12,8 +12,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # bench/ lives beside tests/, not in the package
 
-from bench.split import (OneProcess, OneProcessWithLink, SharedMemory, TwoProcesses,  # noqa: E402
-                         shared_memory_works)
+from bench.split import OneProcess, OneProcessWithLink, SharedMemory, TwoProcesses, shared_memory_works  # noqa: E402
 
 pytestmark = pytest.mark.processes
 

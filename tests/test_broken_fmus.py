@@ -149,9 +149,9 @@ def test_a_plant_fmu_that_crashes_the_run_leaves_its_steps_and_says_so(crashing_
     import signal
     import time
 
-    from sqs_cosim.cosim.summary import ENDED_EARLY
-
     from conftest import CRASH_VARIABLE
+
+    from sqs_cosim.cosim.summary import ENDED_EARLY
 
     for mode, reason in ((["--in-process"], ENDED_EARLY), ([], "plant process died (killed by SIGSEGV)")):
         out = tmp_path / ("in-process" if mode else "mavlink")

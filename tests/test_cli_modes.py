@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 
 from sqs_cosim.cli import build_parser, main
-from sqs_cosim.commands.flags import given_options
 from sqs_cosim.commands import run_modes
+from sqs_cosim.commands.flags import given_options
 from sqs_cosim.commands.run_modes import APPLIES, ARDUSUB, IN_PROCESS, LOCKSTEP, MODES, REALTIME
 
 # The flags that choose each mode, and a valid value for every option of the table.

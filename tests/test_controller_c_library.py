@@ -6,8 +6,8 @@ from __future__ import annotations
 import ctypes
 
 import pytest
-
 from conftest import copy_c_sources
+
 from sqs_cosim import cbuild
 from sqs_cosim.controller import fast
 from sqs_cosim.controller.c_library import build_law_library, load_law_library, source_dir

@@ -27,8 +27,8 @@ from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.trajectory import Helix
 from sqs_cosim.vehicle.dynamics import mass_matrix, state_derivative
 from sqs_cosim.vehicle.kinematics import jacobian_inverse, wrap_angle
-from sqs_cosim.vehicle.vehicle_file import load_vehicle
 from sqs_cosim.vehicle.thrusters import configuration_matrix, installed_mask, thrust_from_command
+from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 CONTROL_DT_S = 0.01
 PLANT_DT_S = 0.001

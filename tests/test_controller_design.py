@@ -13,15 +13,15 @@ from sqs_cosim.controller.config import (
     ControllerConfig,
     controller_config_from_dict,
 )
-from sqs_cosim.controller.offline_design import Design, design_controller, nominal_times
 from sqs_cosim.controller.linearize import linearize_analytic, linearize_numeric
 from sqs_cosim.controller.model import (
     NominalModel,
     input_gain,
-    state_derivative as model_derivative,
     unforced_acceleration,
     xi_from_state,
 )
+from sqs_cosim.controller.model import state_derivative as model_derivative
+from sqs_cosim.controller.offline_design import Design, design_controller, nominal_times
 from sqs_cosim.controller.regressor import regressor, theta_error
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.trajectory import Helix

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-
 from paper_law import paper_settings
+
 from sqs_cosim.controller.adaptive_controller import SqsAdaptiveController
 from sqs_cosim.controller.config import ControllerConfig
 from sqs_cosim.controller.law import (
@@ -20,8 +20,8 @@ from sqs_cosim.controller.law import (
     project_theta,
     tracking_errors,
 )
-from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.controller.model import NominalModel, unforced_acceleration
+from sqs_cosim.controller.offline_design import design_controller
 from sqs_cosim.controller.regressor import regressor, theta_box, theta_error
 from sqs_cosim.errors import ConfigError, SingularityError
 from sqs_cosim.trajectory import Helix

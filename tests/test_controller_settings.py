@@ -16,7 +16,6 @@ import re
 import shutil
 from pathlib import Path
 
-
 from sqs_cosim.controller import config as config_module
 from sqs_cosim.controller.adaptive_controller import SqsAdaptiveController
 from sqs_cosim.controller.config import ControllerConfig

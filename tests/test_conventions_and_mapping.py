@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from sqs_cosim.mapping import conventions as cv
 from sqs_cosim.cosim.execution import InProcessController, run_execution
-from sqs_cosim.mapping.mapped_plant import MappedPlant, start_values, thruster_input_values
-from sqs_cosim.mapping.check import check_mapping
-from sqs_cosim.mapping.plant_mapping import builtin_mapping, mapping_from_dict
-from sqs_cosim.cosim.observers import TrackingRecorder
 from sqs_cosim.cosim.fmu_plant import FmuPlant
+from sqs_cosim.cosim.observers import TrackingRecorder
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import load_experiment
+from sqs_cosim.mapping import conventions as cv
+from sqs_cosim.mapping.check import check_mapping
+from sqs_cosim.mapping.mapped_plant import MappedPlant, start_values, thruster_input_values
+from sqs_cosim.mapping.plant_mapping import builtin_mapping, mapping_from_dict
 from sqs_cosim.run_setup import initial_state, make_controller, make_design, plant_start_values
 from sqs_cosim.vehicle.kinematics import euler_to_quaternion, rotation_body_to_ned, unwrap_to
 

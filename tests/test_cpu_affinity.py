@@ -10,11 +10,10 @@ import subprocess
 import time
 
 import pytest
+from mavlink_tools import PYTHON, assert_same_trajectory, launched_run, result_rows, writer_of
 
 from sqs_cosim.cpu_affinity import idle_ticks, parse_cpu_choice, quietest_cpu
 from sqs_cosim.errors import ConfigError
-
-from mavlink_tools import PYTHON, assert_same_trajectory, launched_run, result_rows, writer_of
 
 # The head of a /proc/stat on a 2-CPU machine: user nice system idle iowait irq softirq steal ...
 STAT = """cpu  24413 0 7126 71430 124 0 1229 7360 0 0

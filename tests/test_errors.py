@@ -9,9 +9,9 @@ import re
 from pathlib import Path
 
 import pytest
+from test_layers import ROOT, source_modules
 
 from sqs_cosim import errors
-from test_layers import ROOT, source_modules
 
 ERRORS_FILE = ROOT / "sqs_cosim" / "errors.py"
 DESIGN = ROOT / "docs" / "design.md"

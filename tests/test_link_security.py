@@ -14,12 +14,19 @@ import subprocess
 import time
 
 import pytest
+from mavlink_tools import (
+    PYTHON,
+    Relay,
+    assert_same_trajectory,
+    frame,
+    in_process_reference,
+    launched_run,
+    start_controller,
+    start_plant,
+)
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sqs_cosim.bridge.signing import Verifier, wall_timestamp
-
-from mavlink_tools import (PYTHON, Relay, assert_same_trajectory, frame, in_process_reference, launched_run,
-                           start_controller, start_plant)
 
 pytestmark = pytest.mark.processes
 

@@ -10,9 +10,9 @@ import pytest
 
 from sqs_cosim.cli import main
 from sqs_cosim.cosim.execution import ConstantCommands, run_execution
+from sqs_cosim.cosim.fmu_plant import FmuPlant
 from sqs_cosim.cosim.manipulators import OceanCurrent, make_manipulators, validate_manipulator
 from sqs_cosim.cosim.pacing import RealTimePacer
-from sqs_cosim.cosim.fmu_plant import FmuPlant
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import default_experiment_path, load_experiment

@@ -14,12 +14,21 @@ import threading
 import time
 
 import pytest
+from mavlink_tools import (
+    PYTHON,
+    Relay,
+    assert_same_trajectory,
+    children_of,
+    frame,
+    in_process_reference,
+    launched_run,
+    port_is_free,
+    start_controller,
+    start_plant,
+)
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sqs_cosim.plots import read_result
-
-from mavlink_tools import (PYTHON, Relay, assert_same_trajectory, children_of, frame, in_process_reference,
-                            launched_run, port_is_free, start_controller, start_plant)
 
 pytestmark = pytest.mark.processes
 

@@ -14,13 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mavlink_tools import PYTHON, assert_same_trajectory, wait_for_file
 
 from sqs_cosim.bridge.messages import LOCATION_SCALING_FACTOR, GeoOrigin
 from sqs_cosim.cli import main
 from sqs_cosim.plots import read_result
 from sqs_cosim.vehicle.kinematics import euler_to_quaternion
-
-from mavlink_tools import PYTHON, assert_same_trajectory, wait_for_file
 
 HERE = Path(__file__).resolve().parent
 

@@ -11,10 +11,9 @@ import time
 
 import numpy as np
 import pytest
+from mavlink_tools import children_of, launched_run, start_controller, start_plant
 
 from sqs_cosim.plots import read_result
-
-from mavlink_tools import children_of, launched_run, start_controller, start_plant
 
 pytestmark = [pytest.mark.slow, pytest.mark.processes]  # paced on the wall clock, two processes each
 

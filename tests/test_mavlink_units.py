@@ -17,9 +17,9 @@ from sqs_cosim.bridge import messages
 from sqs_cosim.bridge.fastpath import Packer, decode_v2
 from sqs_cosim.bridge.link import Link
 from sqs_cosim.bridge.signing import Verifier, load_key, wall_timestamp
-from sqs_cosim.cosim.state_codec import encode_state
 from sqs_cosim.bridge.tlog import TlogWriter
 from sqs_cosim.bridge.transport import open_transport, parse_endpoint
+from sqs_cosim.cosim.state_codec import encode_state
 from sqs_cosim.errors import ConfigError
 
 KEY = bytes(range(32))

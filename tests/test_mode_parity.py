@@ -10,13 +10,12 @@ import subprocess
 
 import numpy as np
 import pytest
+from conftest import THIRD_PARTY_DIR
+from mavlink_tools import PYTHON, assert_same_trajectory
 
 from sqs_cosim.cli import main
 from sqs_cosim.experiment import default_experiment_path
 from sqs_cosim.plots import read_result
-
-from conftest import THIRD_PARTY_DIR
-from mavlink_tools import PYTHON, assert_same_trajectory
 
 pytestmark = pytest.mark.processes
 

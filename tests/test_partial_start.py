@@ -14,23 +14,22 @@ import zipfile
 
 import numpy as np
 import pytest
+from conftest import THIRD_PARTY_DIR
+from mavlink_tools import PYTHON, assert_same_trajectory
 
 from sqs_cosim.cli import main
+from sqs_cosim.errors import ConfigError
+from sqs_cosim.experiment import default_experiment_path, load_experiment
 from sqs_cosim.mapping.conventions import heading_to_ned
 from sqs_cosim.mapping.mapped_plant import start_values
 from sqs_cosim.mapping.plant_mapping import mapping_from_dict
 from sqs_cosim.mapping.start import check_first_step, settle_initial_state
-from sqs_cosim.errors import ConfigError
-from sqs_cosim.experiment import default_experiment_path, load_experiment
 from sqs_cosim.plots import read_result
-from sqs_cosim.run_setup import initial_state
 from sqs_cosim.run_plan import PlantSource, RunOptions
+from sqs_cosim.run_setup import initial_state
 from sqs_cosim.tracking_run import InProcessMode, run_tracking
 
 QUIET = RunOptions(plots=False, progress=False)
-
-from conftest import THIRD_PARTY_DIR
-from mavlink_tools import PYTHON, assert_same_trajectory
 
 LATE_MAPPING = THIRD_PARTY_DIR / "late_heading_plant.toml"
 DURATION_S = 2.0

@@ -15,10 +15,10 @@ from xml.etree import ElementTree
 import fmpy
 import numpy as np
 import pytest
+from conftest import copy_c_sources
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from conftest import copy_c_sources
 from sqs_cosim import __version__, cbuild
 from sqs_cosim.errors import FmuBuildError
 from sqs_cosim.plant.build import (

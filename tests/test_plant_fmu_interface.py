@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from conftest import scripted_inputs
 from fmpy.fmi1 import FMICallException
 
-from conftest import scripted_inputs
 from sqs_cosim.vehicle.dynamics import body_acceleration, state_derivative
 from sqs_cosim.vehicle.kinematics import euler_to_quaternion
 from sqs_cosim.vehicle.vehicle_file import load_vehicle

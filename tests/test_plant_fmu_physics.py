@@ -11,8 +11,8 @@ from scipy.integrate import solve_ivp
 
 from sqs_cosim.errors import FmuError
 from sqs_cosim.fmu.slave import FmuSlave
-from sqs_cosim.vehicle.kinematics import STATE_NAMES
 from sqs_cosim.vehicle import dynamics, thrusters
+from sqs_cosim.vehicle.kinematics import STATE_NAMES
 from sqs_cosim.vehicle.vehicle_file import load_vehicle
 
 P = load_vehicle()

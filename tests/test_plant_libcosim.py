@@ -2,9 +2,9 @@
 reproduce the trajectory fmpy gives (libcosim crashes on FMI 3 FMUs, so FMI 2 only)."""
 
 import numpy as np
+from test_plant_fmu_physics import COMMANDS, STEP_S, run_fmu, scripted_schedule
 
 from sqs_cosim.vehicle.kinematics import STATE_NAMES
-from test_plant_fmu_physics import COMMANDS, STEP_S, run_fmu, scripted_schedule
 
 STEP_NS = round(STEP_S * 1e9)
 

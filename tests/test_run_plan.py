@@ -14,7 +14,7 @@ from sqs_cosim.bridge.options import StationOptions, VehicleOptions
 from sqs_cosim.bridge.signing import STDIN
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import load_experiment
-from sqs_cosim.run_plan import (MAPPING_NEEDS_PLANT, SSP_NEEDS_MAPPING, PlantSource, RunOptions, choose_plant)
+from sqs_cosim.run_plan import MAPPING_NEEDS_PLANT, SSP_NEEDS_MAPPING, PlantSource, RunOptions, choose_plant
 
 ROOT = Path(__file__).resolve().parent.parent
 MAPPING = ROOT / "tests" / "third_party_fmus" / "auv_system.toml"

@@ -14,19 +14,18 @@ import zipfile
 
 import numpy as np
 import pytest
+from conftest import THIRD_PARTY_DIR
+from mavlink_tools import PYTHON, assert_same_trajectory
 
 from sqs_cosim.cli import main
-from sqs_cosim.mapping.plant_mapping import load_mapping
+from sqs_cosim.cosim.ssp_system import SspSystem
 from sqs_cosim.errors import ConfigError
 from sqs_cosim.experiment import load_experiment
-from sqs_cosim.cosim.ssp_system import SspSystem
 from sqs_cosim.fmu.ssd import read_system
+from sqs_cosim.mapping.plant_mapping import load_mapping
 from sqs_cosim.plots import read_result
 from sqs_cosim.run_plan import PlantSource, RunOptions
 from sqs_cosim.tracking_run import InProcessMode, run_tracking
-
-from conftest import THIRD_PARTY_DIR
-from mavlink_tools import PYTHON, assert_same_trajectory
 
 SSD = THIRD_PARTY_DIR / "auv_system.ssd"
 MAPPING = THIRD_PARTY_DIR / "auv_system.toml"

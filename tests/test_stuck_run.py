@@ -14,12 +14,11 @@ import sys
 import time
 
 import pytest
+from conftest import HANG_VARIABLE
+from mavlink_tools import children_of, result_rows
 
 from sqs_cosim.cosim.stop_signals import STUCK_GRACE_S
 from sqs_cosim.plots import read_result
-
-from conftest import HANG_VARIABLE
-from mavlink_tools import children_of, result_rows
 
 pytestmark = pytest.mark.processes
 

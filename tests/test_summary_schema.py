@@ -12,15 +12,14 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from conftest import CRASH_VARIABLE
+from mavlink_tools import PYTHON
 
 from sqs_cosim.bridge.summary_schema import SECTIONS, table
 from sqs_cosim.cli import main
 from sqs_cosim.cosim import observers
-from sqs_cosim.cosim.summary_schema import Key, Section, problems
 from sqs_cosim.cosim.run_summary import CONTROLLER_SECTION
-
-from conftest import CRASH_VARIABLE
-from mavlink_tools import PYTHON
+from sqs_cosim.cosim.summary_schema import Key, Section, problems
 
 ROOT = Path(__file__).resolve().parent.parent
 FINISHED = {"finished", "reported"}  # a run that ended by itself, with the controller's report

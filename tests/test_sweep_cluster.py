@@ -15,16 +15,15 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import CRASH_VARIABLE, HANG_VARIABLE
 
 from sqs_cosim.cli import main
 from sqs_cosim.controller.c_library import build_law_library
+from sqs_cosim.run_plan import RunOptions
 from sqs_cosim.sweep.results import read_cases
 from sqs_cosim.sweep.study import prepare
 from sqs_cosim.sweep.task import FIGURES
-from sqs_cosim.run_plan import RunOptions
 from sqs_cosim.tracking_run import InProcessMode, run_tracking
-
-from conftest import CRASH_VARIABLE, HANG_VARIABLE
 
 pytestmark = pytest.mark.processes
 

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from sqs_cosim.cosim.execution import ConstantCommands, run_execution
-from sqs_cosim.mapping.mapped_plant import MappedPlant
-from sqs_cosim.mapping.plant_mapping import load_mapping, mapping_from_dict
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.experiment import load_experiment
+from sqs_cosim.mapping.mapped_plant import MappedPlant
+from sqs_cosim.mapping.plant_mapping import load_mapping, mapping_from_dict
 from sqs_cosim.plots import read_result
 from sqs_cosim.run_plan import PlantSource, RunOptions
 from sqs_cosim.tracking_run import InProcessMode, run_tracking

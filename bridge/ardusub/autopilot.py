@@ -41,7 +41,7 @@ from ..link import Link
 from . import constants as c
 from .failsafe import GcsFailsafe, PilotInputFailsafe
 from .joystick import F32, PilotInputs, RcCalibration, initial_gain, manual_mode_inputs, transform
-from .mixer import N_MOTORS, SpoolLogic, mix, thrust_to_pwm, throttle_bidirectional
+from .mixer import N_MOTORS, SpoolLogic, mix, throttle_bidirectional, thrust_to_pwm
 from .params import ARMING_CHECK_ALL, ARMING_CHECK_RC, EmulationSettings, Parameters, param_id
 from .rc import RcChannels
 from .streams import GROUPS, SENDABLE, StreamSchedule, stream_param

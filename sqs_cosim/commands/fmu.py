@@ -6,9 +6,9 @@ import argparse
 from pathlib import Path
 
 from ..errors import FmuError
-from . import flags
-from ..plant.build import build_plant_fmus, ensure_plant_fmu
 from ..fmu.archive import check_archive
+from ..plant.build import build_plant_fmus, ensure_plant_fmu
+from . import flags
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -53,9 +53,9 @@ def checked_fmu_path(path: Path) -> Path:
 def _check(args: argparse.Namespace) -> int:
     """What `run` would do with this FMU and mapping, short of stepping it: errors are what
     `run` refuses (exit 1), warnings what it runs with (exit 0). One finding a line."""
-    from ..mapping.plant_mapping import builtin_mapping, load_mapping
-    from ..mapping.check import check_mapping
     from ..fmu.archive import binary_problems, interface_of, read_description, validation_findings
+    from ..mapping.check import check_mapping
+    from ..mapping.plant_mapping import builtin_mapping, load_mapping
 
     mapping = load_mapping(args.mapping) if args.mapping is not None else builtin_mapping()
     experiment = flags.experiment_from(args)
@@ -68,9 +68,7 @@ def _check(args: argparse.Namespace) -> int:
     warnings = [f"FMI: {p} (the validator's finding; a run does not depend on it)" for p in remarks]
     errors += binary_problems(args.fmu, md, interface)
     if interface == "modelExchange":
-        from ..fmu.archive import event_indicator_count
-
-        from ..fmu.archive import MODEL_EXCHANGE_EVENTS
+        from ..fmu.archive import MODEL_EXCHANGE_EVENTS, event_indicator_count
 
         events = event_indicator_count(md)
         if events:
@@ -87,10 +85,10 @@ def _check(args: argparse.Namespace) -> int:
 def _check_system(path: Path, mapping, experiment) -> int:
     """`fmu check` of an SSP system: each component's FMI findings, the mapping against the
     system's connectors, the system initialized as a run would."""
-    from ..mapping.check import check_mapping
     from ..errors import ConfigError
     from ..fmu.archive import validation_findings
     from ..fmu.ssd import read_system
+    from ..mapping.check import check_mapping
 
     if mapping.builtin:
         raise ConfigError("an SSP system needs --mapping: a mapping file that names the system's connectors")

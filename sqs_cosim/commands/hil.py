@@ -14,6 +14,7 @@ from ..cpu_affinity import pin_this_process
 from ..errors import ConfigError
 from . import flags
 
+
 def _ids(text: str) -> tuple[int, int]:
     try:
         system, component = (int(x) for x in text.split(","))

@@ -19,13 +19,29 @@ import numpy as np
 from ..errors import ConfigError
 from ..trajectory import Trajectory, trajectory_from_spec
 from ..vehicle.params import VehicleParams
-from ..vehicle.vehicle_file import load_vehicle
 from ..vehicle.thrusters import allocation_matrix, installed_mask
+from ..vehicle.vehicle_file import load_vehicle
 from .config import ControllerConfig, nominal_vehicle_path
 from .fast import (
-    OUT_COMMANDS, OUT_DIST_USED, OUT_ETA_DOT_ERR, OUT_ETA_ERR, OUT_INTERVAL, OUT_N_AT_BOUND,
-    OUT_N_SATURATED, OUT_TAU_BODY, OUT_TAU_BREVE, OUT_TAU_DIST, OUT_TAU_FB, OUT_TAU_FF,
-    OUT_RESTORING_USED, OUT_TAU_R, OUT_TAU_THETA, OUT_THETA_USED, OUT_THRUST, OUT_V1, FastLaw,
+    OUT_COMMANDS,
+    OUT_DIST_USED,
+    OUT_ETA_DOT_ERR,
+    OUT_ETA_ERR,
+    OUT_INTERVAL,
+    OUT_N_AT_BOUND,
+    OUT_N_SATURATED,
+    OUT_RESTORING_USED,
+    OUT_TAU_BODY,
+    OUT_TAU_BREVE,
+    OUT_TAU_DIST,
+    OUT_TAU_FB,
+    OUT_TAU_FF,
+    OUT_TAU_R,
+    OUT_TAU_THETA,
+    OUT_THETA_USED,
+    OUT_THRUST,
+    OUT_V1,
+    FastLaw,
 )
 from .law import LawState, actuate, count_at_bound, law_settings, law_step
 from .model import NominalModel

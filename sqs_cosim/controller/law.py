@@ -125,8 +125,16 @@ from .config import ControllerConfig
 from .model import NominalModel
 from .offline_design import Design
 from .regressor import (
-    N_DISTURBANCE, N_RESTORING, N_THETA, disturbance_box, disturbance_regressor, regressor,
-    restoring_box, restoring_regressor, theta_box, theta_scale,
+    N_DISTURBANCE,
+    N_RESTORING,
+    N_THETA,
+    disturbance_box,
+    disturbance_regressor,
+    regressor,
+    restoring_box,
+    restoring_regressor,
+    theta_box,
+    theta_scale,
 )
 
 # The normalized update caps the adaptation loop's natural frequency at gamma / NORMALIZATION_RATIO.

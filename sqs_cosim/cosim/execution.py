@@ -22,12 +22,11 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
-from .state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands
-
 from ..errors import SqsCosimError
+from .fmu_plant import FmuPlant
 from .manipulators import Manipulator, SensedPlant
 from .pacing import RealTimePacer
-from .fmu_plant import FmuPlant
+from .state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands
 from .stop_signals import RunStopped, stop_at_period_end
 from .timebase import US_PER_S, Timebase
 

@@ -59,6 +59,11 @@ class FmuPlant:
         self.slave.read(self._outputs)
 
     @property
+    def ssp_summary(self) -> None:
+        """Our FMU is no system of FMUs (summary.json's "ssp" is null)."""
+        return None
+
+    @property
     def clamped_steps(self) -> int | None:
         """summary.json's clamped_steps: our FMU's own count of steps with a clamped command
         (an output only it has); None from an FMU without it, or in its error state, which

@@ -20,6 +20,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -27,7 +28,6 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 
 from ..errors import FmuError

@@ -18,9 +18,20 @@ from ..fmu.me_slave import MeSlave
 from ..fmu.slave import FmuSlave
 from ..vehicle.kinematics import euler_to_quaternion, quaternion_to_euler, unwrap_to
 from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
-from .conventions import body_rates_to_euler_rates, body_vector_to_frd, body_velocity_to_world, euler_rates_to_body_rates, euler_rates_to_ned_frd, euler_to_ned_frd, heading_to_ned, quaternion_to_ned_frd, world_vector_to_ned, world_velocity_to_body
-from .plant_mapping import PlantMapping, ThrusterInputs
 from .check import check_mapping
+from .conventions import (
+    body_rates_to_euler_rates,
+    body_vector_to_frd,
+    body_velocity_to_world,
+    euler_rates_to_body_rates,
+    euler_rates_to_ned_frd,
+    euler_to_ned_frd,
+    heading_to_ned,
+    quaternion_to_ned_frd,
+    world_vector_to_ned,
+    world_velocity_to_body,
+)
+from .plant_mapping import PlantMapping, ThrusterInputs
 from .start import check_first_step, settle_initial_state
 
 
@@ -206,6 +217,13 @@ class MappedPlant:
 
     # summary.json's clamped_steps: an output of our FMU that a mapping has no role for.
     clamped_steps: int | None = None
+
+    @property
+    def ssp_summary(self) -> dict | None:
+        """summary.json's "ssp": the system, its components, scheme and order (`SspSystem.summary`);
+        None when the plant is one FMU."""
+        summary = getattr(self.slave, "summary", None)
+        return summary() if summary is not None else None
 
     def close(self) -> None:
         self.slave.close()

@@ -28,8 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..vehicle.kinematics import STATE_NAMES
-from ..vehicle.kinematics import wrap_angle
+from ..vehicle.kinematics import STATE_NAMES, wrap_angle
 from .plant_mapping import PlantMapping
 
 COMPONENT_UNITS = ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3

@@ -20,16 +20,16 @@ import numpy as np
 
 from ..controller.config import nominal_vehicle_path
 from ..controller.offline_design import nominal_times
-from ..mapping.plant_mapping import PlantMapping, load_mapping
 from ..cosim.timebase import Timebase
 from ..errors import ConfigError, SqsCosimError
 from ..experiment import Experiment, experiment_from_dict
+from ..mapping.plant_mapping import PlantMapping, load_mapping
 from ..plant.build import ensure_plant_fmu
 from ..run_setup import check_plant, initial_state
 from ..trajectory import check_pitch_range
 from ..vehicle.params import VehicleParams
-from ..vehicle.vehicle_file import load_vehicle
 from ..vehicle.thrusters import installed_mask
+from ..vehicle.vehicle_file import load_vehicle
 from .files import FilePayload, FileReader
 from .keys import Key, with_values
 

@@ -36,11 +36,11 @@ from pathlib import Path
 from typing import Any
 
 from ..cosim.execution import InProcessController
-from ..mapping.plant_mapping import load_mapping
 from ..cosim.stop_signals import RunStopped
 from ..errors import SqsCosimError
-from ..fmu.slave import remove_extractions_of_this_process
 from ..experiment import experiment_from_dict
+from ..fmu.slave import remove_extractions_of_this_process
+from ..mapping.plant_mapping import load_mapping
 from ..run_plan import PlantSource, RunOptions
 from ..tracking_run import InProcessMode, run_tracking
 from .files import FilePayload, materialize

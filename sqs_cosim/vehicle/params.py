@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-
 ADDED_MASS_KEYS = ("X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot")
 LINEAR_DAMPING_KEYS = ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")
 QUADRATIC_DAMPING_KEYS = ("X_uu", "Y_vv", "Z_ww", "K_pp", "M_qq", "N_rr")

@@ -13,7 +13,15 @@ import numpy as np
 from ..errors import ConfigError
 from ..tomlfile import read_toml
 from .dynamics import mass_matrix
-from .params import ADDED_MASS_KEYS, LINEAR_DAMPING_KEYS, N_THRUSTER_SLOTS, QUADRATIC_DAMPING_KEYS, ArduSubMotors, VehicleParams, frozen_array
+from .params import (
+    ADDED_MASS_KEYS,
+    LINEAR_DAMPING_KEYS,
+    N_THRUSTER_SLOTS,
+    QUADRATIC_DAMPING_KEYS,
+    ArduSubMotors,
+    VehicleParams,
+    frozen_array,
+)
 
 DEFAULT_VEHICLE = "bluerov2_heavy"
 

@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-
 from vehicle_rk4 import VehicleRk4
 
 STATE = ("pos_e", "pos_n", "pos_u", "roll", "pitch", "yaw",

@@ -5,8 +5,7 @@ integrated over each step with the force held, the NED/FRD state out; its twelve
 values are parameters."""
 
 import numpy as np
-from pythonfmu3 import Fmi3Causality, Fmi3Slave, Fmi3Variability, Float64
-
+from pythonfmu3 import Float64, Fmi3Causality, Fmi3Slave, Fmi3Variability
 from vehicle_rk4 import VehicleRk4
 
 FORCES = ("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")

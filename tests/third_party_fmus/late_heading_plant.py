@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from vehicle_rk4 import VehicleRk4
 
 from sqs_cosim.vehicle.vehicle_file import load_vehicle
-from vehicle_rk4 import VehicleRk4
 
 OUTPUTS = ("north", "east", "down", "roll", "pitch", "yaw",
            "surge", "sway", "heave", "roll_rate", "pitch_rate", "yaw_rate")

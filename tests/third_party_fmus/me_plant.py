@@ -5,7 +5,7 @@ RK4 at 1 ms, the same scheme as our plant, so the trajectory must match ours to 
 """
 
 import numpy as np
-from pythonfmu3 import Fmi3Causality, Fmi3Initial, Fmi3SlaveBase, Fmi3Variability, Float64, ModelExchange
+from pythonfmu3 import Float64, Fmi3Causality, Fmi3Initial, Fmi3SlaveBase, Fmi3Variability, ModelExchange
 
 from sqs_cosim.vehicle.dynamics import state_derivative
 from sqs_cosim.vehicle.vehicle_file import load_vehicle

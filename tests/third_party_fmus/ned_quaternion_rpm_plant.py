@@ -9,8 +9,7 @@ conversions are written out here independently of sqs_cosim's conversion functio
 import math
 
 import numpy as np
-from pythonfmu3 import Fmi3Causality, Fmi3Slave, Fmi3Variability, Float64
-
+from pythonfmu3 import Float64, Fmi3Causality, Fmi3Slave, Fmi3Variability
 from vehicle_rk4 import VehicleRk4
 
 OUTPUTS = ("north", "east", "down", "att_x", "att_y", "att_z", "att_w",

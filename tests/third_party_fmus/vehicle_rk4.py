@@ -8,7 +8,6 @@ Shipped into each PythonFMU as a project file; it imports sqs_cosim, which the h
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from sqs_cosim.fmu.me_slave import split_step
