@@ -60,7 +60,8 @@ class StandIn:
 
 
 def _options():
-    return LinkOptions(url="udp:127.0.0.1:0", system_id=1, component_id=191, peer_system_id=1, peer_component_id=1)
+    return LinkOptions(url="udp:127.0.0.1:0", system_id=1, component_id=191, peer_system_id=1, peer_component_id=1,
+                       signing_key_file=None, link_id=2)
 
 
 def test_a_signal_stops_the_run_and_becomes_its_reason(tmp_path, design):
