@@ -16,20 +16,24 @@ design.npz, plots, and plant.log / controller.log with what each side printed.
 
 from __future__ import annotations
 
+import shutil
 import signal
+import tempfile
 from pathlib import Path
 from typing import Any
 
 from ..controller.offline_design import Design
 from ..cpu_affinity import AUTO, allowed_cpus, check_cpu, choose_loop_cpu, format_cpus
 from ..output_paths import make_output_folder
+from ..results_lock import results_folder_lock
 from ..run_setup import check_design, make_design
 from .children import Supervision, interrupt
 from .launch_plan import LaunchPlan
 from .launch_summary import merge_results
 from .signing import new_key
 
-PORT_FILE_NAME = ".plant.port"  # the plant writes the port it bound here
+PORT_FILE_NAME = "plant.port"  # the plant writes the port it bound here, in the run's private folder
+PRIVATE_PREFIX = ".sqs-cosim-run-"
 ARDUSUB_PARAMS_NAME = "ardusub_params.toml"  # the emulated vehicle's setup for the run, in its folder
 
 
@@ -80,17 +84,21 @@ def _placement(loop_cpu: int | None, allowed: frozenset[int] | None) -> dict[str
     return {"plant_and_controller": loop_cpu, "result_writer": format_cpus(writer) if writer else None}
 
 
-def _prepare_folder(plan: LaunchPlan) -> Path:
-    """The design both sides use (the given one, checked against the experiment, or made now,
-    once), then the results folder without a previous run's files; the design file's path."""
+def _design(plan: LaunchPlan) -> Design:
+    """The design both sides use: the given one, checked against the experiment, or made now, once."""
     if plan.run.design_file is not None:
         design = Design.load(plan.run.design_file)
         check_design(plan.experiment, design)
-    else:
-        design = make_design(plan.experiment)
-    make_output_folder(plan.out_dir)
-    for stale in ("summary.json", "result.csv", "controller.json", PORT_FILE_NAME):
+        return design
+    return make_design(plan.experiment)
+
+
+def _prepare_folder(plan: LaunchPlan, design: Design) -> Path:
+    """The results folder (locked) without a previous run's files, and the design in it; its path."""
+    for stale in ("summary.json", "result.csv", "controller.json"):
         (plan.out_dir / stale).unlink(missing_ok=True)
+    for folder in plan.out_dir.glob(PRIVATE_PREFIX + "*"):  # a killed run's: the lock says it is over
+        shutil.rmtree(folder, ignore_errors=True)
     design_file = plan.out_dir / "design.npz"
     design.save(design_file)
     return design_file
@@ -98,8 +106,10 @@ def _prepare_folder(plan: LaunchPlan) -> Path:
 
 def _run_children(plan: LaunchPlan, design_file: Path, loop_cpu: int | None) -> Supervision:
     """Start the plant, then the controller pointed at the port it bound; watch both; stop both."""
-    # Inside the results folder, so that nothing outside it outlives a run (even a SIGKILLed one).
-    port_file = plan.out_dir / PORT_FILE_NAME
+    # In a folder of this run's own (mode 0700, a fresh name), never shared, so two runs cannot
+    # cross-wire; inside the results folder, so that nothing outside it outlives a SIGKILLed run.
+    private = Path(tempfile.mkdtemp(prefix=PRIVATE_PREFIX, dir=plan.out_dir))
+    port_file = private / PORT_FILE_NAME
     # A fresh key per run, handed to both children on their stdin: never on disk or in argv.
     key_line = new_key().hex().encode() + b"\n" if plan.signing and plan.signing_key_file is None else b""
     supervision = Supervision(plan.out_dir, key_line)
@@ -117,8 +127,7 @@ def _run_children(plan: LaunchPlan, design_file: Path, loop_cpu: int | None) -> 
     finally:
         signal.signal(signal.SIGTERM, previous)
         supervision.stop()
-        port_file.unlink(missing_ok=True)
-        port_file.with_name(port_file.name + ".tmp").unlink(missing_ok=True)
+        shutil.rmtree(private, ignore_errors=True)
     return supervision
 
 
@@ -127,14 +136,16 @@ def launch(plan: LaunchPlan) -> dict[str, Any]:
     also in summary.json."""
     allowed = allowed_cpus()
     loop_cpu = _loop_cpu(plan, allowed)
-    design_file = _prepare_folder(plan)
-    done = _run_children(plan, design_file, loop_cpu)
-    out = plan.out_dir
-    summary = _merge_results(plan, out, done.codes, done.died, done.interrupted, _placement(loop_cpu, allowed))
-    if plan.run.plots and summary.get("steps") and (out / "result.csv").exists():
-        from ..plots import plot_run
+    design = _design(plan)  # a wrong design file is refused before the folder is made
+    out = make_output_folder(plan.out_dir)
+    with results_folder_lock(out):  # the children write under it (`results_lock`: their parent holds it)
+        design_file = _prepare_folder(plan, design)
+        done = _run_children(plan, design_file, loop_cpu)
+        summary = _merge_results(plan, out, done.codes, done.died, done.interrupted, _placement(loop_cpu, allowed))
+        if plan.run.plots and summary.get("steps") and (out / "result.csv").exists():
+            from ..plots import plot_run
 
-        plot_run(out / "result.csv", out, title=f"{plan.experiment.name}: {summary['mode']}")
+            plot_run(out / "result.csv", out, title=f"{plan.experiment.name}: {summary['mode']}")
     return summary
 
 

@@ -39,6 +39,7 @@ from .errors import SqsCosimError
 from .experiment import Experiment
 from .mapping.plant_mapping import PlantMapping
 from .output_paths import check_output_folder, make_output_folder
+from .results_lock import results_folder_lock
 from .run_plan import PlantSource, RunOptions
 from .run_setup import check_design, make_controller, make_design, make_plant, plant_fmu_path
 
@@ -197,12 +198,14 @@ def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, pl
                     timebase=Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s),
                     pacer=RealTimePacer(options.realtime_factor) if options.realtime else None)
     with stop_on_sigterm():  # from here a SIGTERM unwinds (FMU freed, summary written once there is one)
-        summary = _run_with_files(plan)
-    if options.plots and options.result_csv and summary["steps"]:
+        return _run_with_files(plan)
+
+
+def _plot(plan: _RunPlan, summary: dict[str, Any]) -> None:
+    if plan.options.plots and plan.options.result_csv and summary["steps"]:
         from .plots import plot_run
 
-        plot_run(out_dir / "result.csv", out_dir, title=f"{experiment.name}: {mode.name}")
-    return summary
+        plot_run(plan.out_dir / "result.csv", plan.out_dir, title=f"{plan.experiment.name}: {plan.mode.name}")
 
 
 def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
@@ -214,15 +217,17 @@ def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
         plant = make_plant(experiment, plan.plant)  # and a bad FMU
         with plant:
             make_output_folder(out_dir)
-            design = plan.design if plan.design is not None else make_design(experiment)
-            design.save(out_dir / "design.npz")
-            summary = (base_summary(experiment, design, mode.name)
-                       | plant_summary(plant, plan.fmu_path, plan.mapping) | pacing_summary(pacer))
-            write_summary(plan.summary_path, summary)  # complete: false until the run says otherwise
-            try:
-                _run_periods(plan, design, plant, summary)
-            finally:
-                write_summary(plan.summary_path, summary)
+            with results_folder_lock(out_dir):  # one writer: a second run is refused before it writes
+                design = plan.design if plan.design is not None else make_design(experiment)
+                design.save(out_dir / "design.npz")
+                summary = (base_summary(experiment, design, mode.name)
+                           | plant_summary(plant, plan.fmu_path, plan.mapping) | pacing_summary(pacer))
+                write_summary(plan.summary_path, summary)  # complete: false until the run says otherwise
+                try:
+                    _run_periods(plan, design, plant, summary)
+                finally:
+                    write_summary(plan.summary_path, summary)
+                _plot(plan, summary)
     finally:
         mode.close()
     return summary

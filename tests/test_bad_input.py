@@ -167,7 +167,7 @@ def test_nothing_outside_the_results_folder_outlives_a_sigkilled_launcher(tmp_pa
         if launcher.poll() is None:
             launcher.kill()
     assert list(tmp.iterdir()) == []  # the FMU's extraction folder went with the plant
-    assert not (out / ".plant.port").exists()
+    assert not list(out.rglob("plant.port"))  # read and removed as soon as the controller was started
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False  # the plant, stopped with its launcher, said so
 

@@ -62,6 +62,14 @@ def test_a_cache_folder_others_may_write_is_refused(temp_dir):
         worker_files_dir()
 
 
+def test_a_cache_folder_of_ours_that_others_could_only_read_is_closed(temp_dir):
+    cache = temp_dir / f"sqs-cosim-sweep-{os.getuid()}"
+    cache.mkdir()
+    cache.chmod(0o755)  # as an older sqs-cosim made it
+    assert worker_files_dir() == cache / "files"
+    assert oct(cache.stat().st_mode & 0o777) == "0o700"
+
+
 def test_a_cache_folder_that_is_a_link_is_refused(temp_dir):
     target = temp_dir / "theirs"
     target.mkdir(mode=0o700)

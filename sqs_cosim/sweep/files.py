@@ -47,8 +47,9 @@ def worker_files_dir() -> Path:
 
 def private_folder(folder: Path) -> Path:
     """`folder`, made with mode 0700 if absent; a ConfigError unless it is a real folder (no
-    link) that this user owns and no one else may enter: in a shared temp dir anyone may have
-    made it first, and whoever can write in it could plant files there."""
+    link) that this user owns and no one else may write in: in a shared temp dir anyone may
+    have made it first, and whoever can write in it could plant files there. One of ours that
+    others could only read (an older sqs-cosim made it 0755) is closed to 0700."""
     try:
         folder.mkdir(mode=0o700, parents=False)
     except FileExistsError:
@@ -56,11 +57,14 @@ def private_folder(folder: Path) -> Path:
     except OSError as exc:
         raise ConfigError(f"cannot make the sweep's file cache {folder}: {exc.strerror}") from None
     info = folder.lstat()
-    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or stat.S_IMODE(info.st_mode) & 0o077:
+    mode = stat.S_IMODE(info.st_mode)
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or mode & 0o022:
         what = ("not a folder" if not stat.S_ISDIR(info.st_mode) else f"owned by uid {info.st_uid}"
-                if info.st_uid != os.getuid() else f"mode {stat.S_IMODE(info.st_mode):04o}")
+                if info.st_uid != os.getuid() else f"mode {mode:04o}")
         raise ConfigError(f"the sweep's file cache {folder} is not this user's private folder ({what}): "
                           "remove it, or point TMPDIR elsewhere")
+    if mode & 0o077:
+        os.chmod(folder, 0o700)
     return folder
 
 

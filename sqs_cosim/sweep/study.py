@@ -8,12 +8,15 @@ import contextlib
 import dataclasses
 import datetime
 import platform
+import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 from .. import __version__
 from ..errors import ConfigError
+from ..output_paths import make_output_folder
+from ..results_lock import LOCK_NAME, results_folder_lock
 from .cases import Case
 from .cluster import ClusterOptions, dask_client, worker_identities
 from .engine import run_cases
@@ -78,8 +81,21 @@ def prepare(sweep_file: Path, max_cases: int = DEFAULT_MAX_CASES) -> tuple[Sweep
 def run_sweep(sweep: Sweep, cases: list[Case], out_dir: Path, cluster: ClusterOptions, *, keep_results: bool = False,
               resume: bool = False, progress: bool | None = None) -> SweepReport:
     """Run the prepared sweep into out_dir (cases.csv, sweep.json, plots; cases/<id>/ kept).
-    Nothing is written before the cluster is up: a refused --out or an unreachable
-    scheduler leaves no files behind."""
+    The folder's lock is held throughout (one writer: a second sweep or run into it is refused
+    before it reads or writes anything); nothing else is written before the cluster is up, and
+    a folder made for a sweep that is refused or cannot reach its scheduler is removed again."""
+    created = not out_dir.exists()
+    make_output_folder(out_dir)
+    try:
+        with results_folder_lock(out_dir):
+            return _run_sweep(sweep, cases, out_dir, cluster, keep_results, resume, progress)
+    finally:
+        if created and [p.name for p in out_dir.iterdir()] == [LOCK_NAME]:
+            shutil.rmtree(out_dir, ignore_errors=True)  # nothing of the sweep's: leave nothing behind
+
+
+def _run_sweep(sweep: Sweep, cases: list[Case], out_dir: Path, cluster: ClusterOptions, keep_results: bool,
+               resume: bool, progress: bool | None) -> SweepReport:
     start = time.perf_counter()
     table = CasesTable(out_dir, sweep.keys)
     done = table.open(resume)  # refuses an existing cases.csv without --resume, before any case
@@ -105,7 +121,6 @@ def run_sweep(sweep: Sweep, cases: list[Case], out_dir: Path, cluster: ClusterOp
         cluster_s = time.perf_counter() - connect
         if client is not None:
             record["cluster"].update(scheduler=client.scheduler.address, workers=worker_identities(client))
-        out_dir.mkdir(parents=True, exist_ok=True)
         write_sweep_json(out_dir, record)
         began = time.perf_counter()
         try:
