@@ -30,6 +30,11 @@ _TABLES = ("experiment", "trajectory", "controller", "manipulator")
 # One run keeps every controller period's tracking error in memory for its summary figures
 # (about 150 bytes a period): 10^7 periods, 28 h at 100 Hz, stay near 1.5 GB.
 MAX_CONTROLLER_PERIODS = 10_000_000
+# The offline design solves the SQS problem at each nominal point (Sec. 3): 31 for the helix;
+# 10^4 take minutes, and a spacing_s of 1e-9 asked for 1.5e11 (a 1 TiB array).
+MAX_NOMINAL_POINTS = 10_000
+# Plant steps within one controller period: 10 for the helix; 10^5 is a 10 us step at 100 Hz.
+MAX_PLANT_STEPS_PER_PERIOD = 100_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +57,18 @@ class Experiment:
                 f"{self.origin}: a duration of {self.duration_s:g} s is {periods:.3g} controller periods of "
                 f"{self.controller.dt_s:g} s; one run holds at most {MAX_CONTROLLER_PERIODS:.0e} (each period's "
                 "error is kept for the summary): shorten duration_s (or --duration), or split the run")
+        points = self.duration_s / self.controller.spacing_s
+        if points > MAX_NOMINAL_POINTS:
+            raise ConfigError(
+                f"{self.origin}: 'controller.spacing_s' = {self.controller.spacing_s:g} s gives {points:.3g} nominal "
+                f"points over {self.duration_s:g} s; the design solves one SQS problem per point and takes at most "
+                f"{MAX_NOMINAL_POINTS}: space them wider")
+        per_period = self.controller.dt_s / self.plant_step_s
+        if per_period > MAX_PLANT_STEPS_PER_PERIOD:
+            raise ConfigError(
+                f"{self.origin}: 'experiment.plant_step_s' = {self.plant_step_s:g} s is {per_period:.3g} plant steps "
+                f"per controller period of {self.controller.dt_s:g} s, more than {MAX_PLANT_STEPS_PER_PERIOD}: "
+                "give a larger plant step")
 
     def vehicle(self) -> VehicleParams:
         """The vehicle file's parameters, read once per experiment (`with_changes` makes a new one)."""

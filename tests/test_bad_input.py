@@ -78,6 +78,26 @@ def test_a_run_too_long_to_hold_is_refused_with_the_reason(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("edit, message", [
+    (("spacing_s = 5.0", "spacing_s = 1e-9"),
+     "'controller.spacing_s' = 1e-09 s gives 1.5e+11 nominal points over 150 s; the design solves one SQS problem "
+     "per point and takes at most 10000: space them wider"),
+    (("plant_step_s = 0.01 ", "plant_step_s = 1e-12 "),
+     "'experiment.plant_step_s' = 1e-12 s is 1e+10 plant steps per controller period of 0.01 s, more than 100000: "
+     "give a larger plant step"),
+])
+def test_work_without_bound_is_refused_at_load(tmp_path, capsys, edit, message):
+    """Issue #27: spacing_s = 1e-9 died allocating 1 TiB; a 1e-12 s plant step would never end."""
+    config = tmp_path / "unbounded.toml"
+    text = default_experiment_path().read_text()
+    assert edit[0] in text
+    config.write_text(text.replace(*edit))
+    for argv in (["design", str(config), "--out", str(tmp_path / "d.npz")],
+                 ["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "out")]):
+        _refused(argv, message, capsys)
+    assert not (tmp_path / "out").exists() and not (tmp_path / "d.npz").exists()
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--tlog", "{dir}"], "--tlog {dir} is a folder: give a file name"),
     (["--tlog", "{file}/x.tlog"], "lies under {file}, which is a file"),
