@@ -205,3 +205,18 @@ def test_a_vehicle_that_is_neither_packaged_nor_a_file_is_named(edit, message, t
     config.write_text(text.replace(edit[0], edit[1], 1))
     _refused(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "out")], message, capsys)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (("adaptation_gain = 2000.0 ", "adaptation_gain = 1e308 "),
+     "[controller]: 'adaptation_gain' (Gamma) must be at most 1e+12 (the paper's are 2e3 to 5e3), got 1e+308"),
+    (("disturbance_gain = 30.0", "disturbance_gain = 1e300"), "'disturbance_gain' must be at most 1e+12, got 1e+300"),
+])
+def test_a_gain_that_would_overflow_the_update_is_refused_at_load(tmp_path, capsys, edit, message):
+    """Issue #27: Gamma = 1e308 was blamed on the restoring gain, then ran and failed at t = 0."""
+    config = tmp_path / "gain.toml"
+    text = default_experiment_path().read_text()
+    assert edit[0] in text
+    config.write_text(text.replace(*edit))
+    _refused(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "out")], message, capsys)
+    assert not (tmp_path / "out").exists()

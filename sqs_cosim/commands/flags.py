@@ -191,7 +191,7 @@ def report_run(summary: dict[str, Any], out: Path) -> int:
         print(f"{summary['mode']} run of {summary.get('experiment', 'the experiment')}: {summary['steps']} steps, "
               f"{summary['sim_time_s']:g} s simulated in {summary['wall_time_s']:.2f} s "
               f"(real-time factor {summary['real_time_factor'] or float('inf'):.1f})")
-    if summary.get("rms_position_error_m") is not None:
+    if summary.get("steps") and summary.get("rms_position_error_m") is not None:
         print(f"RMS position error {summary['rms_position_error_m']:.3e} m "
               f"(final third {summary['rms_position_error_final_third_m']:.3e} m), "
               f"final {summary['final_position_error_m']:.3e} m; results in {out}")

@@ -69,6 +69,11 @@ REGRESSOR_STATES = ("measured", "reference")
 ADAPTATION_UPDATES = ("normalized", "euler")
 
 
+# An adaptation gain beyond this makes one update step overflow float64 (1e308 did, at t = 0);
+# the paper's are 2e3 to 5e3.
+MAX_GAIN = 1e12
+
+
 def nominal_vehicle_path(value: str, origin: str = "controller") -> Path:
     """The file of `nominal_vehicle`: a vehicle packaged with sqs-cosim, else a path."""
     return vehicle_file(value, "nominal_vehicle", origin)
@@ -120,6 +125,9 @@ class ControllerConfig:
             object.__setattr__(self, "adaptation_gain", values[0])
         if min(values) < 0.0:
             raise ConfigError(f"{o}: 'adaptation_gain' (Gamma) must be >= 0, got {gain!r}")
+        if max(values) > MAX_GAIN:
+            raise ConfigError(f"{o}: 'adaptation_gain' (Gamma) must be at most {MAX_GAIN:g} (the paper's are "
+                              f"2e3 to 5e3), got {gain!r}")
         for key in ("dt_s", "spacing_s", "nominal_added_mass_factor", "nominal_damping_factor"):
             value = _number(getattr(self, key), key, o)
             if value <= 0.0:
@@ -151,6 +159,8 @@ class ControllerConfig:
             value = _number(getattr(self, key), key, o)
             if value < 0.0:
                 raise ConfigError(f"{o}: '{key}' must be >= 0, got {value!r}")
+            if key != "e_modification" and value > MAX_GAIN:
+                raise ConfigError(f"{o}: '{key}' must be at most {MAX_GAIN:g}, got {value!r}")
             object.__setattr__(self, key, value)
         if not isinstance(self.nominal_vehicle, str):
             raise ConfigError(
