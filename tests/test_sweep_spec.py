@@ -322,3 +322,37 @@ def test_max_cases_raises_or_lowers_the_limit(tmp_path, capsys):
         prepare(file, max_cases=119)
     assert main(["sweep", str(file), "--max-cases", "0", "--out", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err.strip() == "sqs-cosim: error: --max-cases must be a whole number >= 1, got 0"
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda p: p.mkdir(), "is not a file: a sweep's table is one; choose another --out"),
+    (lambda p: p.write_bytes(b"case,caf\xe9\n"), "is not UTF-8 text (byte 8): not a sweep's table; choose another --out"),
+    (lambda p: p.write_bytes(b"x" * (256 * 2**20 + 1)), "is larger than 256 MB: not a sweep's table; choose another --out"),
+])
+def test_resume_refuses_a_table_that_cannot_be_the_sweeps_and_leaves_it(tmp_path, capsys, make, message):
+    """Issue #27: a folder, a non-UTF-8 or an oversized cases.csv was a traceback; the file stays as it was."""
+    path = write(tmp_path, grid("controller.adaptation_gain", "[0.0]"))
+    out = tmp_path / "out"
+    out.mkdir()
+    make(out / "cases.csv")
+    before = (out / "cases.csv").stat()
+    assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 2
+    assert capsys.readouterr().err == f"sqs-cosim: error: {out / 'cases.csv'} {message}\n"
+    assert (out / "cases.csv").stat().st_mtime_ns == before.st_mtime_ns
+
+
+def test_resume_reads_an_empty_table_as_nothing_done_and_a_cut_last_row_as_not_done(tmp_path):
+    from sqs_cosim.sweep.results import CasesTable, columns_for
+
+    keys = ("controller.adaptation_gain",)
+    (tmp_path / "cases.csv").write_text("")
+    assert CasesTable(tmp_path, keys).open(resume=True) == set()  # was blamed on "another sweep"
+    columns = columns_for(keys)
+    whole = ",".join(["a1"] + ["1"] * (len(columns) - 1))
+    cut = ",".join(["b2"] + ["1"] * 3)  # the client killed while writing it
+    (tmp_path / "cases.csv").write_text(",".join(columns) + "\n" + whole + "\n" + cut)
+    table = CasesTable(tmp_path, keys)
+    assert table.open(resume=True) == {"a1"}  # b2 runs again
+    assert (tmp_path / "cases.csv").read_text() == ",".join(columns) + "\n" + whole + "\n"  # the cut row gone
+    table.add("b2", [("controller.adaptation_gain", 0.0)], {})
+    assert CasesTable(tmp_path, keys).open(resume=True) == {"a1", "b2"}  # appended on a line of its own

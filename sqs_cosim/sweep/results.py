@@ -21,6 +21,7 @@ from .task import FIGURES
 
 CASES_FILE = "cases.csv"
 SWEEP_FILE = "sweep.json"
+MAX_CASES_FILE_BYTES = 256 << 20  # about 0.4 KB a case: 600 000 cases, six times --max-cases
 
 
 def cell(value: Any) -> str:
@@ -71,18 +72,45 @@ class CasesTable:
 
     def open(self, resume: bool) -> set[str]:
         """Read the rows already there (with resume: the ids to skip). Without resume an
-        existing cases.csv is refused rather than overwritten: it may hold hours of work."""
-        if not self.path.is_file():
+        existing cases.csv is refused rather than overwritten: it may hold hours of work. A
+        file that cannot be this sweep's table is refused in one line and left as it is; an
+        empty one holds nothing done; a last row cut short (the client killed mid-write) is not
+        done, so its case runs again."""
+        if not self.path.exists():
             return set()
+        if not self.path.is_file():
+            raise ConfigError(f"{self.path} is not a file: a sweep's table is one; choose another --out")
         if not resume:
             raise ConfigError(f"{self.path} exists: pass --resume to continue that sweep, or choose another --out")
-        with open(self.path, newline="", encoding="utf-8") as handle:
-            reader = csv.DictReader(handle)
-            if reader.fieldnames != self.columns:
-                raise ConfigError(f"{self.path} has other columns than this sweep's (another sweep wrote it); "
-                                  "choose another --out")
-            for row in reader:
-                self.rows[row["case"]] = row
+        if self.path.stat().st_size > MAX_CASES_FILE_BYTES:
+            raise ConfigError(f"{self.path} is larger than {MAX_CASES_FILE_BYTES >> 20} MB: not a sweep's table; "
+                              "choose another --out")
+        data = self.path.read_bytes()
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{self.path} is not UTF-8 text (byte {exc.start}): not a sweep's table; "
+                              "choose another --out") from None
+        if not text.strip():
+            return set()
+        reader = csv.DictReader(text.splitlines(keepends=True))
+        if reader.fieldnames != self.columns:
+            raise ConfigError(f"{self.path} has other columns than this sweep's (another sweep wrote it); "
+                              "choose another --out")
+        try:
+            rows = list(reader)
+        except csv.Error as exc:
+            raise ConfigError(f"{self.path} is not a well-formed table ({exc}); choose another --out") from None
+        cut_short = bool(rows) and not text.endswith("\n")
+        if cut_short:
+            rows.pop()  # its case was not recorded whole
+        for row in rows:
+            if None in row or None in row.values():  # too many or too few cells: not a row of ours
+                raise ConfigError(f"{self.path}: the row of case {row.get('case')!r} has {len(row)} cells where "
+                                  f"this sweep's have {len(self.columns)}; choose another --out")
+            self.rows[row["case"]] = row
+        if cut_short:  # rows are appended from here: none may glue onto the cut one
+            self.rewrite_in_order(list(self.rows))
         return set(self.rows)
 
     def add(self, case_id: str, values: Sequence[tuple[str, Any]], figures: dict[str, Any]) -> None:
