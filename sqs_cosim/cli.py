@@ -16,10 +16,11 @@ from .commands import hil as hil_commands
 from .commands import paper as paper_commands
 from .commands import run as run_commands
 from .commands import sweep as sweep_commands
-from .errors import RunStopped, SqsCosimError
+from .errors import RunStopped, SqsCosimError, describe_error
 
 EXIT_USER_ERROR = 2
 EXIT_BROKEN_PIPE = 128 + 13  # as a shell reports a process ended by SIGPIPE
+EXIT_FAILED = 1  # not the user's input: the machine (a full disk) or a run that failed
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,6 +55,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `sqs-cosim fmu info X | head`: the reader has all it wanted
         _drop_stdout()
         return EXIT_BROKEN_PIPE
+    except OSError as exc:  # the machine's, not the input's: a full disk, a folder gone mid-run
+        print(f"sqs-cosim: error: {describe_error(exc)}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 def _drop_stdout() -> None:

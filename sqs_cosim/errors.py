@@ -66,3 +66,13 @@ class LinkError(SqsCosimError, ConnectionError):
 
 class StationStopped(Exception):
     """A signal asked the ArduSub station to stop (its watchdog still runs): not an error."""
+
+
+def describe_error(exc: BaseException) -> str:
+    """One line for an exception that is not a user's mistake: an OSError by its strerror and
+    file ("No space left on device: results/run/result.csv"), anything else by type and text."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror + (f": {exc.filename}" if exc.filename else "")
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted (SIGINT)"
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__

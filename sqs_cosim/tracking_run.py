@@ -33,9 +33,9 @@ from .cosim.run_summary import (
     RUN_SECTION,
 )
 from .cosim.stop_signals import STUCK_GRACE_S, RunStopped, stop_on_sigterm
-from .cosim.summary import RUNNING, write_summary
+from .cosim.summary import RUNNING, disk_reserve, write_final_summary, write_summary
 from .cosim.timebase import Timebase
-from .errors import SqsCosimError
+from .errors import SqsCosimError, describe_error
 from .experiment import Experiment
 from .mapping.plant_mapping import PlantMapping
 from .output_paths import check_output_folder, make_output_folder
@@ -217,7 +217,7 @@ def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
         plant = make_plant(experiment, plan.plant)  # and a bad FMU
         with plant:
             make_output_folder(out_dir)
-            with results_folder_lock(out_dir):  # one writer: a second run is refused before it writes
+            with results_folder_lock(out_dir), disk_reserve(out_dir) as reserve:  # one writer; room to end
                 design = plan.design if plan.design is not None else make_design(experiment)
                 design.save(out_dir / "design.npz")
                 summary = (base_summary(experiment, design, mode.name)
@@ -225,8 +225,12 @@ def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
                 write_summary(plan.summary_path, summary)  # complete: false until the run says otherwise
                 try:
                     _run_periods(plan, design, plant, summary)
+                except BaseException as exc:  # a full disk, a bug: the summary must not go on saying "running"
+                    if summary.get("reason") == RUNNING:
+                        summary.update(complete=False, reason=f"the run stopped on an error: {describe_error(exc)}")
+                    raise
                 finally:
-                    write_summary(plan.summary_path, summary)
+                    write_final_summary(plan.summary_path, summary, reserve)
                 _plot(plan, summary)
     finally:
         mode.close()

@@ -290,3 +290,36 @@ def test_a_case_that_crashes_its_worker_fails_with_its_reason_and_runs_once(cras
     assert "3 cases: 3 run, 1 failed" in stdout
     assert rows[2]["rms_position_error_m"] < 0.01
     assert len(trace.read_text().split()) == 1  # one crash: the case was not run again
+
+
+@pytest.mark.processes
+def test_a_sigterm_leaves_the_sweep_interrupted_not_running(tmp_path):
+    """Issue #27: SIGTERM left sweep.json saying "running". Now the sweep unwinds: sweep.json
+    says "interrupted", the command ends with 143 in one line, no traceback."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    sweep_file = tmp_path / "long.toml"
+    sweep_file.write_text('[sweep]\nexperiment = "helix"\n\n[[sweep.grid]]\nkey = "controller.adaptation_gain"\n'
+                          "values = [0.0, 1000.0, 2000.0, 3000.0]\n")
+    out = tmp_path / "out"
+    sweep = subprocess.Popen([sys.executable, "-m", "sqs_cosim", "sweep", str(sweep_file), "--workers", "1",
+                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "sweep.json").exists():
+            assert sweep.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        time.sleep(1.0)  # a case under way
+        sweep.send_signal(signal.SIGTERM)
+        _, stderr = sweep.communicate(timeout=120)
+    finally:
+        if sweep.poll() is None:
+            sweep.kill()
+            sweep.wait()
+    assert sweep.returncode == 143, stderr
+    assert "Traceback" not in stderr
+    assert json.loads((out / "sweep.json").read_text())["status"] == "interrupted"

@@ -37,6 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from ..cosim.stop_signals import stop_on_sigterm
     from ..errors import ConfigError
     from ..output_paths import check_output_folder
     from ..sweep.study import DEFAULT_MAX_CASES, prepare, run_sweep
@@ -48,7 +49,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if max_cases < 1:
         raise ConfigError(f"--max-cases must be a whole number >= 1, got {max_cases}")
     sweep, cases = prepare(args.file, max_cases)
-    report = run_sweep(sweep, cases, out, cluster, keep_results=args.keep_results, resume=args.resume)
+    with stop_on_sigterm():  # a SIGTERM unwinds: sweep.json says "interrupted", cases.csv keeps every case done
+        report = run_sweep(sweep, cases, out, cluster, keep_results=args.keep_results, resume=args.resume)
     earlier = f" ({report.failed_before} of them failed)" if report.failed_before else ""
     print(f"{report.cases} cases: {report.ran} run, {len(report.failed)} failed, {report.skipped} already done{earlier}; "
           f"{report.wall_s:.1f} s on {cluster.describe()}; results in {out / 'cases.csv'}")

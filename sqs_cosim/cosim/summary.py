@@ -11,6 +11,7 @@ MAVLink run, which knows the signal) writes at the same moment, nor the reverse.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -54,8 +55,12 @@ def _folder_lock(path: Path) -> Iterator[None]:
 
 def _write(path: Path, summary: dict[str, Any]) -> None:
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(_jsonable(summary), indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(_jsonable(summary), indent=2) + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:  # a full disk: no half-written temporary file stays behind
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:
@@ -78,3 +83,35 @@ def mark_ended_early(path: Path, reason: str) -> bool:
         summary["reason"] = reason
         _write(path, summary)
         return True
+
+
+RESERVE_NAME = ".sqs-cosim.reserve"
+RESERVE_BYTES = 256 << 10  # several times the largest summary.json (about 10 KB)
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+@contextlib.contextmanager
+def disk_reserve(folder: Path) -> Iterator[Path]:
+    """A few hundred KB held in the results folder for the run's last summary: a run that fills
+    the disk (result.csv, a tlog) gives them back to say how it ended, rather than leave a
+    summary saying "running". Removed when the block ends."""
+    path = Path(folder) / RESERVE_NAME
+    try:
+        path.write_bytes(bytes(RESERVE_BYTES))  # real blocks, not a sparse file
+    except OSError:
+        path.unlink(missing_ok=True)  # no room even now: the first summary write will say so
+    try:
+        yield path
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def write_final_summary(path: Path, summary: dict[str, Any], reserve: Path) -> None:
+    """`write_summary`; on a full disk, again after giving back `reserve` (`disk_reserve`)."""
+    try:
+        write_summary(path, summary)
+    except OSError as exc:
+        if exc.errno not in _DISK_FULL or not reserve.exists():
+            raise
+        reserve.unlink()
+        write_summary(path, summary)
