@@ -16,7 +16,9 @@ import numpy as np
 
 from .cosim.summary import write_summary
 from .experiment import Experiment
+from .output_paths import make_output_folder
 from .plots import plot_error_panels, read_result
+from .results_lock import results_folder_lock
 from .sweep.cases import Case, CaseResolver
 from .sweep.cluster import ClusterOptions, dask_client
 from .sweep.engine import run_cases
@@ -59,7 +61,13 @@ def run_paper(base: Experiment, out_dir: Path, progress: bool | None = None,
     """Run the six cases into out_dir/<case>/, draw fig5.png and fig6.png, write
     paper_summary.json; return the cases (Gamma, initial_error, and the summary keys)."""
     cases = paper_cases(base)  # checked before the cluster starts
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_output_folder(out_dir)
+    with results_folder_lock(out_dir):  # one writer, as every results folder
+        return _run_paper(cases, out_dir, progress, cluster)
+
+
+def _run_paper(cases: list[Case], out_dir: Path, progress: bool | None,
+               cluster: ClusterOptions | None) -> list[dict[str, Any]]:
     settings = {case.id: setting for case, setting in zip(cases, SETTINGS)}
     finished: dict[str, dict[str, Any]] = {}
 

@@ -80,6 +80,9 @@ def test_a_second_run_into_a_running_runs_folder_is_refused_and_the_first_keeps_
         sweep = subprocess.run(PYTHON + ["sweep", str(sweep_file), "--workers", "1", "--out", str(out)],
                                capture_output=True, text=True, timeout=120)
         assert sweep.returncode == 2 and f"is being written by process {first.pid}" in sweep.stderr
+        paper = subprocess.run(PYTHON + ["paper", "--duration", "2", "--out", str(out)],
+                               capture_output=True, text=True, timeout=120)
+        assert paper.returncode == 2 and f"is being written by process {first.pid}" in paper.stderr
         first.send_signal(signal.SIGINT)
         _, stderr = first.communicate(timeout=60)
     finally:
