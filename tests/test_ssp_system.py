@@ -211,6 +211,11 @@ def test_a_nested_system_is_flattened_and_runs_as_the_flat_one(system_fmus, auv_
                          '</ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>'
                          '<ssd:Elements>'),
      "nested system 'propulsion': parameter bindings on a nested system are not supported"),
+    (lambda t: t.replace('<ssd:Connection startElement="thrusters" startConnector="thrust_1" endConnector="thrust_1"/>',
+                         '<ssd:Connection startConnector="cmd_1" endConnector="thrust_1"/>').replace(
+        'startConnector="command_1" endElement="propulsion" endConnector="cmd_1"',
+        'startElement="propulsion" startConnector="thrust_1" endElement="propulsion" endConnector="cmd_1"'),
+     "goes round through nested systems' connectors back to itself"),  # issue #27: the message held NUL bytes
 ])
 def test_a_broken_nested_system_is_one_line_naming_the_problem(system_fmus, tmp_path, edit, message):
     broken = pack(tmp_path / "broken.ssp", system_fmus, edit(nested_ssd(SSD.read_text())))
@@ -364,3 +369,34 @@ def test_a_bare_ssd_source_outside_its_folder_is_refused(system_fmus, tmp_path):
     with pytest.raises(ConfigError, match=r"component 'thrusters': source '../ThrusterModel.fmu' leaves the folder "
                                           r"of auv.ssd; a bare .ssd's FMUs lie in its folder or below"):
         read_system(folder / "auv.ssd")
+
+
+def test_a_parameter_file_the_package_lacks_is_named(system_fmus, tmp_path):
+    """Issue #27: a missing .ssv was called "not an SSP package"."""
+    text = SSD.read_text()
+    binding = ('    </ssd:Connectors>\n    <ssd:ParameterBindings><ssd:ParameterBinding source="resources/tuning.ssv"/>'
+               '</ssd:ParameterBindings>\n    <ssd:Elements>')
+    assert text.count("    </ssd:Connectors>\n    <ssd:Elements>") == 1
+    package = pack(tmp_path / "lacks.ssp", system_fmus, text.replace("    </ssd:Connectors>\n    <ssd:Elements>", binding))
+    with pytest.raises(ConfigError) as refused:
+        read_system(package)
+    assert str(refused.value) == ("lacks.ssp: There is no item named 'resources/tuning.ssv' in the archive: the SSD "
+                                  "refers to a file that is not in the package")
+
+
+def test_systems_nested_too_deep_are_refused_before_they_are_read(tmp_path):
+    """Issue #27: 120 nested systems were a traceback; the depth is checked on the XML first."""
+    ns = 'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"'
+    depth = 40
+    inner = "".join(f'<ssd:System name="s{k}"><ssd:Elements>' for k in range(depth)) + \
+        "</ssd:Elements></ssd:System>" * depth
+    (tmp_path / "deep.ssd").write_text(f'<?xml version="1.0"?>\n<ssd:SystemStructureDescription {ns} name="deep" '
+                                       f'version="1.0">{inner}</ssd:SystemStructureDescription>\n')
+    with pytest.raises(ConfigError, match=r"^deep.ssd: its systems nest more than 32 deep; flatten the SSD$"):
+        read_system(tmp_path / "deep.ssd")
+
+
+def test_an_ssd_that_is_not_xml_is_one_line(tmp_path):
+    (tmp_path / "broken.ssd").write_text("<ssd:SystemStructureDescription")
+    with pytest.raises(ConfigError, match=r"^broken.ssd: invalid SSD: "):
+        read_system(tmp_path / "broken.ssd")

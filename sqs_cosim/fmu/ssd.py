@@ -21,6 +21,7 @@ The system is stepped by `sqs_cosim.cosim.ssp_system.SspSystem`.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import io
@@ -52,7 +53,8 @@ class Connection:
     offset: float = 0.0
 
     def text(self) -> str:
-        name = lambda e, c: c if e is None else f"{e}.{c}"  # noqa: E731
+        """As a message shows it: a nested system's connector by its path, without the marker."""
+        name = lambda e, c: c if e is None else f"{e.lstrip(_RELAY)}.{c}"  # noqa: E731
         return f"{name(*self.start)} -> {name(*self.end)}"
 
 
@@ -138,9 +140,14 @@ def _system_description(system: SystemDescription):
     """The model description the mapping is held to: the system's connectors, then every
     component variable as component.variable."""
     variables = []
+    fed_from: dict[tuple[str, str], list] = collections.defaultdict(list)  # system connector -> what it feeds or is fed by
+    for c in system.connections:  # indexed once: a scan per connector took 59 s for 16 000 of them
+        if c.start[0] is None:
+            fed_from[("out of", c.start[1])].append(c.end)
+        if c.end[0] is None:
+            fed_from[("into", c.end[1])].append(c.start)
     for connector, kind in system.connectors.items():
-        targets = [c.end for c in system.connections if c.start == (None, connector)] if kind != "output" else \
-            [c.start for c in system.connections if c.end == (None, connector)]
+        targets = fed_from[("out of", connector)] if kind != "output" else fed_from[("into", connector)]
         linked = [system.by_name[e].variables[v] for e, v in targets if e is not None]
         declared_type, declared_unit = system.connector_types.get(connector, (None, None))
         type_ = linked[0].type if linked else "Real" if declared_type in (None, "Real") else declared_type
@@ -185,11 +192,30 @@ _SSC_NS = "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
 
 
 def _ssd_root(path: Path, package):
-    """The SSD's XML root (for what fmpy does not read: connector units, transformations)."""
+    """The SSD's XML root (for what fmpy does not read: connector units, transformations, the
+    nesting); a ConfigError for a package without an SSD or an SSD that is not XML."""
     from xml.etree import ElementTree
 
     with zipfile.ZipFile(io.BytesIO(package) if isinstance(package, bytes) else path) as archive:
-        return ElementTree.fromstring(archive.read(SSD_NAME))
+        if SSD_NAME not in archive.namelist():
+            raise ConfigError(f"{path} is not an SSP package (no {SSD_NAME} at its top level)")
+        try:
+            return ElementTree.fromstring(archive.read(SSD_NAME))
+        except ElementTree.ParseError as exc:
+            raise ConfigError(f"{path.name}: invalid SSD: {exc}") from None
+
+
+MAX_NESTING = 32  # systems inside systems; fmpy's reader recurses once per level
+
+
+def _check_nesting(root, name: str) -> None:
+    """A ConfigError for systems nested deeper than MAX_NESTING (120 levels ran out of stack)."""
+    pending = [(system, 1) for system in root.findall(f"{_SSD_NS}System")]
+    while pending:
+        system, depth = pending.pop()
+        if depth > MAX_NESTING:
+            raise ConfigError(f"{name}: its systems nest more than {MAX_NESTING} deep; flatten the SSD")
+        pending += [(child, depth + 1) for child in system.findall(f"{_SSD_NS}Elements/{_SSD_NS}System")]
 
 
 def _connector_types(root) -> dict[str, tuple[str, str | None]]:
@@ -269,10 +295,13 @@ def read_system(path: str | Path) -> SystemDescription:
         raise ConfigError(f"{path} is not an SSP package (not a zip archive); give a .ssp or a .ssd file")
     if isinstance(package, Path):
         check_archive_file(path, path.name, SSD_NAME)  # before fmpy reads any of it
+    root = _ssd_root(path, package)
+    _check_nesting(root, path.name)  # before fmpy's reader recurses into it
     try:
         ssd = read_ssd(io.BytesIO(package) if isinstance(package, bytes) else str(path))
-    except KeyError:
-        raise ConfigError(f"{path} is not an SSP package (no {SSD_NAME} at its top level)") from None
+    except KeyError as exc:  # a file the SSD names (an .ssv) that the package lacks
+        raise ConfigError(f"{path.name}: {exc.args[0] if exc.args else exc}: the SSD refers to a file that is "
+                          "not in the package") from None
     except Exception as exc:  # fmpy raises bare Exceptions with the schema's findings
         first = [line for line in str(exc).splitlines() if line.strip()]
         raise ConfigError(f"{path.name}: invalid SSD: {first[-1] if first else exc}") from None
@@ -280,7 +309,6 @@ def read_system(path: str | Path) -> SystemDescription:
     where = f"{path.name}: system '{system.name}'"
     work = tempfile.mkdtemp(prefix="sqs-cosim-ssp-")
     try:
-        root = _ssd_root(path, package)
         elements, connections = _flatten(system, where, System, SspComponent, _transformations(root, where))
         names = [name for name, _ in elements]
         twice = sorted({name for name in names if names.count(name) > 1})
@@ -357,7 +385,7 @@ def _flatten(system, where: str, system_type, component_type,
     for c in connections:
         for element, connector in (c.start, c.end):
             if element is not None and element.startswith(_RELAY) and (element, connector) not in relays:
-                raise ConfigError(f"{where}: connection {_text(c)}: nested system '{element[1:]}' has no connector "
+                raise ConfigError(f"{where}: connection {c.text()}: nested system '{element[1:]}' has no connector "
                                   f"'{connector}'")
     return elements, _join_relays(connections, relays, where)
 
@@ -374,13 +402,11 @@ def _join_relays(connections: list[Connection], relays: set, where: str) -> list
         joined = [Connection(into[0].start, c.end, into[0].factor * c.factor, c.factor * into[0].offset + c.offset)
                   for c in connections if c.start == relay] if into else []
         connections = [c for c in connections if relay not in (c.start, c.end)] + joined
+    looped = [c for c in connections if any(e is not None and e.startswith(_RELAY) for e, _ in (c.start, c.end))]
+    if looped:
+        raise ConfigError(f"{where}: connection {looped[0].text()} goes round through nested systems' connectors "
+                          "back to itself; a signal must start at a component or the system")
     return connections
-
-
-def _text(c: Connection) -> str:
-    """A connection's text while flattening (a nested system's connector by its path)."""
-    name = lambda e, n: n if e is None else f"{e.lstrip(_RELAY)}.{n}"  # noqa: E731
-    return f"{name(*c.start)} -> {name(*c.end)}"
 
 
 def _label(text: str) -> str:
