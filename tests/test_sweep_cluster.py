@@ -323,3 +323,37 @@ def test_a_sigterm_leaves_the_sweep_interrupted_not_running(tmp_path):
     assert sweep.returncode == 143, stderr
     assert "Traceback" not in stderr
     assert json.loads((out / "sweep.json").read_text())["status"] == "interrupted"
+
+
+@pytest.mark.processes
+def test_ctrl_c_to_the_whole_group_is_one_line_with_two_workers(tmp_path):
+    """Issue #27: a terminal's Ctrl-C reaches every process of the group; each worker printed
+    its traceback (67 lines with two). The cluster's processes ignore SIGINT: the client stops."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    sweep_file = tmp_path / "many.toml"
+    gains = ", ".join(f"{100.0 * k}" for k in range(20))
+    sweep_file.write_text(f'[sweep]\nexperiment = "helix"\n\n[[sweep.grid]]\nkey = "controller.adaptation_gain"\n'
+                          f"values = [{gains}]\n")
+    out = tmp_path / "out"
+    sweep = subprocess.Popen([sys.executable, "-m", "sqs_cosim", "sweep", str(sweep_file), "--workers", "2",
+                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "cases.csv").exists():  # the cluster up and a case done
+            assert sweep.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        os.killpg(sweep.pid, signal.SIGINT)
+        _, stderr = sweep.communicate(timeout=120)
+    finally:
+        if sweep.poll() is None:
+            os.killpg(sweep.pid, signal.SIGKILL)
+            sweep.wait()
+    assert sweep.returncode == 130
+    assert stderr == "sqs-cosim: interrupted\n"
+    assert json.loads((out / "sweep.json").read_text())["status"] == "interrupted"

@@ -7,6 +7,8 @@ import contextlib
 import dataclasses
 import logging
 import os
+import signal
+import threading
 from typing import TYPE_CHECKING, Iterator
 
 from ..errors import ClusterError, ConfigError
@@ -44,6 +46,22 @@ class ClusterOptions:
 
 
 @contextlib.contextmanager
+def _workers_ignore_sigint() -> Iterator[None]:
+    """SIGINT ignored while the embedded cluster's processes start, which keep that disposition
+    (and so do the workers a nanny starts again): a terminal's Ctrl-C, sent to the whole process
+    group, then reaches only the client, which stops the sweep and closes the cluster, instead
+    of every worker printing its traceback (60 lines with two workers)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
 def dask_client(options: ClusterOptions, max_workers: int | None = None) -> Iterator["distributed.Client"]:
     """A connected client with at least one worker; the embedded cluster is closed on exit.
     `max_workers` caps the embedded cluster (no idle processes for a short sweep)."""
@@ -59,7 +77,7 @@ def dask_client(options: ClusterOptions, max_workers: int | None = None) -> Iter
         # Dask's errors on stderr, under our progress bar. With no dashboard to show it, the
         # workers' statistical profiler (a look at the running case's stack every 10 ms,
         # taking the GIL from it) is off; the nannies hand this setting to their workers.
-        with dask.config.set({"distributed.worker.profile.enabled": False}):
+        with dask.config.set({"distributed.worker.profile.enabled": False}), _workers_ignore_sigint():
             cluster = distributed.LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
                 scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
