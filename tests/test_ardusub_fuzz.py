@@ -144,3 +144,70 @@ def test_no_packet_stops_the_emulated_ardusub(bench, batch):
     _check_outputs(bench.tick())
     _check_outputs(bench.tick())
     assert bench.still_answers()
+
+
+# -- the station's side: every message type it takes from the vehicle -------------------------
+
+VEHICLE_MESSAGES = st.one_of(
+    st.builds(mavlink2.MAVLink_heartbeat_message, ints(8), ints(8), ints(8), ints(32), ints(8), ints(8)),
+    st.builds(mavlink2.MAVLink_attitude_message, ints(32), FLOATS, FLOATS, FLOATS, FLOATS, FLOATS, FLOATS),
+    st.builds(mavlink2.MAVLink_local_position_ned_message, ints(32), FLOATS, FLOATS, FLOATS, FLOATS, FLOATS, FLOATS),
+    st.builds(mavlink2.MAVLink_command_ack_message, ints(16), ints(8)),
+    st.builds(lambda name, value, kind, count, index: mavlink2.MAVLink_param_value_message(
+        name.encode(), value, kind, count, index), PARAM_IDS, FLOATS, ints(8), ints(16), ints(16)),
+    st.builds(lambda name, value, ms: mavlink2.MAVLink_named_value_float_message(ms, name.encode(), value),
+              st.one_of(st.just("PilotGain"), PARAM_IDS.map(lambda s: s[:10])), FLOATS, ints(32)),
+    st.builds(lambda severity, text: mavlink2.MAVLink_statustext_message(severity, text.encode()[:50]),
+              ints(8), st.text(max_size=60)),
+)
+
+
+class StationBench:
+    """The station (the controller on ArduSub's terms) on a real link bound to loopback, a
+    vehicle linked to it (holding the key when `signed`), and an attacker sending unsigned."""
+
+    def __init__(self, signed: bool):
+        from sqs_cosim.bridge.ardusub.station import ArduSubStation
+        from sqs_cosim.bridge.options import StationOptions
+        from sqs_cosim.experiment import load_experiment
+        from sqs_cosim.run_setup import make_controller, make_design
+
+        experiment = load_experiment().with_changes(duration_s=5.0)
+        key = KEY if signed else None
+        self.station_link = Link(open_transport("udp:127.0.0.1:0"), *GCS_IDS, {(1, 1)}, signing_key=key, link_id=2,
+                                 log=lambda text: None)
+        host, port = self.station_link.transport.local_address[:2]
+        self.vehicle = Link(open_transport(f"udpout:{host}:{port}"), 1, 1, None, signing_key=key, link_id=1,
+                            log=lambda text: None)
+        self.attacker = Link(open_transport(f"udpout:{host}:{port}"), 1, 1, None, log=lambda text: None)
+        self.station = ArduSubStation(self.station_link, make_controller(experiment, make_design(experiment)),
+                                      experiment.vehicle(), StationOptions(), 1, 10_000, experiment.duration_s,
+                                      signed=signed, log=lambda text: None)
+
+    def close(self) -> None:
+        for link in (self.station_link, self.vehicle, self.attacker):
+            link.close()
+
+
+@pytest.fixture(scope="module", params=[False, True], ids=["unsigned", "signed"])
+def station_bench(request):
+    made = StationBench(signed=request.param)
+    yield made
+    made.close()
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(batch=st.lists(VEHICLE_MESSAGES, min_size=1, max_size=8))
+def test_no_packet_breaks_what_the_station_holds(station_bench, batch):
+    """Whatever arrives, the station's receiving raises nothing and keeps only finite values:
+    the parameters it checks, the pilot gain, and the states it would hand the controller."""
+    station = station_bench.station
+    for message in batch:
+        assert station_bench.attacker.send(message)
+        assert station_bench.vehicle.send(message)
+    time.sleep(0.002)
+    station._poll(0.01)
+    assert all(math.isfinite(v) for v in station.params.values())
+    assert station.pilot_gain is None or math.isfinite(station.pilot_gain)
+    for value in (station.assembler.attitude, station.assembler.position):
+        assert value is None or all(math.isfinite(v) for v in value[1:])

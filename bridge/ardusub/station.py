@@ -34,6 +34,7 @@ controller process (`controller_process.run_controller`).
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 
@@ -127,9 +128,10 @@ class ArduSubStation:
             elif msgid == mavlink2.MAVLINK_MSG_ID_COMMAND_ACK:
                 self._acks.append((message.command, message.result, self.assembler.newest_ms))
             elif msgid == mavlink2.MAVLINK_MSG_ID_PARAM_VALUE:
-                self.params[c_string(message.param_id)] = float(message.param_value)
+                if math.isfinite(message.param_value):  # no parameter of ArduSub's is NaN: not its answer
+                    self.params[c_string(message.param_id)] = float(message.param_value)
             elif msgid == mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
-                if c_string(message.name) == "PilotGain":
+                if c_string(message.name) == "PilotGain" and math.isfinite(message.value):
                     self.pilot_gain = float(message.value)
             elif msgid == mavlink2.MAVLINK_MSG_ID_STATUSTEXT:
                 text = c_string(message.text)
