@@ -202,3 +202,20 @@ def test_the_default_run_is_signed_with_a_key_that_never_touches_disk_or_argv(tm
                                         str(tmp_path / "unsigned")], capture_output=True, text=True, timeout=120)
     assert unsigned.returncode == 0, unsigned.stderr
     assert json.loads((tmp_path / "unsigned" / "summary.json").read_text())["link"]["signing"] is False
+
+
+@pytest.mark.processes
+def test_a_plant_started_by_hand_without_a_key_warns_that_anyone_can_drive_it(tmp_path, procs):
+    """Issue #27: `sqs-cosim plant` (and with --autopilot ardusub) was silently unsigned."""
+    for name, extra in (("generic", ()), ("ardusub", ("--autopilot", "ardusub"))):
+        plant, _ = start_plant(procs, tmp_path / name, "--duration", "1", "--connect-timeout-s", "1", *extra)
+        plant.wait(timeout=60)
+        log = (tmp_path / f"{name}.plant.log").read_text()
+        assert "sqs-cosim: warning: the link udp:127.0.0.1:0 is unsigned: any sender that reaches it can drive " \
+               "this vehicle; give --signing-key-file" in log, log
+    key = tmp_path / "key"
+    key.write_bytes(bytes(range(32)))
+    plant, _ = start_plant(procs, tmp_path / "signed", "--duration", "1", "--connect-timeout-s", "1",
+                           "--signing-key-file", str(key))
+    plant.wait(timeout=60)
+    assert "unsigned" not in (tmp_path / "signed.plant.log").read_text()

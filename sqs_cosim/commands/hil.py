@@ -122,6 +122,10 @@ def _plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     document = _from_plan_or_flags(parser, args, "plant")
     side = PlantSide.from_json(document) if document is not None else _plant_side(args)
+    if document is None and side.link.signing_key_file is None:  # by hand; a launcher signs unless told not to
+        print(f"sqs-cosim: warning: the link {side.link.url} is unsigned: any sender that reaches it can drive "
+              "this vehicle; give --signing-key-file (docs/mavlink-hil.md#signing-what-each-choice-protects)",
+              file=sys.stderr)
     # Pinned, the plant hands the CPUs it leaves to its result writer.
     writer_cpus = pin_this_process(side.cpu) if side.cpu is not None else None
     run = dataclasses.replace(side.run, realtime_factor=side.vehicle.pacing, writer_cpus=writer_cpus,
