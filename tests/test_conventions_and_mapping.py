@@ -209,3 +209,18 @@ def test_the_model_exchange_integrator_refuses_a_step_below_its_floor(tmp_path):
 
     with pytest.raises(FmuError, match=r"^model-exchange integrator step must be at least 1e-05 s, got 1e-09$"):
         MeSlave(tmp_path / "any.fmu", step_s=1e-9)
+
+
+def test_a_thruster_input_declared_as_a_command_is_not_a_thrust(plant_fmus):
+    """Issue #27: the thruster unit was not checked as documented: our FMU's commands ("1")
+    passed as thrusts in N. A thruster input's "1" is a unit; only a missing one is unknown."""
+    md = read_model_description(str(plant_fmus[2]))
+    base = dataclasses.replace(builtin_mapping(), builtin=False)
+    as_thrust = dataclasses.replace(base, thrusters=dataclasses.replace(base.thrusters, quantity="thrust_n"))
+    problems = check_mapping(md, as_thrust)
+    assert len(problems) == 8
+    assert problems[0] == ("inputs.thrusters (thruster 1): 'thruster_cmd_1' is in 1, the role needs N (if it is in N "
+                           "all the same, say so: inputs.thrusters.unit = \"1\")")
+    stated = dataclasses.replace(as_thrust, thrusters=dataclasses.replace(as_thrust.thrusters, unit="1"))
+    assert check_mapping(md, stated) == []
+    assert check_mapping(md, base) == []  # commands into commands

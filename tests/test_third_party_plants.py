@@ -82,8 +82,10 @@ def harmonic_oscillator_fmu() -> Path:
 K, C = 100.0, 2.0  # spring and damper set through the mapping's [parameters]; unit masses
 OSCILLATOR_MAPPING = {
     "plant": {"name": "crane-fmu HarmonicOscillator6D as a 6-DOF plant"},
-    # Six forces/torques in N (N.m), one per degree of freedom, fed from thrusters 1..6.
-    "inputs": {"thrusters": {"variables": [f"f[{i}]" for i in range(6)], "quantity": "thrust_n"}},
+    # Six forces/torques in N (N.m), one per degree of freedom, fed from thrusters 1..6; the FMU
+    # labels them "dimensionless", which the mapping states (without it the check refuses them).
+    "inputs": {"thrusters": {"variables": [f"f[{i}]" for i in range(6)], "quantity": "thrust_n",
+                             "unit": "dimensionless"}},
     "outputs": {"position": ["x[0]", "x[1]", "x[2]"], "euler": ["x[3]", "x[4]", "x[5]"],
                 "linear_velocity": ["v[0]", "v[1]", "v[2]"], "linear_velocity_frame": "world",
                 "angular_velocity": ["v[3]", "v[4]", "v[5]"], "angular_velocity_frame": "euler_rates"},

@@ -79,8 +79,12 @@ class _Checker:
                                  "a signal must be continuous or discrete")
             return
         declared = _unit(variable)
-        if unit is not None and declared not in _UNSPECIFIED_UNITS and declared != unit:
-            self.problems.append(f"{role}: '{name}' is in {declared}, the role needs {unit}")
+        # A thruster input's "1" is a unit: a command; it is not the thrust in N the mapping says.
+        unspecified = ("",) if role.startswith("inputs.thrusters") else _UNSPECIFIED_UNITS
+        if unit is not None and declared not in unspecified and declared != unit:
+            hint = (f" (if it is in {unit} all the same, say so: inputs.thrusters.unit = \"{declared}\")"
+                    if role.startswith("inputs.thrusters") else "")
+            self.problems.append(f"{role}: '{name}' is in {declared}, the role needs {unit}{hint}")
 
     def parameter(self, name: str, value) -> None:
         variable = self.variables.get(name)
