@@ -1,7 +1,8 @@
 """The `sqs-cosim` command: one entry point, one subcommand module per area.
 
-User mistakes (`SqsCosimError`) end as one line on stderr and exit status 2; nothing here
-calls sys.exit, the console-script wrapper turns `main`'s return value into the status.
+User mistakes (`SqsCosimError`) end as one line on stderr and exit status 2 (a failure of the
+machine's, such as a full disk, 1); nothing here calls sys.exit, the console-script wrapper
+turns `main`'s return value into the status.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from .commands import run as run_commands
 from .commands import sweep as sweep_commands
 from .errors import RunStopped, SqsCosimError, describe_error
 
-EXIT_USER_ERROR = 2
 EXIT_BROKEN_PIPE = 128 + 13  # as a shell reports a process ended by SIGPIPE
 EXIT_FAILED = 1  # not the user's input: the machine (a full disk) or a run that failed
 
@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.handler(args) or 0)
     except SqsCosimError as exc:
         print(f"sqs-cosim: error: {exc}", file=sys.stderr)
-        return EXIT_USER_ERROR
+        return exc.exit_status
     except KeyboardInterrupt:
         print("sqs-cosim: interrupted", file=sys.stderr)
         return 130

@@ -10,6 +10,8 @@ loop, which ends the run incomplete with its reason.
 class SqsCosimError(Exception):
     """Base of every error that is the user's to fix (bad file, bad input, bad FMU)."""
 
+    exit_status = 2  # the command's, for a mistake in what it was given
+
 
 class ConfigError(SqsCosimError, ValueError):
     """A configuration or parameter file is invalid; the message names the key."""
@@ -49,6 +51,8 @@ class AutopilotError(SqsCosimError, RuntimeError):
 class RecorderError(SqsCosimError, OSError):
     """The result writer process failed; the message says how. A run that meets it ends
     incomplete with this reason, keeping every row the writer had written."""
+
+    exit_status = 1  # the machine's (a full disk), not the input's
 
 
 class ClusterError(SqsCosimError, RuntimeError):

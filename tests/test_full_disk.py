@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+import sys
 
 import pytest
 from mavlink_tools import result_rows
@@ -41,4 +42,20 @@ def test_a_run_that_fills_the_disk_says_so_and_keeps_its_rows(small_disk, capsys
     assert 100 < rows <= summary["steps"]
     lines = (out / "result.csv").read_text().splitlines()[1:rows + 1]
     assert all(len(line.split(",")) == len(lines[0].split(",")) for line in lines)
+    assert not list(out.glob("*.tmp")) and not (out / RESERVE_NAME).exists()
+
+
+@pytest.mark.processes
+def test_a_mavlink_run_whose_tlog_fills_the_disk_says_so(small_disk):
+    """Issue #27: a --tlog on a full disk was reported as "run incomplete: running"."""
+    out = small_disk / "run"
+    result = subprocess.run([sys.executable, "-m", "sqs_cosim", "run", "--no-plots", "--tlog",
+                             str(small_disk / "run.tlog"), "--out", str(out)], capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("sqs-cosim: error: run incomplete: ") and "No space left on device" in last
+    summary = json.loads((out / "summary.json").read_text())  # the tlog or result.csv, whichever filled it
+    assert summary["complete"] is False and "No space left on device" in summary["reason"]
+    assert summary["steps"] > 0 and summary["processes"]["plant"]["exit"] == 1
     assert not list(out.glob("*.tmp")) and not (out / RESERVE_NAME).exists()

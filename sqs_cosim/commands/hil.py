@@ -115,6 +115,30 @@ def _plant_side(args: argparse.Namespace):
                      args.cpu)
 
 
+class _WarnedUnsigned:
+    """A vehicle side's mode that says, once its link is open, that the link is unsigned (a bad
+    endpoint is refused first, in its one line)."""
+
+    def __init__(self, mode, url: str):
+        self._mode, self._url = mode, url
+        self.name = mode.name
+
+    def open(self) -> None:
+        self._mode.open()
+        print(f"sqs-cosim: warning: the link {self._url} is unsigned: any sender that reaches it can drive this "
+              "vehicle; give --signing-key-file (docs/mavlink-hil.md#signing-what-each-choice-protects)",
+              file=sys.stderr, flush=True)
+
+    def connect(self, experiment, design, timebase):
+        return self._mode.connect(experiment, design, timebase)
+
+    def finish(self, outcome):
+        return self._mode.finish(outcome)
+
+    def close(self) -> None:
+        self._mode.close()
+
+
 def _plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from ..bridge.launch_plan import PlantSide
     from ..bridge.plant_process import vehicle_mode
@@ -122,15 +146,13 @@ def _plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     document = _from_plan_or_flags(parser, args, "plant")
     side = PlantSide.from_json(document) if document is not None else _plant_side(args)
-    if document is None and side.link.signing_key_file is None:  # by hand; a launcher signs unless told not to
-        print(f"sqs-cosim: warning: the link {side.link.url} is unsigned: any sender that reaches it can drive "
-              "this vehicle; give --signing-key-file (docs/mavlink-hil.md#signing-what-each-choice-protects)",
-              file=sys.stderr)
     # Pinned, the plant hands the CPUs it leaves to its result writer.
     writer_cpus = pin_this_process(side.cpu) if side.cpu is not None else None
     run = dataclasses.replace(side.run, realtime_factor=side.vehicle.pacing, writer_cpus=writer_cpus,
                               when_stuck=flags.end_when_stuck(side.out_dir))
     mode = vehicle_mode(side.link, side.vehicle, side.experiment)
+    if document is None and side.link.signing_key_file is None:  # by hand; a launcher signs unless told not to
+        mode = _WarnedUnsigned(mode, side.link.url)
     summary = run_tracking(side.experiment, side.out_dir, mode, side.plant, run)
     return flags.report_run(summary, side.out_dir)
 

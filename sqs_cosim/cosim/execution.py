@@ -22,7 +22,7 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
-from ..errors import SqsCosimError
+from ..errors import SqsCosimError, describe_error
 from .fmu_plant import FmuPlant
 from .manipulators import Manipulator, SensedPlant
 from .pacing import RealTimePacer
@@ -186,6 +186,8 @@ def run_execution(
         reason = str(exc)
     except SqsCosimError as exc:
         reason = str(exc)
+    except OSError as exc:  # the machine's: a full disk under a tlog, a folder gone
+        reason = describe_error(exc)
     finally:
         outcome = Outcome(
             complete=complete,
@@ -198,5 +200,9 @@ def run_execution(
             max_lateness_s=pacer.max_lateness_s if pacer is not None else None,
         )
         for observer in observers:
-            observer.on_finish(outcome)
+            try:
+                observer.on_finish(outcome)
+            except SqsCosimError as exc:  # the result writer failed at the end (a full disk): the outcome says so
+                if outcome.complete:
+                    outcome = dataclasses.replace(outcome, complete=False, reason=str(exc))
     return outcome
