@@ -65,6 +65,7 @@ WATCHDOG_REPEATS = 5
 WATCHDOG_PERIOD_S = 0.02   # of vehicle time: ArduSub's 50 Hz RC read
 GAIN_TOLERANCE = 1e-4
 NAMED_VALUE_RATE_HZ = 2
+DURATION_OVER = "the experiment's duration is over"
 
 
 @dataclasses.dataclass
@@ -311,12 +312,12 @@ class ArduSubStation:
         armed_seen = False
         last_state_at = time.monotonic()
         silence_s = options.stale_ms / 1000.0 / self.factor + 0.05
-        dt_s = self.period_us / 1e6
         while not self.should_stop():
             self._poll(0.005)
             now = time.monotonic()
-            if self._end.over:
-                self.reason = END_OF_RUN
+            if self._end.over:  # a last state that came with the vehicle's end is still the run's
+                taken = self.assembler.take()
+                self.reason = DURATION_OVER if taken is not None and self._step(taken) else END_OF_RUN
                 return self.reason
             hb = self._heartbeat
             armed = bool(hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -343,19 +344,23 @@ class ArduSubStation:
                                          f"vehicle time at x{self.factor:g})")
                 continue
             last_state_at = now
-            stamp, eta, nu = taken
-            if self.t0_ms is None:  # the first state after the arming ACK, taken or not
-                self.t0_ms = self.assembler.first_after_mark
-            t = (stamp - self.t0_ms) / 1000.0
-            output = self.controller.step(t, eta, nu)
-            stats.steps += 1
-            self._errors.append((t, float(np.linalg.norm(output.eta_err[:3]))))
-            self._send_input(output)
-            if t >= self.duration_s - 1.5 * dt_s:
-                self.reason = "the experiment's duration is over"
+            if self._step(taken):
+                self.reason = DURATION_OVER
                 return self.reason
         self.reason = self.reason or "stopped"
         return self.reason
+
+    def _step(self, taken) -> bool:
+        """One step of the law on a taken state, its input sent; True when it was the last."""
+        stamp, eta, nu = taken
+        if self.t0_ms is None:  # the first state after the arming ACK, taken or not
+            self.t0_ms = self.assembler.first_after_mark
+        t = (stamp - self.t0_ms) / 1000.0
+        output = self.controller.step(t, eta, nu)
+        self.stats.steps += 1
+        self._errors.append((t, float(np.linalg.norm(output.eta_err[:3]))))
+        self._send_input(output)
+        return t >= self.duration_s - 1.5 * self.period_us / 1e6
 
     def _send_input(self, output) -> None:
         if self.passthrough:
