@@ -15,13 +15,12 @@ its controller slave to the run skeleton (`sqs_cosim.tracking_run`):
 
 from __future__ import annotations
 
-import json
-import os
 import signal
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
 from ..controller.offline_design import Design
+from ..cosim.summary import write_summary
 from ..cosim.timebase import Timebase
 from ..experiment import Experiment
 from ..run_setup import make_controller, make_design
@@ -100,13 +99,6 @@ def _restore(previous) -> None:
         signal.signal(s, handler)
 
 
-def _write_report(path: str, result: dict) -> None:
-    """This side's figures as JSON, written atomically (the launcher merges them)."""
-    tmp = f"{path}.tmp"
-    Path(tmp).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-
-
 def run_controller(experiment: Experiment, link_options: LinkOptions, profile: ControllerProfile, *,
                    design: Design | None = None, report: str | None = None, port_file: str | None = None) -> dict:
     """Serve one run on `profile`'s terms; returns the report, also written to `report`. An
@@ -129,5 +121,5 @@ def run_controller(experiment: Experiment, link_options: LinkOptions, profile: C
         result = profile.finish()
         link.close()
         if report:
-            _write_report(report, result)
+            write_summary(Path(report), result)  # atomically, as summary.json: the launcher merges it
     return result

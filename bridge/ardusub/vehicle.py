@@ -86,7 +86,7 @@ class ArduSubMode:
         self.link_options = link_options
         self.options = options
         self._motors = motors
-        self.factor = options.realtime_factor if options.realtime_factor is not None else 1.0
+        self.factor = options.pacing  # never lockstepped: x 1 unless --realtime says otherwise
         self.log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
         self.autopilot: EmulatedArduSub | None = None
         self._link: Link | None = None

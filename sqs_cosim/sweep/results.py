@@ -130,11 +130,15 @@ class CasesTable:
         longer has, from an earlier run of an edited sweep file, last), atomically."""
         order = [i for i in case_ids if i in self.rows] + [i for i in self.rows if i not in set(case_ids)]
         tmp = self.path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="", encoding="utf-8") as handle:
-            writer = csv.DictWriter(handle, fieldnames=self.columns)
-            writer.writeheader()
-            writer.writerows(self.rows[i] for i in order)
-        os.replace(tmp, self.path)
+        try:
+            with open(tmp, "w", newline="", encoding="utf-8") as handle:
+                writer = csv.DictWriter(handle, fieldnames=self.columns)
+                writer.writeheader()
+                writer.writerows(self.rows[i] for i in order)
+            os.replace(tmp, self.path)
+        except BaseException:  # a full disk: the table as it was, and no temporary file
+            tmp.unlink(missing_ok=True)
+            raise
 
 
 def read_cases(path: Path) -> list[dict[str, Any]]:
