@@ -292,43 +292,16 @@ def test_a_case_that_crashes_its_worker_fails_with_its_reason_and_runs_once(cras
     assert len(trace.read_text().split()) == 1  # one crash: the case was not run again
 
 
-@pytest.mark.processes
-def test_a_sigterm_leaves_the_sweep_interrupted_not_running(tmp_path):
-    """Issue #27: SIGTERM left sweep.json saying "running". Now the sweep unwinds: sweep.json
-    says "interrupted", the command ends with 143 in one line, no traceback."""
-    import json
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    sweep_file = tmp_path / "long.toml"
-    sweep_file.write_text('[sweep]\nexperiment = "helix"\n\n[[sweep.grid]]\nkey = "controller.adaptation_gain"\n'
-                          "values = [0.0, 1000.0, 2000.0, 3000.0]\n")
-    out = tmp_path / "out"
-    sweep = subprocess.Popen([sys.executable, "-m", "sqs_cosim", "sweep", str(sweep_file), "--workers", "1",
-                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120
-        while not (out / "sweep.json").exists():
-            assert sweep.poll() is None and time.monotonic() < deadline
-            time.sleep(0.1)
-        time.sleep(1.0)  # a case under way
-        sweep.send_signal(signal.SIGTERM)
-        _, stderr = sweep.communicate(timeout=120)
-    finally:
-        if sweep.poll() is None:
-            sweep.kill()
-            sweep.wait()
-    assert sweep.returncode == 143, stderr
-    assert "Traceback" not in stderr
-    assert json.loads((out / "sweep.json").read_text())["status"] == "interrupted"
-
 
 @pytest.mark.processes
-def test_ctrl_c_to_the_whole_group_is_one_line_with_two_workers(tmp_path):
-    """Issue #27: a terminal's Ctrl-C reaches every process of the group; each worker printed
-    its traceback (67 lines with two). The cluster's processes ignore SIGINT: the client stops."""
+@pytest.mark.parametrize("how, signal_name, status", [
+    ("process", "SIGTERM", 143),  # left sweep.json saying "running"
+    ("group", "SIGINT", 130),     # a terminal's Ctrl-C: every worker printed its traceback (67 lines with two)
+])
+def test_a_stopped_sweep_says_interrupted_in_one_line(tmp_path, how, signal_name, status):
+    """Issue #27: a sweep stopped by a signal unwinds, sweep.json says "interrupted", and the
+    command ends in one line with no traceback; the cluster's processes ignore SIGINT, so a
+    Ctrl-C sent to the whole process group reaches only the client."""
     import json
     import signal
     import subprocess
@@ -348,12 +321,16 @@ def test_ctrl_c_to_the_whole_group_is_one_line_with_two_workers(tmp_path):
         while not (out / "cases.csv").exists():  # the cluster up and a case done
             assert sweep.poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
-        os.killpg(sweep.pid, signal.SIGINT)
+        signum = getattr(signal, signal_name)
+        if how == "group":
+            os.killpg(sweep.pid, signum)
+        else:
+            sweep.send_signal(signum)
         _, stderr = sweep.communicate(timeout=120)
     finally:
         if sweep.poll() is None:
             os.killpg(sweep.pid, signal.SIGKILL)
             sweep.wait()
-    assert sweep.returncode == 130
-    assert stderr == "sqs-cosim: interrupted\n"
+    assert sweep.returncode == status
+    assert stderr == ("sqs-cosim: interrupted\n" if how == "group" else "sqs-cosim: terminated (SIGTERM)\n")
     assert json.loads((out / "sweep.json").read_text())["status"] == "interrupted"
