@@ -74,7 +74,7 @@ class LaunchPlan:
             parse_endpoint(self.vehicle.gcs)
         if self.vehicle.autopilot == "ardusub":
             self._check_ardusub()
-        check_plant_source(self.plant)
+        check_plant_source(self.experiment, self.plant)
 
     def _check_ardusub(self) -> None:
         if self.vehicle.gcs is not None:

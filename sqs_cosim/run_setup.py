@@ -73,14 +73,34 @@ def _check_system(ssp_path: Path, mapping: PlantMapping) -> None:
         raise mapping_problem(mapping, problems, Path(ssp_path))
 
 
-def check_plant_source(source: PlantSource) -> None:
+def check_plant_source(experiment: Experiment, source: PlantSource) -> None:
     """A one-line error unless a user-given plant can be the experiment's plant through its
-    mapping (`check_plant`); ours needs no check. Reads descriptions only: it runs before any
-    file is written or process started."""
+    mapping (`check_plant`, `layout_problem`); ours needs no check. Reads descriptions only: it
+    runs before any file is written or process started."""
     if source.kind == SSP:
         _check_system(source.path, source.mapping)
     elif source.kind == FMU:
         check_plant(source.path, source.mapping)
+    if source.kind != OURS:
+        problem = layout_problem(experiment, source.mapping)
+        if problem is not None:
+            raise ConfigError(problem)
+
+
+def layout_problem(experiment: Experiment, mapping: PlantMapping | None) -> str | None:
+    """What is wrong when the experiment's layout drives thrusters the mapping does not map:
+    their commands would go nowhere, and the run would end 'complete', tracking worse."""
+    if mapping is None or mapping.builtin or mapping.thrusters is None:
+        return None
+    layout = experiment.controller.layout
+    installed = [k for k, on in enumerate(installed_mask(experiment.vehicle(), layout), start=1) if on]
+    unmapped = [k for k in installed if k not in mapping.thrusters.slots]
+    if not unmapped:
+        return None
+    return (f"the experiment's layout '{layout}' drives thruster{'s' if len(unmapped) > 1 else ''} "
+            f"{', '.join(map(str, unmapped))}, which the mapping {mapping.origin} does not map (its slots: "
+            f"{', '.join(map(str, mapping.thrusters.slots))}); set controller.layout to the FMU's thrusters "
+            "(the vehicle file's [thrusters.layouts]) or map them")
 
 
 def plant_fmu_path(source: PlantSource) -> Path | None:
@@ -99,7 +119,7 @@ def make_plant(experiment: Experiment, source: PlantSource, checked: bool = True
     mapping fails with the variable it lacks. An SSP system is stepped by its mapping's
     `ssp_scheme` (`cosim.ssp_system.SspSystem`)."""
     if checked:
-        check_plant_source(source)
+        check_plant_source(experiment, source)
     eta0, nu0 = initial_state(experiment)
     vehicle = experiment.vehicle()
     mapping = source.mapping

@@ -166,3 +166,30 @@ def test_a_plant_fmu_that_crashes_the_run_leaves_its_steps_and_says_so(crashing_
         assert (summary["complete"], summary["reason"]) == (False, reason)
         rows = (out / "result.csv").read_text().splitlines()[1:]
         assert len(rows) == 100 and float(rows[-1].split(",")[0]) == 0.99  # t = 0 .. 0.99 s
+
+
+def test_a_mapping_that_leaves_a_thruster_of_the_layout_unmapped_is_refused(plant_fmus, tmp_path, capsys):
+    """Issue #23: a six-thruster mapping with the default heavy8 layout ran 'complete' and 5x
+    worse, the commands of thrusters 1 and 5 dropped. Refused by run and by fmu check; the
+    layout of the mapped thrusters runs."""
+    six = [2, 3, 4, 6, 7, 8]
+    mapping = write_mapping(tmp_path / "six.toml", [f"thruster_cmd_{k}" for k in six])
+    text = mapping.read_text().replace("[outputs]", f"slots = {six}\n[outputs]", 1)
+    mapping.write_text(text)
+    message = (f"the experiment's layout 'heavy8' drives thrusters 1, 5, which the mapping {mapping} does not map "
+               "(its slots: 2, 3, 4, 6, 7, 8); set controller.layout to the FMU's thrusters (the vehicle file's "
+               "[thrusters.layouts]) or map them")
+    out = tmp_path / "out"
+    assert main(["run", "--in-process", "--duration", "1", "--no-plots", "--fmu", str(plant_fmus[2]),
+                 "--mapping", str(mapping), "--out", str(out)]) == 2
+    assert capsys.readouterr().err == f"sqs-cosim: error: {message}\n"
+    assert not out.exists()
+    assert main(["fmu", "check", str(plant_fmus[2]), "--mapping", str(mapping)]) == 1
+    assert message in capsys.readouterr().out
+    config = tmp_path / "six_layout.toml"
+    from sqs_cosim.experiment import default_experiment_path
+
+    config.write_text(default_experiment_path().read_text().replace('layout = "heavy8"', 'layout = "six"'))
+    assert 'layout = "six"' in config.read_text()
+    assert main(["run", "--in-process", "--duration", "1", "--no-plots", "--config", str(config), "--fmu",
+                 str(plant_fmus[2]), "--mapping", str(mapping), "--out", str(out)]) == 0

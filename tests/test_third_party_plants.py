@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sqs_cosim.cli import main
 from sqs_cosim.cosim.execution import ConstantCommands, run_execution
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.experiment import load_experiment
@@ -160,3 +161,12 @@ def test_fmu_check_warns_of_validator_findings_a_run_does_not_mind(third_party_f
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].endswith(": 0 errors, 1 warning")
     assert lines[1].startswith("  warning: FMI: ModelStructure/InitialUnknowns does not contain the expected set")
+
+
+def test_a_foreign_fmu_without_a_mapping_gets_a_runnable_hint(third_party_fmus, tmp_path, capsys):
+    """Issue #23: the hint read 'sqs-cosim fmu check FMU --mapping built-in mapping', which fails."""
+    fmu = third_party_fmus["enu"]
+    assert main(["run", "--in-process", "--duration", "1", "--fmu", str(fmu), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"sqs-cosim: error: mapping built-in mapping does not fit {fmu.name}: ")
+    assert err.endswith(f" more: run 'sqs-cosim fmu check {fmu}')") and "--mapping" not in err

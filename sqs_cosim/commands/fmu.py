@@ -56,6 +56,7 @@ def _check(args: argparse.Namespace) -> int:
     from ..fmu.archive import binary_problems, interface_of, read_description, validation_findings
     from ..mapping.check import check_mapping
     from ..mapping.plant_mapping import builtin_mapping, load_mapping
+    from ..run_setup import layout_problem
 
     mapping = load_mapping(args.mapping) if args.mapping is not None else builtin_mapping()
     experiment = flags.experiment_from(args)
@@ -74,6 +75,9 @@ def _check(args: argparse.Namespace) -> int:
         if events:
             errors.append(MODEL_EXCHANGE_EVENTS.format(name=args.fmu.name, n=events))
     errors += [f"mapping: {p}" for p in check_mapping(md, mapping)]
+    problem = layout_problem(experiment, mapping)
+    if problem is not None:
+        errors.append(f"mapping: {problem}")
     if not errors:  # initialize it as a run does: start values, outputs, the initial state
         errors, found = _initialize(experiment, args.fmu, None if mapping.builtin else mapping)
         warnings += found

@@ -87,8 +87,8 @@ def start_values(mapping: PlantMapping, eta0: np.ndarray, nu0: np.ndarray) -> di
 
 
 def mapping_problem(mapping: PlantMapping, problems: list[str], fmu_path: Path) -> ConfigError:
-    more = f" ({len(problems) - 1} more: run 'sqs-cosim fmu check {fmu_path} --mapping {mapping.origin}')" \
-        if len(problems) > 1 else ""
+    check = f"sqs-cosim fmu check {fmu_path}" + ("" if mapping.builtin else f" --mapping {mapping.origin}")
+    more = f" ({len(problems) - 1} more: run '{check}')" if len(problems) > 1 else ""
     return ConfigError(f"mapping {mapping.origin} does not fit {fmu_path.name}: {problems[0]}{more}")
 
 

@@ -25,7 +25,7 @@ from ..errors import ConfigError, SqsCosimError
 from ..experiment import Experiment, experiment_from_dict
 from ..mapping.plant_mapping import PlantMapping, load_mapping
 from ..plant.build import ensure_plant_fmu
-from ..run_setup import check_plant, initial_state
+from ..run_setup import check_plant, initial_state, layout_problem
 from ..trajectory import check_pitch_range
 from ..vehicle.params import VehicleParams
 from ..vehicle.thrusters import installed_mask
@@ -158,7 +158,7 @@ class CaseResolver:
         fmu_path = Path(fmu).resolve() if fmu is not None else self._our_fmu(experiment.fmi_version)
         mapping_path = Path(mapping).resolve() if mapping is not None else None
         if fmu is not None:
-            self._check_plant(fmu_path, mapping_path, where)
+            self._check_plant(experiment, fmu_path, mapping_path, where)
         data = experiment_dict(experiment)
         vehicle = self.files.payload(Path(data["experiment"]["vehicle"]), "vehicle file")
         nominal = None
@@ -192,9 +192,16 @@ class CaseResolver:
         except ArithmeticError as exc:  # SingularityError: an initial pitch at +-90 degrees
             raise ConfigError(f"{where}: {exc}") from None
 
-    def _check_plant(self, fmu: Path, mapping: Path | None, where: str) -> None:
-        if (fmu, mapping) in self._checked_plants:
-            return
+    def _check_plant(self, experiment: Experiment, fmu: Path, mapping: Path | None, where: str) -> None:
+        """The FMU against its mapping once per pair; the experiment's layout against the
+        mapping for every case (a grid may sweep the layout)."""
+        if (fmu, mapping) not in self._checked_plants:
+            self._check_fmu(fmu, mapping, where)
+        problem = layout_problem(experiment, self._mappings.get(mapping) if mapping is not None else None)
+        if problem is not None:
+            raise ConfigError(f"{where}: {problem}")
+
+    def _check_fmu(self, fmu: Path, mapping: Path | None, where: str) -> None:
         if not fmu.is_file():
             raise ConfigError(f"{where}: plant.fmu {fmu} is not a file")
         loaded = None
