@@ -93,7 +93,7 @@ def broken(plant_fmus, tmp_path_factory) -> dict[str, tuple[Path, Path | None, s
             "inputs.thrusters (thruster 2): 'mass' is a parameter, not an input"),
         "a unit mismatch": (
             ours, write_mapping(out / "units.toml", ["thruster_cmd_1"], position=("x", "y", "u")),
-            "outputs.position[2]: 'u' is in m/s, the role needs m"),
+            "outputs.position[3]: the FMU declares 'u' in m/s, the role needs m"),
     }
     return cases
 

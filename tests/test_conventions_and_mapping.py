@@ -165,9 +165,9 @@ def test_split_step_matches_the_c_plants_substeps():
     (lambda m: dataclasses.replace(m, current=("thruster_cmd_6", "current_e", "current_d")),
      "inputs.current[1]: 'thruster_cmd_6' already serves inputs.thrusters (thruster 6); an FMU input serves one role"),
     (lambda m: dataclasses.replace(m, outputs=m.outputs | {"position": ("x", "x", "x")}),
-     "outputs.position[1]: 'x' already serves outputs.position[0]; an FMU output serves one role"),
+     "outputs.position[2]: 'x' already serves outputs.position[1]; an FMU output serves one role"),
     (lambda m: dataclasses.replace(m, start=m.start | {"euler": ("phi0", "phi0", "psi0")}),
-     "start.euler[1]: 'phi0' already serves start.euler[0]; an FMU start value serves one role"),
+     "start.euler[2]: 'phi0' already serves start.euler[1]; an FMU start value serves one role"),
 ])
 def test_one_fmu_variable_serves_one_role(plant_fmus, change, problem):
     """Issue #27: thruster_cmd_1 for all eight thrusters passed the check and ran 'complete'
@@ -219,8 +219,19 @@ def test_a_thruster_input_declared_as_a_command_is_not_a_thrust(plant_fmus):
     as_thrust = dataclasses.replace(base, thrusters=dataclasses.replace(base.thrusters, quantity="thrust_n"))
     problems = check_mapping(md, as_thrust)
     assert len(problems) == 8
-    assert problems[0] == ("inputs.thrusters (thruster 1): 'thruster_cmd_1' is in 1, the role needs N (if it is in N "
+    assert problems[0] == ("inputs.thrusters (thruster 1): the FMU declares 'thruster_cmd_1' in 1, the role needs N (if it is in N "
                            "all the same, say so: inputs.thrusters.unit = \"1\")")
     stated = dataclasses.replace(as_thrust, thrusters=dataclasses.replace(as_thrust.thrusters, unit="1"))
     assert check_mapping(md, stated) == []
     assert check_mapping(md, base) == []  # commands into commands
+
+
+def test_a_unit_message_says_who_stated_which_unit(plant_fmus):
+    """Issue #23: the message read "'F' is in N, the role needs lbf" when the mapping asked for lbf."""
+    md = read_model_description(str(plant_fmus[2]))
+    base = dataclasses.replace(builtin_mapping(), builtin=False)
+    stated = dataclasses.replace(base, thrusters=dataclasses.replace(base.thrusters, unit="lbf"))
+    assert check_mapping(md, stated)[0] == ("inputs.thrusters (thruster 1): the FMU declares 'thruster_cmd_1' in 1, "
+                                            "the mapping says lbf (inputs.thrusters.unit)")
+    wrong = dataclasses.replace(base, outputs=base.outputs | {"euler": ("phi", "theta", "u")})
+    assert check_mapping(md, wrong)[0] == "outputs.euler[3]: the FMU declares 'u' in m/s, the role needs rad"

@@ -234,12 +234,12 @@ def test_fmu_check_checks_a_system(auv_ssp, tmp_path, capsys):
     wrong.write_text(MAPPING.read_text().replace('"north", "east"', '"nord", "east"'))
     assert main(["fmu", "check", str(auv_ssp), "--mapping", str(wrong)]) == 1
     lines = capsys.readouterr().out.splitlines()
-    assert lines[1].startswith("  error: mapping: outputs.position[0]: the FMU has no variable 'nord'; "
+    assert lines[1].startswith("  error: mapping: outputs.position[1]: the FMU has no variable 'nord'; "
                                "candidates: north")
     # run refuses the same, in one line, before any file.
     assert main(["run", "--in-process", "--ssp", str(auv_ssp), "--mapping", str(wrong), "--duration", "1",
                  "--no-plots", "--out", str(tmp_path / "out")]) == 2
-    assert "outputs.position[0]: the FMU has no variable 'nord'" in capsys.readouterr().err
+    assert "outputs.position[1]: the FMU has no variable 'nord'" in capsys.readouterr().err
     assert main(["run", "--in-process", "--ssp", str(auv_ssp), "--duration", "1", "--out", str(tmp_path / "o")]) == 2
     assert "--ssp needs --mapping" in capsys.readouterr().err
     assert not (tmp_path / "out").exists() and not (tmp_path / "o").exists()

@@ -148,7 +148,7 @@ def test_fmu_check_passes_a_fitting_mapping_and_lists_what_a_partial_one_lacks(t
     assert main(["fmu", "check", str(fmu), "--mapping", str(partial)]) == 1
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].endswith(": 1 error, 0 warnings") and len(lines) == 2
-    assert lines[1].startswith("  error: mapping: outputs.linear_velocity[1]: the FMU has no variable 'vel_est'; "
+    assert lines[1].startswith("  error: mapping: outputs.linear_velocity[2]: the FMU has no variable 'vel_est'; "
                                "candidates: vel_east, ")
 
 

@@ -118,7 +118,7 @@ class ControllerConfig:
         if isinstance(gain, (list, tuple, np.ndarray)):
             if len(gain) != N_THETA:
                 raise ConfigError(f"{o}: 'adaptation_gain' must be a scalar or {N_THETA} values")
-            values = tuple(_number(g, f"adaptation_gain[{k}]", o) for k, g in enumerate(gain))
+            values = tuple(_number(g, f"adaptation_gain[{k}]", o) for k, g in enumerate(gain, start=1))
             object.__setattr__(self, "adaptation_gain", values)
         else:
             values = (_number(gain, "adaptation_gain", o),)

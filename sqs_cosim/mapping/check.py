@@ -16,7 +16,7 @@ _ROLE_UNITS = {key: unit for key, _, unit in START_ROLES} | {"thrust": "N"}
 
 
 def _role_unit(role: str) -> str:
-    """The unit of an output or start role ('outputs.position[0]' -> 'm')."""
+    """The unit of an output or start role ('outputs.position[1]' -> 'm')."""
     return _ROLE_UNITS[role.split(".", 1)[1].split("[", 1)[0]]
 
 
@@ -38,6 +38,7 @@ class _Checker:
         self.md = md
         self.variables = {v.name: v for v in md.modelVariables}
         self.problems: list[str] = []
+        self.stated_units: dict[str, str] = {}  # role -> what the mapping itself says of its unit
 
     def candidates(self, name: str, want) -> str:
         pool = [v.name for v in self.md.modelVariables if want(v)]
@@ -82,9 +83,10 @@ class _Checker:
         # A thruster input's "1" is a unit: a command; it is not the thrust in N the mapping says.
         unspecified = ("",) if role.startswith("inputs.thrusters") else _UNSPECIFIED_UNITS
         if unit is not None and declared not in unspecified and declared != unit:
+            wanted = self.stated_units.get(role, f"the role needs {unit}")
             hint = (f" (if it is in {unit} all the same, say so: inputs.thrusters.unit = \"{declared}\")"
-                    if role.startswith("inputs.thrusters") else "")
-            self.problems.append(f"{role}: '{name}' is in {declared}, the role needs {unit}{hint}")
+                    if role.startswith("inputs.thrusters") and role not in self.stated_units else "")
+            self.problems.append(f"{role}: the FMU declares '{name}' in {declared}, {wanted}{hint}")
 
     def parameter(self, name: str, value) -> None:
         variable = self.variables.get(name)
@@ -128,6 +130,8 @@ def check_mapping(md, mapping: PlantMapping) -> list[str]:
         checker.problems.append(f"unmapped required role '{role}'" + (f"; the FMU's candidates: {shown}" if pool else ""))
     for role, name in _input_roles(mapping):
         unit = mapping.thrusters.expected_unit if role.startswith("inputs.thrusters") else "m/s"
+        if role.startswith("inputs.thrusters") and mapping.thrusters.unit is not None:
+            checker.stated_units[role] = f"the mapping says {unit} (inputs.thrusters.unit)"
         checker.check(role, name, "input", unit)
     for role, name in _output_roles(mapping):
         checker.check(role, name, "output", _role_unit(role))
@@ -165,12 +169,12 @@ def _input_roles(mapping: PlantMapping):
 
 def _output_roles(mapping: PlantMapping):
     for role, names in mapping.outputs.items():
-        yield from ((f"outputs.{role}[{i}]", name) for i, name in enumerate(names))
+        yield from ((f"outputs.{role}[{i}]", name) for i, name in enumerate(names, start=1))
     if mapping.thrust_outputs is not None:
-        yield from ((f"outputs.thrust[{i}]", name) for i, name in enumerate(mapping.thrust_outputs))
+        yield from ((f"outputs.thrust[{i}]", name) for i, name in enumerate(mapping.thrust_outputs, start=1))
 
 
 def _start_roles(mapping: PlantMapping):
     for role, names in mapping.start.items():
         yield from ((f"start.{role}" if role == "heading" else f"start.{role}[{i}]", name)
-                    for i, name in enumerate(names))
+                    for i, name in enumerate(names, start=1))
