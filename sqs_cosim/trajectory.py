@@ -29,6 +29,7 @@ singularity of J(eta)) with ConfigError.
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any, Protocol, runtime_checkable
 
@@ -306,10 +307,21 @@ def trajectory_from_spec(spec: dict[str, Any]) -> Trajectory:
         raise ConfigError(f"trajectory: unknown kind '{kind}'; expected one of {', '.join(_KINDS)}")
     args = {key: value for key, value in spec.items() if key != "kind"}
     cls = _KINDS[kind]
-    try:
-        return cls(**args)
-    except TypeError as exc:
-        raise ConfigError(f"trajectory '{kind}': bad keys ({exc})") from None
+    keys = _keys_of(cls)
+    unknown = [key for key in args if key not in keys]
+    missing = [key for key, required in keys.items() if required and key not in args]
+    if unknown or missing:
+        what = (f"unknown key '{unknown[0]}'" if unknown else
+                f"missing key{'s' if len(missing) > 1 else ''} {', '.join(repr(k) for k in missing)}")
+        listed = ", ".join(f"{key}{'' if required else ' (optional)'}" for key, required in keys.items())
+        raise ConfigError(f"trajectory '{kind}': {what}; its keys are {listed} (docs/experiments.md#trajectories)")
+    return cls(**args)
+
+
+def _keys_of(cls) -> dict[str, bool]:
+    """A trajectory kind's keys, read from its constructor: name -> required (no default)."""
+    parameters = list(inspect.signature(cls.__init__).parameters.values())[1:]
+    return {p.name: p.default is inspect.Parameter.empty for p in parameters}
 
 
 def check_pitch_range(

@@ -182,3 +182,32 @@ def test_pitch_reaching_90_degrees_is_rejected():
     with pytest.raises(ConfigError, match="pitch"):
         check_pitch_range(_Pitching(), 0.0, 20.0)
     check_pitch_range(Helix(5.0, 0.05, 0.05), 0.0, 150.0)
+
+
+@pytest.mark.parametrize("spec, message", [
+    ({"kind": "helix", "radius_m": 1.0, "omega_rad_s": 0.1, "climb_m_s": 0.0, "origin_ned_m": [0, 0, 0]},
+     "trajectory 'helix': unknown key 'origin_ned_m'; its keys are radius_m, omega_rad_s, climb_m_s, center_m "
+     "(optional) (docs/experiments.md#trajectories)"),
+    ({"kind": "lawnmower", "speed_m_s": 0.5},
+     "trajectory 'lawnmower': missing keys 'leg_length_m', 'leg_spacing_m', 'n_legs'; its keys are leg_length_m, "
+     "leg_spacing_m, n_legs, speed_m_s, depth_m (optional), start_m (optional), heading_rad (optional), turn_side "
+     "(optional) (docs/experiments.md#trajectories)"),
+])
+def test_a_trajectory_key_mistake_lists_the_kinds_keys(spec, message):
+    """Issue #23: 'Helix.__init__() got an unexpected keyword argument' leaked Python."""
+    with pytest.raises(ConfigError) as refused:
+        trajectory_from_spec(spec)
+    assert str(refused.value) == message
+
+
+def test_the_docs_list_every_key_of_every_kind():
+    from pathlib import Path
+
+    from sqs_cosim.trajectory import _KINDS, _keys_of
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "experiments.md").read_text()
+    table = text[text.index("## Trajectories"):text.index("## Manipulators")]
+    for kind, cls in _KINDS.items():
+        assert f"| `{kind}` |" in table
+        for key in _keys_of(cls):
+            assert f"| `{key}` |" in table, key
