@@ -43,10 +43,18 @@ def make_output_folder(path: Path, flag: str = "--out") -> Path:
 
 
 def check_output_file(path: Path, flag: str) -> None:
-    """A ConfigError unless a file can be written at `path` (its folder is made when used)."""
+    """A ConfigError unless a file can be written at `path` (its folder is made when used).
+    Where its folder exists, the file is made and removed again: permission bits do not tell
+    a folder that takes no files (/proc, a read-only mount) from one that does."""
     path = Path(path)
     if not path.exists():
         _check_creatable(path, flag)
+        if path.parent.is_dir():
+            try:
+                os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+                os.unlink(path)
+            except OSError as exc:
+                raise ConfigError(f"{flag} {path} cannot be written: {exc.strerror}") from None
     elif path.is_dir():
         raise ConfigError(f"{flag} {path} is a folder: give a file name")
     elif not os.access(path, os.W_OK):

@@ -220,3 +220,15 @@ def test_a_gain_that_would_overflow_the_update_is_refused_at_load(tmp_path, caps
     config.write_text(text.replace(*edit))
     _refused(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "out")], message, capsys)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["run", "--duration", "1", "--no-plots", "--tlog", "/proc/sqs-cosim-test.tlog"], "--tlog"),
+    (["design", "--out", "/proc/sqs-cosim-test.npz"], "--out"),
+])
+def test_an_output_file_in_a_folder_that_takes_none_is_refused_before_anything_starts(tmp_path, capsys, argv, flag):
+    """Issue #23: --tlog /proc/x.tlog passed the permission check, the plant died and left files."""
+    out = tmp_path / "out"
+    args = argv + (["--out", str(out)] if argv[0] == "run" else [])
+    _refused(args, f"{flag} /proc/sqs-cosim-test.{argv[-1].rsplit('.', 1)[1]} cannot be written: ", capsys)
+    assert not out.exists()
