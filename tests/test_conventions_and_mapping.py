@@ -235,3 +235,54 @@ def test_a_unit_message_says_who_stated_which_unit(plant_fmus):
                                             "the mapping says lbf (inputs.thrusters.unit)")
     wrong = dataclasses.replace(base, outputs=base.outputs | {"euler": ("phi", "theta", "u")})
     assert check_mapping(md, wrong)[0] == "outputs.euler[3]: the FMU declares 'u' in m/s, the role needs rad"
+
+
+def test_scale_and_offset_may_be_given_per_thruster():
+    """Issue #23: scale = [1, 1, 1, -1, -1, -1] was refused 'must be a finite number'; a thruster
+    mounted reversed needed an SSP wrapper."""
+    vehicle = load_experiment().vehicle()
+    commands = np.array([0.5, -0.5, 0.25, 1.0, -1.0, 0.0, 0.75, -0.75])
+    names = [f"t{k}" for k in range(1, 9)]
+    signs = [1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0]
+    mixed = mapping_from_dict({"inputs": {"thrusters": {"variables": names, "scale": signs,
+                                                        "offset": [0.0] * 7 + [0.5]}}}, "m").thrusters
+    np.testing.assert_array_equal(thruster_input_values(mixed, vehicle, commands),
+                                  np.array(signs) * commands + np.array([0.0] * 7 + [0.5]))
+    assert mixed.expected_unit is None  # scaled: the quantity's own unit no longer holds
+    plain = mapping_from_dict({"inputs": {"thrusters": {"variables": names, "scale": [1] * 8}}}, "m").thrusters
+    assert plain.expected_unit == "1"
+    with pytest.raises(ConfigError, match=r"'inputs.thrusters.scale' must be one number or 8 \(one per thruster "
+                                          r"variable\), got 3"):
+        mapping_from_dict({"inputs": {"thrusters": {"variables": names, "scale": [1, -1, 1]}}}, "bad.toml")
+    with pytest.raises(ConfigError, match=r"'inputs.thrusters.offset\[2\]' must be a finite number, got nan"):
+        mapping_from_dict({"inputs": {"thrusters": {"variables": names, "offset": [0.0, math.nan] + [0.0] * 6}}},
+                          "bad.toml")
+
+
+
+def test_a_reversed_thruster_runs_through_a_per_thruster_sign(plant_fmus, tmp_path):
+    """Our FMU rebuilt with thruster 4 mounted backwards (its command negated inside), driven
+    through scale = -1 on that thruster alone, runs the helix bit for bit as the plain FMU."""
+    from conftest import copy_c_sources
+
+    from sqs_cosim.plant.build import build_plant_fmus, plant_source_dir
+    from sqs_cosim.run_plan import PlantSource, RunOptions
+    from sqs_cosim.tracking_run import InProcessMode, run_tracking
+
+    src = copy_c_sources(plant_source_dir(), tmp_path / "src")
+    model = src / "plant_model.c"
+    line = "        double c = m->cmd[k], omega;\n"
+    assert line in model.read_text()
+    model.write_text(model.read_text().replace(line, line + "        if (k == 3) c = -c;  /* mounted backwards */\n"))
+    reversed_fmu = build_plant_fmus(tmp_path / "build", source_dir=src)[2]
+    experiment = load_experiment().with_changes(duration_s=2.0)
+    quiet = RunOptions(plots=False, progress=False)
+    mapping = dataclasses.replace(builtin_mapping(), builtin=False)
+    signs = dataclasses.replace(mapping, thrusters=dataclasses.replace(
+        mapping.thrusters, scale=(1.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0)))
+    run_tracking(experiment, tmp_path / "plain", InProcessMode(), PlantSource.fmu(plant_fmus[2], mapping), quiet)
+    run_tracking(experiment, tmp_path / "signed", InProcessMode(), PlantSource.fmu(reversed_fmu, signs), quiet)
+    run_tracking(experiment, tmp_path / "unsigned", InProcessMode(), PlantSource.fmu(reversed_fmu, mapping), quiet)
+    plain = (tmp_path / "plain" / "result.csv").read_text()
+    assert (tmp_path / "signed" / "result.csv").read_text() == plain
+    assert (tmp_path / "unsigned" / "result.csv").read_text() != plain  # without the sign it flies otherwise

@@ -46,7 +46,7 @@ def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, com
     else:
         omega = command * vehicle.omega_max_rad_s
         value = omega if thrusters.quantity == "propeller_speed_rad_s" else vehicle.c_th_n_s2 * omega * np.abs(omega)
-    return thrusters.scale * value + thrusters.offset
+    return np.asarray(thrusters.scale) * value + np.asarray(thrusters.offset)  # per thruster, or one for all
 
 
 def applied_thrust(vehicle: VehicleParams, commands: np.ndarray, slots) -> np.ndarray:

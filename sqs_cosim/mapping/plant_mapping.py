@@ -48,20 +48,22 @@ _START_KEYS = tuple(r[0] for r in START_ROLES) + _START_OPTION_KEYS
 
 @dataclasses.dataclass(frozen=True)
 class ThrusterInputs:
-    """FMU value = scale * q(command) + offset, q the `quantity` of the clipped command."""
+    """FMU value = scale * q(command) + offset, q the `quantity` of the clipped command; scale
+    and offset one number for every thruster, or one each (a thruster mounted reversed: -1)."""
 
     variables: tuple[str, ...]
     slots: tuple[int, ...]  # the canonical thruster (1..8) each variable serves
     quantity: str = "command"
-    scale: float = 1.0
-    offset: float = 0.0
+    scale: float | tuple[float, ...] = 1.0
+    offset: float | tuple[float, ...] = 0.0
     unit: str | None = None  # the unit the FMU receives; None: the quantity's, when unscaled
 
     @property
     def expected_unit(self) -> str | None:
         if self.unit is not None:
             return self.unit
-        return THRUSTER_QUANTITIES[self.quantity] if (self.scale, self.offset) == (1.0, 0.0) else None
+        unscaled = all(s == 1.0 for s in _each(self.scale)) and all(o == 0.0 for o in _each(self.offset))
+        return THRUSTER_QUANTITIES[self.quantity] if unscaled else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,6 +165,20 @@ def _number(value: Any, key: str, origin: str) -> float:
     return float(value)
 
 
+def _per_thruster(value: Any, count: int, key: str, origin: str) -> float | tuple[float, ...]:
+    """One finite number, or a list of one per thruster variable."""
+    if not isinstance(value, list):
+        return _number(value, key, origin)
+    if len(value) != count:
+        raise ConfigError(f"{origin}: '{key}' must be one number or {count} (one per thruster variable), "
+                          f"got {len(value)}")
+    return tuple(_number(v, f"{key}[{k}]", origin) for k, v in enumerate(value, start=1))
+
+
+def _each(value: float | tuple[float, ...]) -> tuple[float, ...]:
+    return value if isinstance(value, tuple) else (value,)
+
+
 def _choice(value: Any, choices: tuple[str, ...], key: str, origin: str) -> str:
     if value not in choices:
         raise ConfigError(f"{origin}: '{key}' must be one of {', '.join(choices)}, got {value!r}")
@@ -190,8 +206,8 @@ def _thrusters(table: Any, origin: str) -> ThrusterInputs:
     return ThrusterInputs(
         variables=names, slots=tuple(slots),
         quantity=_choice(table.get("quantity", "command"), tuple(THRUSTER_QUANTITIES), "inputs.thrusters.quantity", origin),
-        scale=_number(table.get("scale", 1.0), "inputs.thrusters.scale", origin),
-        offset=_number(table.get("offset", 0.0), "inputs.thrusters.offset", origin),
+        scale=_per_thruster(table.get("scale", 1.0), len(names), "inputs.thrusters.scale", origin),
+        offset=_per_thruster(table.get("offset", 0.0), len(names), "inputs.thrusters.offset", origin),
         unit=unit,
     )
 
