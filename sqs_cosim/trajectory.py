@@ -23,6 +23,20 @@ Two trajectories:
   along-track station where it began. Before t = 0 and after the last leg the reference
   continues straight along the first / last leg, so there is no stop (which would break C1).
 
+Each kind is defined in its own frame (the helix about its axis through the NED origin, the
+lawnmower from the NED origin heading north) and placed in NED by a rigid motion, the same for
+every kind (`_Placed`): a rotation by Delta about the down axis, then a translation, chosen so
+that the reference starts (t = 0) at `origin_ned_m` with the heading `heading_rad`:
+
+    p(t) = origin + R_z(Delta) (p_shape(t) - p_shape(0)),   psi(t) = psi_shape(t) + Delta,
+    Delta = heading_rad - psi_shape(0),
+
+R_z the rotation about z of Fossen Eq. 2.18. The derivatives follow: p_dot = R_z p_dot_shape,
+p_ddot = R_z p_ddot_shape, the angle rates unchanged; roll and pitch are not touched. So the
+body-frame velocities J^-1(eta) eta_dot of the placed reference are the shape's. `anchor =
+"vehicle"` leaves origin and heading to the run: the reference is placed at the vehicle's
+position and heading when the run starts (`anchored_spec`).
+
 `check_pitch_range` rejects a trajectory whose pitch reaches |theta| >= 90 deg (the Euler
 singularity of J(eta)) with ConfigError.
 """
@@ -86,6 +100,9 @@ def _positive(value: Any, name: str) -> float:
     return value
 
 
+ANCHOR_VEHICLE = "vehicle"
+
+
 def _vector(value: Any, n: int, name: str) -> tuple[float, ...]:
     try:
         items = tuple(value)
@@ -96,13 +113,73 @@ def _vector(value: Any, n: int, name: str) -> tuple[float, ...]:
     return tuple(_finite(v, f"{name}[{i}]") for i, v in enumerate(items))
 
 
-class Helix(_Derivatives):
-    """The paper's helix (Sec. 6): eta_r = [r cos(a t), r sin(a t), b t, 0, 0, psi0 + a t] + c.
+class _Placed(_Derivatives):
+    """A kind's shape (`_shape(t)`, in its own frame) placed rigidly in NED (see the module
+    docstring). origin_ned_m = [N, E, D] m: the position at t = 0 (None: the shape's own);
+    heading_rad: psi at t = 0 (None: the shape's own); anchor = "vehicle": both from the
+    vehicle at the run's start (until then, the shape's own)."""
+
+    def _place(self, origin_ned_m, heading_rad, anchor) -> None:
+        if anchor is not None and anchor != ANCHOR_VEHICLE:
+            raise ConfigError(f"trajectory: 'anchor' must be \"{ANCHOR_VEHICLE}\" (start where the vehicle is when "
+                              f"the run starts), got {anchor!r}")
+        if anchor is not None and (origin_ned_m is not None or heading_rad is not None):
+            given = " and ".join(k for k, v in (("origin_ned_m", origin_ned_m), ("heading_rad", heading_rad))
+                                 if v is not None)
+            raise ConfigError(f"trajectory: anchor = \"{ANCHOR_VEHICLE}\" takes the start position and heading "
+                              f"from the vehicle; remove {given}, or remove anchor")
+        self.anchor = anchor
+        self.origin_ned_m = None if origin_ned_m is None else _vector(origin_ned_m, 3, "origin_ned_m")
+        self.heading_rad = None if heading_rad is None else _finite(heading_rad, "heading_rad")
+        self._identity = self.origin_ned_m is None and self.heading_rad is None
+        eta0 = self._shape(0.0)[0]
+        delta = 0.0 if self.heading_rad is None else self.heading_rad - float(eta0[5])
+        self._cos, self._sin, self._delta = math.cos(delta), math.sin(delta), delta
+        x0, y0 = self._cos * eta0[0] - self._sin * eta0[1], self._sin * eta0[0] + self._cos * eta0[1]
+        start = eta0[:3] if self.origin_ned_m is None else self.origin_ned_m
+        self._shift = (start[0] - x0, start[1] - y0, start[2] - float(eta0[2]))
+
+    def _shape(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        eta, eta_dot, eta_ddot = self._shape(t_s)
+        if self._identity:
+            return eta, eta_dot, eta_ddot
+        return self._placed_pose(eta), self._rotated(eta_dot), self._rotated(eta_ddot)
+
+    def _placed_pose(self, eta: np.ndarray) -> np.ndarray:
+        """origin + R_z(Delta) (p - p_shape(0)), psi + Delta (phi, theta as they are)."""
+        if self._identity:
+            return eta
+        c, s, (dx, dy, dz) = self._cos, self._sin, self._shift
+        x, y = float(eta[0]), float(eta[1])
+        return np.array([dx + c * x - s * y, dy + s * x + c * y, dz + eta[2], eta[3], eta[4], eta[5] + self._delta])
+
+    def _rotated(self, v: np.ndarray) -> np.ndarray:
+        """A derivative of the pose in NED: its horizontal part rotated by R_z(Delta)."""
+        c, s = self._cos, self._sin
+        x, y = float(v[0]), float(v[1])
+        return np.array([c * x - s * y, s * x + c * y, v[2], v[3], v[4], v[5]])
+
+    def _placement_spec(self) -> dict[str, Any]:
+        spec: dict[str, Any] = {}
+        if self.origin_ned_m is not None:
+            spec["origin_ned_m"] = list(self.origin_ned_m)
+        if self.heading_rad is not None:
+            spec["heading_rad"] = self.heading_rad
+        if self.anchor is not None:
+            spec["anchor"] = self.anchor
+        return spec
+
+
+class Helix(_Placed):
+    """The paper's helix (Sec. 6): eta_r = [r cos(a t), r sin(a t), b t, 0, 0, psi0 + a t], placed.
 
     radius_m r > 0, omega_rad_s a != 0 (angular rate about the NED z axis), climb_m_s b
     (dz/dt; NED z points down, so b > 0 descends). psi0 = pi/2 for a > 0 (the paper's
-    choice: the heading is tangent to the circle, pure surge) and -pi/2 for a < 0.
-    center_m = [x0, y0, z0] shifts the helix.
+    choice: the heading is tangent to the circle, pure surge) and -pi/2 for a < 0. Unplaced it
+    starts at [r, 0, 0] with heading psi0; origin_ned_m, heading_rad, anchor: `_Placed`.
     """
 
     def __init__(
@@ -110,17 +187,19 @@ class Helix(_Derivatives):
         radius_m: float,
         omega_rad_s: float,
         climb_m_s: float,
-        center_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        origin_ned_m: tuple[float, float, float] | None = None,
+        heading_rad: float | None = None,
+        anchor: str | None = None,
     ) -> None:
         self.radius_m = _positive(radius_m, "radius_m")
         self.omega_rad_s = _finite(omega_rad_s, "omega_rad_s")
         if self.omega_rad_s == 0.0:
             raise ConfigError("trajectory: 'omega_rad_s' must be non-zero (a = 0 is no helix)")
         self.climb_m_s = _finite(climb_m_s, "climb_m_s")
-        self.center_m = _vector(center_m, 3, "center_m")
         self.psi0_rad = math.copysign(math.pi / 2.0, self.omega_rad_s)
+        self._place(origin_ned_m, heading_rad, anchor)
 
-    def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _shape(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r, a, b = self.radius_m, self.omega_rad_s, self.climb_m_s
         c, s = math.cos(a * t_s), math.sin(a * t_s)
         eta_dot = np.array([-r * a * s, r * a * c, b, 0.0, 0.0, a])
@@ -130,13 +209,12 @@ class Helix(_Derivatives):
     def eta(self, t_s: float) -> np.ndarray:
         """eta_r alone (what the recorder needs each step), without the derivatives."""
         a = self.omega_rad_s
-        return self._pose(t_s, math.cos(a * t_s), math.sin(a * t_s))
+        return self._placed_pose(self._pose(t_s, math.cos(a * t_s), math.sin(a * t_s)))
 
     def _pose(self, t_s: float, c: float, s: float) -> np.ndarray:
-        """eta_r at t_s, given c, s = cos, sin(omega t_s)."""
+        """The unplaced eta_r at t_s, given c, s = cos, sin(omega t_s)."""
         r, a, b = self.radius_m, self.omega_rad_s, self.climb_m_s
-        x0, y0, z0 = self.center_m
-        return np.array([x0 + r * c, y0 + r * s, z0 + b * t_s, 0.0, 0.0, self.psi0_rad + a * t_s])
+        return np.array([r * c, r * s, b * t_s, 0.0, 0.0, self.psi0_rad + a * t_s])
 
     def spec(self) -> dict[str, Any]:
         return {
@@ -144,8 +222,7 @@ class Helix(_Derivatives):
             "radius_m": self.radius_m,
             "omega_rad_s": self.omega_rad_s,
             "climb_m_s": self.climb_m_s,
-            "center_m": list(self.center_m),
-        }
+        } | self._placement_spec()
 
 
 # Septic smoothstep: h(0) = 0, h(1) = 1, h', h'', h''' = 0 at both ends; h(1 - s) = 1 - h(s).
@@ -178,14 +255,14 @@ def _turn_integrals(tau: float) -> tuple[float, float]:
     return float(w @ np.cos(angle)), float(w @ np.sin(angle))
 
 
-class Lawnmower(_Derivatives):
-    """A lawnmower survey at constant depth and speed (see the module docstring).
+class Lawnmower(_Placed):
+    """A lawnmower survey at constant depth and speed (see the module docstring), placed.
 
     leg_length_m: length of each straight leg; leg_spacing_m: distance between legs;
-    n_legs >= 1; speed_m_s: constant speed along the path; depth_m: z (NED, down);
-    start_m = [x, y] of the first leg's start at t = 0; heading_rad: the first leg's direction;
-    turn_side = +1 stacks the legs to starboard (first turn with positive yaw rate),
-    -1 to port.
+    n_legs >= 1; speed_m_s: constant speed along the path; turn_side = +1 stacks the legs to
+    starboard (first turn with positive yaw rate), -1 to port. Unplaced, the first leg starts
+    at the NED origin heading north; origin_ned_m (the first leg's start, its depth the survey's),
+    heading_rad (the first leg's direction), anchor: `_Placed`.
     """
 
     def __init__(
@@ -194,10 +271,10 @@ class Lawnmower(_Derivatives):
         leg_spacing_m: float,
         n_legs: int,
         speed_m_s: float,
-        depth_m: float = 0.0,
-        start_m: tuple[float, float] = (0.0, 0.0),
-        heading_rad: float = 0.0,
         turn_side: int = 1,
+        origin_ned_m: tuple[float, float, float] | None = None,
+        heading_rad: float | None = None,
+        anchor: str | None = None,
     ) -> None:
         self.leg_length_m = _positive(leg_length_m, "leg_length_m")
         self.leg_spacing_m = _positive(leg_spacing_m, "leg_spacing_m")
@@ -205,9 +282,6 @@ class Lawnmower(_Derivatives):
             raise ConfigError(f"trajectory: 'n_legs' must be an integer >= 1, got {n_legs!r}")
         self.n_legs = n_legs
         self.speed_m_s = _positive(speed_m_s, "speed_m_s")
-        self.depth_m = _finite(depth_m, "depth_m")
-        self.start_m = _vector(start_m, 2, "start_m")
-        self.heading_rad = _finite(heading_rad, "heading_rad")
         if turn_side not in (1, -1) or isinstance(turn_side, bool):
             raise ConfigError(f"trajectory: 'turn_side' must be +1 or -1, got {turn_side!r}")
         self.turn_side = int(turn_side)
@@ -219,30 +293,30 @@ class Lawnmower(_Derivatives):
         self.turn_duration_s = self.leg_spacing_m / (V * self._sin_integral)
         self.period_s = self.leg_duration_s + self.turn_duration_s
         self.duration_s = self.n_legs * self.leg_duration_s + (self.n_legs - 1) * self.turn_duration_s
-        # Start point and heading of every leg.
-        c0, s0 = math.cos(self.heading_rad), math.sin(self.heading_rad)
-        along = np.array([c0, s0])
-        across = self.turn_side * np.array([-s0, c0])  # starboard of the first leg for +1
+        # Start point and heading of every leg, in the shape's frame (first leg north from the origin).
+        along = np.array([1.0, 0.0])
+        across = self.turn_side * np.array([0.0, 1.0])  # starboard of the first leg for +1
         self._leg_start = []
         self._leg_heading = []
         self._turn_sign = []
         for k in range(self.n_legs):
             sign_k = 1.0 if k % 2 == 0 else -1.0
-            base = np.array(self.start_m) + k * self.leg_spacing_m * across
+            base = k * self.leg_spacing_m * across
             if k % 2 == 1:
                 base = base + self.leg_length_m * along
             self._leg_start.append(base)
-            self._leg_heading.append(self.heading_rad + (0.0 if k % 2 == 0 else self.turn_side * math.pi))
+            self._leg_heading.append(0.0 if k % 2 == 0 else self.turn_side * math.pi)
             # Turn after leg k: heading rises by pi from an even leg, falls back from an odd one
             # (times turn_side), so legs stack on one side and psi stays in one band of width pi.
             self._turn_sign.append(self.turn_side * sign_k)
+        self._place(origin_ned_m, heading_rad, anchor)
 
     def _straight(self, k: int, dt_s: float):
         psi = self._leg_heading[k]
         c, s = math.cos(psi), math.sin(psi)
         V = self.speed_m_s
         x0, y0 = self._leg_start[k]
-        eta = np.array([x0 + V * dt_s * c, y0 + V * dt_s * s, self.depth_m, 0.0, 0.0, psi])
+        eta = np.array([x0 + V * dt_s * c, y0 + V * dt_s * s, 0.0, 0.0, 0.0, psi])
         eta_dot = np.array([V * c, V * s, 0.0, 0.0, 0.0, 0.0])
         return eta, eta_dot, np.zeros(6)
 
@@ -265,12 +339,12 @@ class Lawnmower(_Derivatives):
         x_end = self._leg_start[k][0] + self.leg_length_m * cl
         y_end = self._leg_start[k][1] + self.leg_length_m * sl
         c, s = math.cos(psi), math.sin(psi)
-        eta = np.array([x_end + dx, y_end + dy, self.depth_m, 0.0, 0.0, psi])
+        eta = np.array([x_end + dx, y_end + dy, 0.0, 0.0, 0.0, psi])
         eta_dot = np.array([V * c, V * s, 0.0, 0.0, 0.0, psi_dot])
         eta_ddot = np.array([-V * psi_dot * s, V * psi_dot * c, 0.0, 0.0, 0.0, psi_ddot])
         return eta, eta_dot, eta_ddot
 
-    def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _shape(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if t_s <= 0.0:
             return self._straight(0, t_s)
         k = int(t_s // self.period_s)
@@ -288,11 +362,8 @@ class Lawnmower(_Derivatives):
             "leg_spacing_m": self.leg_spacing_m,
             "n_legs": self.n_legs,
             "speed_m_s": self.speed_m_s,
-            "depth_m": self.depth_m,
-            "start_m": list(self.start_m),
-            "heading_rad": self.heading_rad,
             "turn_side": self.turn_side,
-        }
+        } | self._placement_spec()
 
 
 _KINDS = {"helix": Helix, "lawnmower": Lawnmower}
@@ -316,6 +387,15 @@ def trajectory_from_spec(spec: dict[str, Any]) -> Trajectory:
         listed = ", ".join(f"{key}{'' if required else ' (optional)'}" for key, required in keys.items())
         raise ConfigError(f"trajectory '{kind}': {what}; its keys are {listed} (docs/experiments.md#trajectories)")
     return cls(**args)
+
+
+def anchored_spec(spec: dict[str, Any], eta: np.ndarray) -> dict[str, Any]:
+    """The spec of `anchor = "vehicle"` resolved at the vehicle's pose eta (m, rad): the start
+    at its position, the heading its yaw (roll and pitch are not the reference's to take)."""
+    placed = {key: value for key, value in spec.items() if key != "anchor"}
+    placed["origin_ned_m"] = [float(v) for v in eta[:3]]
+    placed["heading_rad"] = float(eta[5])
+    return placed
 
 
 def _keys_of(cls) -> dict[str, bool]:

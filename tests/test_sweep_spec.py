@@ -105,7 +105,8 @@ REFUSED = [
      "[[sweep.grid]] #1 trajectory.omega_rad_s = 0.0: trajectory: 'omega_rad_s' must be non-zero (a = 0 is no helix)"),
     (grid("trajectory.radius", "[5.0]"),
      "[[sweep.grid]] #1 trajectory.radius = 5.0: trajectory 'helix': unknown key 'radius'; its keys are radius_m, "
-     "omega_rad_s, climb_m_s, center_m (optional) (docs/experiments.md#trajectories)"),
+     "omega_rad_s, climb_m_s, origin_ned_m (optional), heading_rad (optional), anchor (optional) "
+     "(docs/experiments.md#trajectories)"),
     (grid("experiment.vehicle", '["no_such_rov"]'),
      "[[sweep.grid]] #1 experiment.vehicle = no_such_rov: 'experiment.vehicle' = 'no_such_rov' is neither a "
      "packaged vehicle (e.g. 'bluerov2_heavy') nor an existing file"),

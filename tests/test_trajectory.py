@@ -14,6 +14,7 @@ from sqs_cosim.trajectory import (
     Lawnmower,
     Trajectory,
     check_pitch_range,
+    anchored_spec,
     trajectory_from_spec,
 )
 from sqs_cosim.vehicle.kinematics import jacobian_inverse
@@ -46,7 +47,7 @@ def test_helix_closed_form_is_the_papers():
 
 
 def test_helix_derivatives_by_finite_differences_and_psi_unbounded():
-    helix = Helix(5.0, 0.05, 0.05, center_m=(1.0, -2.0, 3.0))
+    helix = Helix(5.0, 0.05, 0.05, origin_ned_m=(1.0, -2.0, 3.0), heading_rad=0.7)
     assert_derivatives(helix, np.linspace(0.0, 300.0, 17))
     assert helix.eta(300.0)[5] > 4 * math.pi  # not wrapped
 
@@ -70,8 +71,8 @@ def test_helix_rejects_bad_arguments():
 
 
 def lawnmower(**kw):
-    args = dict(leg_length_m=20.0, leg_spacing_m=5.0, n_legs=4, speed_m_s=0.25, depth_m=2.0,
-                start_m=(1.0, 2.0), heading_rad=0.3)
+    args = dict(leg_length_m=20.0, leg_spacing_m=5.0, n_legs=4, speed_m_s=0.25, origin_ned_m=(1.0, 2.0, 2.0),
+                heading_rad=0.3)
     args.update(kw)
     return Lawnmower(**args)
 
@@ -145,12 +146,13 @@ def test_lawnmower_rejects_bad_arguments():
         lawnmower(speed_m_s=-1.0)
     with pytest.raises(ConfigError, match="turn_side"):
         lawnmower(turn_side=2)
-    with pytest.raises(ConfigError, match="start_m"):
-        lawnmower(start_m=(1.0,))
+    with pytest.raises(ConfigError, match="origin_ned_m"):
+        lawnmower(origin_ned_m=(1.0, 2.0))
 
 
 def test_spec_round_trip_and_unknown_kind():
-    for traj in (Helix(5.0, 0.05, 0.05, center_m=(1, 2, 3)), lawnmower(n_legs=3)):
+    for traj in (Helix(5.0, 0.05, 0.05, origin_ned_m=(1, 2, 3)), lawnmower(n_legs=3), Helix(5.0, -0.05, 0.0, heading_rad=1),
+                 Helix(5.0, 0.05, 0.05, anchor="vehicle")):
         again = trajectory_from_spec(traj.spec())
         for t in (0.0, 33.3, 250.0):
             for a, b in zip(traj.evaluate(t), again.evaluate(t)):
@@ -185,13 +187,19 @@ def test_pitch_reaching_90_degrees_is_rejected():
 
 
 @pytest.mark.parametrize("spec, message", [
-    ({"kind": "helix", "radius_m": 1.0, "omega_rad_s": 0.1, "climb_m_s": 0.0, "origin_ned_m": [0, 0, 0]},
-     "trajectory 'helix': unknown key 'origin_ned_m'; its keys are radius_m, omega_rad_s, climb_m_s, center_m "
-     "(optional) (docs/experiments.md#trajectories)"),
+    ({"kind": "helix", "radius_m": 1.0, "omega_rad_s": 0.1, "climb_m_s": 0.0, "center_m": [0, 0, 0]},
+     "trajectory 'helix': unknown key 'center_m'; its keys are radius_m, omega_rad_s, climb_m_s, origin_ned_m "
+     "(optional), heading_rad (optional), anchor (optional) (docs/experiments.md#trajectories)"),
     ({"kind": "lawnmower", "speed_m_s": 0.5},
      "trajectory 'lawnmower': missing keys 'leg_length_m', 'leg_spacing_m', 'n_legs'; its keys are leg_length_m, "
-     "leg_spacing_m, n_legs, speed_m_s, depth_m (optional), start_m (optional), heading_rad (optional), turn_side "
-     "(optional) (docs/experiments.md#trajectories)"),
+     "leg_spacing_m, n_legs, speed_m_s, turn_side (optional), origin_ned_m (optional), heading_rad (optional), "
+     "anchor (optional) (docs/experiments.md#trajectories)"),
+    ({"kind": "helix", "radius_m": 1.0, "omega_rad_s": 0.1, "climb_m_s": 0.0, "anchor": "boat"},
+     'trajectory: \'anchor\' must be "vehicle" (start where the vehicle is when the run starts), got \'boat\''),
+    ({"kind": "lawnmower", "leg_length_m": 1.0, "leg_spacing_m": 1.0, "n_legs": 1, "speed_m_s": 0.5,
+      "anchor": "vehicle", "heading_rad": 1.0},
+     'trajectory: anchor = "vehicle" takes the start position and heading from the vehicle; remove heading_rad, '
+     'or remove anchor'),
 ])
 def test_a_trajectory_key_mistake_lists_the_kinds_keys(spec, message):
     """Issue #23: 'Helix.__init__() got an unexpected keyword argument' leaked Python."""
@@ -211,3 +219,74 @@ def test_the_docs_list_every_key_of_every_kind():
         assert f"| `{kind}` |" in table
         for key in _keys_of(cls):
             assert f"| `{key}` |" in table, key
+
+
+# -- placement: a rigid motion of the kind's own shape ---------------------------------------
+
+def _rz(angle):
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _shapes():
+    return [dict(kind="helix", radius_m=5.0, omega_rad_s=0.05, climb_m_s=0.05),
+            dict(kind="helix", radius_m=2.0, omega_rad_s=-0.2, climb_m_s=-0.1),
+            dict(kind="lawnmower", leg_length_m=20.0, leg_spacing_m=5.0, n_legs=3, speed_m_s=0.5),
+            dict(kind="lawnmower", leg_length_m=8.0, leg_spacing_m=2.0, n_legs=2, speed_m_s=0.3, turn_side=-1)]
+
+
+@pytest.mark.parametrize("shape", _shapes(), ids=lambda s: f"{s['kind']}-{s.get('omega_rad_s', s.get('turn_side', 1))}")
+@pytest.mark.parametrize("origin, heading", [((12.0, -7.5, 3.0), 2.2), ((0.0, 0.0, 0.0), -0.4), ((-3.0, 4.0, 1.0), None),
+                                             (None, 7.0)])
+def test_a_placed_trajectory_is_the_shape_rotated_about_down_then_translated(shape, origin, heading):
+    """p = o + R_z(D) (p_shape - p_shape(0)), psi = psi_shape + D, D = heading - psi_shape(0);
+    p_dot, p_ddot rotated by R_z(D), angle rates and roll/pitch as the shape's (closed form)."""
+    own = trajectory_from_spec(shape)
+    extra = {} if origin is None else {"origin_ned_m": list(origin)}
+    extra |= {} if heading is None else {"heading_rad": heading}
+    placed = trajectory_from_spec(shape | extra)
+    eta00 = own.eta(0.0)
+    delta = 0.0 if heading is None else heading - eta00[5]
+    R = _rz(delta)
+    o = eta00[:3] if origin is None else np.array(origin)
+    for t in np.linspace(-5.0, 90.0, 23):
+        eta, eta_dot, eta_ddot = own.evaluate(float(t))
+        p_eta, p_dot, p_ddot = placed.evaluate(float(t))
+        np.testing.assert_allclose(p_eta[:3], o + R @ (eta[:3] - eta00[:3]), atol=1e-11, err_msg=f"t={t}")
+        np.testing.assert_allclose(p_eta[3:], eta[3:] + [0.0, 0.0, delta], atol=1e-12)
+        np.testing.assert_allclose(p_dot[:3], R @ eta_dot[:3], atol=1e-12)
+        np.testing.assert_allclose(p_ddot[:3], R @ eta_ddot[:3], atol=1e-12)
+        np.testing.assert_array_equal(p_dot[3:], eta_dot[3:])
+        np.testing.assert_array_equal(p_ddot[3:], eta_ddot[3:])
+        np.testing.assert_array_equal(placed.eta(float(t)), p_eta)  # the fast path is the same pose
+        # Invariants: speed, the body-frame velocity J^-1 eta_dot, the distance from the start.
+        np.testing.assert_allclose(jacobian_inverse(p_eta) @ p_dot, jacobian_inverse(eta) @ eta_dot, atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(p_eta[:3] - o), np.linalg.norm(eta[:3] - eta00[:3]), atol=1e-11)
+    start = placed.eta(0.0)
+    np.testing.assert_allclose(start[:3], o, atol=1e-12)
+    np.testing.assert_allclose(start[5], eta00[5] if heading is None else heading, atol=1e-12)
+    assert_derivatives(placed, np.linspace(0.5, 80.0, 9))
+
+
+def test_without_placement_keys_a_trajectory_is_its_shape_bit_for_bit():
+    helix = Helix(5.0, 0.05, 0.05)
+    a = 0.05
+    for t in (0.0, 12.3, 150.0):
+        np.testing.assert_array_equal(helix.eta(t), [5.0 * math.cos(a * t), 5.0 * math.sin(a * t), 0.05 * t, 0.0, 0.0,
+                                                    math.pi / 2 + a * t])
+
+
+def test_anchor_vehicle_places_the_start_at_the_vehicle_pose():
+    spec = dict(kind="helix", radius_m=5.0, omega_rad_s=0.05, climb_m_s=0.05, anchor="vehicle")
+    pending = trajectory_from_spec(spec)
+    assert pending.anchor == "vehicle"
+    np.testing.assert_array_equal(pending.eta(3.0), Helix(5.0, 0.05, 0.05).eta(3.0))  # until anchored: the shape's
+    vehicle = np.array([3.0, -4.0, 2.5, 0.1, -0.05, -2.0])
+    resolved = anchored_spec(spec, vehicle)
+    assert "anchor" not in resolved and resolved["origin_ned_m"] == [3.0, -4.0, 2.5] and resolved["heading_rad"] == -2.0
+    anchored = trajectory_from_spec(resolved)
+    start = anchored.eta(0.0)
+    np.testing.assert_allclose(start, [3.0, -4.0, 2.5, 0.0, 0.0, -2.0], atol=1e-12)  # level: roll, pitch not taken
+    # The same path, moved: speed and body velocity as the unanchored one's.
+    np.testing.assert_allclose(jacobian_inverse(anchored.eta(40.0)) @ anchored.eta_dot(40.0),
+                               jacobian_inverse(pending.eta(40.0)) @ pending.eta_dot(40.0), atol=1e-12)
