@@ -1,5 +1,6 @@
 """Experiments: a TOML file with [experiment], [trajectory] and [controller] tables, and
-optional [[manipulator]] tables (ocean current, thruster failure, sensor noise).
+optional [[manipulator]] tables (ocean current, thruster failure, sensor noise) and [limits]
+(where a run must stop: `sqs_cosim.limits`).
 
 The default (`sqs_cosim/data/experiments/helix.toml`) is the paper's helix on the BlueROV2
 Heavy; every value in it that the paper does not give is labelled as our choice.
@@ -19,14 +20,15 @@ import numpy as np
 from .controller.config import ControllerConfig, controller_config_from_dict
 from .cosim.manipulators import validate_manipulators
 from .errors import ConfigError
+from .limits import NO_LIMITS, Limits, limits_from_table
 from .tomlfile import read_toml
-from .trajectory import Trajectory, trajectory_from_spec
+from .trajectory import ANCHOR_VEHICLE, Trajectory, anchored_spec, trajectory_from_spec
 from .vehicle.params import VehicleParams
 from .vehicle.vehicle_file import load_vehicle, vehicle_file
 
 DEFAULT_EXPERIMENT = "helix"
 _EXPERIMENT_KEYS = ("name", "duration_s", "plant_step_s", "fmi_version", "vehicle", "initial_error")
-_TABLES = ("experiment", "trajectory", "controller", "manipulator")
+_TABLES = ("experiment", "trajectory", "controller", "manipulator", "limits")
 # One run keeps every controller period's tracking error in memory for its summary figures
 # (about 150 bytes a period): 10^7 periods, 28 h at 100 Hz, stay near 1.5 GB.
 MAX_CONTROLLER_PERIODS = 10_000_000
@@ -49,6 +51,9 @@ class Experiment:
     controller: ControllerConfig
     origin: str
     manipulators: tuple[dict[str, Any], ...] = ()  # validated [[manipulator]] tables, in file order
+    limits: Limits = NO_LIMITS  # the validated [limits] table
+    anchored_at: tuple[float, ...] | None = None  # anchor = "vehicle", resolved: the pose it took (m, rad)
+    written_trajectory_spec: dict[str, Any] | None = None  # anchored: the [trajectory] table as written
 
     def __post_init__(self) -> None:
         periods = self.duration_s / self.controller.dt_s
@@ -80,6 +85,27 @@ class Experiment:
 
     def trajectory(self) -> Trajectory:
         return trajectory_from_spec(self.trajectory_spec)
+
+    @property
+    def anchor_pending(self) -> bool:
+        """The trajectory is to be placed at the vehicle (`anchor = "vehicle"`), not yet done."""
+        return self.trajectory_spec.get("anchor") == ANCHOR_VEHICLE
+
+    def anchored(self, eta) -> "Experiment":
+        """This experiment with `anchor = "vehicle"` resolved at the vehicle's pose eta (m, rad):
+        the trajectory starts at its position with its yaw (`trajectory.anchored_spec`)."""
+        written = self.written_spec
+        return dataclasses.replace(self, trajectory_spec=anchored_spec(written, eta),
+                                   anchored_at=tuple(float(v) for v in eta), written_trajectory_spec=written)
+
+    @property
+    def written_spec(self) -> dict[str, Any]:
+        """The [trajectory] table as the file has it (before an anchor resolved it)."""
+        return self.written_trajectory_spec if self.written_trajectory_spec is not None else self.trajectory_spec
+
+    @property
+    def anchored_or_pending(self) -> bool:
+        return self.anchor_pending or self.anchored_at is not None
 
     def with_changes(self, **changes: Any) -> "Experiment":
         """A copy with [experiment] values or controller settings replaced (`controller={...}`)."""
@@ -141,6 +167,7 @@ def experiment_from_dict(data: dict, origin: str) -> Experiment:
         controller=controller_config_from_dict(data.get("controller", {}), origin=f"{origin} [controller]"),
         origin=origin,
         manipulators=validate_manipulators(data.get("manipulator", []), origin),
+        limits=limits_from_table(data.get("limits", {}), origin),
     )
     experiment.trajectory()  # validates the [trajectory] table now, with its own message
     return experiment

@@ -13,10 +13,12 @@ from .controller.adaptive_controller import SqsAdaptiveController, nominal_param
 from .controller.offline_design import Design, design_controller
 from .cosim.fmu_plant import FmuPlant
 from .cosim.ssp_system import SspSystem
+from .cosim.state_codec import AngleUnwrapper, decode_state, encode_state
 from .errors import ConfigError, FmuError
 from .experiment import Experiment
 from .fmu.archive import preflight
 from .fmu.ssd import read_system
+from .limits import LimitWatch
 from .mapping.check import check_mapping
 from .mapping.mapped_plant import MappedPlant, mapping_problem
 from .mapping.plant_mapping import PlantMapping, builtin_mapping
@@ -24,16 +26,33 @@ from .mapping.start import settle_initial_state
 from .plant.build import ensure_plant_fmu
 from .plant.variables import plant_variables
 from .run_plan import FMU, OURS, SSP, PlantSource
+from .trajectory import PLACEMENT_KEYS, anchored_spec, trajectory_from_spec
 from .vehicle.kinematics import STATE_NAMES, jacobian_inverse
 from .vehicle.params import VehicleParams
 from .vehicle.thrusters import installed_mask
 
 
 def initial_state(experiment: Experiment) -> tuple[np.ndarray, np.ndarray]:
-    """eta0 = eta_ref(0) - initial_error; nu0 gives the reference's eta_dot at eta0."""
-    eta_ref, eta_dot_ref, _ = experiment.trajectory().evaluate(0.0)
+    """eta0 = eta_ref(0) - initial_error; nu0 gives the reference's eta_dot at eta0. With
+    `anchor = "vehicle"`, eta_ref is the trajectory as written, and eta_dot that of the
+    trajectory anchored at eta0 (the one the run tracks), so the same whether or not the
+    anchor is resolved yet."""
+    written = experiment.written_spec
+    eta_ref, eta_dot_ref, _ = trajectory_from_spec(written).evaluate(0.0)
     eta0 = eta_ref - experiment.initial_error
+    if experiment.anchored_or_pending:
+        eta_dot_ref = trajectory_from_spec(anchored_spec(written, eta0)).eta_dot(0.0)
     return eta0, jacobian_inverse(eta0) @ eta_dot_ref
+
+
+def anchor_at_start(experiment: Experiment, plant) -> Experiment:
+    """`anchor = "vehicle"` resolved at the plant's t = 0 state as the link carries it (float32,
+    `state_codec`), which is the first state a controller receives: both ends place the
+    trajectory alike. Any other experiment as it is."""
+    if not experiment.anchor_pending:
+        return experiment
+    eta, _ = decode_state(encode_state(0, plant.eta[:3], plant.quaternion, plant.nu), AngleUnwrapper())
+    return experiment.anchored(eta)
 
 
 def plant_start_values(vehicle: VehicleParams, layout: str, eta0: np.ndarray, nu0: np.ndarray) -> dict[str, Any]:
@@ -149,14 +168,22 @@ def make_design(experiment: Experiment) -> Design:
                              experiment.duration_s, config)
 
 
+def _shape(spec: dict[str, Any]) -> dict[str, Any]:
+    return {key: value for key, value in spec.items() if key not in PLACEMENT_KEYS}
+
+
 def design_mismatches(experiment: Experiment, design: Design) -> list[str]:
     """Every way `design` differs from the design this experiment would make (each changes the
-    controller: its nominal points, gamma = margin x max gamma_i, or the law's model)."""
+    controller: its nominal points, gamma = margin x max gamma_i, or the law's model). With
+    `anchor = "vehicle"` not yet resolved, the design may be placed anywhere: it is made again
+    at the anchor unless placed there (`design_along`)."""
     config = experiment.controller
     found = []
     if not design.matches(nominal_params(config, experiment.vehicle())):
         found.append("the nominal model (vehicle or nominal_*_factor)")
-    if design.trajectory_spec != experiment.trajectory().spec():
+    spec = experiment.trajectory().spec()
+    if (_shape(design.trajectory_spec) != _shape(spec) if experiment.anchor_pending
+            else design.trajectory_spec != spec):
         found.append("the trajectory")
     for name, ours, theirs in (("duration_s", experiment.duration_s, design.duration_s),
                                ("spacing_s", config.spacing_s, design.spacing_s),
@@ -175,6 +202,56 @@ def check_design(experiment: Experiment, design: Design) -> None:
     if mismatches:
         raise ConfigError(f"the design file was made for another experiment: {'; '.join(mismatches)}; "
                           "run 'sqs-cosim design' with this experiment (and its --duration)")
+
+
+def design_along(experiment: Experiment, design: Design | None) -> Design:
+    """The design for the experiment's trajectory as placed: `design` if it was made along it,
+    else a new one (an anchored trajectory's, whose placement no design file can know)."""
+    if design is not None and design.trajectory_spec == experiment.trajectory().spec():
+        return design
+    return make_design(experiment)
+
+
+class VehicleController:
+    """The law as a controller process runs it on the states a vehicle sends: with `anchor =
+    "vehicle"` the trajectory is placed at the first state (and the design made along it, unless
+    `design` already was), and the experiment's [limits] are watched on every state
+    (`limit_crossed`, before the law's step). step, adaptation_summary and theta_hat are the
+    law's (SqsAdaptiveController)."""
+
+    def __init__(self, experiment: Experiment, design: Design | None = None) -> None:
+        self.experiment = experiment
+        self._design = design
+        self.law: SqsAdaptiveController | None = None
+        self._watch: LimitWatch | None = None
+        if not experiment.anchor_pending:
+            self._start(experiment)
+
+    def _start(self, experiment: Experiment) -> None:
+        self.experiment = experiment
+        self.law = make_controller(experiment, design_along(experiment, self._design))
+        self._watch = LimitWatch(experiment.limits, self.law.trajectory) if experiment.limits.any else None
+
+    def limit_crossed(self, t_s: float, eta: np.ndarray) -> str | None:
+        """The limit this state crosses (`limits.crossed_limit`), None within them all; the
+        first state anchors the trajectory."""
+        if self.law is None:
+            self._start(self.experiment.anchored(eta))
+        return self._watch.check(t_s, eta) if self._watch is not None else None
+
+    def step(self, t_s: float, eta: np.ndarray, nu: np.ndarray):
+        if self.law is None:
+            self._start(self.experiment.anchored(eta))
+        return self.law.step(t_s, eta, nu)
+
+    @property
+    def theta_hat(self):
+        return None if self.law is None else self.law.theta_hat
+
+    def adaptation_summary(self) -> dict[str, Any]:
+        if self.law is None:
+            return {"theta_hat_final": None, "adaptation": None}
+        return self.law.adaptation_summary()
 
 
 def make_controller(experiment: Experiment, design: Design) -> SqsAdaptiveController:

@@ -37,11 +37,12 @@ from .cosim.summary import RUNNING, disk_reserve, write_final_summary, write_sum
 from .cosim.timebase import Timebase
 from .errors import SqsCosimError, describe_error
 from .experiment import Experiment
+from .limits import LimitWatch
 from .mapping.plant_mapping import PlantMapping
 from .output_paths import check_output_folder, make_output_folder
 from .results_lock import results_folder_lock
 from .run_plan import PlantSource, RunOptions
-from .run_setup import check_design, make_controller, make_design, make_plant, plant_fmu_path
+from .run_setup import anchor_at_start, check_design, design_along, make_controller, make_plant, plant_fmu_path
 
 IN_PROCESS = "in-process"
 
@@ -110,6 +111,8 @@ def base_summary(experiment: Experiment, design: Design, mode: str) -> dict[str,
                 plant_step_s=experiment.plant_step_s,
                 duration_s=experiment.duration_s,
                 manipulators=list(experiment.manipulators),
+                limits=experiment.limits.table(),
+                anchored_at=None if experiment.anchored_at is None else list(experiment.anchored_at),
             ))
 
 
@@ -139,6 +142,7 @@ def outcome_summary(outcome: Outcome) -> dict[str, Any]:
         sim_time_s=outcome.sim_time_s,
         wall_time_s=outcome.wall_time_s,
         real_time_factor=outcome.real_time_factor,
+        limit=outcome.limit,
     )
 
 
@@ -210,15 +214,18 @@ def _plot(plan: _RunPlan, summary: dict[str, Any]) -> None:
 
 def _run_with_files(plan: _RunPlan) -> dict[str, Any]:
     """Open the mode and the plant (either may refuse, before any file), then write the
-    results folder and run the periods; the summary."""
-    experiment, out_dir, mode, pacer = plan.experiment, plan.out_dir, plan.mode, plan.pacer
+    results folder and run the periods; the summary. `anchor = "vehicle"` is resolved at the
+    plant's t = 0 state, and the design made along the trajectory so placed."""
+    out_dir, mode, pacer = plan.out_dir, plan.mode, plan.pacer
     mode.open()
     try:
-        plant = make_plant(experiment, plan.plant)  # and a bad FMU
+        plant = make_plant(plan.experiment, plan.plant)  # and a bad FMU
         with plant:
+            experiment = anchor_at_start(plan.experiment, plant)
+            plan = dataclasses.replace(plan, experiment=experiment)
             make_output_folder(out_dir)
             with results_folder_lock(out_dir), disk_reserve(out_dir) as reserve:  # one writer; room to end
-                design = plan.design if plan.design is not None else make_design(experiment)
+                design = design_along(experiment, plan.design)
                 design.save(out_dir / "design.npz")
                 summary = (base_summary(experiment, design, mode.name)
                            | plant_summary(plant, plan.fmu_path, plan.mapping) | pacing_summary(pacer))
@@ -251,8 +258,10 @@ def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any])
         recorder.on_finish(outcome)
     else:
         on_stuck = None if plan.when_stuck is None else _on_stuck(plan, summary, recorder, time.perf_counter())
+        limits = LimitWatch(experiment.limits, recorder.trajectory) if experiment.limits.any else None
         outcome = run_execution(plant, slave, timebase, plan.plant_steps, observers, pacer=plan.pacer,
-                                manipulators=make_manipulators(experiment.manipulators), on_stuck=on_stuck)
+                                manipulators=make_manipulators(experiment.manipulators), on_stuck=on_stuck,
+                                limits=limits)
     summary.update(_clamped_steps(plant))
     summary.update(outcome_summary(outcome))
     summary.update(recorder.metrics())

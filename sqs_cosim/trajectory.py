@@ -101,6 +101,7 @@ def _positive(value: Any, name: str) -> float:
 
 
 ANCHOR_VEHICLE = "vehicle"
+PLACEMENT_KEYS = ("origin_ned_m", "heading_rad", "anchor")  # every kind's (`_Placed`)
 
 
 def _vector(value: Any, n: int, name: str) -> tuple[float, ...]:

@@ -13,8 +13,8 @@ from sqs_cosim.trajectory import (
     Helix,
     Lawnmower,
     Trajectory,
-    check_pitch_range,
     anchored_spec,
+    check_pitch_range,
     trajectory_from_spec,
 )
 from sqs_cosim.vehicle.kinematics import jacobian_inverse

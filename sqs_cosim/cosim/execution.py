@@ -10,8 +10,16 @@ Manipulators (optional) act at fixed points of that order: `sensed` changes the 
 controller reads, `commands` what the plant receives, `before_step` the plant's inputs before
 each plant step. A pacer (optional) holds the end of each controller period to wall time.
 
+Limits (optional, `sqs_cosim.limits`): each period the position the controller is handed
+(after the sensing manipulators, rounded to float32 as the link carries it) is checked against
+them. From the first period that crosses one, the slave's `on_limit` replaces `commands`: by
+default neutral (zero) commands without a step of the law; a remote slave still hands the
+state on (so the controller sees the crossing too) and may ask for more periods (the ArduSub
+vehicle's, until it is disarmed). After the period it ends, the run ends incomplete with the
+limit named: its row is the last of result.csv.
+
 A run ends complete, or incomplete with a reason (Ctrl-C, SIGTERM, an FMU or controller
-error); either way observers are finished, so what was computed is on disk.
+error, a limit); either way observers are finished, so what was computed is on disk.
 """
 
 from __future__ import annotations
@@ -23,10 +31,12 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 
 from ..errors import SqsCosimError, describe_error
+from ..limits import LIMIT_REASON, LimitWatch
+from ..vehicle.params import N_THRUSTER_SLOTS
 from .fmu_plant import FmuPlant
 from .manipulators import Manipulator, SensedPlant
 from .pacing import RealTimePacer
-from .state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands
+from .state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands, to_float32
 from .stop_signals import RunStopped, stop_at_period_end
 from .timebase import US_PER_S, Timebase
 
@@ -52,6 +62,15 @@ class ControllerSlave(Protocol):
     @property
     def last_output(self) -> object | None:
         """What the controller computed in the last call (for the recorder), if it can say."""
+
+    # Optional: on_limit(step, time_us, plant) -> (commands, may_end), in place of `commands`
+    # from the period whose state crossed a limit on (`neutral_on_limit` when absent).
+
+
+def neutral_on_limit(step: int, time_us: int, plant) -> tuple[np.ndarray, bool]:
+    """A limit's default answer: neutral (zero) commands, no step of the law, and the run ends
+    after this period."""
+    return np.zeros(N_THRUSTER_SLOTS), True
 
 
 class InProcessController:
@@ -99,6 +118,7 @@ class Outcome:
     wall_time_s: float
     overruns: int | None = None  # paced runs only
     max_lateness_s: float | None = None
+    limit: str | None = None  # the crossed limit that ended the run (`limits.crossed_limit`)
 
     @classmethod
     def not_started(cls, reason: str) -> "Outcome":
@@ -122,9 +142,11 @@ def run_execution(
     pacer: RealTimePacer | None = None,
     manipulators: Sequence[Manipulator] = (),
     on_stuck: Callable[[str], None] | None = None,
+    limits: LimitWatch | None = None,
 ) -> Outcome:
     """Run `plant_steps` plant steps (a whole number of controller periods). `on_stuck`: see
-    `stop_signals.stop_at_period_end` (a stop signal the loop cannot answer, stuck in a call)."""
+    `stop_signals.stop_at_period_end` (a stop signal the loop cannot answer, stuck in a call).
+    `limits`: the run's limits against its reference (see the module doc)."""
     decimation = timebase.decimation
     if plant_steps % decimation:
         raise ValueError("plant_steps must be a whole number of controller periods")
@@ -142,6 +164,8 @@ def run_execution(
     controller_commands = controller.commands
     keep_state = bool(observers) or bool(sensing)
     eta = nu = None
+    crossed = None  # the limit crossed, from its period on
+    on_limit = getattr(controller, "on_limit", neutral_on_limit)
     try:
         with stop_at_period_end(on_stuck) as stop:
             for k in range(0, plant_steps, decimation):
@@ -156,7 +180,12 @@ def run_execution(
                     for manipulator in sensing:
                         seen_eta, seen_nu = manipulator.sensed(t_k, seen_eta, seen_nu)
                     seen = SensedPlant(plant, seen_eta, seen_nu)
-                commands = controller_commands(k, k * step_us, seen)
+                if limits is not None and crossed is None:  # the position the controller is handed
+                    crossed = limits.check(k * step_us * 1e-6, to_float32(seen.eta[:3]))
+                if crossed is None:
+                    commands = controller_commands(k, k * step_us, seen)
+                else:
+                    commands, may_end = on_limit(k, k * step_us, seen)
                 for manipulator in commanding:
                     commands = manipulator.commands(t_k, commands)
                 set_commands(commands)
@@ -177,9 +206,14 @@ def run_execution(
                     for observer in observers:
                         observer.on_step(record)
                 done_periods += 1
+                if crossed is not None and may_end:
+                    break
             if stop.reason is not None:  # a signal during the last period
                 raise RunStopped(stop.reason)
-        complete = True
+        if crossed is not None:
+            reason = LIMIT_REASON + crossed
+        else:
+            complete = True
     except KeyboardInterrupt:
         reason = "interrupted (SIGINT)"
     except RunStopped as exc:
@@ -198,6 +232,7 @@ def run_execution(
             wall_time_s=time.perf_counter() - wall_start,
             overruns=pacer.overruns if pacer is not None else None,
             max_lateness_s=pacer.max_lateness_s if pacer is not None else None,
+            limit=crossed,
         )
         for observer in observers:
             try:

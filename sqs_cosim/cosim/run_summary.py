@@ -24,6 +24,9 @@ RUN_SECTION = Section("run", "tracking_run.outcome_summary", (
     Key("wall_time_s", "number", "s", "wall-clock time of the periods", when=_FINISHED),
     Key("real_time_factor", "number|null", "", "sim_time_s / wall_time_s (null before any period)",
         when=_FINISHED),
+    Key("limit", "string|null", "", "the [limits] limit whose crossing ended the run, e.g. \"depth 12.300 m outside "
+        "depth_range_m [0, 10]\" (the reason is \"limit crossed: \" and this); null: none was crossed",
+        when=_FINISHED),
 ))
 
 PACING_SECTION = Section("pacing", "tracking_run.pacing_summary, outcome_summary", (
@@ -51,6 +54,10 @@ EXPERIMENT_SECTION = Section("experiment", "tracking_run.base_summary", (
     Key("plant_step_s", "number", "s", "the plant FMU's communication step"),
     Key("duration_s", "number", "s", "the duration asked for"),
     Key("manipulators", "array", "", "the validated [[manipulator]] tables"),
+    Key("limits", "object", "m", "the experiment's [limits] table: max_position_error_m, depth_range_m, "
+        "north_range_m, east_range_m (empty: none)"),
+    Key("anchored_at", "array|null", "m, rad", "anchor = \"vehicle\": the vehicle's pose the trajectory was placed "
+        "at (x, y, z, phi, theta, psi; `trajectory` then has its origin_ned_m and heading_rad); null: no anchor"),
 ))
 
 PLANT_START_FIELDS = (

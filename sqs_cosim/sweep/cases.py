@@ -93,6 +93,8 @@ def experiment_dict(experiment: Experiment) -> dict[str, Any]:
     }
     if experiment.manipulators:
         data["manipulator"] = [_plain(dict(m)) for m in experiment.manipulators]
+    if experiment.limits.any:
+        data["limits"] = experiment.limits.table()
     return data
 
 
