@@ -19,6 +19,7 @@ START_TIMEOUT_S = 60.0
 GRACE_S = 5.0
 POLL_S = 0.05
 PLANT_FINISH_S = 30.0  # after the controller's clean exit
+CONTROLLER_REPORT_NAME = "controller.json"  # the controller's report, in the results folder
 
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
@@ -133,13 +134,20 @@ class Supervision:
                 return
             code = controller.poll()
             if code is not None:
-                # A controller that exits cleanly has seen the vehicle end the run; the
-                # plant may still be writing its results, so give it time to finish.
-                if code == 0 and _finishes(plant, PLANT_FINISH_S):
+                # A controller that exits cleanly has seen the vehicle end the run, or stopped it
+                # at a limit (exit 1, its report says which); the plant may still be writing its
+                # results, so give it time to finish.
+                if (code == 0 or code == 1 and self._ended_on_limit()) and _finishes(plant, PLANT_FINISH_S):
                     continue
                 self.died = ("controller", _how_it_ended(code, controller.log))
                 return
             time.sleep(POLL_S)
+
+    def _ended_on_limit(self) -> bool:
+        try:
+            return bool(json.loads((self.out / CONTROLLER_REPORT_NAME).read_text(encoding="utf-8")).get("limit"))
+        except (OSError, ValueError, AttributeError):
+            return False
 
     def stop(self) -> None:
         """Stop both, the plant first (it flushes results and tells the controller); `codes`."""

@@ -18,6 +18,11 @@ move the reply address of a listening endpoint (`Link.follow`).
 
 The loop ends on the vehicle's POWEROFF heartbeats (`end_of_run`: one on a signed link, two on
 an unsigned one), on SIGTERM/SIGINT, or after `idle_s` without a state once states have come.
+
+Limits (the experiment's [limits], `controller.limit_crossed` before each step of the law): the
+first state that crosses one is answered with neutral (zero) commands and no step of the law,
+and so is every state after it; the reason is then "limit crossed: ..." however the loop ends
+(the vehicle ends the run once it has the neutral answer).
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ import dataclasses
 import time
 
 from ..cosim.state_codec import AngleUnwrapper, decode_state, to_float32
+from ..limits import LIMIT_REASON
+from ..vehicle.params import N_THRUSTER_SLOTS
 from . import messages
 from .end_of_run import REASON, EndOfRun
 from .link import Link
@@ -63,6 +70,8 @@ class ControllerLink:
         self.signed = signed
         self.stats = ControllerStats()
         self.reason = ""
+        self.limit: str | None = None  # the limit crossed (`limits.crossed_limit`), from then on neutral
+        self._limit_crossed = getattr(controller, "limit_crossed", None)
         self._unwrapper = AngleUnwrapper()
         self._last_stamp = -1
         self._answer: tuple | None = None
@@ -74,9 +83,17 @@ class ControllerLink:
 
     def _answer_state(self, state) -> None:
         eta, nu = decode_state(state, self._unwrapper)
-        output = self.controller.step(state.time_usec * 1e-6, eta, nu)
-        self._answer = (messages.diagnostics(state.time_usec, output.n_saturated, output.theta_hat),
-                        messages.actuator_controls(state.time_usec, to_float32(output.commands), self.lockstep))
+        t_s = state.time_usec * 1e-6
+        if self.limit is None and self._limit_crossed is not None:
+            self.limit = self._limit_crossed(t_s, eta)
+            if self.limit is not None:
+                self.reason = LIMIT_REASON + self.limit
+        if self.limit is not None:  # neutral, no step of the law
+            self._answer = (messages.actuator_controls(state.time_usec, (0.0,) * N_THRUSTER_SLOTS, self.lockstep),)
+        else:
+            output = self.controller.step(t_s, eta, nu)
+            self._answer = (messages.diagnostics(state.time_usec, output.n_saturated, output.theta_hat),
+                            messages.actuator_controls(state.time_usec, to_float32(output.commands), self.lockstep))
         self._last_stamp = state.time_usec
         self.stats.steps += 1
         self.link.send(*self._answer)
@@ -116,7 +133,7 @@ class ControllerLink:
                 elif msgid == messages.HEARTBEAT:
                     stats.vehicle_heartbeats += 1
                     if end.hear(message):
-                        self.reason = REASON
+                        self.reason = self.reason or REASON  # a limit's reason stays
                         return self.reason
                 else:
                     stats.other_messages += 1
@@ -125,13 +142,14 @@ class ControllerLink:
                 self.answer(*newest)
                 last_state_at = now
             elif last_state_at is not None and now - last_state_at > self.idle_s:
-                self.reason = f"no state from the vehicle for {self.idle_s:g} s"
+                self.reason = self.reason or f"no state from the vehicle for {self.idle_s:g} s"
                 return self.reason
         self.reason = self.reason or "stopped"
         return self.reason
 
     def report(self) -> dict:
-        report = dict(self.link.counters_dict()) | dataclasses.asdict(self.stats) | {"reason": self.reason}
+        report = (dict(self.link.counters_dict()) | dataclasses.asdict(self.stats)
+                  | {"reason": self.reason, "limit": self.limit})
         summary = getattr(self.controller, "adaptation_summary", None)
         if summary is not None:  # theta_hat_final (full precision) and the adaptation's health
             report |= summary()

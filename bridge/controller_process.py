@@ -23,7 +23,7 @@ from ..controller.offline_design import Design
 from ..cosim.summary import write_summary
 from ..cosim.timebase import Timebase
 from ..experiment import Experiment
-from ..run_setup import make_controller, make_design
+from ..run_setup import VehicleController, check_design
 from . import messages
 from .controller_link import ControllerLink
 from .link import Link
@@ -102,10 +102,12 @@ def _restore(previous) -> None:
 def run_controller(experiment: Experiment, link_options: LinkOptions, profile: ControllerProfile, *,
                    design: Design | None = None, report: str | None = None, port_file: str | None = None) -> dict:
     """Serve one run on `profile`'s terms; returns the report, also written to `report`. An
-    error is raised again once the report is written."""
-    design = design if design is not None else make_design(experiment)
+    error is raised again once the report is written. The law is a `VehicleController`: with
+    `anchor = "vehicle"` placed (and designed) at the first state, its [limits] watched."""
+    if design is not None:
+        check_design(experiment, design)
     profile.check(experiment)
-    controller = make_controller(experiment, design)
+    controller = VehicleController(experiment, design)
     link = link_options.open(profile.heartbeat)
     stop, previous = _stop_on_signals()
     period_us = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s).controller_period_us

@@ -27,7 +27,7 @@ from ..cpu_affinity import AUTO, allowed_cpus, check_cpu, choose_loop_cpu, forma
 from ..output_paths import make_output_folder
 from ..results_lock import results_folder_lock
 from ..run_setup import check_design, make_design
-from .children import Supervision, interrupt
+from .children import CONTROLLER_REPORT_NAME, Supervision, interrupt
 from .launch_plan import LaunchPlan
 from .launch_summary import merge_results
 from .signing import new_key
@@ -95,7 +95,7 @@ def _design(plan: LaunchPlan) -> Design:
 
 def _prepare_folder(plan: LaunchPlan, design: Design) -> Path:
     """The results folder (locked) without a previous run's files, and the design in it; its path."""
-    for stale in ("summary.json", "result.csv", "controller.json"):
+    for stale in ("summary.json", "result.csv", CONTROLLER_REPORT_NAME):
         (plan.out_dir / stale).unlink(missing_ok=True)
     for folder in plan.out_dir.glob(PRIVATE_PREFIX + "*"):  # a killed run's: the lock says it is over
         shutil.rmtree(folder, ignore_errors=True)
@@ -120,7 +120,7 @@ def _run_children(plan: LaunchPlan, design_file: Path, loop_cpu: int | None) -> 
         address = supervision.plant_address(plant, port_file)
         if address is not None:
             controller = supervision.start("controller", plan.controller_document(
-                design_file, address, plan.out_dir / "controller.json", loop_cpu))
+                design_file, address, plan.out_dir / CONTROLLER_REPORT_NAME, loop_cpu))
             supervision.watch(plant, controller)
     except KeyboardInterrupt:
         supervision.interrupted = "interrupted (launcher stopped by a signal)"
@@ -152,7 +152,7 @@ def launch(plan: LaunchPlan) -> dict[str, Any]:
 def _merge_results(options: LaunchPlan, out: Path, codes: dict, died, interrupted: str,
                    placement: dict[str, Any]) -> dict[str, Any]:
     """summary.json with the controller's report and each process's exit merged in (`launch_summary`)."""
-    return merge_results(out / "summary.json", out / "controller.json", _mode_name(options), codes, died,
+    return merge_results(out / "summary.json", out / CONTROLLER_REPORT_NAME, _mode_name(options), codes, died,
                          interrupted, placement)
 
 

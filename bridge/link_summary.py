@@ -88,6 +88,8 @@ CONTROLLER_FIELDS = (COUNTERS,) + (  # the generic controller's end (`Controller
     _count("vehicle_heartbeats", "the vehicle's HEARTBEATs"),
     _count("other_messages", "other messages received"),
     Key("reason", "string", "", "why the controller stopped"),
+    Key("limit", "string|null", "", "the [limits] limit a state crossed, which stopped the controller (neutral "
+        "commands from then on; the ArduSub station also disarms); null: none"),
 )
 
 LINK_SECTION = Section("link", "VehicleLinkMode.finish (bridge/plant_process.py)", (

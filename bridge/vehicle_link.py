@@ -17,6 +17,11 @@ zero thrust: the failsafe, counted per step and logged when it starts and ends. 
 resumes when fresh setpoints return. With no setpoint for `loss_s`, the run ends
 (incomplete, "link lost").
 
+After a limit is crossed (`cosim.execution`: `on_limit`), both still publish each state, so
+the controller sees the crossing itself, and hold zero thrust: in lockstep for the one period
+whose setpoint answers it (the controller's neutral), in real time until a setpoint answers a
+state from the crossing on, or for the failsafe's timeout at most.
+
 Only a setpoint the proxy accepts (finite, with the stamp it waits for) moves the reply
 address of a listening endpoint (`Link.follow`); refused frames never do. What unsigned
 forgeries could still slip in shows in the report: setpoints from more than one source
@@ -183,6 +188,13 @@ class LockstepControllerProxy:
                 link.heartbeat_due(now)
             timeout_s = deadline - now
 
+    def on_limit(self, step: int, time_us: int, plant) -> tuple[np.ndarray, bool]:
+        """The crossing state goes to the controller, whose answer is awaited as any; zero
+        thrust, and the run may end."""
+        self.commands(step, time_us, plant)
+        self.last_output = None
+        return np.zeros(self.vehicle.n), True
+
 
 class RealtimeControllerProxy:
     """The remote controller in real time, with the zero-thrust failsafe (see the module doc)."""
@@ -199,6 +211,7 @@ class RealtimeControllerProxy:
         self._output = None
         self._in_failsafe = False
         self._last_fresh_us = 0      # time of the last step that had a fresh setpoint
+        self._limit_us: int | None = None  # the state that crossed a limit
         stats = vehicle.stats
         stats.update(failsafe_steps=0, failsafe_events=0, max_setpoint_age_ms=0.0)
 
@@ -244,3 +257,12 @@ class RealtimeControllerProxy:
             raise LinkError(f"link lost: no fresh setpoint for {(time_us - self._last_fresh_us) / 1e6:.2f} s "
                             f"(limit {self.loss_us / 1e6:g} s) at t = {time_us / 1e6:.3f} s")
         return self._zero
+
+    def on_limit(self, step: int, time_us: int, plant) -> tuple[np.ndarray, bool]:
+        """States still go out; zero thrust; the run may end once a setpoint answers a state
+        from the crossing on, or the failsafe's timeout after it."""
+        if self._limit_us is None:
+            self._limit_us = time_us
+        self.commands(step, time_us, plant)
+        self.last_output = None
+        return self._zero, self._stamp >= self._limit_us or time_us - self._limit_us >= self.timeout_us

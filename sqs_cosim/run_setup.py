@@ -220,6 +220,8 @@ class VehicleController:
     law's (SqsAdaptiveController)."""
 
     def __init__(self, experiment: Experiment, design: Design | None = None) -> None:
+        if design is not None:
+            check_design(experiment, design)  # placed anywhere, if the anchor is still to come
         self.experiment = experiment
         self._design = design
         self.law: SqsAdaptiveController | None = None

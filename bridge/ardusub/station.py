@@ -29,6 +29,11 @@ neutral input (MANUAL_CONTROL centred; passthrough 1500 on channels 9..16, then 
 which releases them), each sent for 100 ms of vehicle time so that ArduSub's 50 Hz RC read
 takes the neutral before the release, then a disarm. `ArduSubProfile` runs the station in the
 controller process (`controller_process.run_controller`).
+Limits (the experiment's [limits], `controller.limit_crossed` on each state before the law's
+step): a crossing ends the drive with "limit crossed: ..."; the watchdog above then sends the
+neutral and the disarm, and the station waits for a heartbeat with the armed flag cleared
+(`wait_disarmed`, at most LIMIT_DISARM_WAIT_S of vehicle time): the report's `limit` and
+`limit_disarmed`.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from ...errors import AutopilotError, StationStopped
 from ...experiment import Experiment
+from ...limits import LIMIT_REASON
 from ...vehicle.params import VehicleParams
 from .. import messages
 from ..end_of_run import REASON as END_OF_RUN
@@ -66,6 +72,7 @@ WATCHDOG_PERIOD_S = 0.02   # of vehicle time: ArduSub's 50 Hz RC read
 GAIN_TOLERANCE = 1e-4
 NAMED_VALUE_RATE_HZ = 2
 DURATION_OVER = "the experiment's duration is over"
+LIMIT_DISARM_WAIT_S = 3.0  # of vehicle time, after a limit's disarm: ArduSub's heartbeat is 1 Hz
 
 
 @dataclasses.dataclass
@@ -102,6 +109,9 @@ class ArduSubStation:
         self.pilot_gain: float | None = None
         self.texts: list[str] = []
         self.t0_ms: int | None = None
+        self.limit: str | None = None            # the limit a state crossed (`limits.crossed_limit`)
+        self.limit_disarmed: bool | None = None  # then: a heartbeat said disarmed within LIMIT_DISARM_WAIT_S
+        self._limit_crossed = getattr(controller, "limit_crossed", None)
         self._heartbeat = None           # the vehicle's newest HEARTBEAT
         self._acks: list = []
         self._end = EndOfRun(signed)
@@ -317,7 +327,7 @@ class ArduSubStation:
             now = time.monotonic()
             if self._end.over:  # a last state that came with the vehicle's end is still the run's
                 taken = self.assembler.take()
-                self.reason = DURATION_OVER if taken is not None and self._step(taken) else END_OF_RUN
+                self.reason = self._last_reason() if taken is not None and self._step(taken) else END_OF_RUN
                 return self.reason
             hb = self._heartbeat
             armed = bool(hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -345,17 +355,26 @@ class ArduSubStation:
                 continue
             last_state_at = now
             if self._step(taken):
-                self.reason = DURATION_OVER
+                self.reason = self._last_reason()
                 return self.reason
         self.reason = self.reason or "stopped"
         return self.reason
 
+    def _last_reason(self) -> str:
+        return LIMIT_REASON + self.limit if self.limit is not None else DURATION_OVER
+
     def _step(self, taken) -> bool:
-        """One step of the law on a taken state, its input sent; True when it was the last."""
+        """One step of the law on a taken state, its input sent; True when it was the last (the
+        duration is over, or the state crossed a limit: then no step and no input)."""
         stamp, eta, nu = taken
         if self.t0_ms is None:  # the first state after the arming ACK, taken or not
             self.t0_ms = self.assembler.first_after_mark
         t = (stamp - self.t0_ms) / 1000.0
+        if self._limit_crossed is not None:
+            self.limit = self._limit_crossed(t, eta)
+            if self.limit is not None:
+                self.log(f"station: {LIMIT_REASON}{self.limit} at t = {t:.3f} s: neutral, disarm")
+                return True
         output = self.controller.step(t, eta, nu)
         self.stats.steps += 1
         self._errors.append((t, float(np.linalg.norm(output.eta_err[:3]))))
@@ -403,12 +422,19 @@ class ArduSubStation:
         sent["disarm"] = _result_name(result) if result != -1 else "sent, no ACK"
         return sent
 
+    def wait_disarmed(self, timeout_s: float = LIMIT_DISARM_WAIT_S) -> bool:
+        """After the watchdog's disarm: True once a vehicle heartbeat has the armed flag cleared,
+        within timeout_s of vehicle time."""
+        return self._wait(lambda: not self._heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED,
+                          timeout_s / self.factor, stoppable=False)
+
     # -- the report --------------------------------------------------------------------
 
     def report(self) -> dict:
         report = dict(self.link.counters_dict()) | dataclasses.asdict(self.stats)
         report |= {"reason": self.reason, "input": self.options.input, "stream_method": self.stream_method,
                    "pilot_gain": self.pilot_gain, "t0_ms": self.t0_ms, "vehicle_texts": self.texts[-10:],
+                   "limit": self.limit, "limit_disarmed": self.limit_disarmed,
                    "state": dataclasses.asdict(self.assembler.counters)}
         if self.mapper is not None:
             report["quantization"] = self.mapper.counters.as_dict()
@@ -467,6 +493,8 @@ class ArduSubProfile:
         station = self.station
         try:
             watchdog = station.safe_stop()
+            if station.limit is not None and station._heartbeat is not None:
+                station.limit_disarmed = station.wait_disarmed()
         except OSError as exc:  # the link itself failed: nothing more can be sent
             watchdog = {"error": str(exc)}
         return station.report() | {"watchdog": watchdog}

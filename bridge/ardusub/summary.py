@@ -87,6 +87,8 @@ STATION_FIELDS = (  # under link.controller: the station's report (`ArduSubStati
     Key("pilot_gain", "number|null", "", "the vehicle's pilot gain the station read", modes=_A),
     Key("t0_ms", "integer|null", "ms", "the vehicle's time_boot_ms at the run's t = 0", modes=_A),
     Key("vehicle_texts", "array", "", "the vehicle's last 10 STATUSTEXTs", modes=_A),
+    Key("limit_disarmed", "boolean|null", "", "after a limit: a heartbeat with the armed flag cleared came within "
+        "3 s of vehicle time of the watchdog's disarm; null: no limit was crossed", modes=_A),
     Key("state", "object", "", "the state assembly's counters (`ardusub.state.StateCounters`)", modes=_A, fields=(
         _count("attitudes", "ATTITUDE messages taken"),
         _count("positions", "LOCAL_POSITION_NED messages taken"),

@@ -49,6 +49,7 @@ from .table import require_ardusub_table
 
 PROFILE = "ardusub"
 PRE_RUN_PERIOD_S = 0.01
+LIMIT_DISARM_WAIT_S = 5.0  # simulated time a limit's run goes on for the ground station to disarm the vehicle
 
 
 class VehicleClock:
@@ -93,6 +94,7 @@ class ArduSubMode:
         self._clock: VehicleClock | None = None
         self._timebase: Timebase | None = None
         self._armed_us = 0
+        self._limit_us: int | None = None
 
     def open(self) -> None:
         """Parameters first (a bad file opens nothing), then the link: the vehicle is booted."""
@@ -140,6 +142,21 @@ class ArduSubMode:
         if autopilot.armed:  # armed over this period
             self._armed_us += self._timebase.controller_period_us
         return np.array(commands)
+
+    def on_limit(self, step: int, time_us: int, plant) -> tuple[np.ndarray, bool]:
+        """After a limit is crossed (`cosim.execution`) the vehicle carries on as ArduSub would:
+        its thrusters are what it outputs, and the ground station, seeing the crossing too, sends
+        the neutral and the disarm. The run may end once the vehicle is disarmed, or
+        LIMIT_DISARM_WAIT_S after the crossing if it never is."""
+        if self._limit_us is None:
+            self._limit_us = time_us
+        commands = self.commands(step, time_us, plant)
+        disarmed = not self.autopilot.armed
+        if not disarmed and time_us - self._limit_us >= LIMIT_DISARM_WAIT_S * 1e6:
+            self.log(f"sqs-cosim plant: a limit was crossed and the vehicle is still armed "
+                     f"{LIMIT_DISARM_WAIT_S:g} s later; the run ends")
+            return commands, True
+        return commands, disarmed
 
     # -- the end ---------------------------------------------------------------------
 

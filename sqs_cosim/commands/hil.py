@@ -188,10 +188,18 @@ def _controller(parser: argparse.ArgumentParser, args: argparse.Namespace) -> in
                                 report=side.report, port_file=side.port_file)
         print(f"controller (ArduSub, {side.station.input}): {report['steps']} steps driven, {report['dropped']} "
               f"packets refused; ended: {report['reason']}")
-        return 0
+        return _limit_status(report)
     report = run_controller(side.experiment, side.link, GenericProfile(lockstep=not side.run.realtime,
                                                                        idle_s=side.idle_s),
                             design=design, report=side.report, port_file=side.port_file)
     print(f"controller: {report['steps']} steps answered, {report['dropped']} packets refused; "
           f"ended: {report['reason']}")
+    return _limit_status(report)
+
+
+def _limit_status(report: dict) -> int:
+    """A controller that stopped the run at a limit ended it incomplete: exit status 1, as a run's."""
+    if report.get("limit"):
+        print(f"sqs-cosim: error: run incomplete: {report['reason']}", file=sys.stderr)
+        return 1
     return 0

@@ -201,8 +201,8 @@ def run_execution(
                 if pacer is not None:
                     pacer.wait_until((k + decimation) * step_us / US_PER_S)
                 if observers:
-                    record = StepRecord(done_periods, t_k, eta, nu, commands,
-                                        plant.thrust_n.copy(), controller.last_output)
+                    record = StepRecord(done_periods, t_k, eta, nu, commands, plant.thrust_n.copy(),
+                                        controller.last_output if crossed is None else None)
                     for observer in observers:
                         observer.on_step(record)
                 done_periods += 1

@@ -24,7 +24,7 @@ RUN_SECTION = Section("run", "tracking_run.outcome_summary", (
     Key("wall_time_s", "number", "s", "wall-clock time of the periods", when=_FINISHED),
     Key("real_time_factor", "number|null", "", "sim_time_s / wall_time_s (null before any period)",
         when=_FINISHED),
-    Key("limit", "string|null", "", "the [limits] limit whose crossing ended the run, e.g. \"depth 12.300 m outside "
+    Key("limit", "string|null", "", "the [limits] limit whose crossing ended the run, e.g. \"depth 12.3 m outside "
         "depth_range_m [0, 10]\" (the reason is \"limit crossed: \" and this); null: none was crossed",
         when=_FINISHED),
 ))

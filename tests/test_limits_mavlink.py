@@ -1,0 +1,77 @@
+"""Issue #23: a limit crossed in a MAVLink run, real processes on 127.0.0.1, bounded in time:
+the generic lockstep profile (the same rows as in process, both sides naming the limit) and
+the emulated ArduSub (the station sends neutral, disarms, sees the disarmed heartbeat)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+
+import pytest
+from mavlink_tools import PYTHON, assert_same_trajectory
+
+from sqs_cosim.cli import main
+from sqs_cosim.experiment import default_experiment_path
+from sqs_cosim.plots import read_result
+
+pytestmark = pytest.mark.processes
+
+
+def _limited(tmp_path, limits: str):
+    config = tmp_path / "limited.toml"
+    config.write_text(default_experiment_path().read_text() + "\n[limits]\n" + limits + "\n")
+    return config
+
+
+def _gone(pids: dict) -> bool:
+    return all(not os.path.exists(f"/proc/{pid}") or open(f"/proc/{pid}/stat").read().split()[2] == "Z"
+               for pid in pids.values())
+
+
+def test_a_lockstep_run_crossing_a_limit_ends_on_both_sides_naming_it(tmp_path):
+    config = _limited(tmp_path, "depth_range_m = [-1.0, 0.05]")
+    reference = tmp_path / "in_process"
+    assert main(["run", "--in-process", "--config", str(config), "--duration", "3", "--no-plots",
+                 "--out", str(reference)]) == 1
+    out = tmp_path / "mavlink"
+    result = subprocess.run(PYTHON + ["run", "--config", str(config), "--duration", "3", "--no-plots",
+                                      "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    in_process = json.loads((reference / "summary.json").read_text())
+    limit = "depth 0.0503269 m outside depth_range_m [-1, 0.05]"
+    assert summary["limit"] == in_process["limit"] == limit
+    assert summary["complete"] is False and summary["reason"] == "limit crossed: " + limit
+    assert summary["link"]["controller"]["limit"] == limit  # the controller saw it too, on the same numbers
+    assert summary["link"]["controller"]["reason"] == "limit crossed: " + limit
+    assert summary["processes"] == {"plant": {"exit": 1}, "controller": {"exit": 1}}
+    assert summary["theta_hat_final"] == in_process["theta_hat_final"]  # no step of the law on the crossing state
+    assert_same_trajectory(reference / "result.csv", out / "result.csv")  # the same rows, the crossing's the last
+    assert "run incomplete: limit crossed: " + limit in result.stderr
+    assert _gone(json.loads((out / "processes.json").read_text()))
+
+
+def test_an_emulated_ardusub_run_crossing_a_limit_disarms_and_names_it(tmp_path):
+    config = _limited(tmp_path, "east_range_m = [-1.0, 0.4]")  # the helix heads east at 0.25 m/s
+    out = tmp_path / "ardusub"
+    result = subprocess.run(PYTHON + ["run", "--autopilot", "ardusub", "--realtime", "4", "--config", str(config),
+                                      "--duration", "12", "--no-plots", "--out", str(out)],
+                            capture_output=True, text=True, timeout=180)
+    assert result.returncode == 1, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    station = summary["link"]["controller"]
+    assert station["limit"] is not None and station["limit"].startswith("east ")
+    assert station["reason"] == "limit crossed: " + station["limit"]
+    assert station["limit_disarmed"] is True  # a heartbeat with the armed flag cleared
+    assert station["watchdog"]["neutral"] > 0 and station["watchdog"]["disarm"] is not None
+    assert summary["complete"] is False and summary["limit"].startswith("east ")
+    assert summary["reason"] == "limit crossed: " + summary["limit"]
+    assert summary["ardusub"]["vehicle"]["armed"] is False
+    assert summary["ardusub"]["arming"][-1]["event"] == "disarmed"
+    assert summary["ardusub"]["arming"][-1]["why"] == "command"
+    assert summary["processes"]["controller"]["exit"] == 1 and summary["processes"]["plant"]["exit"] == 1
+    rows = read_result(out / "result.csv")
+    assert len(rows["time"]) == summary["steps"] and rows["time"][-1] < 12.0
+    assert max(rows["y"]) > 0.4
+    assert _gone(json.loads((out / "processes.json").read_text()))
