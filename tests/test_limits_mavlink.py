@@ -75,3 +75,26 @@ def test_an_emulated_ardusub_run_crossing_a_limit_disarms_and_names_it(tmp_path)
     assert len(rows["time"]) == summary["steps"] and rows["time"][-1] < 12.0
     assert max(rows["y"]) > 0.4
     assert _gone(json.loads((out / "processes.json").read_text()))
+
+
+def test_an_anchored_lockstep_run_is_the_in_process_one(tmp_path):
+    """anchor = "vehicle" from a start 30 m away: the controller process places the trajectory at
+    its first state, as the plant side at its t = 0 state, on the same float32 numbers (and
+    takes the plant's anchored design.npz, made along that very placement)."""
+    text = default_experiment_path().read_text()
+    text = text.replace("initial_error = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", "initial_error = [-20.0, 22.0, -3.0, 0.0, 0.0, -1.2]")
+    text = text.replace('# anchor = "vehicle"', 'anchor = "vehicle"')
+    config = tmp_path / "anchored.toml"
+    config.write_text(text)
+    reference = tmp_path / "in_process"
+    assert main(["run", "--in-process", "--config", str(config), "--duration", "2", "--no-plots",
+                 "--out", str(reference)]) == 0
+    out = tmp_path / "mavlink"
+    result = subprocess.run(PYTHON + ["run", "--config", str(config), "--duration", "2", "--no-plots",
+                                      "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    in_process = json.loads((reference / "summary.json").read_text())
+    assert summary["anchored_at"] == in_process["anchored_at"] and summary["anchored_at"][:3] == [25.0, -22.0, 3.0]
+    assert summary["theta_hat_final"] == in_process["theta_hat_final"]
+    assert_same_trajectory(reference / "result.csv", out / "result.csv")
