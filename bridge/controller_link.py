@@ -94,8 +94,8 @@ class ControllerLink:
             output = self.controller.step(t_s, eta, nu)
             self._answer = (messages.diagnostics(state.time_usec, output.n_saturated, output.theta_hat),
                             messages.actuator_controls(state.time_usec, to_float32(output.commands), self.lockstep))
+            self.stats.steps += 1
         self._last_stamp = state.time_usec
-        self.stats.steps += 1
         self.link.send(*self._answer)
 
     def serve(self, should_stop=lambda: False) -> str:

@@ -163,3 +163,35 @@ def test_an_anchored_run_from_an_offset_start_tracks_as_the_unanchored_one(tmp_p
     for key in ("rms_position_error_m", "max_position_error_m", "final_position_error_m"):
         assert summary[key] == pytest.approx(plain[key], rel=0.02, abs=2e-6), key
     assert summary["rms_attitude_error_rad"] == pytest.approx(plain["rms_attitude_error_rad"], rel=0.02, abs=1e-6)
+
+
+@pytest.mark.parametrize("mode", [["run", "--in-process"], ["run"], ["controller", "--link", "udp:127.0.0.1:0"]],
+                         ids=["in-process", "mavlink", "controller"])
+@pytest.mark.parametrize("extra, message", [
+    ("\n[limits]\ndepth_range_m = [3, -3]\n", "'limits.depth_range_m' = [3, -3] must have MIN < MAX"),
+    ("\n[limits]\ndepth = 3\n", "unknown key 'limits.depth'; expected one of max_position_error_m, depth_range_m, "
+                                "north_range_m, east_range_m"),
+])
+def test_a_bad_limits_table_is_one_line_and_exit_2_in_every_mode(tmp_path, capsys, mode, extra, message):
+    from sqs_cosim.cli import main
+
+    config = tmp_path / "bad.toml"
+    config.write_text(open(load_experiment().origin).read() + extra)
+    assert main(mode + ["--config", str(config), "--out", str(tmp_path / "o")] if mode[0] == "run"
+                else mode + ["--config", str(config)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"sqs-cosim: error: {config}: {message}"
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_anchor_with_an_origin_is_refused_naming_both(tmp_path, capsys):
+    from sqs_cosim.cli import main
+
+    text = open(load_experiment().origin).read().replace(
+        "climb_m_s = 0.05", 'climb_m_s = 0.05\nanchor = "vehicle"\norigin_ned_m = [1.0, 2.0, 3.0]')
+    config = tmp_path / "both.toml"
+    config.write_text(text)
+    assert main(["run", "--in-process", "--config", str(config), "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err.strip() == ('sqs-cosim: error: trajectory: anchor = "vehicle" takes the start '
+                                               'position and heading from the vehicle; remove origin_ned_m, or '
+                                               'remove anchor')
