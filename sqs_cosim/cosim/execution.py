@@ -15,8 +15,8 @@ Limits (optional, `sqs_cosim.limits`): each period the position the controller i
 them. From the first period that crosses one, the slave's `on_limit` replaces `commands`: by
 default neutral (zero) commands without a step of the law; a remote slave still hands the
 state on (so the controller sees the crossing too) and may ask for more periods (the ArduSub
-vehicle's, until it is disarmed). After the period it ends, the run ends incomplete with the
-limit named: its row is the last of result.csv.
+vehicle's, until it is disarmed). After the last of those periods the run ends incomplete with
+the limit named; what came before is in result.csv, every row.
 
 A run ends complete, or incomplete with a reason (Ctrl-C, SIGTERM, an FMU or controller
 error, a limit); either way observers are finished, so what was computed is on disk.
