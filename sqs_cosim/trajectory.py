@@ -31,7 +31,7 @@ that the reference starts (t = 0) at `origin_ned_m` with the heading `heading_ra
     p(t) = origin + R_z(Delta) (p_shape(t) - p_shape(0)),   psi(t) = psi_shape(t) + Delta,
     Delta = heading_rad - psi_shape(0),
 
-R_z the rotation about z of Fossen Eq. 2.18. The derivatives follow: p_dot = R_z p_dot_shape,
+R_z the yaw factor of Fossen's R_b^n (Eq. 2.18). The derivatives follow: p_dot = R_z p_dot_shape,
 p_ddot = R_z p_ddot_shape, the angle rates unchanged; roll and pitch are not touched. So the
 body-frame velocities J^-1(eta) eta_dot of the placed reference are the shape's. `anchor =
 "vehicle"` leaves origin and heading to the run: the reference is placed at the vehicle's
