@@ -98,3 +98,20 @@ def test_an_anchored_lockstep_run_is_the_in_process_one(tmp_path):
     assert summary["anchored_at"] == in_process["anchored_at"] and summary["anchored_at"][:3] == [25.0, -22.0, 3.0]
     assert summary["theta_hat_final"] == in_process["theta_hat_final"]
     assert_same_trajectory(reference / "result.csv", out / "result.csv")
+
+
+def test_a_real_time_run_crossing_a_limit_holds_zero_thrust_until_the_controller_answers(tmp_path):
+    config = _limited(tmp_path, "depth_range_m = [-1.0, 0.05]")
+    out = tmp_path / "realtime"
+    result = subprocess.run(PYTHON + ["run", "--realtime", "4", "--config", str(config), "--duration", "3",
+                                      "--no-plots", "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["limit"].startswith("depth ") and summary["reason"] == "limit crossed: " + summary["limit"]
+    assert summary["link"]["controller"]["limit"] is not None  # its own view: float32 of the state it got
+    assert summary["processes"] == {"plant": {"exit": 1}, "controller": {"exit": 1}}
+    rows = read_result(out / "result.csv")
+    crossing = next(i for i, z in enumerate(rows["z"]) if z > 0.05)
+    assert crossing < len(rows["z"]) <= crossing + 1 + 3  # at most the failsafe's timeout (3 periods) after it
+    assert all(rows[f"thruster_cmd_{k}"][crossing:].max() == rows[f"thruster_cmd_{k}"][crossing:].min() == 0.0
+               for k in range(1, 9))
