@@ -25,9 +25,13 @@ from __future__ import annotations
 import dataclasses
 import time
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from ..cosim.state_codec import AngleUnwrapper, decode_state, to_float32
+from ..errors import LinkError
 from . import messages
 from .end_of_run import REASON, EndOfRun
+from .fingerprint import ANSWER_WAIT_S, TUNNEL, Exchange, profile_mismatch
 from .link import Link
 
 MAX_STAMP_JUMP_US = 10_000_000  # real time: a state at most 10 s of vehicle time after the last
@@ -43,6 +47,8 @@ class ControllerStats:
     skipped_states: int = 0
     non_finite_states: int = 0
     vehicle_heartbeats: int = 0
+    fingerprints: int = 0
+    early_states: int = 0
     other_messages: int = 0
 
 
@@ -51,11 +57,13 @@ DEFAULT_IDLE_S = 10.0  # no state for this long, once states have come, ends the
 
 class ControllerLink:
     def __init__(self, link: Link, controller, period_us: int, lockstep: bool = True, idle_s: float | None = None,
-                 signed: bool = False):
+                 signed: bool = False, exchange: Exchange | None = None):
         """controller: anything with step(t_s, eta, nu) -> output (commands, n_saturated, theta_hat);
         period_us: the controller period, by which lockstep stamps advance; idle_s: None is
-        DEFAULT_IDLE_S (`--idle-s`, whose one default this is)."""
+        DEFAULT_IDLE_S (`--idle-s`, whose one default this is); exchange: the fingerprint
+        exchange with the plant, which must agree before any state is answered (None: none)."""
         self.link = link
+        self.exchange = exchange
         self.controller = controller
         self.lockstep = lockstep
         self.idle_s = idle_s if idle_s is not None else DEFAULT_IDLE_S
@@ -86,14 +94,23 @@ class ControllerLink:
         link, stats = self.link, self.stats
         last_state_at = None
         end = EndOfRun(self.signed)
+        exchange = self.exchange
+        first_early_state = None
         now = time.monotonic()
         while not should_stop():
             link.heartbeat_due(now)
+            connecting = exchange is not None and not exchange.agreed
+            if connecting:
+                exchange.offer_due(now)
             newest = None
-            for message, source in link.receive(0.2):
+            for message, source in link.receive(0.05 if connecting else 0.2):
                 msgid = message.get_msgId()
                 if msgid == messages.ODOMETRY:
                     stats.states += 1
+                    if connecting and not exchange.agreed:  # the plant asks again once it has this side's
+                        stats.early_states += 1
+                        first_early_state = first_early_state or now
+                        continue
                     stamp = message.time_usec
                     if stamp < self._last_stamp:
                         stats.stale_states += 1
@@ -115,12 +132,21 @@ class ControllerLink:
                             newest = (state, source)
                 elif msgid == messages.HEARTBEAT:
                     stats.vehicle_heartbeats += 1
+                    if connecting:
+                        self._connecting_heartbeat(message, source)
                     if end.hear(message):
                         self.reason = REASON
                         return self.reason
+                elif msgid == TUNNEL and exchange is not None and exchange.hear(message):
+                    stats.fingerprints += 1
+                    link.follow(source)
                 else:
                     stats.other_messages += 1
             now = time.monotonic()  # after the wait: when the newest state arrived, at the latest
+            if first_early_state is not None and not exchange.agreed and now - first_early_state > ANSWER_WAIT_S:
+                raise LinkError(f"the vehicle sends states but no fingerprint within {ANSWER_WAIT_S:g} s: it is not "
+                                "an sqs-cosim plant of this version; start it with this sqs-cosim "
+                                "(docs/mavlink-hil.md#what-the-two-sides-must-agree-on)")
             if newest is not None:
                 self.answer(*newest)
                 last_state_at = now
@@ -129,6 +155,13 @@ class ControllerLink:
                 return self.reason
         self.reason = self.reason or "stopped"
         return self.reason
+
+    def _connecting_heartbeat(self, message, source) -> None:
+        """Before the fingerprints agree: follow the vehicle (a listening endpoint may then
+        offer), and refuse an ArduSub, whose HEARTBEAT names its autopilot."""
+        self.link.follow(source)
+        if message.autopilot == mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            raise self.exchange.refuse(profile_mismatch("controller", "generic", "plant", "ardusub"))
 
     def report(self) -> dict:
         report = dict(self.link.counters_dict()) | dataclasses.asdict(self.stats) | {"reason": self.reason}

@@ -26,6 +26,7 @@ from ..experiment import Experiment
 from ..run_setup import make_controller, make_design
 from . import messages
 from .controller_link import ControllerLink
+from .fingerprint import Exchange, Fingerprint, fingerprint
 from .link import Link
 from .options import LinkOptions, write_port_file
 
@@ -34,13 +35,15 @@ class ControllerProfile(Protocol):
     """What a profile brings to the controller process's skeleton (`run_controller`)."""
 
     heartbeat: Callable[[], Any] | None  # what the link sends at 1 Hz (None: the profile sends its own)
+    profile: str  # the fingerprint's profile: "generic" or "ardusub" (`fingerprint`)
 
     def check(self, experiment: Experiment) -> None:
         """Refuse an experiment this profile cannot serve, before anything is opened."""
 
     def start(self, experiment: Experiment, link_options: LinkOptions, link: Link, controller, period_us: int,
-              should_stop: Callable[[], bool]) -> None:
-        """Take the opened link and the controller; should_stop() turns true on a signal."""
+              should_stop: Callable[[], bool], own: Fingerprint) -> None:
+        """Take the opened link and the controller; should_stop() turns true on a signal; own:
+        this side's fingerprint, for the vehicle to agree with."""
 
     def serve(self) -> None:
         """Until the run ends. An error is raised (the skeleton still writes the report)."""
@@ -56,6 +59,7 @@ class GenericProfile:
     """The sqs-cosim profile: each state answered by one step of the law (`ControllerLink`)."""
 
     heartbeat = staticmethod(messages.controller_heartbeat)
+    profile = "generic"
 
     def __init__(self, lockstep: bool, idle_s: float | None):
         """lockstep: answer with the lockstep flag; idle_s: see `ControllerLink` (None: its default)."""
@@ -68,13 +72,19 @@ class GenericProfile:
         pass
 
     def start(self, experiment: Experiment, link_options: LinkOptions, link: Link, controller, period_us: int,
-              should_stop: Callable[[], bool]) -> None:
+              should_stop: Callable[[], bool], own: Fingerprint) -> None:
+        exchange = Exchange(link, own, "controller", "plant", (link_options.peer_system_id,
+                                                                link_options.peer_component_id))
         self._served = ControllerLink(link, controller, period_us, lockstep=self.lockstep, idle_s=self.idle_s,
-                                      signed=link.signed)
+                                      signed=link.signed, exchange=exchange)
         self._should_stop = should_stop
 
     def serve(self) -> None:
-        self._served.serve(self._should_stop)
+        try:
+            self._served.serve(self._should_stop)
+        except BaseException as exc:  # the report says why (a refused fingerprint, a lost link)
+            self._served.reason = str(exc) or type(exc).__name__
+            raise
 
     def stopped(self, why: str) -> None:
         self._served.reason = why
@@ -109,7 +119,8 @@ def run_controller(experiment: Experiment, link_options: LinkOptions, profile: C
     link = link_options.open(profile.heartbeat)
     stop, previous = _stop_on_signals()
     period_us = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s).controller_period_us
-    profile.start(experiment, link_options, link, controller, period_us, lambda: bool(stop["why"]))
+    profile.start(experiment, link_options, link, controller, period_us, lambda: bool(stop["why"]),
+                  fingerprint(experiment, design, profile.profile))
     try:
         if port_file:
             write_port_file(port_file, link)

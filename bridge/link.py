@@ -34,6 +34,7 @@ from .transport import Transport
 FAST_IDS = frozenset((messages.ODOMETRY, messages.HIL_ACTUATOR_CONTROLS, messages.DEBUG_FLOAT_ARRAY,
                       messages.HEARTBEAT))
 MAX_DATAGRAM = 4096  # a MAVLink 2 frame is at most 280 bytes; bigger datagrams are refused
+STRANGER_IDS = frozenset((messages.HEARTBEAT, mavlink2.MAVLINK_MSG_ID_TUNNEL))  # what `strangers` keeps
 PEER_SILENCE_S = 2.0
 HEARTBEAT_PERIOD_S = 1.0
 _V2, _V1 = 0xFD, 0xFE
@@ -101,6 +102,11 @@ class Link:
         self._next_heartbeat = 0.0
         self._peer_seen = 0.0
         self._stream_buffer = bytearray()
+        # None: off. A list: the HEARTBEATs and TUNNELs of senders that are not peers, as
+        # (message, source), for an application that wants to know who else is on the link
+        # (a side of another profile, at connect); they stay refused and counted (wrong_ids).
+        self.strangers: list | None = None
+        self._new_strangers: list = []
 
     @property
     def system_id(self) -> int:
@@ -156,6 +162,9 @@ class Link:
                     continue
                 self._parse(data, messages_, stream=False)
             out += [(message, source) for message in messages_]
+            if self._new_strangers:
+                self.strangers += [(message, source) for message in self._new_strangers]
+                del self._new_strangers[:]
             if self._refused != self._dropped_logged:
                 self._log_refusals(source)
         return out
@@ -225,7 +234,7 @@ class Link:
             i += total
             if self.tlog is not None:
                 self.tlog.write(bytes(frame))
-            if self._admit(frame, magic, flags):
+            if self._admit(frame, magic, flags, message):
                 out.append(message)
         return i
 
@@ -247,7 +256,7 @@ class Link:
             return None
         return message
 
-    def _admit(self, frame: bytearray, magic: int, flags: int) -> bool:
+    def _admit(self, frame: bytearray, magic: int, flags: int, message) -> bool:
         counters = self.counters
         ids = (frame[5], frame[6]) if magic == _V2 else (frame[3], frame[4])
         if self._signed:
@@ -259,6 +268,11 @@ class Link:
                 return False
         if self.peers is not None and ids not in self.peers:
             self._refuse("wrong_ids")
+            if self.strangers is not None and message.get_msgId() in STRANGER_IDS:
+                # Refused all the same; only kept for the application to see who else is there
+                # (on a signed link only with a good signature: a forger cannot be "heard").
+                if not self._signed or self._verifier.check(frame, *ids) == "ok":
+                    self._new_strangers.append(message)
             return False
         if self._signed:
             verdict = self._verifier.check(frame, *ids)

@@ -68,6 +68,7 @@ VEHICLE_FIELDS = _ENDPOINT + (COUNTERS,) + (  # the plant's end of the generic p
     _count("diagnostics", "sqs_ctrl diagnostics received", modes=_G),
     _count("other_messages", "other messages received", modes=_G),
     _count("controller_heartbeats", "the controller's HEARTBEATs", modes=_G),
+    _count("fingerprints", "the controller's fingerprints received (each answered; docs/mavlink-hil.md)", modes=_G),
     _count("failsafe_steps", "controller periods under the zero-thrust failsafe", modes=_RT),
     _count("failsafe_events", "times the failsafe began", modes=_RT),
     Key("max_setpoint_age_ms", "number", "ms", "the oldest setpoint applied", modes=_RT),
@@ -86,6 +87,9 @@ CONTROLLER_FIELDS = (COUNTERS,) + (  # the generic controller's end (`Controller
     _count("skipped_states", "states not stepped on (real time: a newer one was there)", modes=_G),
     _count("non_finite_states", "states with NaN or infinite values, refused", modes=_G),
     _count("vehicle_heartbeats", "the vehicle's HEARTBEATs"),
+    _count("fingerprints", "the plant's fingerprints received", modes=_G),
+    _count("early_states", "states before the plant's fingerprint, not answered (the plant sends them again)",
+           modes=_G),
     _count("other_messages", "other messages received"),
     Key("reason", "string", "", "why the controller stopped"),
 )

@@ -18,12 +18,15 @@ from ..cosim.execution import Outcome
 from ..cosim.timebase import Timebase
 from ..experiment import Experiment
 from . import messages
+from .fingerprint import Exchange, fingerprint
 from .gcs import GcsStream
 from .link import Link
 from .link_summary import link_summary, remote_controller_summary
 from .options import LinkOptions, VehicleOptions, write_port_file
 from .transport import open_transport
 from .vehicle_link import LockstepControllerProxy, RealtimeControllerProxy, VehicleLink
+
+PROFILE = "generic"
 
 
 class VehicleLinkMode:
@@ -56,7 +59,10 @@ class VehicleLinkMode:
                                                   options.timeout_ms, options.loss_s)
         else:
             self._proxy = LockstepControllerProxy(self._vehicle, options.retry_ms, options.max_retries)
-        self._vehicle.wait_for_controller(options.connect_timeout_s)
+        own = fingerprint(experiment, design, PROFILE)
+        peer_ids = next(iter(self._link.peers))
+        self._vehicle.wait_for_controller(options.connect_timeout_s,
+                                          Exchange(self._link, own, "plant", "controller", peer_ids))
         self._connected = True
         return self._proxy
 

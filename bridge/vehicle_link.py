@@ -36,6 +36,7 @@ from ..errors import LinkError
 from ..vehicle.params import N_THRUSTER_SLOTS
 from . import messages
 from .end_of_run import says_poweroff, send_end_of_run
+from .fingerprint import ANSWER_WAIT_S, TUNNEL, Exchange, profile_mismatch, received
 from .link import Link
 
 
@@ -49,26 +50,63 @@ class VehicleLink:
         self.log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
         self.stats = dict(states_sent=0, state_resends=0, setpoints=0, stale_setpoints=0,
                           future_setpoints=0, non_finite_setpoints=0, clamped_setpoints=0,
-                          conflicting_setpoints=0, diagnostics=0, other_messages=0, controller_heartbeats=0)
+                          conflicting_setpoints=0, diagnostics=0, other_messages=0, controller_heartbeats=0,
+                          fingerprints=0)
         self._setpoint_sources: set = set()
         self.connected = False  # a controller HEARTBEAT has come
         self._diagnostics: dict[int, messages.RemoteOutput] = {}
         self._state_message = None
+        self.exchange: Exchange | None = None  # the fingerprint exchange, once connecting (answers offers)
 
-    def wait_for_controller(self, timeout_s: float) -> None:
-        """Until the controller's HEARTBEAT (so a listening endpoint knows where to send)."""
+    def wait_for_controller(self, timeout_s: float, exchange: Exchange | None = None) -> None:
+        """Until the controller's HEARTBEAT (so a listening endpoint knows where to send) and,
+        given an `exchange`, its fingerprint, which must agree with this side's (a
+        MismatchError names the first difference). A side of the other profile is refused as
+        such as soon as it is heard, though its ids are not this link's peer's."""
         deadline = time.monotonic() + timeout_s
-        while True:
-            self.link.heartbeat_due()
-            if self.gcs is not None:
-                self.gcs.idle()
-            early = self.poll(0.05)
-            self.stats["future_setpoints"] += len(early)  # answers to states not yet sent
-            if self.connected:
-                return
-            if time.monotonic() > deadline:
-                raise LinkError(f"no HEARTBEAT from the controller (ids {sorted(self.link.peers or [])}) "
-                                f"within {timeout_s:g} s on {self.link.transport.endpoint.url}")
+        fingerprint_by = None
+        self.exchange = exchange
+        self.link.strangers = [] if exchange is not None else None
+        try:
+            while True:
+                now = time.monotonic()
+                self.link.heartbeat_due(now)
+                if exchange is not None:
+                    exchange.offer_due(now)
+                if self.gcs is not None:
+                    self.gcs.idle()
+                early = self.poll(0.05)
+                self.stats["future_setpoints"] += len(early)  # answers to states not yet sent
+                if exchange is not None:
+                    self._hear_strangers(exchange)
+                if self.connected and (exchange is None or exchange.agreed):
+                    return
+                now = time.monotonic()
+                if self.connected and fingerprint_by is None:
+                    fingerprint_by = now + ANSWER_WAIT_S
+                if fingerprint_by is not None and now > fingerprint_by:
+                    raise LinkError(f"the controller sends HEARTBEAT but no fingerprint within {ANSWER_WAIT_S:g} s: "
+                                    "it is not an sqs-cosim controller of this version; start it with this "
+                                    "sqs-cosim (docs/mavlink-hil.md#what-the-two-sides-must-agree-on)")
+                if now > deadline:
+                    raise LinkError(f"no HEARTBEAT from the controller (ids {sorted(self.link.peers or [])}) "
+                                    f"within {timeout_s:g} s on {self.link.transport.endpoint.url}")
+        finally:
+            self.link.strangers = None
+
+    def _hear_strangers(self, exchange: Exchange) -> None:
+        """A sender with other ids that speaks another profile (an ArduSub station offers its
+        fingerprint from the GCS's ids): refused, after it is told (followed, sent this
+        vehicle's HEARTBEAT, by which it knows this profile, and the fingerprint)."""
+        for message, source in self.link.strangers:
+            got = received(message)
+            if got is None or got.fingerprint is None or got.fingerprint.names[0] == exchange.own.names[0]:
+                continue
+            self.link.follow(source)
+            self.link.send(messages.vehicle_heartbeat())
+            raise exchange.refuse(profile_mismatch(exchange.side, exchange.own.names[0], exchange.peer_side,
+                                                   got.fingerprint.names[0]))
+        del self.link.strangers[:]
 
     def publish(self, time_us: int, plant) -> None:
         state = encode_state(time_us, plant.eta[:3], plant.quaternion, plant.nu)
@@ -101,6 +139,9 @@ class VehicleLink:
                 if output is not None:
                     stats["diagnostics"] += 1
                     self._diagnostics[message.time_usec] = output
+            elif msgid == TUNNEL and self.exchange is not None and self.exchange.hear(message):
+                stats["fingerprints"] += 1
+                self.link.follow(source)  # the controller is there: answer it
             elif msgid == messages.HEARTBEAT:
                 stats["controller_heartbeats"] += 1
                 if not self.connected and not says_poweroff(message):  # leaving, not arriving

@@ -68,6 +68,12 @@ class LinkError(SqsCosimError, ConnectionError):
     """The MAVLink peer did not answer as the protocol requires; the message says how."""
 
 
+class MismatchError(SqsCosimError, ValueError):
+    """The two sides of a MAVLink run do not agree on what they must share (the profile, the
+    experiment, its layout and vehicle, the design): the message names the first difference
+    and the fix. Found at connect, before the first step."""
+
+
 class StationStopped(Exception):
     """A signal asked the ArduSub station to stop (its watchdog still runs): not an error."""
 

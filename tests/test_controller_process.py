@@ -34,6 +34,7 @@ class StandIn:
     """A profile that records what the skeleton asks of it; `serve` runs `action`."""
 
     heartbeat = staticmethod(messages.controller_heartbeat)
+    profile = "generic"
 
     def __init__(self, action):
         self.action = action
@@ -43,7 +44,7 @@ class StandIn:
     def check(self, experiment):
         self.calls.append("check")
 
-    def start(self, experiment, link_options, link, controller, period_us, should_stop):
+    def start(self, experiment, link_options, link, controller, period_us, should_stop, own):
         self.calls.append("start")
         self.period_us, self.should_stop, self.signed = period_us, should_stop, link.signed
 

@@ -165,9 +165,11 @@ class Attacker:
                 flipped[12 + rng.randrange(20)] ^= 1 << rng.randrange(8)  # inside the payload
                 victim(direction, bytes(flipped))
                 self._count("bit_flipped")
-                # An old genuine state or setpoint, replayed (HEARTBEATs, which the first
-                # packets may include, would not count as stale).
-                old = [p for p in genuine[:20] if p[0] == 0xFD and p[7] | p[8] << 8 | p[9] << 16 != 0]
+                # An old genuine state or setpoint, replayed (HEARTBEATs and fingerprints, which
+                # the first packets include, would not count as stale). A setpoint's datagram
+                # starts with its DEBUG_FLOAT_ARRAY.
+                old = [p for p in genuine[:20] if p[0] == 0xFD and p[7] | p[8] << 8 | p[9] << 16 in (
+                    mavlink2.MAVLINK_MSG_ID_ODOMETRY, mavlink2.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY)]
                 victim(direction, old[rng.randrange(len(old))])
                 self._count("replayed")
                 victim(direction, bytes(5000))

@@ -102,6 +102,7 @@ class Counters:
     commands_unsupported: int = 0
     params_set: int = 0
     heartbeats_from_gcs: int = 0
+    fingerprints: int = 0            # sqs-cosim's fingerprint offers (TUNNEL), answered by `on_fingerprint`
     statustexts: int = 0
     other_messages: int = 0
 
@@ -142,6 +143,9 @@ class EmulatedArduSub:
         self._state: VehicleState | None = None
         self.last_stream_ms = -1
         self._backlog: list = []
+        # An sqs-cosim station's fingerprint (no part of ArduSub): given the TUNNEL, answers it
+        # and refuses a station that differs (`fingerprint.Exchange.hear`); True if it was one.
+        self.on_fingerprint: Callable[[object], bool] | None = None
 
     # -- parameters ------------------------------------------------------------------
 
@@ -366,6 +370,9 @@ class EmulatedArduSub:
         elif msgid == mavlink2.MAVLINK_MSG_ID_PARAM_SET:
             if self._for_me(message.target_system):
                 self._param_set(c_string(message.param_id), message.param_value)
+        elif msgid == mavlink2.MAVLINK_MSG_ID_TUNNEL and self.on_fingerprint is not None \
+                and self.on_fingerprint(message):
+            counters.fingerprints += 1
         elif msgid == mavlink2.MAVLINK_MSG_ID_REQUEST_DATA_STREAM:
             if self._for_me(message.target_system):
                 for group in self.streams.request_data_stream(message.req_stream_id, message.req_message_rate,

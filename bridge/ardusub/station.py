@@ -48,6 +48,7 @@ from .. import messages
 from ..end_of_run import REASON as END_OF_RUN
 from ..end_of_run import EndOfRun
 from ..fastpath import c_string
+from ..fingerprint import TUNNEL, Exchange, Fingerprint, profile_mismatch
 from ..link import HEARTBEAT_PERIOD_S, Link
 from ..options import LinkOptions, StationOptions
 from ..vehicle_link import LinkError
@@ -109,6 +110,9 @@ class ArduSubStation:
         self._errors: list[tuple[float, float]] = []
         self._next_heartbeat = 0.0
         self._gcs_heartbeat = messages.heartbeat(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID)
+        self.exchange: Exchange | None = None  # offered until arming; an emulated ArduSub answers, a real one never
+        self._tunnels: list = []
+        self.fingerprint = "not offered"
 
     # -- receiving ---------------------------------------------------------------------
 
@@ -117,6 +121,8 @@ class ArduSubStation:
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + HEARTBEAT_PERIOD_S / max(1.0, self.factor)
             self.link.send(self._gcs_heartbeat)
+        if self.exchange is not None and not self._armed_sent:
+            self.exchange.offer_due(now)
         for message, source in self.link.receive(timeout_s):
             msgid = message.get_msgId()
             if msgid == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
@@ -134,6 +140,8 @@ class ArduSubStation:
             elif msgid == mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
                 if c_string(message.name) == "PilotGain" and math.isfinite(message.value):
                     self.pilot_gain = float(message.value)
+            elif msgid == TUNNEL:
+                self._tunnels.append(message)  # compared where setup may stop (`_agree`), never in the watchdog
             elif msgid == mavlink2.MAVLINK_MSG_ID_STATUSTEXT:
                 text = c_string(message.text)
                 self.texts.append(text)
@@ -147,10 +155,20 @@ class ArduSubStation:
         while not done():
             if stoppable and self.should_stop():
                 raise StationStopped()
+            if stoppable:
+                self._agree()
             if time.monotonic() > deadline:
                 return False
             self._poll(0.02)
         return True
+
+    def _agree(self) -> None:
+        """Compare the fingerprints the vehicle sent (an emulated ArduSub answers the offer; a
+        MismatchError names the first difference)."""
+        tunnels, self._tunnels = self._tunnels, []
+        for message in tunnels:
+            if self.exchange is not None and self.exchange.hear(message):
+                self.fingerprint = "agreed"
 
     def _last_text(self) -> str:
         return f" (the vehicle said: {self.texts[-1]!r})" if self.texts else ""
@@ -189,6 +207,9 @@ class ArduSubStation:
             raise LinkError(f"no HEARTBEAT from the vehicle (system {self.vehicle_id}, component 1) within "
                             f"{options.connect_timeout_s:g} s on {self.link.transport.endpoint.url}")
         hb = self._heartbeat
+        if hb.type == c.MAV_TYPE_SUBMARINE and hb.autopilot == mavlink2.MAV_AUTOPILOT_GENERIC \
+                and self.exchange is not None:  # the sqs-cosim plant's own profile
+            raise self.exchange.refuse(profile_mismatch("controller", "ardusub", "plant", "generic"))
         if hb.type != c.MAV_TYPE_SUBMARINE or hb.autopilot != c.MAV_AUTOPILOT_ARDUPILOTMEGA:
             raise AutopilotError(f"the vehicle is not ArduSub: its HEARTBEAT says type {hb.type}, autopilot "
                                  f"{hb.autopilot} (ArduSub: {c.MAV_TYPE_SUBMARINE}, {c.MAV_AUTOPILOT_ARDUPILOTMEGA}); "
@@ -297,6 +318,11 @@ class ArduSubStation:
                                  f"{c.MODE_NAMES.get(self._heartbeat.custom_mode, self._heartbeat.custom_mode)}")
 
     def arm(self) -> None:
+        self._agree()
+        if self.fingerprint != "agreed" and self.exchange is not None:
+            self.fingerprint = "not answered"
+            self.log("station: the vehicle did not answer the fingerprint (a real ArduSub never does): that it runs "
+                     "the same experiment is not checked")
         self._armed_sent = True
         result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         if result != mavlink2.MAV_RESULT_ACCEPTED:
@@ -409,6 +435,7 @@ class ArduSubStation:
         report = dict(self.link.counters_dict()) | dataclasses.asdict(self.stats)
         report |= {"reason": self.reason, "input": self.options.input, "stream_method": self.stream_method,
                    "pilot_gain": self.pilot_gain, "t0_ms": self.t0_ms, "vehicle_texts": self.texts[-10:],
+                   "fingerprint": self.fingerprint,
                    "state": dataclasses.asdict(self.assembler.counters)}
         if self.mapper is not None:
             report["quantization"] = self.mapper.counters.as_dict()
@@ -434,6 +461,7 @@ class ArduSubProfile:
     and an error is noted as the reason before it is raised again."""
 
     heartbeat = None  # the station sends its own, at the vehicle's pace
+    profile = "ardusub"
 
     def __init__(self, options: StationOptions):
         self.options = options
@@ -443,10 +471,12 @@ class ArduSubProfile:
         require_ardusub_table(experiment.vehicle())
 
     def start(self, experiment: Experiment, link_options: LinkOptions, link: Link, controller, period_us: int,
-              should_stop) -> None:
+              should_stop, own: Fingerprint) -> None:
         self.station = ArduSubStation(link, controller, experiment.vehicle(), self.options,
                                       link_options.peer_system_id, period_us, experiment.duration_s,
                                       signed=link.signed, should_stop=should_stop)
+        self.station.exchange = Exchange(link, own, "controller", "plant",
+                                         (link_options.peer_system_id, c.AUTOPILOT_COMPONENT))
 
     def serve(self) -> None:
         station = self.station

@@ -43,6 +43,7 @@ VEHICLE_COUNTERS = (  # the emulated ArduSub's (`autopilot.Counters`, `EmulatedA
     _count("commands_unsupported", "COMMAND_LONGs answered UNSUPPORTED"),
     _count("params_set", "PARAM_SETs applied"),
     _count("heartbeats_from_gcs", "the ground station's HEARTBEATs"),
+    _count("fingerprints", "sqs-cosim fingerprints received and answered (docs/mavlink-hil.md)"),
     _count("statustexts", "STATUSTEXTs sent"),
     _count("other_messages", "other messages received"),
     Key("gain", "number", "", "the pilot gain at the end", modes=_A),
@@ -86,6 +87,8 @@ STATION_FIELDS = (  # under link.controller: the station's report (`ArduSubStati
     Key("stream_method", "string|null", "", "how the station asked for the vehicle's streams", modes=_A),
     Key("pilot_gain", "number|null", "", "the vehicle's pilot gain the station read", modes=_A),
     Key("t0_ms", "integer|null", "ms", "the vehicle's time_boot_ms at the run's t = 0", modes=_A),
+    Key("fingerprint", "string", "", "the vehicle's answer to the station's fingerprint: \"agreed\", \"not "
+        "answered\" (a real ArduSub), \"not offered\" (the run ended first)", modes=_A),
     Key("vehicle_texts", "array", "", "the vehicle's last 10 STATUSTEXTs", modes=_A),
     Key("state", "object", "", "the state assembly's counters (`ardusub.state.StateCounters`)", modes=_A, fields=(
         _count("attitudes", "ATTITUDE messages taken"),

@@ -33,6 +33,7 @@ from ...experiment import Experiment
 from ...run_setup import initial_state
 from ...vehicle.params import VehicleParams
 from ..end_of_run import send_end_of_run
+from ..fingerprint import Exchange, fingerprint
 from ..link import Link
 from ..link_summary import link_summary, remote_controller_summary
 from ..messages import DEFAULT_ORIGIN
@@ -112,6 +113,8 @@ class ArduSubMode:
         if self.options.port_file:
             write_port_file(self.options.port_file, self._link)
         self._timebase = timebase
+        own = fingerprint(experiment, design, PROFILE)
+        self.autopilot.on_fingerprint = Exchange(self._link, own, "plant", "controller", None).hear
         eta0, nu0 = initial_state(experiment)
         state = _state_of(eta0, nu0)
         autopilot, clock = self.autopilot, self._clock
