@@ -16,6 +16,10 @@ period (the first is 0); in real time a state may skip periods, up to `MAX_STAMP
 one forged far-future state cannot make every genuine one look stale. Only accepted states
 move the reply address of a listening endpoint (`Link.follow`).
 
+Given an `Exchange` (`fingerprint`), no state is answered before the plant's fingerprint has come
+and agreed: until then this side offers its own, follows the vehicle's HEARTBEAT (a listening
+endpoint can then send) and refuses an ArduSub, whose HEARTBEAT says so.
+
 The loop ends on the vehicle's POWEROFF heartbeats (`end_of_run`: one on a signed link, two on
 an unsigned one), on SIGTERM/SIGINT, or after `idle_s` without a state once states have come.
 """

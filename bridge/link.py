@@ -14,7 +14,9 @@ message with its source address; the link never follows a source by itself. A li
 a source and calls `follow(source)`: the first such source, then another only after the
 current one has been silent for `PEER_SILENCE_S` (or at once, when the packet was signed).
 So neither spoofed traffic from elsewhere nor a frame the application refuses (a NaN
-setpoint, a stale stamp) can steer the replies.
+setpoint, a stale stamp) can steer the replies. While `strangers` is a list, the HEARTBEATs
+and TUNNELs refused for their ids (signed ones only with a good signature) are kept there too,
+for a side that connects to see a peer of another profile (`vehicle_link`).
 """
 
 from __future__ import annotations

@@ -17,6 +17,9 @@ zero thrust: the failsafe, counted per step and logged when it starts and ends. 
 resumes when fresh setpoints return. With no setpoint for `loss_s`, the run ends
 (incomplete, "link lost").
 
+Before either: `VehicleLink.wait_for_controller` waits for the controller's HEARTBEAT and its
+fingerprint, which must agree with this side's (`fingerprint`).
+
 Only a setpoint the proxy accepts (finite, with the stamp it waits for) moves the reply
 address of a listening endpoint (`Link.follow`); refused frames never do. What unsigned
 forgeries could still slip in shows in the report: setpoints from more than one source

@@ -89,7 +89,7 @@ def test_killed_controller_ends_the_run_incomplete_and_the_launcher_says_why(tmp
 def test_plant_alone_ends_cleanly_after_a_long_loss(tmp_path, procs):
     plant, port = start_plant(procs, tmp_path / "lost", "--realtime", "--duration", "60", "--loss-s", "0.5",
                               "--timeout-ms", str(TIMEOUT_MS))
-    controller = start_controller(procs, port, tmp_path / "controller.log", "--realtime")
+    controller = start_controller(procs, port, tmp_path / "controller.log", "--realtime", "--duration", "60")
     _wait_rows(tmp_path / "lost" / "result.csv", 50)
     controller.send_signal(signal.SIGSTOP)
     try:
