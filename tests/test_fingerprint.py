@@ -253,3 +253,60 @@ def test_the_launcher_passes_the_check_and_an_ardusub_station_agrees_with_the_em
             assert summary["link"]["controller"]["fingerprint"] == "agreed"
             assert summary["ardusub"]["vehicle"]["fingerprints"] >= 1
 
+
+
+def test_a_link_keeps_what_strangers_say_while_asked_and_refuses_it_all_the_same(design):
+    """How the generic plant hears an ArduSub station (ids 255,190): only while connecting, and
+    on a signed link only what is signed with the key."""
+    import socket
+
+    from sqs_cosim.bridge import messages
+    from sqs_cosim.bridge.signing import Signer
+
+    key = bytes(range(32))
+    station_fp = fp.fingerprint(EXPERIMENT, design, "ardusub")
+    said = [messages.heartbeat(6, 8), fp.tunnel(station_fp, fp.OFFER, (1, 1))]
+    for signed in (False, True):
+        link = Link(open_transport("udp:127.0.0.1:0"), 1, 1, {(1, 191)}, signing_key=key if signed else None)
+        sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            address = link.transport.local_address
+            forger = Packer(255, 190, Signer(bytes(32), 0) if signed else None)
+            station = Packer(255, 190, Signer(key, 0) if signed else None)
+            sender.sendto(b"".join(station.pack(m) for m in said), address)
+            assert link.receive(0.5) == [] and link.strangers is None  # not asked: only refused
+            link.strangers = []
+            for packer in (forger, station) if signed else (station,):
+                sender.sendto(b"".join(packer.pack(m) for m in said), address)
+            deadline = time.monotonic() + 2
+            while len(link.strangers) < 2 and time.monotonic() < deadline:
+                assert link.receive(0.1) == []
+            heard = [m.get_msgId() for m, _ in link.strangers]
+            assert heard == [0, fp.TUNNEL] and fp.received(link.strangers[1][0]).fingerprint == station_fp
+            assert link.counters.wrong_ids == (6 if signed else 4) and link.counters.packets == 0
+        finally:
+            sender.close()
+            link.close()
+
+
+@pytest.mark.processes
+def test_a_controller_that_sends_no_fingerprint_is_refused_after_3_s(tmp_path, procs):
+    import socket
+
+    from sqs_cosim.bridge import messages
+
+    plant, log = _side(procs, tmp_path, "plant", _plant_argv(tmp_path, "udp:127.0.0.1:0"))
+    port = int(wait_for_file(tmp_path / "plant.port", 60, plant).rsplit(":", 1)[1])
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # a controller of another program: HEARTBEAT only
+    packer = Packer(1, 191)
+    try:
+        deadline = time.monotonic() + 20
+        while plant.poll() is None and time.monotonic() < deadline:
+            other.sendto(packer.pack(messages.controller_heartbeat()), ("127.0.0.1", port))
+            time.sleep(0.2)
+    finally:
+        other.close()
+    code, errors = _ended(plant, log)
+    reason = ("the controller sends HEARTBEAT but no fingerprint within 3 s: it is not an sqs-cosim controller of "
+              "this version; start it with this sqs-cosim (docs/mavlink-hil.md#what-the-two-sides-must-agree-on)")
+    assert code == 1 and errors == _plant_refusal(reason, tmp_path)
