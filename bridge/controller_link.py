@@ -35,7 +35,7 @@ from ..cosim.state_codec import AngleUnwrapper, decode_state, to_float32
 from ..errors import LinkError
 from . import messages
 from .end_of_run import REASON, EndOfRun
-from .fingerprint import ANSWER_WAIT_S, TUNNEL, Exchange, profile_mismatch
+from .fingerprint import ANSWER_WAIT_S, TUNNEL, Exchange, profile_mismatch, received
 from .link import Link
 
 MAX_STAMP_JUMP_US = 10_000_000  # real time: a state at most 10 s of vehicle time after the last
@@ -141,9 +141,11 @@ class ControllerLink:
                     if end.hear(message):
                         self.reason = REASON
                         return self.reason
-                elif msgid == TUNNEL and exchange is not None and exchange.hear(message):
+                elif msgid == TUNNEL and exchange is not None and received(message) is not None:
                     stats.fingerprints += 1
-                    link.follow(source)
+                    if not exchange.agreed:
+                        link.follow(source)  # the plant is there: the answer goes to it
+                    exchange.hear(message)
                 else:
                     stats.other_messages += 1
             now = time.monotonic()  # after the wait: when the newest state arrived, at the latest

@@ -142,9 +142,11 @@ class VehicleLink:
                 if output is not None:
                     stats["diagnostics"] += 1
                     self._diagnostics[message.time_usec] = output
-            elif msgid == TUNNEL and self.exchange is not None and self.exchange.hear(message):
+            elif msgid == TUNNEL and self.exchange is not None and received(message) is not None:
                 stats["fingerprints"] += 1
-                self.link.follow(source)  # the controller is there: answer it
+                if not self.exchange.agreed:
+                    self.link.follow(source)  # the controller is there: the answer goes to it
+                self.exchange.hear(message)
             elif msgid == messages.HEARTBEAT:
                 stats["controller_heartbeats"] += 1
                 if not self.connected and not says_poweroff(message):  # leaving, not arriving

@@ -140,7 +140,7 @@ class ArduSubStation:
             elif msgid == mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
                 if c_string(message.name) == "PilotGain" and math.isfinite(message.value):
                     self.pilot_gain = float(message.value)
-            elif msgid == TUNNEL:
+            elif msgid == TUNNEL and not self._armed_sent:
                 self._tunnels.append(message)  # compared where setup may stop (`_agree`), never in the watchdog
             elif msgid == mavlink2.MAVLINK_MSG_ID_STATUSTEXT:
                 text = c_string(message.text)
