@@ -191,6 +191,7 @@ class Exchange:
         hears everyone answers the one that asks; it never offers itself)."""
         self.link, self.own, self.side, self.peer_side, self.target = link, own, side, peer_side, target
         self.peer: Fingerprint | None = None
+        self.deciding = True  # False: past the connect, with or without an agreement (only answers)
         self._next_offer = 0.0
 
     @property
@@ -214,7 +215,7 @@ class Exchange:
         if got.kind == OFFER:
             target = self.target or (message.get_srcSystem(), message.get_srcComponent())
             self.link.send(tunnel(self.own, ANSWER, target))
-        if self.peer is not None:  # agreed at connect: a later copy is only answered, never acted on
+        if self.peer is not None or not self.deciding:  # past the connect: answered, never acted on
             return True
         why = mismatch(self.side, self.own, self.peer_side, got)
         if why is not None:

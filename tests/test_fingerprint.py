@@ -96,6 +96,33 @@ def test_the_tunnel_carries_the_fingerprint_and_a_mismatch_is_one_line(files, de
     assert fp.received(message) is None  # someone else's tunnel
 
 
+def test_an_offer_is_answered_and_after_the_connect_never_acted_on(files, design):
+    class Sent:
+        transport = type("T", (), {"peer": ("127.0.0.1", 1)})()
+
+        def __init__(self):
+            self.sent = []
+
+        def send(self, *messages_):
+            self.sent += messages_
+
+    own = fp.fingerprint(EXPERIMENT, design, "ardusub")
+    six = fp.fingerprint(load_experiment(files / "six.toml").with_changes(duration_s=2.0), design, "ardusub")
+    offer = fp.tunnel(six, fp.OFFER, (1, 1))
+    offer.get_srcSystem, offer.get_srcComponent = (lambda: 255), (lambda: 190)
+    link = Sent()
+    exchange = fp.Exchange(link, own, "plant", "controller", None)
+    exchange.offer_due()
+    assert link.sent == []  # a vehicle that hears everyone never offers
+    with pytest.raises(MismatchError, match=r"^the controller's experiment differs from the plant's \(layout: six"):
+        exchange.hear(offer)
+    answer = link.sent[-1]
+    assert (answer.target_system, answer.target_component) == (255, 190)
+    assert fp.received(answer) == fp.Received(fp.ANSWER, fp.FORMAT, own)
+    exchange.deciding = False  # armed: a station that offered nothing drives, and a late fingerprint moves nothing
+    assert exchange.hear(offer) is True and len(link.sent) == 2 and exchange.peer is None
+
+
 def test_a_station_compares_with_an_emulated_vehicle_and_drives_a_real_one_that_never_answers(design):
     from test_ardusub_station import _pair
 

@@ -113,8 +113,9 @@ class ArduSubMode:
         if self.options.port_file:
             write_port_file(self.options.port_file, self._link)
         self._timebase = timebase
-        own = fingerprint(experiment, design, PROFILE)
-        self.autopilot.on_fingerprint = Exchange(self._link, own, "plant", "controller", None).hear
+        exchange = Exchange(self._link, own=fingerprint(experiment, design, PROFILE), side="plant",
+                            peer_side="controller", target=None)
+        self.autopilot.on_fingerprint = exchange.hear
         eta0, nu0 = initial_state(experiment)
         state = _state_of(eta0, nu0)
         autopilot, clock = self.autopilot, self._clock
@@ -128,6 +129,7 @@ class ArduSubMode:
                 time.sleep(PRE_RUN_PERIOD_S / self.factor)
         # The run starts at the arming instant; every stream starts afresh, so the first state
         # after the ACK is the run's t = 0, stamped later than any state before it.
+        exchange.deciding = False  # armed: a station that offered nothing (a GCS) drives, and nothing can refuse it now
         clock.offset_ms = max(clock.pre_run_ms(), autopilot.last_stream_ms + 1)
         autopilot.streams.restart()
         self.log(f"sqs-cosim plant: armed by the ground station at {clock.offset_ms} ms; the run starts")
