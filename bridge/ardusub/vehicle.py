@@ -33,6 +33,7 @@ from ...experiment import Experiment
 from ...run_setup import initial_state
 from ...vehicle.params import VehicleParams
 from ..end_of_run import send_end_of_run
+from ..fingerprint import Exchange, fingerprint
 from ..link import Link
 from ..link_summary import link_summary, remote_controller_summary
 from ..messages import DEFAULT_ORIGIN
@@ -114,6 +115,9 @@ class ArduSubMode:
         if self.options.port_file:
             write_port_file(self.options.port_file, self._link)
         self._timebase = timebase
+        exchange = Exchange(self._link, own=fingerprint(experiment, design, PROFILE), side="plant",
+                            peer_side="controller", target=None)
+        self.autopilot.on_fingerprint = exchange.hear
         eta0, nu0 = initial_state(experiment)
         state = _state_of(eta0, nu0)
         autopilot, clock = self.autopilot, self._clock
@@ -127,6 +131,7 @@ class ArduSubMode:
                 time.sleep(PRE_RUN_PERIOD_S / self.factor)
         # The run starts at the arming instant; every stream starts afresh, so the first state
         # after the ACK is the run's t = 0, stamped later than any state before it.
+        exchange.deciding = False  # armed: a station that offered nothing (a GCS) drives, and nothing can refuse it now
         clock.offset_ms = max(clock.pre_run_ms(), autopilot.last_stream_ms + 1)
         autopilot.streams.restart()
         self.log(f"sqs-cosim plant: armed by the ground station at {clock.offset_ms} ms; the run starts")
