@@ -6,9 +6,11 @@ Fields, in the order a difference is named (each a digest of canonical data, see
     profile     "generic" or "ardusub": the MAVLink each side speaks (shown as is)
     layout      the controller's thruster layout (shown as is: "heavy8", "six")
     vehicle     the vehicle file's parameters (by content, not by path)
-    experiment  everything else of the experiment: trajectory, controller settings, duration,
-                steps, initial error, manipulators (not the file's path)
-    design      the offline design the side runs with (made from the experiment, or --design)
+    experiment  everything else of the experiment: trajectory (as written), controller settings,
+                duration, steps, initial error, manipulators, limits (not the file's path)
+    design      the --design file's design, if the side was given one and the trajectory is not
+                anchored (a design made from the experiment, or at the anchor, is not compared:
+                the experiment is, and two machines may differ in its last bits)
 
 The order puts the cause before its effects: a different duration changes the design too, and
 is named as the experiment's. Every digest is the first 8 bytes of SHA-256 over the canonical
@@ -51,7 +53,7 @@ ANSWER_WAIT_S = 3.0
 REFUSAL_COPIES = 3              # a refusing side's last word, sent this often (one may be lost)
 # Experiment fields that are no part of what it means: where its file is (the two sides may
 # hold it in different places) and the vehicle's path (compared by content, as `vehicle`).
-_NOT_COMPARED = {"origin", "vehicle_path"}
+_NOT_COMPARED = {"origin", "vehicle_path", "anchored_at", "written_trajectory_spec"}
 PROFILE_NAMES = {"generic": "generic", "ardusub": "ArduSub"}
 
 
@@ -102,14 +104,20 @@ class Fingerprint(NamedTuple):
         return next((f for f, a, b in zip(FIELDS, self.digests, other.digests) if a != b), None)
 
 
-def fingerprint(experiment, design, profile: str) -> Fingerprint:
-    """This side's fingerprint: `experiment` as loaded (with its --duration), the `design` it
-    runs with, and its `profile` ("generic" or "ardusub")."""
+def fingerprint(experiment, given_design, profile: str) -> Fingerprint:
+    """This side's fingerprint: `experiment` as loaded (with its --duration; its trajectory as
+    written, so a side that resolved `anchor = "vehicle"` agrees with one yet to), the
+    `given_design` of its --design file (None: made from the experiment, which the other fields
+    already hold equal; a design made on each side is not compared, since two machines' solvers
+    may differ in the last bits), and its `profile` ("generic" or "ardusub")."""
     layout = experiment.controller.layout
     rest = {f.name: getattr(experiment, f.name) for f in dataclasses.fields(experiment)
             if f.name not in _NOT_COMPARED}
+    rest["trajectory_spec"] = experiment.written_spec
     values = {"profile": profile, "layout": layout, "vehicle": experiment.vehicle(), "experiment": rest,
-              "design": design}
+              # An anchored trajectory's design is made at the anchor (`run_setup.design_along`):
+              # what a side was given for it is not what it runs.
+              "design": None if experiment.anchored_or_pending else given_design}
     return Fingerprint(tuple(digest(values[f]) for f in FIELDS), (profile, layout))
 
 

@@ -32,9 +32,12 @@ PROFILE = "generic"
 class VehicleLinkMode:
     """The controller slave of the MAVLink modes: the remote controller behind the link."""
 
-    def __init__(self, link_options: LinkOptions, options: VehicleOptions):
+    def __init__(self, link_options: LinkOptions, options: VehicleOptions, given_design: Design | None = None):
+        """given_design: the --design file's, which the fingerprint compares (None: each side
+        designs from the experiment, which the fingerprint holds equal)."""
         self.link_options = link_options
         self.options = options
+        self.given_design = given_design
         self.name = "mavlink-realtime" if options.realtime else "mavlink-lockstep"
         self._link: Link | None = None
         self._gcs: GcsStream | None = None
@@ -59,7 +62,7 @@ class VehicleLinkMode:
                                                   options.timeout_ms, options.loss_s)
         else:
             self._proxy = LockstepControllerProxy(self._vehicle, options.retry_ms, options.max_retries)
-        own = fingerprint(experiment, design, PROFILE)
+        own = fingerprint(experiment, self.given_design, PROFILE)
         peer_ids = next(iter(self._link.peers))
         self._vehicle.wait_for_controller(options.connect_timeout_s,
                                           Exchange(self._link, own, "plant", "controller", peer_ids))
@@ -80,12 +83,13 @@ class VehicleLinkMode:
             self._gcs.close()
 
 
-def vehicle_mode(link_options: LinkOptions, options: VehicleOptions, experiment: Experiment):
+def vehicle_mode(link_options: LinkOptions, options: VehicleOptions, experiment: Experiment,
+                 given_design: Design | None = None):
     """The plant side's controller mode: the link to a controller process (`VehicleLinkMode`),
     or with options.autopilot "ardusub" an emulated ArduSub (`ardusub.vehicle.ArduSubMode`).
     The master paces it at `options.pacing`."""
     if options.autopilot == "ardusub":
         from .ardusub.vehicle import ArduSubMode
 
-        return ArduSubMode(link_options, options, experiment.vehicle())
-    return VehicleLinkMode(link_options, options)
+        return ArduSubMode(link_options, options, experiment.vehicle(), given_design=given_design)
+    return VehicleLinkMode(link_options, options, given_design)

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from mavlink_tools import PYTHON, wait_for_file
+from mavlink_tools import PYTHON, assert_same_trajectory, wait_for_file
 
 from sqs_cosim.bridge import fingerprint as fp
 from sqs_cosim.bridge.fastpath import Packer
@@ -220,9 +220,9 @@ def test_sides_started_with_different_experiments_vehicles_or_designs_are_refuse
              "vehicle": ["--config", str(files / "heavier_vehicle.toml")],
              "design": ["--design", str(files / "other_design.npz")]}[case]
     plant_errors, summary, controller_errors, _ = _refused_both_ways(tmp_path, procs, controller_extra=given)
-    plant_has = fp.fingerprint(EXPERIMENT, design, "generic")
+    plant_has = fp.fingerprint(EXPERIMENT, None, "generic")  # no --design: made from the experiment
     controller_experiment = load_experiment(given[1]).with_changes(duration_s=2.0) if case != "design" else EXPERIMENT
-    controller_design = Design.load(given[1]) if case == "design" else design
+    controller_design = Design.load(given[1]) if case == "design" else None
     controller_has = fp.fingerprint(controller_experiment, controller_design, "generic")
     what, fix = {"layout": ("experiment", "start both with the same experiment file"),
                  "vehicle": ("vehicle", "give both the same vehicle file (the experiment's 'vehicle')"),
@@ -234,6 +234,32 @@ def test_sides_started_with_different_experiments_vehicles_or_designs_are_refuse
                                  f"({case}: {shown[0]} vs {shown[1]}): {fix}"]
     reason = f"the controller's {what} differs from the plant's ({case}: {shown[1]} vs {shown[0]}): {fix}"
     assert summary["reason"] == reason and plant_errors == _plant_refusal(reason, tmp_path)
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("anchored", [False, True])
+def test_sides_started_by_hand_from_one_experiment_agree_and_run_as_in_process(tmp_path, procs, anchored):
+    """Each side designs from the experiment (no --design): the designs are not compared, the
+    experiment is; with anchor = "vehicle" the plant resolves it before it connects and the
+    controller at its first state, and the two still agree (the trajectory as written). A pair
+    started so was refused "design differs" before."""
+    import sys
+
+    config = tmp_path / "same.toml"
+    text = default_experiment_path().read_text()
+    config.write_text(text.replace("[trajectory]", '[trajectory]\nanchor = "vehicle"', 1) if anchored else text)
+    assert load_experiment(config).anchor_pending == anchored
+    plant, plant_log = _side(procs, tmp_path, "plant", _plant_argv(tmp_path, "udp:127.0.0.1:0", "--config",
+                                                                   str(config)))
+    port = wait_for_file(tmp_path / "plant.port", 60, plant).rsplit(":", 1)[1]
+    controller, controller_log = _side(procs, tmp_path, "controller", _controller_argv(
+        tmp_path, f"udpout:127.0.0.1:{port}", "--config", str(config)))
+    assert _ended(plant, plant_log) == (0, []), plant_log.read_text()
+    assert _ended(controller, controller_log) == (0, []), controller_log.read_text()
+    in_process = tmp_path / "in_process"
+    subprocess.run([sys.executable, "-m", "sqs_cosim", "run", "--in-process", "--config", str(config), "--duration",
+                    DURATION, "--no-plots", "--out", str(in_process)], check=True, capture_output=True, timeout=120)
+    assert_same_trajectory(in_process / "result.csv", tmp_path / "plant" / "result.csv")
 
 
 PROFILE_LINES = {

@@ -79,8 +79,11 @@ class ArduSubMode:
 
     name = PROFILE
 
-    def __init__(self, link_options: LinkOptions, options: VehicleOptions, vehicle: VehicleParams, log=None):
-        """vehicle: the experiment's; ArduSub drives it through its [ardusub] table."""
+    def __init__(self, link_options: LinkOptions, options: VehicleOptions, vehicle: VehicleParams, log=None,
+                 given_design: Design | None = None):
+        """vehicle: the experiment's; ArduSub drives it through its [ardusub] table; given_design:
+        the --design file's, for the fingerprint (`plant_process.VehicleLinkMode`)."""
+        self.given_design = given_design
         motors = require_ardusub_table(vehicle)
         if options.gcs:
             raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground "
@@ -115,7 +118,7 @@ class ArduSubMode:
         if self.options.port_file:
             write_port_file(self.options.port_file, self._link)
         self._timebase = timebase
-        exchange = Exchange(self._link, own=fingerprint(experiment, design, PROFILE), side="plant",
+        exchange = Exchange(self._link, own=fingerprint(experiment, self.given_design, PROFILE), side="plant",
                             peer_side="controller", target=None)
         self.autopilot.on_fingerprint = exchange.hear
         eta0, nu0 = initial_state(experiment)

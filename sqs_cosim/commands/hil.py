@@ -115,6 +115,13 @@ def _plant_side(args: argparse.Namespace):
                      args.cpu)
 
 
+def _given_design(run):
+    """The --design file's design (None: the side designs from the experiment)."""
+    from ..controller.offline_design import Design
+
+    return Design.load(run.design_file) if run.design_file is not None else None
+
+
 class _WarnedUnsigned:
     """A vehicle side's mode that says, once its link is open, that the link is unsigned (a bad
     endpoint is refused first, in its one line)."""
@@ -150,7 +157,7 @@ def _plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     writer_cpus = pin_this_process(side.cpu) if side.cpu is not None else None
     run = dataclasses.replace(side.run, realtime_factor=side.vehicle.pacing, writer_cpus=writer_cpus,
                               when_stuck=flags.end_when_stuck(side.out_dir))
-    mode = vehicle_mode(side.link, side.vehicle, side.experiment)
+    mode = vehicle_mode(side.link, side.vehicle, side.experiment, _given_design(side.run))
     if document is None and side.link.signing_key_file is None:  # by hand; a launcher signs unless told not to
         mode = _WarnedUnsigned(mode, side.link.url)
     summary = run_tracking(side.experiment, side.out_dir, mode, side.plant, run)
@@ -174,13 +181,12 @@ def _controller_side(args: argparse.Namespace):
 def _controller(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from ..bridge.controller_process import GenericProfile, run_controller
     from ..bridge.launch_plan import ControllerSide
-    from ..controller.offline_design import Design
 
     document = _from_plan_or_flags(parser, args, "controller")
     side = ControllerSide.from_json(document) if document is not None else _controller_side(args)
     if side.cpu is not None:
         pin_this_process(side.cpu)
-    design = Design.load(side.run.design_file) if side.run.design_file is not None else None
+    design = _given_design(side.run)
     if side.station is not None:
         from ..bridge.ardusub.station import ArduSubProfile
 
