@@ -229,6 +229,41 @@ def test_heartbeat_arming_and_modes_as_ardusub():
     assert v.command(12345) == mavlink2.MAV_RESULT_UNSUPPORTED
 
 
+def test_disarm_is_acknowledged_and_the_next_heartbeat_says_disarmed_as_ardupilot_answers():
+    # GCS_Common.cpp, handle_command_component_arm_disarm: param1 0 disarms and answers ACCEPTED,
+    # and ACCEPTED again when the vehicle is already disarmed; the heartbeat drops SAFETY_ARMED.
+    v = Vehicle()
+    assert v.command(ARM, 1) == ACCEPTED
+    v.run(1000, every=manual_control())
+    assert v.heartbeat().base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED and v.ap.heartbeat_said_armed
+    assert v.command(ARM, 0) == ACCEPTED and not v.ap.armed
+    assert v.ap.events[-1] == {"ms": v.now, "event": "disarmed", "why": "command"}
+    v.run(1000, every=manual_control())
+    hb = v.heartbeat()
+    assert (hb.base_mode, hb.custom_mode) == (81, 19) and not v.ap.heartbeat_said_armed
+    assert v.command(ARM, 0) == ACCEPTED  # already disarmed: still ACCEPTED
+    assert [e["event"] for e in v.ap.events] == ["armed", "disarmed"]  # and no second event
+
+
+def test_the_pilot_input_failsafe_before_arming_sends_its_text_but_is_no_failsafe_event():
+    # failsafe_pilot_input_check has no armed test: FS_PILOT_TIMEOUT after boot, with no input yet,
+    # "Lost manual control" goes out and the heartbeat says CRITICAL; the disarm that follows is a
+    # no-op on a disarmed vehicle (AP_Arming_Sub::disarm), so nothing happened to the run.
+    v = Vehicle()
+    v.run(2900)
+    assert v.texts() == []
+    v.run(200)
+    assert v.texts() == [(mavlink2.MAV_SEVERITY_CRITICAL, "Lost manual control")]
+    v.run(1000)
+    assert v.heartbeat().system_status == mavlink2.MAV_STATE_CRITICAL
+    assert v.ap.events == [] and not v.ap.armed
+    assert v.command(ARM, 1) == ACCEPTED
+    v.run(100, every=manual_control())  # the first input clears it; armed, a later loss is a failsafe
+    v.run(3100)
+    assert [(e["event"], e.get("failsafe")) for e in v.ap.events] == [("armed", None), ("failsafe", "pilot_input"),
+                                                                       ("disarmed", None)]
+
+
 def test_arming_is_refused_with_ardusubs_text_when_the_rc_calibration_fails():
     v = Vehicle({"RC3_MIN": 1400})
     assert v.command(ARM, 1) == FAILED and not v.ap.armed

@@ -144,7 +144,36 @@ def test_a_stale_state_stops_passthrough_with_neutral_release_and_disarm():
     assert any(np.array(autopilot.thruster_commands) != 0.0)  # passthrough: the last PWM holds
     link.freeze_at = float("inf")
     sent = station.safe_stop()
-    assert sent == {"neutral": 5, "release": 5, "disarm": "MAV_RESULT_ACCEPTED"}
+    assert sent == {"neutral": 5, "release": 5, "disarm": "MAV_RESULT_ACCEPTED", "disarm_acknowledged": True,
+                    "armed": False}  # a heartbeat after the ACK said disarmed
     link.receive(0.0)
     assert autopilot.thruster_commands == [0.0] * 8 and not autopilot.armed
     assert autopilot.counters.passthrough_released >= 1 and autopilot.rc.live_overrides(10**9) == []
+
+
+def test_a_vehicle_that_never_answers_the_disarm_is_a_warning_in_the_report():
+    station, autopilot, link = _pair()
+    station.setup()
+    station.arm()
+    assert station._wait(lambda: station._armed(), 3.0)  # the armed heartbeat
+    link.freeze_at = time.monotonic()  # then the vehicle goes silent, armed
+    started = time.monotonic()
+    sent = station.safe_stop()
+    assert autopilot.armed and 3.0 <= time.monotonic() - started < 4.5  # 3 tries of 1 s
+    assert sent == {"neutral": 5, "release": 0, "disarm": "sent, no ACK", "disarm_acknowledged": False,
+                    "armed": True, "warning": "the vehicle did not acknowledge the disarm (sent, no ACK, 3 tries); "
+                                              "its last heartbeat said armed: disarm it by hand if it is"}
+
+
+def test_an_acknowledged_disarm_without_a_disarmed_heartbeat_is_a_warning():
+    class AcksButStaysArmed(EmulatedArduSub):
+        def disarm(self, now_ms, why="command"):
+            pass
+
+    station, autopilot, _ = _pair(cls=AcksButStaysArmed)
+    station.setup()
+    station.arm()
+    sent = station.safe_stop()
+    assert autopilot.armed and sent["disarm"] == "MAV_RESULT_ACCEPTED" and sent["armed"] is True
+    assert sent["warning"] == ("the vehicle acknowledged the disarm, but no heartbeat within 3 s said disarmed: "
+                               "disarm it by hand if it is armed")

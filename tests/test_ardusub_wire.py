@@ -168,7 +168,7 @@ def test_sqs_tracks_the_helix_through_emulated_ardusub(tmp_path, generic_15s, ar
     assert summary["link"]["signing"] and summary["link"]["dropped"] == 0  # signed by default, as ArduSub can be
     a = summary["ardusub"]
     assert a["input"] == ardusub_input and a["armed_time_s"] == pytest.approx(15.0, abs=0.02)
-    assert [e for e in a["failsafe_events"] if e["t_s"] >= 0] == [] and a["mode_changes"] == []
+    assert a["failsafe_events"] == [] and a["mode_changes"] == []  # "Lost manual control" before arming is none
     controller = summary["link"]["controller"]
     assert controller["t0_ms"] is not None and controller["reason"] == "the experiment's duration is over"
     assert a["quantization"]["controller"]["quantization_max_us"] <= 0.5 + 1e-9
@@ -176,8 +176,11 @@ def test_sqs_tracks_the_helix_through_emulated_ardusub(tmp_path, generic_15s, ar
     print(f"{ardusub_input}: final-third RMS {_final_third(summary):.3e} m, generic {_final_third(generic_15s):.3e} m, "
           f"ratio {ratio:.2f}")
     assert ratio <= aim
-    if ardusub_input == "rc_passthrough":
-        assert controller["watchdog"] == {"neutral": 5, "release": 5, "disarm": controller["watchdog"]["disarm"]}
+    # The run ends disarmed, and the station saw it: the ACK, then a heartbeat without SAFETY_ARMED.
+    assert controller["watchdog"] == {"neutral": 5, "release": 5 if ardusub_input == "rc_passthrough" else 0,
+                                      "disarm": "MAV_RESULT_ACCEPTED", "disarm_acknowledged": True, "armed": False}
+    assert a["vehicle"]["armed"] is False and [e["event"] for e in a["arming"]] == ["armed", "disarmed"]
+    assert a["arming"][-1]["why"] == "command" and a["arming"][-1]["t_s"] >= 15.0
 
 
 def _rows_until(csv: Path, rows: int, timeout_s: float = 60.0) -> None:
@@ -229,7 +232,8 @@ def test_passthrough_watchdog_sends_neutral_then_releases_and_disarms(tmp_path, 
     assert controller.wait(30) == 0, (tmp_path / "controller.log").read_text()
     assert plant.wait(60) == 0
     watchdog = json.loads(report.read_text())["watchdog"]
-    assert watchdog == {"neutral": 5, "release": 5, "disarm": "MAV_RESULT_ACCEPTED"}
+    assert watchdog == {"neutral": 5, "release": 5, "disarm": "MAV_RESULT_ACCEPTED", "disarm_acknowledged": True,
+                        "armed": False}
     times, commands = _commands(out)
     zero = np.all(commands == 0.0, axis=1)
     first_zero = int(np.argmax(zero[10:])) + 10

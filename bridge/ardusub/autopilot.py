@@ -141,6 +141,7 @@ class EmulatedArduSub:
         self._pending_input = False      # a pilot input arrived since the last 50 Hz read
         self._state: VehicleState | None = None
         self.last_stream_ms = -1
+        self.heartbeat_said_armed = False  # what the newest HEARTBEAT sent said
         self._backlog: list = []
 
     # -- parameters ------------------------------------------------------------------
@@ -203,7 +204,12 @@ class EmulatedArduSub:
     def _act(self, action, now_ms: int) -> None:
         if action.text:
             self.send_text(action.severity, action.text)
-        if action.event:
+        # A failsafe is an event of the run only when it acts on an armed vehicle. ArduSub runs the
+        # pilot-input check disarmed too (ArduSub/failsafe.cpp, failsafe_pilot_input_check: no armed
+        # test), so FS_PILOT_TIMEOUT after boot with no input yet it sends "Lost manual control"
+        # (above, as ArduSub does) and sets the neutral controls (below), but its disarm is then a
+        # no-op (ArduSub/AP_Arming_Sub.cpp: AP_Arming_Sub::disarm returns at once when disarmed).
+        if action.event and self.armed:
             self.events.append({"ms": now_ms, "event": "failsafe", "failsafe": action.event,
                                 "action": "disarm" if action.disarm or action.mode else
                                 ("neutral" if action.neutral else "warn")})
@@ -473,6 +479,7 @@ class EmulatedArduSub:
         if now_ms >= self._next_heartbeat:
             self._next_heartbeat = now_ms + c.HEARTBEAT_PERIOD_MS
             self.link.send(self.heartbeat())
+            self.heartbeat_said_armed = self.armed
         due = self.streams.due(now_ms)
         if due:
             self.last_stream_ms = now_ms

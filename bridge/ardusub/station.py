@@ -27,7 +27,8 @@ signal; a state older than --ardusub-stale-ms, a vehicle that disarms or leaves 
 changed pilot gain ends it with an error. However it ends (the watchdog, in `finally`):
 neutral input (MANUAL_CONTROL centred; passthrough 1500 on channels 9..16, then 65534,
 which releases them), each sent for 100 ms of vehicle time so that ArduSub's 50 Hz RC read
-takes the neutral before the release, then a disarm. `ArduSubProfile` runs the station in the
+takes the neutral before the release, then a disarm, retried until its COMMAND_ACK and confirmed
+by a heartbeat without SAFETY_ARMED (or a warning in the report that it was not). `ArduSubProfile` runs the station in the
 controller process (`controller_process.run_controller`).
 """
 
@@ -61,6 +62,8 @@ PARAM_TRIES, PARAM_WAIT_S = 3, 0.5
 COMMAND_TRIES, COMMAND_WAIT_S = 3, 1.0
 STREAM_WAIT_S = 5.0
 ARMED_HEARTBEAT_S = 3.0
+DISARM_TRIES = 3            # COMMAND_TRIES x COMMAND_WAIT_S: a ground station's retries
+DISARMED_HEARTBEAT_S = 3.0  # ArduSub's heartbeat is 1 Hz: three chances
 WATCHDOG_REPEATS = 5
 WATCHDOG_PERIOD_S = 0.02   # of vehicle time: ArduSub's 50 Hz RC read
 GAIN_TOLERANCE = 1e-4
@@ -380,8 +383,10 @@ class ArduSubStation:
     # -- the watchdog ------------------------------------------------------------------
 
     def safe_stop(self) -> dict:
-        """Neutral, then (passthrough) release, then disarm; what was sent."""
-        sent = {"neutral": 0, "release": 0, "disarm": None}
+        """The station's one shutdown, for every ending (the duration over, an error, a signal):
+        neutral, then (passthrough) release, then the disarm, confirmed; what was sent and what
+        the vehicle answered. A vehicle that does not confirm is a `warning` (also logged)."""
+        sent = {"neutral": 0, "release": 0, "disarm": None, "disarm_acknowledged": False, "armed": self._armed()}
         if not self._armed_sent:
             return sent
         # Each for WATCHDOG_REPEATS x 20 ms of vehicle time: ArduSub reads its RC input at 50 Hz, and a
@@ -399,9 +404,36 @@ class ArduSubStation:
                 self._override(PassthroughMapper.release())
                 sent["release"] += 1
                 self._poll(pause)
-        result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, tries=1, wait_s=0.5, stoppable=False)
-        sent["disarm"] = _result_name(result) if result != -1 else "sent, no ACK"
-        return sent
+        return sent | self._disarm()
+
+    def _disarm(self) -> dict:
+        """MAV_CMD_COMPONENT_ARM_DISARM(0), retried as a ground station retries a command until its
+        COMMAND_ACK, then a HEARTBEAT without MAV_MODE_FLAG_SAFETY_ARMED, heard after the command
+        went out. ArduPilot answers ACCEPTED, also to a vehicle already disarmed, and FAILED only
+        when its disarm refuses (libraries/GCS_MAVLink/GCS_Common.cpp,
+        handle_command_component_arm_disarm); the heartbeat comes at 1 Hz of the vehicle's time."""
+        heard = self.stats.vehicle_heartbeats
+        result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, tries=DISARM_TRIES, stoppable=False)
+        acknowledged = result == mavlink2.MAV_RESULT_ACCEPTED
+        confirmed = acknowledged and self._wait(lambda: self.stats.vehicle_heartbeats > heard and not self._armed(),
+                                                DISARMED_HEARTBEAT_S / min(1.0, self.factor), stoppable=False)
+        answer = _result_name(result) if result != -1 else "sent, no ACK"
+        report = {"disarm": answer, "disarm_acknowledged": acknowledged, "armed": self._armed()}
+        if not acknowledged:
+            report["warning"] = (f"the vehicle did not acknowledge the disarm ({answer}, {DISARM_TRIES} tries); its "
+                                 f"last heartbeat said {_armed_name(report['armed'])}: disarm it by hand if it is")
+        elif not confirmed:
+            report["warning"] = (f"the vehicle acknowledged the disarm, but no heartbeat within "
+                                 f"{DISARMED_HEARTBEAT_S:g} s said disarmed: disarm it by hand if it is armed")
+        if "warning" in report:
+            self.log(f"station: {report['warning']}")
+        return report
+
+    def _armed(self) -> bool | None:
+        """What the vehicle's newest HEARTBEAT says (None: none heard)."""
+        if self._heartbeat is None:
+            return None
+        return bool(self._heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
 
     # -- the report --------------------------------------------------------------------
 
@@ -470,6 +502,10 @@ class ArduSubProfile:
         except OSError as exc:  # the link itself failed: nothing more can be sent
             watchdog = {"error": str(exc)}
         return station.report() | {"watchdog": watchdog}
+
+
+def _armed_name(armed: bool | None) -> str:
+    return "nothing (no heartbeat heard)" if armed is None else "armed" if armed else "disarmed"
 
 
 def _result_name(result: int) -> str:

@@ -104,7 +104,13 @@ STATION_FIELDS = (  # under link.controller: the station's report (`ArduSubStati
     Key("watchdog", "object", "", "what the station's end-of-run watchdog sent", modes=_A, fields=(
         _count("neutral", "neutral inputs sent"),
         _count("release", "passthrough releases sent"),
-        Key("disarm", "string|null", "", "the disarm command's answer", modes=_A),
+        Key("disarm", "string|null", "", "the disarm command's COMMAND_ACK result (MAV_RESULT_ACCEPTED), \"sent, "
+            "no ACK\" after its tries, or null: never armed by the station", modes=_A),
+        Key("disarm_acknowledged", "boolean", "", "the vehicle answered the disarm with MAV_RESULT_ACCEPTED", modes=_A),
+        Key("armed", "boolean|null", "", "what the vehicle's newest HEARTBEAT said at the end (SAFETY_ARMED); "
+            "null: none heard", modes=_A),
+        Key("warning", "string", "", "the disarm was not acknowledged, or no heartbeat said disarmed after it: the "
+            "vehicle may still be armed", modes=_A, when=frozenset({"disarm unconfirmed"})),
         Key("error", "string", "", "the link failed, nothing more could be sent", modes=_A,
             when=frozenset({"link failed"})),
     )),

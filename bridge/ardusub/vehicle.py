@@ -49,6 +49,8 @@ from .table import require_ardusub_table
 
 PROFILE = "ardusub"
 PRE_RUN_PERIOD_S = 0.01
+AFTER_RUN_S = 5.0   # wall s (more below x 1) the vehicle waits after the run for the station's disarm
+GCS_GONE_S = 1.5    # wall s without a GCS heartbeat (the station sends one every 1/factor s): it is gone
 
 
 class VehicleClock:
@@ -64,6 +66,10 @@ class VehicleClock:
 
     def run_ms(self, time_us: int) -> int:
         return self.offset_ms + time_us // 1000
+
+    def after_run_ms(self, end_us: int, since: float) -> int:
+        """After the run's end (end_us of simulated time, at monotonic `since`): on the wall clock x factor."""
+        return self.run_ms(end_us) + int((time.monotonic() - since) * 1000.0 * self.factor)
 
 
 def _state_of(eta, nu) -> VehicleState:
@@ -93,6 +99,7 @@ class ArduSubMode:
         self._clock: VehicleClock | None = None
         self._timebase: Timebase | None = None
         self._armed_us = 0
+        self._last_state: VehicleState | None = None
 
     def open(self) -> None:
         """Parameters first (a bad file opens nothing), then the link: the vehicle is booted."""
@@ -136,7 +143,8 @@ class ArduSubMode:
 
     def commands(self, step: int, time_us: int, plant) -> np.ndarray:
         autopilot = self.autopilot
-        commands = autopilot.tick(self._clock.run_ms(time_us), _state_of(plant.eta, plant.nu))
+        self._last_state = _state_of(plant.eta, plant.nu)
+        commands = autopilot.tick(self._clock.run_ms(time_us), self._last_state)
         if autopilot.armed:  # armed over this period
             self._armed_us += self._timebase.controller_period_us
         return np.array(commands)
@@ -147,6 +155,7 @@ class ArduSubMode:
         autopilot = self.autopilot
         if autopilot is None:
             return {}
+        self._serve_until_disarmed(outcome)
         send_end_of_run(self._link, autopilot.heartbeat)  # the emulation's own word that the run is over
         offset = self._clock.offset_ms
         events = [dict(event, t_s=round((event.pop("ms") - offset) / 1000.0, 3)) for event in autopilot.events]
@@ -166,6 +175,32 @@ class ArduSubMode:
                     sitl=autopilot.settings.sitl)
                 | link_summary(self.link_options.url, self.link_options.signing_key_file, self._link.counters_dict())
                 | remote_controller_summary(None))  # the controller's own, from its report (the launcher)
+
+    def _serve_until_disarmed(self, outcome: Outcome) -> None:
+        """A vehicle is still there when the run is over: the emulation stays on the wire, the
+        plant held at its last state, until the ground station's disarm has been answered and a
+        heartbeat has said disarmed (so the station can confirm it); bounded, and cut short when
+        no GCS heartbeat has come for a while (nobody is left to disarm it)."""
+        autopilot, clock = self.autopilot, self._clock
+        if self._last_state is None or (not autopilot.armed and not autopilot.heartbeat_said_armed):
+            return
+        end_us = outcome.plant_steps * self._timebase.plant_step_us
+        state = self._last_state
+        if outcome.final_state is not None:
+            state = _state_of(*outcome.final_state)
+        start = time.monotonic()
+        deadline = start + AFTER_RUN_S / min(1.0, self.factor)
+        heard, heard_at = autopilot.counters.heartbeats_from_gcs, start
+        while autopilot.armed or autopilot.heartbeat_said_armed:
+            now = time.monotonic()
+            if autopilot.counters.heartbeats_from_gcs != heard:
+                heard, heard_at = autopilot.counters.heartbeats_from_gcs, now
+            if now > deadline or now - heard_at > GCS_GONE_S:
+                self.log(f"sqs-cosim plant: the run is over and no ground station disarmed the vehicle "
+                         f"within {now - start:.1f} s; it ends armed")
+                return
+            autopilot.tick(clock.after_run_ms(end_us, start), state)
+            time.sleep(PRE_RUN_PERIOD_S / self.factor)
 
     def close(self) -> None:
         if self._link is not None:

@@ -11,7 +11,8 @@ controller reads, `commands` what the plant receives, `before_step` the plant's 
 each plant step. A pacer (optional) holds the end of each controller period to wall time.
 
 A run ends complete, or incomplete with a reason (Ctrl-C, SIGTERM, an FMU or controller
-error); either way observers are finished, so what was computed is on disk.
+error); either way observers are finished, so what was computed is on disk. A complete run's
+outcome carries the plant's state at the stop time (`final_state`), after the last period.
 """
 
 from __future__ import annotations
@@ -99,6 +100,7 @@ class Outcome:
     wall_time_s: float
     overruns: int | None = None  # paced runs only
     max_lateness_s: float | None = None
+    final_state: tuple[np.ndarray, np.ndarray] | None = None  # (eta, nu) at sim_time_s; complete runs only
 
     @classmethod
     def not_started(cls, reason: str) -> "Outcome":
@@ -141,7 +143,7 @@ def run_execution(
     plant_step, set_commands = plant.step, plant.set_commands  # bound once: the loop is the hot path
     controller_commands = controller.commands
     keep_state = bool(observers) or bool(sensing)
-    eta = nu = None
+    eta = nu = final_state = None
     try:
         with stop_at_period_end(on_stuck) as stop:
             for k in range(0, plant_steps, decimation):
@@ -180,6 +182,7 @@ def run_execution(
             if stop.reason is not None:  # a signal during the last period
                 raise RunStopped(stop.reason)
         complete = True
+        final_state = (plant.eta.copy(), plant.nu.copy())  # the state at the stop time (result.csv's last row)
     except KeyboardInterrupt:
         reason = "interrupted (SIGINT)"
     except RunStopped as exc:
@@ -198,6 +201,7 @@ def run_execution(
             wall_time_s=time.perf_counter() - wall_start,
             overruns=pacer.overruns if pacer is not None else None,
             max_lateness_s=pacer.max_lateness_s if pacer is not None else None,
+            final_state=final_state,
         )
         for observer in observers:
             try:

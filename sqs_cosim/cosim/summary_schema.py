@@ -40,6 +40,7 @@ CONDITIONS = {
     "plant died": "the plant process died, and so ended the run",
     "controller died": "the controller process died, and so ended the run",
     "link failed": "the controller's link failed as the run ended",
+    "disarm unconfirmed": "the ArduSub station's disarm got no COMMAND_ACK, or no disarmed heartbeat after it",
 }
 
 JSON_TYPES = ("integer", "number", "string", "boolean", "array", "object", "null")
