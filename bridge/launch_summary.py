@@ -3,7 +3,7 @@ its section (`processes`, `cpu_affinity`, and the controller's report under
 `link.controller`), and the merge that puts the controller's report (controller.json) where
 the sections declare its parts: the controller's own keys (`tracking_run.CONTROLLER_SECTION`)
 at the top, the rest under `link.controller`, and, in the ArduSub profile, the station's input
-counters beside the vehicle's."""
+counters beside the vehicle's and its count of the law's saturated steps as `saturated_steps`."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..cosim.observers import SATURATED_STEPS
 from ..cosim.run_summary import CONTROLLER_SECTION, MODE_SECTION, RUN_SECTION
 from ..cosim.summary import ENDED_EARLY, RUNNING, write_summary
 from ..cosim.summary_schema import MAVLINK, Key, Section
@@ -72,6 +73,9 @@ def _merge_report(summary: dict[str, Any], report: dict[str, Any]) -> None:
     rest is its end of the link; the station's input counters also beside the vehicle's."""
     own = {name: report.pop(name) for name in CONTROLLER_SECTION.names() if name in report}
     summary.update(CONTROLLER_SECTION.part(**own))
+    saturated = report.pop(SATURATED_STEPS, None)  # the ArduSub station's: the plant's side cannot count it
+    if summary.get(SATURATED_STEPS, 0) is None and saturated is not None:
+        summary[SATURATED_STEPS] = saturated
     if "ardusub" in summary and "quantization" in report:
         summary["ardusub"].setdefault("quantization", {})["controller"] = report["quantization"]
     summary.setdefault("link", {})[LINK_CONTROLLER_KEY.name] = report  # what it reports is the bridge's to say

@@ -465,11 +465,11 @@ def test_manual_control_mapping_gives_the_laws_wrench_through_ardusub_to_its_qua
         realized = VEHICLE.configuration @ (40.0 * made * np.abs(made))
         assert np.abs(realized - wanted).max() < 0.15  # 1 us steps of a 40 N thruster
     counters = mapper.counters.as_dict()
-    assert counters["saturated_steps"] == 0 and counters["unsolved"] == 0
+    assert counters["clipped_steps"] == 0 and counters["unsolved"] == 0
     assert counters["quantization_max_us"] <= 0.5 + 1e-9  # the nearest microsecond, after ArduSub's truncation
     big = mapper.mixer_inputs(np.full(8, 0.9) * np.array([1, 1, -1, -1, 0, 0, 0, 0]))  # hard forward
     x, *_ = mapper.axes(big)
-    assert x == 1000 and mapper.counters.saturated["forward"] == 1  # the gain caps translation at half
+    assert x == 1000 and mapper.counters.clipped["forward"] == 1  # the gain caps translation at half
 
 
 def test_passthrough_mapping_one_pwm_per_thruster():
@@ -477,7 +477,7 @@ def test_passthrough_mapping_one_pwm_per_thruster():
     channels = mapper.channels(np.array([0.5, -0.5, 0.25, 0, 1.2, -1, 0.00124, 0.00126]))
     assert channels[:8] == [65535] * 8 and channels[16:] == [0, 0]
     assert channels[8:16] == [1700, 1300, 1600, 1500, 1900, 1100, 1500, 1501]
-    assert mapper.counters.saturated_steps == 1
+    assert mapper.counters.clipped_steps == 1
     assert PassthroughMapper.release()[8:16] == [65534] * 8
 
 

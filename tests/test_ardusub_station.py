@@ -5,6 +5,7 @@ a stale state."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -177,3 +178,25 @@ def test_an_acknowledged_disarm_without_a_disarmed_heartbeat_is_a_warning():
     assert autopilot.armed and sent["disarm"] == "MAV_RESULT_ACCEPTED" and sent["armed"] is True
     assert sent["warning"] == ("the vehicle acknowledged the disarm, but no heartbeat within 3 s said disarmed: "
                                "disarm it by hand if it is armed")
+
+
+def test_the_station_counts_the_laws_saturated_steps_for_the_summary():
+    station, autopilot, link = _pair()
+    law, saturated = station.controller, []
+
+    class Saturating:  # the law, with every third step's commands clipped (as it would report them)
+        def step(self, t, eta, nu):
+            output = law.step(t, eta, nu)
+            n = 2 if len(saturated) % 3 == 0 else 0
+            saturated.append(n > 0)
+            return dataclasses.replace(output, n_saturated=n)
+
+    station.controller = Saturating()
+    station.setup()
+    station.arm()
+    deadline = time.monotonic() + 0.4
+    station.should_stop = lambda: time.monotonic() > deadline
+    station.drive()
+    report = station.report()
+    assert report["steps"] == len(saturated) > 5 and report["saturated_steps"] == sum(saturated)
+    assert report["quantization"]["clipped_steps"] <= report["steps"]  # the input's clipping, counted apart

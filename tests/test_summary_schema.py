@@ -78,6 +78,20 @@ def test_an_ardusub_run_writes_the_schema(tmp_path):
     assert summary["mode"] == "ardusub-manual_control"
     assert problems(summary, SECTIONS, FINISHED | {"launched", "paced"}) == []
     assert summary["ardusub"]["quantization"]["controller"] == summary["link"]["controller"]["quantization"]
+    # One saturation count, the law's: the station's, at the top (the plant's side saw no output: null)
+    assert isinstance(summary["saturated_steps"], int) and "saturated_steps" not in summary["link"]["controller"]
+    assert "saturated_steps" not in summary["ardusub"]["quantization"]["controller"]  # its clipping is clipped_steps
+
+
+def test_the_launcher_puts_the_stations_saturation_count_where_the_plant_had_none(tmp_path):
+    from sqs_cosim.bridge.launch_summary import _merge_report
+
+    ardusub = {"saturated_steps": None, "ardusub": {}}
+    _merge_report(ardusub, {"saturated_steps": 7, "quantization": {"clipped_steps": 3}})
+    assert ardusub["saturated_steps"] == 7 and "saturated_steps" not in ardusub["link"]["controller"]
+    generic = {"saturated_steps": 2}
+    _merge_report(generic, {"saturated_steps": 7})
+    assert generic["saturated_steps"] == 2  # the plant's own count, from the controller's diagnostics, stands
 
 
 @pytest.mark.processes

@@ -42,8 +42,10 @@ NEWTON_STEPS = 6
 @dataclasses.dataclass
 class InputCounters:
     steps: int = 0
-    saturated_steps: int = 0                       # steps with an axis clipped to its limit
-    saturated: dict = dataclasses.field(default_factory=lambda: {axis: 0 for axis in AXES})
+    # Clipped to what ArduSub's input can carry, after the law: not the law's own saturation of a
+    # thruster command (`n_saturated`, summary.json's saturated_steps).
+    clipped_steps: int = 0                         # steps with an axis (or a PWM) clipped to its limit
+    clipped: dict = dataclasses.field(default_factory=lambda: {axis: 0 for axis in AXES})
     quantization_max_us: float = 0.0               # |PWM the vehicle makes - the PWM wanted|
     _sum_sq_us: float = 0.0
     _n_us: int = 0
@@ -58,7 +60,7 @@ class InputCounters:
 
     def as_dict(self) -> dict:
         rms = math.sqrt(self._sum_sq_us / self._n_us) if self._n_us else 0.0
-        return {"steps": self.steps, "saturated_steps": self.saturated_steps, "saturated": dict(self.saturated),
+        return {"steps": self.steps, "clipped_steps": self.clipped_steps, "clipped": dict(self.clipped),
                 "quantization_rms_us": rms, "quantization_max_us": self.quantization_max_us,
                 "unsolved": self.unsolved}
 
@@ -116,9 +118,9 @@ class ManualControlMapper:
         clipped = np.clip(v, -self.limits, self.limits)
         hit = np.abs(v) > self.limits + 1e-12
         if hit.any():
-            counters.saturated_steps += 1
+            counters.clipped_steps += 1
             for axis, was in zip(AXES, hit):
-                counters.saturated[axis] += int(was)
+                counters.clipped[axis] += int(was)
         roll, pitch, yaw, throttle, forward, lateral = clipped
         rpy_scale, throttle_scale, throttle_base = scales(self.gain, self.throttle_gain)
         wanted = 400.0 * clipped                      # PWM offsets from 1500
@@ -162,7 +164,7 @@ class PassthroughMapper:
         wanted = 1500.0 + 400.0 * np.asarray(commands, dtype=float)[self.thruster]
         pwm = np.clip(np.rint(wanted), 1100, 1900).astype(int)
         if (np.abs(wanted - 1500.0) > 400.0 + 1e-9).any():
-            counters.saturated_steps += 1
+            counters.clipped_steps += 1
         counters.quantized(pwm - np.clip(wanted, 1100.0, 1900.0))
         return [RC_IGNORE] * 8 + pwm.tolist() + [0, 0]
 

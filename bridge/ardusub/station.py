@@ -42,6 +42,7 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from ...cosim.observers import SATURATED_STEPS
 from ...errors import AutopilotError, StationStopped
 from ...experiment import Experiment
 from ...vehicle.params import VehicleParams
@@ -110,6 +111,7 @@ class ArduSubStation:
         self._end = EndOfRun(signed)
         self._armed_sent = False
         self._errors: list[tuple[float, float]] = []
+        self._saturated_steps = 0       # the law's (summary.json's saturated_steps; the vehicle's side cannot see it)
         self._next_heartbeat = 0.0
         self._gcs_heartbeat = messages.heartbeat(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID)
 
@@ -361,6 +363,7 @@ class ArduSubStation:
         t = (stamp - self.t0_ms) / 1000.0
         output = self.controller.step(t, eta, nu)
         self.stats.steps += 1
+        self._saturated_steps += output.n_saturated > 0
         self._errors.append((t, float(np.linalg.norm(output.eta_err[:3]))))
         self._send_input(output)
         return t >= self.duration_s - 1.5 * self.period_us / 1e6
@@ -441,7 +444,7 @@ class ArduSubStation:
         report = dict(self.link.counters_dict()) | dataclasses.asdict(self.stats)
         report |= {"reason": self.reason, "input": self.options.input, "stream_method": self.stream_method,
                    "pilot_gain": self.pilot_gain, "t0_ms": self.t0_ms, "vehicle_texts": self.texts[-10:],
-                   "state": dataclasses.asdict(self.assembler.counters)}
+                   "state": dataclasses.asdict(self.assembler.counters), SATURATED_STEPS: self._saturated_steps}
         if self.mapper is not None:
             report["quantization"] = self.mapper.counters.as_dict()
         if self._errors:

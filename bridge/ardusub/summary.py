@@ -21,8 +21,10 @@ STATION_QUANTIZATION = Group("station's input counters", "What the controller's 
                              "made (`bridge.ardusub.inputs.InputCounters`): under `link.controller.quantization` "
                              "and, beside the vehicle's own, under `ardusub.quantization.controller`.", (
     _count("steps", "controller steps turned into an input"),
-    _count("saturated_steps", "steps with an axis clipped to its limit"),
-    Key("saturated", "object", "", "steps clipped, by axis", modes=_A),
+    _count("clipped_steps", "steps whose input had an axis clipped to what ArduSub's input carries (manual_control: "
+           "roll, pitch +-1, yaw, forward, lateral +-gain, throttle +-gain x JS_THR_GAIN; rc_passthrough: a PWM "
+           "beyond 1100..1900); not the law's saturation, which is saturated_steps"),
+    Key("clipped", "object", "", "steps clipped, by axis (manual_control)", modes=_A),
     Key("quantization_rms_us", "number", "us", "RMS of |the PWM the vehicle makes - the PWM wanted|", modes=_A),
     Key("quantization_max_us", "number", "us", "the largest such difference", modes=_A),
     _count("unsolved", "steps whose wrench the Newton steps did not meet to 1e-3 N"),

@@ -41,6 +41,7 @@ def tracking_error(eta_ref: np.ndarray, eta: np.ndarray) -> list[float]:
 
 
 _FINISHED = frozenset({"finished"})
+SATURATED_STEPS = "saturated_steps"  # the one saturation count: the law's, whichever side runs it
 RECORDER_SECTION = Section("recorder", "TrackingRecorder.metrics", (
     Key("rms_position_error_m", "number|null", "m", "RMS of |position error| over the periods (null: none)",
         when=_FINISHED),
@@ -49,7 +50,9 @@ RECORDER_SECTION = Section("recorder", "TrackingRecorder.metrics", (
     Key("max_position_error_m", "number|null", "m", "the largest |position error|", when=_FINISHED),
     Key("final_position_error_m", "number|null", "m", "|position error| of the last period", when=_FINISHED),
     Key("rms_attitude_error_rad", "number|null", "rad", "RMS of |attitude error| (angles wrapped)", when=_FINISHED),
-    Key("saturated_steps", "integer", "", "controller periods in which some command saturated", when=_FINISHED),
+    Key(SATURATED_STEPS, "integer|null", "", "controller periods in which the law clipped some thruster command to "
+        "[-1, 1] (result.csv's n_saturated > 0); in the ArduSub profile, whose link carries no diagnostics, the "
+        "station's count (merged by the launcher; null from the plant alone)", when=_FINISHED),
 ))
 
 
@@ -67,6 +70,7 @@ class TrackingRecorder:
         self._times: list[float] = []
         self._errors: list[list[float]] = []
         self._saturated_steps = 0
+        self._outputs = 0  # periods that carried the controller's output (none in the ArduSub profile)
 
     def on_step(self, record: StepRecord) -> None:
         eta_ref = self.trajectory.eta(record.time_s)
@@ -76,6 +80,7 @@ class TrackingRecorder:
         self._errors.append(error)
         if output is not None:
             self._saturated_steps += output.n_saturated > 0
+            self._outputs += 1
         if self.csv is None:
             return
         row = self._row  # one preallocated row, filled by slices (cheaper than concatenating)
@@ -121,7 +126,7 @@ class TrackingRecorder:
             max_position_error_m=float(position.max()),
             final_position_error_m=float(position[-1]),
             rms_attitude_error_rad=rms(attitude),
-            saturated_steps=self._saturated_steps,
+            saturated_steps=self._saturated_steps if self._outputs else None,
         )
 
 
