@@ -32,7 +32,7 @@ def test_fmpy_reads_and_plots_result_csv(tmp_path, monkeypatch):
     assert header[0] == "time" and header == list(RESULT_COLUMNS)
     assert [f"thruster_cmd_{k}" for k in range(1, 9)] == [name for name in header if "cmd" in name]
     result = read_csv(str(csv))  # the FMI cross-check reader
-    assert result.dtype.names[0] == "time" and result.size == summary["steps"] == 50
+    assert result.dtype.names[0] == "time" and result.size == summary["steps"] + 1 == 51  # and the stop time's
     ours = read_result(csv)
     for name in ("time", "x", "psi", "thruster_cmd_3", "thrust_8"):
         np.testing.assert_array_equal(result[name], ours[name])
@@ -53,3 +53,20 @@ def test_the_docs_list_every_column_with_its_unit():
         assert f"`{stem}" in section or f" {name} " in section or f"`{name}`" in section or name in section, name
     for unit in ("(s)", "(m, NED)", "(rad, 3-2-1 Euler)", "(m/s)", "(rad/s)", "(N)"):
         assert unit in section, unit
+
+
+def test_a_complete_run_ends_with_a_row_at_the_stop_time(tmp_path):
+    """docs/results.md: the state at t = duration, the last period's commands held, n_saturated 0."""
+    experiment = load_experiment()
+    options = RunOptions(plots=False, progress=False)
+    short = run_tracking(experiment.with_changes(duration_s=0.5), tmp_path / "short", InProcessMode(), options=options)
+    run_tracking(experiment.with_changes(duration_s=0.6), tmp_path / "long", InProcessMode(), options=options)
+    a, b = read_result(tmp_path / "short" / "result.csv"), read_result(tmp_path / "long" / "result.csv")
+    assert a["time"][-1] == 0.5 and a["time"][-2] == 0.49 and len(a["time"]) == short["steps"] + 1
+    assert b["time"][-1] == 0.6 and b["time"][50] == 0.5
+    for name in ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r", "x_ref", "e_x", "e_psi"):
+        assert a[name][-1] == b[name][50], name  # the state there, bit for bit the longer run's at 0.5 s
+    for name in [f"thruster_cmd_{k}" for k in range(1, 9)] + [f"thrust_{k}" for k in range(1, 9)] + ["theta_hat_norm"]:
+        assert a[name][-1] == a[name][-2], name  # the last period's, held to its end
+    assert a["n_saturated"][-1] == 0.0
+    assert short["final_position_error_m"] == np.linalg.norm([a["e_x"][-2], a["e_y"][-2], a["e_z"][-2]])  # the periods'

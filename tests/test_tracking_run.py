@@ -83,7 +83,7 @@ def test_results_folder_holds_csv_summary_design_and_plots(tmp_path):
     header = (out / "result.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "time" and header[1:7] == ["x", "y", "z", "phi", "theta", "psi"]
     assert header[7:13] == [f"{n}_ref" for n in ("x", "y", "z", "phi", "theta", "psi")]
-    np.testing.assert_array_equal(result["time"], np.arange(500) * 10_000 / 1e6)  # integer µs
+    np.testing.assert_array_equal(result["time"], np.arange(501) * 10_000 / 1e6)  # integer µs, to the stop time
     # Errors are reference minus actual at the same instant.
     np.testing.assert_allclose(result["e_x"], result["x_ref"] - result["x"], atol=1e-15)
     for name in ("tracking.png", "errors.png", "design.npz"):

@@ -58,7 +58,8 @@ RECORDER_SECTION = Section("recorder", "TrackingRecorder.metrics", (
 
 class TrackingRecorder:
     """Writes result.csv (one row per controller period, the state and the reference at the
-    same instant) and keeps the errors for `metrics()`. With `path` None it keeps the errors
+    same instant, and for a complete run a last row at the stop time) and keeps the periods'
+    errors for `metrics()`. With `path` None it keeps the errors
     only (a sweep's case whose folder is not kept: no writer process, same figures)."""
 
     def __init__(self, path: Path | None, trajectory: Trajectory, writer_cpus: frozenset[int] | None = None,
@@ -100,7 +101,23 @@ class TrackingRecorder:
 
     def on_finish(self, outcome: Outcome) -> None:
         if self.csv is not None:
+            if outcome.final_state is not None and self._times:
+                self._write_stop_row(outcome.sim_time_s, *outcome.final_state)
             self.csv.close()
+
+    def _write_stop_row(self, time_s: float, eta: np.ndarray, nu: np.ndarray) -> None:
+        """The row at the stop time t = duration (complete runs): the state there, with its reference
+        and error; the commands, thrust and theta_hat_norm those of the last period (held to its
+        end); n_saturated 0, since no controller step is made there. The metrics stay the periods'."""
+        row = self._row  # still holds the last period's commands, thrust and theta_hat_norm
+        eta_ref = self.trajectory.eta(time_s)
+        row[0] = time_s
+        row[1:7] = eta
+        row[7:13] = eta_ref
+        row[13:19] = tracking_error(eta_ref, eta)
+        row[19:25] = nu
+        row[42] = 0.0
+        self.csv.write(row)
 
     @property
     def steps(self) -> int:
