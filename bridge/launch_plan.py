@@ -51,6 +51,7 @@ class LaunchPlan:
     experiment_file: Path | None = None    # None: the packaged default
     duration_s: float | None = None        # overrides the experiment's duration_s
     tlog: Path | None = None               # the plant's tlog
+    tlog_time: str = "wall"                # its stamps: wall clock, or sim (--tlog-time)
     signing_key_file: Path | None = None   # None: a fresh random key for this run, unless not signing
     signing: bool = True                   # False: an unsigned link (--no-signing)
     cpu: int | str | None = AUTO           # the plant's and the controller's CPU: AUTO, a number, None: unpinned
@@ -95,7 +96,7 @@ class LaunchPlan:
         return LinkOptions(url=url, system_id=own[0], component_id=own[1], peer_system_id=peer[0],
                            peer_component_id=peer[1], signing_key_file=key,
                            link_id=PLANT_LINK_ID if side == PLANT else CONTROLLER_LINK_ID,
-                           tlog=None if tlog is None else str(tlog))
+                           tlog=None if tlog is None else str(tlog), tlog_time=self.tlog_time)
 
     def _common(self, side: str, design_file: Path, cpu: int | None, **run_changes) -> dict[str, Any]:
         run = dataclasses.replace(self.run, design_file=design_file, **run_changes)

@@ -46,6 +46,7 @@ class LinkOptions:
     signing_key_file: str | None
     link_id: int
     tlog: str | None = None
+    tlog_time: str = "wall"  # the tlog's stamps: wall clock, or sim (`tlog.TlogWriter`)
 
     def open(self, heartbeat) -> Link:
         from .link import Link
@@ -55,7 +56,7 @@ class LinkOptions:
 
         key = load_key(self.signing_key_file) if self.signing_key_file else None
         transport = open_transport(self.url)
-        tlog = TlogWriter(self.tlog) if self.tlog else None
+        tlog = TlogWriter(self.tlog, self.tlog_time) if self.tlog else None
         return Link(transport, self.system_id, self.component_id, {(self.peer_system_id, self.peer_component_id)},
                     signing_key=key, link_id=self.link_id, tlog=tlog, heartbeat=heartbeat)
 

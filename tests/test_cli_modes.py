@@ -16,7 +16,7 @@ CHOOSE = {IN_PROCESS: ["--in-process"], LOCKSTEP: [], REALTIME: ["--realtime", "
 VALUE = {"--config": "c.toml", "--design": "d.npz", "--duration": "1", "--out": "o", "--no-plots": None,
          "--fmu": "p.fmu", "--ssp": "s.ssp", "--mapping": "m.toml", "--realtime": "2", "--timeout-ms": "30",
          "--loss-s": "3", "--retry-ms": "50", "--max-retries": "100", "--gcs": "udpout:127.0.0.1:14550",
-         "--gcs-rate-hz": "10", "--origin": "1,2", "--tlog": "x.tlog", "--signing-key-file": "k.key",
+         "--gcs-rate-hz": "10", "--origin": "1,2", "--tlog": "x.tlog", "--tlog-time": "sim", "--signing-key-file": "k.key",
          "--no-signing": None, "--cpu": "auto", "--autopilot": "generic", "--ardusub-params": "a.toml",
          "--ardusub-input": "manual_control", "--ardusub-gain": "0.5", "--ardusub-stale-ms": "300",
          "--in-process": None}

@@ -106,7 +106,7 @@ class ArduSubMode:
         options, link_options = self.options, self.link_options
         params, settings = load_parameters(self._motors, options.ardusub_params)
         key = load_key(link_options.signing_key_file) if link_options.signing_key_file else None
-        tlog = TlogWriter(link_options.tlog) if link_options.tlog else None
+        tlog = TlogWriter(link_options.tlog, link_options.tlog_time) if link_options.tlog else None
         # ArduSub listens to everyone (peers None); what it accepts from whom is its own rule.
         self._link = Link(open_transport(link_options.url), params.integer("SYSID_THISMAV"), c.AUTOPILOT_COMPONENT,
                           None, signing_key=key, link_id=link_options.link_id, tlog=tlog)

@@ -43,6 +43,9 @@ def add_realtime_flag(parser: argparse.ArgumentParser) -> None:
 def add_link_record_flags(parser: argparse.ArgumentParser) -> None:
     """Signing and the tlog, for every side of a link."""
     parser.add_argument("--tlog", type=Path, metavar="FILE", help="record every packet of the link to FILE (.tlog)")
+    parser.add_argument("--tlog-time", choices=("wall", "sim"), default=None,
+                        help="the tlog's stamps: wall (the default: when each packet went or came) or sim (the "
+                             "simulated time each record carries, so a lockstep run reads as long as it simulated)")
     parser.add_argument("--signing-key-file", type=Path, metavar="FILE",
                         help="MAVLink 2 signing with this 32-byte key (raw or hex); unsigned packets refused")
 
@@ -99,6 +102,8 @@ def check_outputs(args: argparse.Namespace) -> None:
 
     if getattr(args, "out", None) is not None:
         check_output_folder(args.out)
+    if getattr(args, "tlog_time", None) is not None and getattr(args, "tlog", None) is None:
+        raise ConfigError(f"--tlog-time {args.tlog_time} has no tlog to stamp: add --tlog FILE")
     for flag in ("tlog", "report"):
         if getattr(args, flag, None) is not None:
             check_output_file(Path(getattr(args, flag)), f"--{flag}")

@@ -81,7 +81,7 @@ def _link_options(args: argparse.Namespace, side: str, autopilot: str):
                        peer_system_id=peer_ids[0], peer_component_id=peer_ids[1],
                        signing_key_file=str(args.signing_key_file) if args.signing_key_file else None,
                        link_id=default_link_id if args.link_id is None else args.link_id,
-                       tlog=str(args.tlog) if args.tlog else None)
+                       tlog=str(args.tlog) if args.tlog else None, tlog_time=args.tlog_time or "wall")
 
 
 def _from_plan_or_flags(parser: argparse.ArgumentParser, args: argparse.Namespace, side: str):

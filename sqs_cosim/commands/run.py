@@ -85,6 +85,6 @@ def _launch(args: argparse.Namespace, experiment, plant):
     station = flags.station_options_from(args, run) if vehicle.autopilot == "ardusub" else None
     cpu = {"cpu": parse_cpu_choice(args.cpu)} if args.cpu is not None else {}
     plan = LaunchPlan(experiment, args.out, plant, run, vehicle, station, experiment_file=args.config,
-                      duration_s=args.duration, tlog=args.tlog, signing_key_file=args.signing_key_file,
+                      duration_s=args.duration, tlog=args.tlog, tlog_time=args.tlog_time or "wall", signing_key_file=args.signing_key_file,
                       signing=not args.no_signing, **cpu)
     return launch(plan)

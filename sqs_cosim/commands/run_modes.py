@@ -32,7 +32,7 @@ APPLIES: dict[str, tuple[str, ...]] = {
     "retry_ms": (LOCKSTEP,), "max_retries": (LOCKSTEP,),
     "gcs": GENERIC_LINK, "gcs_rate_hz": GENERIC_LINK,
     "origin": MAVLINK,  # the ground-station stream's home, or the emulated ArduSub's
-    "tlog": MAVLINK, "signing_key_file": MAVLINK, "no_signing": MAVLINK, "cpu": MAVLINK,
+    "tlog": MAVLINK, "tlog_time": MAVLINK, "signing_key_file": MAVLINK, "no_signing": MAVLINK, "cpu": MAVLINK,
     "autopilot": MAVLINK,
     "ardusub_params": (ARDUSUB,), "ardusub_input": (ARDUSUB,), "ardusub_gain": (ARDUSUB,),
     "ardusub_stale_ms": (ARDUSUB,),
