@@ -61,6 +61,7 @@ class LinkCounters:
     bad_signature: int = 0
     replayed: int = 0             # signed, but timestamp not above the stream's last
     send_dropped: int = 0
+    send_no_peer: int = 0
     send_errors: int = 0
     peer_moves: int = 0           # the reply address moved to another source
     not_followed: int = 0         # accepted messages from another address while the peer was alive
@@ -290,6 +291,7 @@ class Link:
 
     def counters_dict(self) -> dict[str, int]:
         self.counters.send_dropped = self.transport.send_dropped
+        self.counters.send_no_peer = self.transport.send_no_peer
         self.counters.send_errors = self.transport.send_errors
         return self.counters.as_dict()
 

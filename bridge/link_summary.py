@@ -34,7 +34,9 @@ COUNTERS = Group("link counters", "What each end of a MAVLink link counts (`brid
     _count("mavlink1_refused", "MAVLink 1 frames refused by a signed link"),
     _count("bad_signature", "signed frames whose signature is wrong"),
     _count("replayed", "signed frames whose timestamp is not above their stream's last"),
-    _count("send_dropped", "sends dropped (a full socket buffer, no peer yet)"),
+    _count("send_dropped", "sends the socket dropped (a full buffer, a partial TCP write): packets lost"),
+    _count("send_no_peer", "sends with no peer to send to yet (a listening end before its peer's first packet: "
+           "its heartbeats while it waits), not losses"),
     _count("send_errors", "sends that failed"),
     _count("peer_moves", "times the reply address moved to another source"),
     _count("not_followed", "accepted messages from another address while the peer was alive"),

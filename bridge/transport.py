@@ -9,7 +9,10 @@ PORT 0 on udp:/tcpin: lets the kernel choose a free port (`local_address` tells 
 that is how the launcher picks ports without a race. Datagram transports hand up one
 datagram at a time (the MAVLink parser is reset per datagram); stream transports hand up
 chunks of a byte stream. Sends never block: a full socket buffer drops the packet and
-counts it (`send_dropped`), and socket errors are counted, never swallowed silently.
+counts it (`send_dropped`), and socket errors are counted, never swallowed silently. A send
+with no peer to send to yet (a listening endpoint before its peer's first packet, a tcpin:
+with no client) goes nowhere and is counted apart (`send_no_peer`): on a clean run those are
+the heartbeats the listening side sends while it waits, one a second, not losses.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ class Transport:
 
     is_stream = False
     send_dropped = 0
+    send_no_peer = 0
     send_errors = 0
 
     def send(self, data: bytes) -> bool: ...
@@ -102,6 +106,7 @@ class UdpTransport(Transport):
         self._poll.register(self.sock.fileno(), select.POLLIN)
         self._buffer = bytearray(RECV_BUFFER)
         self.send_dropped = 0
+        self.send_no_peer = 0
         self.send_errors = 0
 
     @property
@@ -111,7 +116,7 @@ class UdpTransport(Transport):
     def send(self, data: bytes) -> bool:
         peer = self.peer
         if peer is None:
-            self.send_dropped += 1
+            self.send_no_peer += 1
             return False
         try:
             self.sock.sendto(data, peer)
@@ -158,6 +163,7 @@ class TcpTransport(Transport):
         self.listener: socket.socket | None = None
         self.sock: socket.socket | None = None
         self.send_dropped = 0
+        self.send_no_peer = 0
         self.send_errors = 0
         self.peer = None
         try:
@@ -190,7 +196,7 @@ class TcpTransport(Transport):
 
     def send(self, data: bytes) -> bool:
         if self.sock is None:
-            self.send_dropped += 1
+            self.send_no_peer += 1
             return False
         try:
             sent = self.sock.send(data)

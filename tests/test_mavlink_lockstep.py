@@ -60,6 +60,9 @@ def test_run_over_mavlink_equals_in_process_and_leaves_nothing_behind(tmp_path, 
     assert summary["theta_hat_final"] == in_process["theta_hat_final"]  # the controller's own, float64
     link = summary["link"]
     assert link["setpoints"] == 300 and link["dropped"] == 0 and link["controller"]["steps"] == 300
+    # A clean loopback run loses no send; the plant's heartbeats before the controller's first
+    # packet had nowhere to go (send_no_peer, docs/results.md), the controller's end always had one.
+    assert link["send_dropped"] == 0 == link["controller"]["send_dropped"] == link["controller"]["send_no_peer"]
     assert summary["processes"] == {"plant": {"exit": 0}, "controller": {"exit": 0}}
     for name in ("tracking.png", "errors.png", "design.npz", "plant.log", "controller.log"):
         assert (out / name).stat().st_size > 0

@@ -354,3 +354,26 @@ def test_udp_receive_waits_up_to_the_timeout_then_returns_everything_pending():
     finally:
         listener.close()
         sender.close()
+
+
+def test_a_send_before_the_peer_is_known_is_no_drop_but_counted_apart():
+    """docs/results.md: a clean loopback run's listening side sends its heartbeats (one a
+    second) while it waits for the controller: those went nowhere, and are send_no_peer, not
+    send_dropped (which said 3 on a clean run)."""
+    from sqs_cosim.bridge import messages
+
+    listener = Link(open_transport("udp:127.0.0.1:0"), 1, 1, {(1, 191)})
+    sender = Link(open_transport(f"udpout:127.0.0.1:{listener.transport.local_address[1]}"), 1, 191, {(1, 1)})
+    try:
+        for _ in range(3):
+            assert listener.send(messages.controller_heartbeat()) is False  # nobody to send to yet
+        sender.send(messages.controller_heartbeat())
+        [(_, source)] = listener.receive(1.0)
+        assert listener.follow(source)  # the peer is known from its first packet on
+        assert listener.send(messages.controller_heartbeat()) is True
+        counters = listener.counters_dict()
+        assert (counters["send_no_peer"], counters["send_dropped"], counters["packets_sent"]) == (3, 0, 4)
+        assert sender.counters_dict()["send_no_peer"] == 0  # udpout: its peer is fixed
+    finally:
+        listener.close()
+        sender.close()
