@@ -12,7 +12,12 @@ ERROR_PANELS = (("e_x", "x"), ("e_y", "y"), ("e_z", "z"), ("e_phi", "phi"), ("e_
 ERROR_UNITS = {"e_x": "m", "e_y": "m", "e_z": "m", "e_phi": "rad", "e_theta": "rad", "e_psi": "rad"}
 # The paper's figures draw their three runs dotted, dashed and solid; so do ours, in curve order.
 LINE_STYLES = (":", "--", "-")
-ERROR_FLOOR = 1e-7  # |error| below this is drawn at it (a log axis has no zero)
+# |error| is drawn on a symmetric-log axis: linear from 0 to LINEAR_BELOW, logarithmic above, so
+# an error of exactly 0 (e_z of a planar path, the start of a run with no initial error) is drawn
+# at 0, where a log axis has no place for it (it was clipped to 1e-7, on an axis from 1e-9).
+LINEAR_BELOW = 1e-7
+ERROR_AXIS_NOTE = (f"|error| on a symmetric-log axis: linear from 0 to {LINEAR_BELOW:g}, logarithmic above; "
+                   "an error of 0 is drawn at 0")
 
 
 class ResultColumns(dict):
@@ -84,9 +89,9 @@ def plot_run(result_csv: Path, out_dir: Path, title: str) -> list[Path]:
     ax.legend()
     ax = axes[1, 0]
     position_error = np.sqrt(r["e_x"] ** 2 + r["e_y"] ** 2 + r["e_z"] ** 2)
-    ax.semilogy(t, np.maximum(position_error, 1e-9))
+    ax.plot(t, position_error)
+    error_axis(ax)
     ax.set_xlabel("time (s)"); ax.set_ylabel("|position error| (m)"); ax.set_title("tracking error")
-    ax.grid(True, which="both", alpha=0.3)
     ax = axes[1, 1]
     for k in range(1, 9):
         if np.any(r[f"thruster_cmd_{k}"] != 0.0):
@@ -94,7 +99,8 @@ def plot_run(result_csv: Path, out_dir: Path, title: str) -> list[Path]:
     ax.set_ylim(-1.05, 1.05); ax.set_xlabel("time (s)"); ax.set_ylabel("command")
     ax.set_title("thruster commands"); ax.legend(ncol=4, fontsize=8)
     fig.suptitle(titled(title, beyond_paper([(t, r, None)])))
-    fig.tight_layout()
+    fig.text(0.5, 0.005, ERROR_AXIS_NOTE, ha="center", va="bottom", fontsize=8)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
     paths.append(out_dir / "tracking.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
@@ -104,11 +110,19 @@ def plot_run(result_csv: Path, out_dir: Path, title: str) -> list[Path]:
     return paths
 
 
+def error_axis(ax) -> None:
+    """The |error| axis: symmetric log, linear below LINEAR_BELOW, from 0 (ERROR_AXIS_NOTE says so)."""
+    ax.set_yscale("symlog", linthresh=LINEAR_BELOW, linscale=0.5)
+    ax.set_ylim(bottom=0.0)
+    ax.grid(True, which="both", alpha=0.3)
+
+
 def plot_error_panels(curves: Sequence[tuple[np.ndarray, dict[str, np.ndarray], str | None]],
                       path: Path, title: str, beyond_paper_law: Sequence[str] | None = None) -> Path:
-    """Six panels (a)-(f), |error| in x, y, z, phi, theta, psi against time on a log axis (a
-    transient of metres and a steady error of tenths of a millimetre in one view), one curve
-    per run, dotted, dashed, solid in curve order as in the paper's figures.
+    """Six panels (a)-(f), |error| in x, y, z, phi, theta, psi against time on a symmetric-log
+    axis (a transient of metres and a steady error of tenths of a millimetre in one view, and
+    an error of 0 at 0: `error_axis`), one curve per run, dotted, dashed, solid in curve order
+    as in the paper's figures; the figure's caption says how the axis is drawn.
 
     beyond_paper_law: what the runs add to the paper's law, for the title's second line;
     None takes it from the runs' summaries (`read_result`'s `.summary`)."""
@@ -117,17 +131,17 @@ def plot_error_panels(curves: Sequence[tuple[np.ndarray, dict[str, np.ndarray], 
     fig, axes = plt.subplots(3, 2, figsize=(11, 9.5), sharex=True)
     for index, (ax, (column, name)) in enumerate(zip(axes.T.ravel(), ERROR_PANELS)):
         for k, (t, r, label) in enumerate(curves):
-            ax.semilogy(t, np.maximum(np.abs(r[column]), ERROR_FLOOR), LINE_STYLES[k % len(LINE_STYLES)],
-                        lw=1.0, label=label)
+            ax.plot(t, np.abs(r[column]), LINE_STYLES[k % len(LINE_STYLES)], lw=1.0, label=label)
+        error_axis(ax)
         ax.set_ylabel(f"|{name} error| ({ERROR_UNITS[column]})")
         ax.set_title(f"({'abcdef'[index]}) {name}", loc="left", fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     if any(label for _, _, label in curves):
         axes[0, 0].legend(fontsize=9)
     fig.suptitle(titled(title, additions))
-    fig.tight_layout()
+    fig.text(0.5, 0.005, ERROR_AXIS_NOTE, ha="center", va="bottom", fontsize=8)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
