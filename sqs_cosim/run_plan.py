@@ -22,11 +22,34 @@ FMU = "fmu"    # a given FMU file, through its mapping (None: the built-in mappi
 SSP = "ssp"    # an SSP system of FMUs, through the mapping of its connectors
 PLANT_KINDS = (OURS, FMU, SSP)
 
-FMU_AND_SSP = "--fmu and --ssp both name the plant; give one"
-MAPPING_NEEDS_PLANT = ("--mapping needs --fmu: the mapping describes that FMU's variables "
-                       "(or --ssp: a system's connectors)")
-SSP_NEEDS_MAPPING = ("--ssp needs --mapping: a mapping file that names the system's connectors "
-                     "(docs/swapping-fmus.md#systems-of-fmus-ssp)")
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantNames:
+    """How the plant's three settings are spelled where the user gives them: the command
+    line's flags, or a sweep's plant keys; the messages name them so."""
+
+    fmu: str
+    ssp: str
+    mapping: str
+
+    def fmu_and_ssp(self) -> str:
+        return f"{self.fmu} and {self.ssp} both name the plant; give one"
+
+    def mapping_needs_plant(self) -> str:
+        return (f"{self.mapping} needs {self.fmu}: the mapping describes that FMU's variables "
+                f"(or {self.ssp}: a system's connectors)")
+
+    def ssp_needs_mapping(self) -> str:
+        return (f"{self.ssp} needs {self.mapping}: a mapping file that names the system's connectors "
+                "(docs/swapping-fmus.md#systems-of-fmus-ssp)")
+
+
+FLAGS = PlantNames("--fmu", "--ssp", "--mapping")
+SWEEP_KEYS = PlantNames("plant.fmu", "plant.ssp", "plant.mapping")
+FMU_AND_SSP = FLAGS.fmu_and_ssp()
+MAPPING_NEEDS_PLANT = FLAGS.mapping_needs_plant()
+SSP_NEEDS_MAPPING = FLAGS.ssp_needs_mapping()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,10 +126,15 @@ class PlantSource:
 
 
 def choose_plant(fmi_version: int, fmu: Path | None = None, ssp: Path | None = None,
-                 mapping: Path | PlantMapping | None = None) -> PlantSource:
-    """The plant of the --fmu / --ssp / --mapping flags (neither: ours of `fmi_version`)."""
+                 mapping: Path | PlantMapping | None = None, names: PlantNames = FLAGS) -> PlantSource:
+    """The plant of the --fmu / --ssp / --mapping flags, or a sweep case's plant keys (`names`
+    spells them in the messages; neither: ours of `fmi_version`)."""
     if fmu is not None and ssp is not None:
-        raise ConfigError(FMU_AND_SSP)
+        raise ConfigError(names.fmu_and_ssp())
+    if fmu is None and ssp is None and mapping is not None and not (isinstance(mapping, PlantMapping) and mapping.builtin):
+        raise ConfigError(names.mapping_needs_plant())  # before the mapping file is read
+    if ssp is not None and mapping is None:
+        raise ConfigError(names.ssp_needs_mapping())
     if ssp is not None:
         return PlantSource.ssp(ssp, mapping)
     if fmu is not None:

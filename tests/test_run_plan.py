@@ -36,7 +36,10 @@ def test_a_plant_or_run_options_that_cannot_be_is_refused_where_it_is_built(buil
 
 def test_the_ssp_needs_mapping_rule_is_written_once():
     sources = [p for p in (ROOT / "sqs_cosim").rglob("*.py")] + list((ROOT / "bridge").rglob("*.py"))
-    assert sum(p.read_text().count("--ssp needs --mapping") for p in sources) == 1
+    # once, spelled by the flags (--ssp needs --mapping) or by a sweep's keys (plant.ssp needs plant.mapping)
+    assert sum(p.read_text().count("needs {self.mapping}: a mapping file that names") for p in sources) == 1
+    assert sum(p.read_text().count("--ssp needs --mapping") for p in sources) == 0
+    assert SSP_NEEDS_MAPPING.startswith("--ssp needs --mapping: a mapping file that names the system's connectors")
 
 
 def test_a_plant_source_and_run_options_survive_json():

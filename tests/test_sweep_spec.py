@@ -81,7 +81,8 @@ REFUSED = [
      "[[sweep.grid]] #1: unknown table in key 'control.adaptation_gain'; expected experiment, trajectory, "
      "controller, manipulator.N or plant"),
     (grid("plant.fmi", '["a.fmu"]'),
-     "[[sweep.grid]] #1: unknown key 'plant.fmi'; the plant's keys are plant.fmu and plant.mapping"),
+     "[[sweep.grid]] #1: unknown key 'plant.fmi'; the plant's keys are plant.fmu, plant.ssp and "
+     "plant.mapping"),
     (grid("manipulator.1.value", "[0.0]"),
      "[[sweep.grid]] #1: key 'manipulator.1.value': the base experiment has 0 [[manipulator]] tables"),
     (grid("controller.adaptation_gain", "2000.0"),
@@ -157,7 +158,7 @@ def test_plant_keys_are_checked_with_their_case(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err == (
         f"sqs-cosim: error: {path}: case plant.mapping = {tmp_path / 'm.toml'}: plant.mapping needs plant.fmu: "
-        "the mapping describes that FMU's variables\n")
+        "the mapping describes that FMU's variables (or plant.ssp: a system's connectors)\n")
     path = write(tmp_path, grid("plant.fmu", '["missing.fmu"]'))
     assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err == (

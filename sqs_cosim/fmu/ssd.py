@@ -187,6 +187,31 @@ def _ssd_package(path: Path) -> bytes | Path:
     return buffer.getvalue()
 
 
+_FIXED_STAMP = (1980, 1, 1, 0, 0, 0)  # zip's earliest: the same system packs to the same bytes
+
+
+def packed_system(path: Path) -> tuple[str, bytes]:
+    """An SSP system as one .ssp file (its name and bytes), to travel where the folder of a
+    bare .ssd does not (a sweep's workers): an .ssp as it is; a bare .ssd packed as
+    SystemStructure.ssd with every file it references in its folder or below (its FMUs,
+    parameter files) at its source path, each with a fixed stamp, so that one system always
+    gives the same bytes (a sweep case's id hashes them)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"no such SSP file: {path}")
+    if path.suffix.lower() != ".ssd":
+        return path.name, path.read_bytes()
+    text = path.read_text(encoding="utf-8")
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as package:
+        package.writestr(zipfile.ZipInfo(SSD_NAME, _FIXED_STAMP), text)
+        for source in sorted(set(re.findall(r'source="([^"]+)"', text))):
+            file = (path.parent / source).resolve()
+            if file.is_relative_to(path.parent.resolve()) and file.is_file():  # others: read_system says why
+                package.writestr(zipfile.ZipInfo(source, _FIXED_STAMP), file.read_bytes(), zipfile.ZIP_DEFLATED)
+    return f"{path.stem}.ssp", buffer.getvalue()
+
+
 _SSD_NS = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
 _SSC_NS = "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
 

@@ -23,9 +23,11 @@ from ..controller.offline_design import nominal_times
 from ..cosim.timebase import Timebase
 from ..errors import ConfigError, SqsCosimError
 from ..experiment import Experiment, experiment_from_dict
+from ..fmu.ssd import packed_system
 from ..mapping.plant_mapping import PlantMapping, load_mapping
 from ..plant.build import ensure_plant_fmu
-from ..run_setup import check_plant, initial_state, layout_problem
+from ..run_plan import FMU, OURS, SSP, SWEEP_KEYS, PlantSource, choose_plant
+from ..run_setup import check_plant_source, initial_state, layout_problem
 from ..trajectory import check_pitch_range
 from ..vehicle.params import VehicleParams
 from ..vehicle.thrusters import installed_mask
@@ -43,17 +45,21 @@ class Case:
     data: dict                           # the resolved experiment; experiment.vehicle = the vehicle file
     vehicle: FilePayload
     nominal_vehicle: FilePayload | None  # controller.nominal_vehicle, when set
-    fmu: FilePayload
+    plant: FilePayload                   # the FMU, or the SSP system as one .ssp (`fmu.ssd.packed_system`)
     mapping: FilePayload | None
-    fmu_path: Path                       # where the client found them (for the kept experiment.toml)
+    plant_path: Path                     # where the client found them (for the kept experiment.toml)
     mapping_path: Path | None
-    user_fmu: bool                       # plant.fmu given (else: our FMU of the experiment's FMI version)
+    plant_kind: str                      # run_plan.OURS (our FMU of the experiment's FMI version), FMU or SSP
     id: str
     folder: str = ""                     # name of the kept results folder (default: the id)
 
     @property
     def folder_name(self) -> str:
         return self.folder or self.id
+
+    @property
+    def user_plant(self) -> bool:
+        return self.plant_kind != OURS
 
     def experiment(self) -> Experiment:
         return experiment_from_dict(self.data, origin=f"case {self.id}")
@@ -96,14 +102,16 @@ def experiment_dict(experiment: Experiment) -> dict[str, Any]:
     return data
 
 
-def case_id(data: dict, vehicle: FilePayload, fmu: FilePayload, mapping: FilePayload | None,
-            nominal_vehicle: FilePayload | None = None) -> str:
-    """The hash of a resolved experiment: its dict with each file named by its content."""
+def case_id(data: dict, vehicle: FilePayload, plant: FilePayload, mapping: FilePayload | None,
+            nominal_vehicle: FilePayload | None = None, plant_kind: str = FMU) -> str:
+    """The hash of a resolved experiment: its dict with each file named by its content (an
+    FMU's hash is named as it always was, so the ids of FMU sweeps stay what they were)."""
     named = json.loads(json.dumps(data))
     named["experiment"]["vehicle"] = f"sha256:{vehicle.digest}"
     if nominal_vehicle is not None:
         named["controller"]["nominal_vehicle"] = f"sha256:{nominal_vehicle.digest}"
-    named["plant"] = {"fmu": f"sha256:{fmu.digest}", "mapping": f"sha256:{mapping.digest}" if mapping else None}
+    named["plant"] = {"ssp" if plant_kind == SSP else "fmu": f"sha256:{plant.digest}",
+                      "mapping": f"sha256:{mapping.digest}" if mapping else None}
     text = json.dumps(named, sort_keys=True, allow_nan=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:ID_LENGTH]
 
@@ -139,8 +147,9 @@ class CaseResolver:
         the setting in messages. Values of file keys must already be paths the client can read."""
         plant = {key.name: value for key, value in settings if key.is_plant}
         experiment = _read(with_values(self.base, list(settings)), where)
-        return self.case_of(experiment, number, where, fmu=plant.get("fmu"), mapping=plant.get("mapping"),
-                            values=tuple((key.text, value) for key, value in settings), folder=folder)
+        return self.case_of(experiment, number, where, fmu=plant.get("fmu"), ssp=plant.get("ssp"),
+                            mapping=plant.get("mapping"), values=tuple((key.text, value) for key, value in settings),
+                            folder=folder)
 
     def experiment_of(self, settings: Sequence[tuple[Key, Any]], where: str) -> Experiment:
         """The base experiment with the experiment keys of `settings` set, checked as `run`
@@ -150,15 +159,25 @@ class CaseResolver:
         return experiment
 
     def case_of(self, experiment: Experiment, number: int, where: str, *, fmu: str | Path | None = None,
-                mapping: str | Path | None = None, values: tuple = (), folder: str = "") -> Case:
-        """The case of an already validated experiment (plus an optional plant FMU/mapping)."""
-        if mapping is not None and fmu is None:
-            raise ConfigError(f"{where}: plant.mapping needs plant.fmu: the mapping describes that FMU's variables")
+                ssp: str | Path | None = None, mapping: str | Path | None = None, values: tuple = (),
+                folder: str = "") -> Case:
+        """The case of an already validated experiment (plus an optional plant: an FMU or an SSP
+        system, with its mapping), the plant chosen and checked as `run` chooses and checks it
+        (`run_plan.choose_plant`, `run_setup.check_plant_source`), its keys named as the sweep's."""
+        given = fmu if fmu is not None else ssp
+        if given is not None and not Path(given).is_file():
+            raise ConfigError(f"{where}: {'plant.fmu' if fmu is not None else 'plant.ssp'} {Path(given).resolve()} "
+                              "is not a file")
         self._check_run(experiment, where)
-        fmu_path = Path(fmu).resolve() if fmu is not None else self._our_fmu(experiment.fmi_version)
         mapping_path = Path(mapping).resolve() if mapping is not None else None
-        if fmu is not None:
-            self._check_plant(experiment, fmu_path, mapping_path, where)
+        try:
+            kind = choose_plant(experiment.fmi_version, fmu=None if fmu is None else Path(fmu),
+                                ssp=None if ssp is None else Path(ssp), mapping=mapping_path, names=SWEEP_KEYS).kind
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        plant_path = Path(given).resolve() if given is not None else self._our_fmu(experiment.fmi_version)
+        if kind != OURS:
+            self._check_plant(experiment, kind, plant_path, mapping_path, where)
         data = experiment_dict(experiment)
         vehicle = self.files.payload(Path(data["experiment"]["vehicle"]), "vehicle file")
         nominal = None
@@ -166,12 +185,13 @@ class CaseResolver:
             path = nominal_vehicle_path(data["controller"]["nominal_vehicle"], where).resolve()
             data["controller"]["nominal_vehicle"] = str(path)
             nominal = self.files.payload(path, "nominal vehicle file")
-        fmu_payload = self.files.payload(fmu_path, "plant FMU")
+        plant_payload = (self.files.payload(plant_path, "plant FMU") if kind != SSP else
+                         self.files.payload(plant_path, "SSP system", pack=packed_system))
         mapping_payload = self.files.payload(mapping_path, "mapping file") if mapping_path else None
         return Case(number=number, values=values, data=data, vehicle=vehicle, nominal_vehicle=nominal,
-                    fmu=fmu_payload, mapping=mapping_payload, fmu_path=fmu_path, mapping_path=mapping_path,
-                    user_fmu=fmu is not None, id=case_id(data, vehicle, fmu_payload, mapping_payload, nominal),
-                    folder=folder)
+                    plant=plant_payload, mapping=mapping_payload, plant_path=plant_path, mapping_path=mapping_path,
+                    plant_kind=kind, folder=folder,
+                    id=case_id(data, vehicle, plant_payload, mapping_payload, nominal, plant_kind=kind))
 
     def _check_run(self, experiment: Experiment, where: str) -> None:
         try:
@@ -192,28 +212,26 @@ class CaseResolver:
         except ArithmeticError as exc:  # SingularityError: an initial pitch at +-90 degrees
             raise ConfigError(f"{where}: {exc}") from None
 
-    def _check_plant(self, experiment: Experiment, fmu: Path, mapping: Path | None, where: str) -> None:
-        """The FMU against its mapping once per pair; the experiment's layout against the
-        mapping for every case (a grid may sweep the layout)."""
-        if (fmu, mapping) not in self._checked_plants:
-            self._check_fmu(fmu, mapping, where)
-        problem = layout_problem(experiment, self._mappings.get(mapping) if mapping is not None else None)
-        if problem is not None:
-            raise ConfigError(f"{where}: {problem}")
-
-    def _check_fmu(self, fmu: Path, mapping: Path | None, where: str) -> None:
-        if not fmu.is_file():
-            raise ConfigError(f"{where}: plant.fmu {fmu} is not a file")
+    def _check_plant(self, experiment: Experiment, kind: str, path: Path, mapping: Path | None, where: str) -> None:
+        """The plant against its mapping as `run` holds it (`check_plant_source`): the FMU or the
+        system's description once per pair, the experiment's layout against the mapping for every
+        case (a grid may sweep the layout)."""
         loaded = None
         if mapping is not None:
             if mapping not in self._mappings:
                 self._mappings[mapping] = load_mapping(mapping)
             loaded = self._mappings[mapping]
+        source = PlantSource(kind, path=path, mapping=loaded)
         try:
-            check_plant(fmu, loaded)
-        except SqsCosimError as exc:  # a mapping that misses a variable, an FMU fmpy cannot read
+            if (path, mapping) not in self._checked_plants:
+                check_plant_source(experiment, source)  # a mapping that misses a variable, a plant fmpy cannot read
+                self._checked_plants.add((path, mapping))
+            else:
+                problem = layout_problem(experiment, source.mapping)
+                if problem is not None:
+                    raise ConfigError(problem)
+        except SqsCosimError as exc:
             raise ConfigError(f"{where}: {exc}") from None
-        self._checked_plants.add((fmu, mapping))
 
     def _our_fmu(self, fmi_version: int) -> Path:
         """Our plant FMU, built here once: the same binary then runs on every worker."""

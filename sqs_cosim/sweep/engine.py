@@ -18,6 +18,7 @@ import zipfile
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
+from ..run_plan import FMU, OURS, SSP
 from .cases import Case
 from .task import CRASH_REASON, HUNG_EVENT, STARTED_EVENT, CaseResult, CaseTask, failed_figures, run_case
 from .tomlwrite import dumps
@@ -29,13 +30,13 @@ CLUSTER_TOPIC = "all"  # where the scheduler logs workers coming and going
 
 def task_of(case: Case, keep_dir: Path | None, plots: bool, timeout_s: float | None) -> CaseTask:
     origin = str(keep_dir / case.folder_name / EXPERIMENT_FILE) if keep_dir is not None else f"sweep case {case.id}"
-    return CaseTask(case_id=case.id, experiment=case.data, origin=origin, vehicle=case.vehicle, fmu=case.fmu,
+    return CaseTask(case_id=case.id, experiment=case.data, origin=origin, vehicle=case.vehicle, plant=case.plant,
                     mapping=case.mapping, nominal_vehicle=case.nominal_vehicle, keep=keep_dir is not None,
-                    plots=plots, timeout_s=timeout_s)
+                    plots=plots, timeout_s=timeout_s, plant_kind=FMU if case.plant_kind == OURS else case.plant_kind)
 
 
 def rerun_command(case: Case) -> str:
-    plant = f" --fmu {case.fmu_path}" if case.user_fmu else ""
+    plant = f" --{case.plant_kind} {case.plant_path}" if case.user_plant else ""
     plant += f" --mapping {case.mapping_path}" if case.mapping_path is not None else ""
     return f"sqs-cosim run --in-process --config {EXPERIMENT_FILE}{plant}"
 
@@ -56,8 +57,11 @@ def unpack_folder(case: Case, result: CaseResult, keep_dir: Path) -> Path:
     if summary_path.is_file():
         # The worker ran from its own temp copies of these files; name those the client has.
         summary = json.loads(summary_path.read_text(encoding="utf-8"))
-        summary.update(fmu=str(case.fmu_path), experiment_file=str(folder / EXPERIMENT_FILE),
+        summary.update(fmu=str(case.plant_path) if case.plant_kind != SSP else None,
+                       experiment_file=str(folder / EXPERIMENT_FILE),
                        mapping=str(case.mapping_path) if case.mapping_path is not None else "built-in")
+        if case.plant_kind == SSP and isinstance(summary.get("ssp"), dict):
+            summary["ssp"]["file"] = str(case.plant_path)
         summary_path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return folder
 

@@ -28,14 +28,16 @@ class FileReader:
     def __init__(self) -> None:
         self._read: dict[Path, FilePayload] = {}
 
-    def payload(self, path: Path, what: str) -> FilePayload:
+    def payload(self, path: Path, what: str, pack=None) -> FilePayload:
+        """The file at `path`; `pack(path) -> (name, bytes)` makes what travels instead of the
+        file's own bytes (an SSP system packed into one .ssp: `fmu.ssd.packed_system`)."""
         path = Path(path).resolve()
         if path not in self._read:
             try:
-                data = path.read_bytes()
+                name, data = pack(path) if pack is not None else (path.name, path.read_bytes())
             except OSError as exc:
                 raise ConfigError(f"cannot read {what} {path}: {exc.strerror}") from None
-            self._read[path] = FilePayload(path.name, hashlib.sha256(data).hexdigest(), data)
+            self._read[path] = FilePayload(name, hashlib.sha256(data).hexdigest(), data)
         return self._read[path]
 
 

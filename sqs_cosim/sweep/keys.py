@@ -1,6 +1,7 @@
 """The keys a sweep sets: 'table.key' in an experiment file, 'manipulator.N.key' in its N-th
-[[manipulator]] table (from 1), and the plant: 'plant.fmu' and 'plant.mapping' (the FMU and
-mapping that `run --fmu --mapping` would take; they are not experiment-file keys).
+[[manipulator]] table (from 1), and the plant: 'plant.fmu', 'plant.ssp' and 'plant.mapping'
+(the FMU, the SSP system and the mapping that `run --fmu / --ssp --mapping` would take; they
+are not experiment-file keys).
 
 A key names a place; whether the value suits it is the experiment's own check
 (`experiment_from_dict`), so a sweep accepts exactly what an experiment file accepts.
@@ -15,9 +16,9 @@ from typing import Any
 from ..errors import ConfigError
 
 EXPERIMENT_TABLES = ("experiment", "trajectory", "controller")
-PLANT_KEYS = ("fmu", "mapping")
+PLANT_KEYS = ("fmu", "ssp", "mapping")
 # Keys whose values are files: relative paths in a sweep file are relative to the sweep file.
-FILE_KEYS = ("experiment.vehicle", "controller.nominal_vehicle", "plant.fmu", "plant.mapping")
+FILE_KEYS = ("experiment.vehicle", "controller.nominal_vehicle", "plant.fmu", "plant.ssp", "plant.mapping")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,7 +57,8 @@ def parse_key(text: Any, where: str, base: dict) -> Key:
     table, name = parts
     if table == "plant":
         if name not in PLANT_KEYS:
-            raise ConfigError(f"{where}: unknown key '{text}'; the plant's keys are plant.fmu and plant.mapping")
+            raise ConfigError(f"{where}: unknown key '{text}'; the plant's keys are plant.fmu, plant.ssp and "
+                              "plant.mapping")
     elif table not in EXPERIMENT_TABLES:
         raise ConfigError(f"{where}: unknown table in key '{text}'; expected "
                           f"{', '.join(EXPERIMENT_TABLES)}, manipulator.N or plant")

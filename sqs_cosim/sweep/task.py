@@ -41,7 +41,7 @@ from ..errors import SqsCosimError
 from ..experiment import experiment_from_dict
 from ..fmu.slave import remove_extractions_of_this_process
 from ..mapping.plant_mapping import load_mapping
-from ..run_plan import PlantSource, RunOptions
+from ..run_plan import FMU, PlantSource, RunOptions
 from ..tracking_run import InProcessMode, run_tracking
 from .files import FilePayload, materialize
 
@@ -82,12 +82,13 @@ class CaseTask:
     experiment: dict            # the resolved experiment; its files' paths are replaced by the payloads
     origin: str                 # the experiment's name in messages and in summary.json
     vehicle: FilePayload
-    fmu: FilePayload
+    plant: FilePayload          # the FMU, or the SSP system as one .ssp
     mapping: FilePayload | None
     nominal_vehicle: FilePayload | None = None  # replaces controller.nominal_vehicle
     keep: bool = False          # send the case's folder back
     plots: bool = False         # draw tracking.png and errors.png in it (as `run` does)
     timeout_s: float | None = None
+    plant_kind: str = FMU       # run_plan.FMU (ours too, with its built-in mapping) or SSP
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,7 +162,7 @@ def _run(task: CaseTask, out_dir: Path) -> dict[str, Any]:
         data["controller"] = dict(data["controller"], nominal_vehicle=str(materialize(task.nominal_vehicle)))
     experiment = experiment_from_dict(data, origin=task.origin)
     mapping = load_mapping(materialize(task.mapping)) if task.mapping is not None else None
-    plant = PlantSource.fmu(materialize(task.fmu), mapping)
+    plant = PlantSource(task.plant_kind, path=materialize(task.plant), mapping=mapping)
     # A case whose folder is not kept needs its figures only: no result.csv, no writer process.
     options = RunOptions(plots=task.plots, progress=False, result_csv=task.keep)
     mode = InProcessMode() if task.timeout_s is None else DeadlineMode(task.timeout_s)
