@@ -242,6 +242,8 @@ def test_disarm_is_acknowledged_and_the_next_heartbeat_says_disarmed_as_ardupilo
     hb = v.heartbeat()
     assert (hb.base_mode, hb.custom_mode) == (81, 19) and not v.ap.heartbeat_said_armed
     assert v.command(ARM, 0) == ACCEPTED  # already disarmed: still ACCEPTED
+    assert v.command(ARM, 0.5) == mavlink2.MAV_RESULT_UNSUPPORTED and not v.ap.armed  # neither 0 nor 1
+    assert v.ap.counters.commands_unsupported == 1
     assert [e["event"] for e in v.ap.events] == ["armed", "disarmed"]  # and no second event
 
 

@@ -399,10 +399,11 @@ class EmulatedArduSub:
                 if not ok:
                     self.send_text(mavlink2.MAV_SEVERITY_CRITICAL, why)
                     result = mavlink2.MAV_RESULT_FAILED
-            elif p1 == 0.0:
+            elif p1 == 0.0:  # ACCEPTED, also when already disarmed (GCS_Common.cpp)
                 self.disarm(now_ms, why="command")
-            else:
-                result = mavlink2.MAV_RESULT_DENIED
+            else:  # neither arm nor disarm: handle_command_component_arm_disarm's UNSUPPORTED
+                self.counters.commands_unsupported += 1
+                result = mavlink2.MAV_RESULT_UNSUPPORTED
         elif command == mavlink2.MAV_CMD_DO_SET_MODE:
             result = (self.set_mode(p2, now_ms) if int(p1) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                       else mavlink2.MAV_RESULT_FAILED)
