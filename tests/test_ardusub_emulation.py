@@ -4,6 +4,9 @@ hazards, telemetry; and the controller side's pieces (the input mappers, the sta
 
 from __future__ import annotations
 
+import threading
+import time
+
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
@@ -514,3 +517,81 @@ def test_a_release_before_the_50_hz_read_took_the_neutral_leaves_the_last_pwm():
     v.send(override({8 + n: 65534 for n in range(1, 9)}))  # in the same pass: no read in between
     v.run(100)
     assert v.commands == [0.5] * 8
+
+
+# -- after the run: the vehicle stays until it is disarmed (issue #23) --------------------------
+
+def _vehicle_after_a_run(factor: float = 4.0):
+    """The emulated ArduSub of `sqs-cosim plant --autopilot ardusub` on 127.0.0.1, armed, its run over."""
+    from sqs_cosim.bridge.ardusub.vehicle import ArduSubMode, VehicleClock
+    from sqs_cosim.bridge.options import LinkOptions, VehicleOptions
+    from sqs_cosim.cosim.execution import Outcome
+    from sqs_cosim.cosim.timebase import Timebase
+
+    link = LinkOptions(url="udp:127.0.0.1:0", system_id=1, component_id=1, peer_system_id=255,
+                       peer_component_id=190, signing_key_file=None, link_id=0)
+    mode = ArduSubMode(link, VehicleOptions(realtime_factor=factor, autopilot="ardusub"), VEHICLE, log=lambda _: None)
+    mode.open()
+    mode._timebase, mode._clock, mode._last_state = Timebase(1000, 10_000), VehicleClock(factor), STATE
+    mode.autopilot.arm(0, force=True)
+    outcome = Outcome(complete=True, reason="", controller_steps=100, plant_steps=1000, sim_time_s=1.0,
+                      wall_time_s=0.25)
+    return mode, outcome
+
+
+def test_after_the_run_the_vehicle_answers_the_disarm_and_says_so_before_it_ends():
+    from sqs_cosim.bridge.link import Link
+    from sqs_cosim.bridge.transport import open_transport
+
+    mode, outcome = _vehicle_after_a_run()
+    station = Link(open_transport(f"udpout:127.0.0.1:{mode._link.transport.local_address[1]}"), 255, 190, {(1, 1)})
+    heard: list = []
+
+    def gcs():  # a ground station that disarms once the vehicle speaks, then listens
+        deadline = time.monotonic() + 3.0
+        sent = False
+        while time.monotonic() < deadline and not any(m.get_type() == "HEARTBEAT" and m.base_mode == 81 for m in heard):
+            station.send(messages.controller_heartbeat())
+            if not sent:
+                station.send(mavlink2.MAVLink_command_long_message(1, 1, ARM, 0, 0, 0, 0, 0, 0, 0, 0))
+                sent = True
+            heard.extend(m for m, _ in station.receive(0.02))
+
+    thread = threading.Thread(target=gcs)
+    thread.start()
+    started = time.monotonic()
+    try:
+        mode._serve_until_disarmed(outcome)
+    finally:
+        thread.join()
+        station.close()
+        mode.close()
+    assert not mode.autopilot.armed and time.monotonic() - started < 1.0  # within a heartbeat at x4
+    acks = [(m.command, m.result) for m in heard if m.get_type() == "COMMAND_ACK"]
+    assert acks == [(ARM, ACCEPTED)]
+    assert mode.autopilot.events[-1]["event"] == "disarmed" and mode.autopilot.events[-1]["ms"] >= 1000  # after t = 1 s
+
+
+def test_after_the_run_a_vehicle_nobody_disarms_ends_once_the_gcs_is_silent():
+    from sqs_cosim.bridge.ardusub.vehicle import GCS_GONE_S
+
+    mode, outcome = _vehicle_after_a_run()
+    mode.autopilot.params.set("FS_PILOT_INPUT", 0)  # no pilot-input failsafe: nothing disarms it
+    started = time.monotonic()
+    try:
+        mode._serve_until_disarmed(outcome)
+    finally:
+        mode.close()
+    assert mode.autopilot.armed and GCS_GONE_S <= time.monotonic() - started < GCS_GONE_S + 0.5
+    # With ArduSub's default FS_PILOT_INPUT 2, its own failsafe disarms it first, 3 s of vehicle
+    # time after the last input (0.75 s at x4), and the vehicle ends after a heartbeat says so.
+    mode, outcome = _vehicle_after_a_run()
+    started = time.monotonic()
+    try:
+        mode._serve_until_disarmed(outcome)
+    finally:
+        mode.close()
+    assert not mode.autopilot.armed and not mode.autopilot.heartbeat_said_armed
+    assert mode.autopilot.events[-1] == {"ms": mode.autopilot.events[-1]["ms"], "event": "disarmed",
+                                         "why": "pilot_input failsafe"}
+    assert time.monotonic() - started < GCS_GONE_S

@@ -196,8 +196,9 @@ class ArduSubMode:
             if autopilot.counters.heartbeats_from_gcs != heard:
                 heard, heard_at = autopilot.counters.heartbeats_from_gcs, now
             if now > deadline or now - heard_at > GCS_GONE_S:
-                self.log(f"sqs-cosim plant: the run is over and no ground station disarmed the vehicle "
-                         f"within {now - start:.1f} s; it ends armed")
+                if autopilot.armed:
+                    self.log(f"sqs-cosim plant: the run is over and no ground station disarmed the vehicle "
+                             f"within {now - start:.1f} s; it ends armed")
                 return
             autopilot.tick(clock.after_run_ms(end_us, start), state)
             time.sleep(PRE_RUN_PERIOD_S / self.factor)
