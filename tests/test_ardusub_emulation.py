@@ -4,6 +4,9 @@ hazards, telemetry; and the controller side's pieces (the input mappers, the sta
 
 from __future__ import annotations
 
+import threading
+import time
+
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
@@ -229,6 +232,43 @@ def test_heartbeat_arming_and_modes_as_ardusub():
     assert v.command(12345) == mavlink2.MAV_RESULT_UNSUPPORTED
 
 
+def test_disarm_is_acknowledged_and_the_next_heartbeat_says_disarmed_as_ardupilot_answers():
+    # GCS_Common.cpp, handle_command_component_arm_disarm: param1 0 disarms and answers ACCEPTED,
+    # and ACCEPTED again when the vehicle is already disarmed; the heartbeat drops SAFETY_ARMED.
+    v = Vehicle()
+    assert v.command(ARM, 1) == ACCEPTED
+    v.run(1000, every=manual_control())
+    assert v.heartbeat().base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED and v.ap.heartbeat_said_armed
+    assert v.command(ARM, 0) == ACCEPTED and not v.ap.armed
+    assert v.ap.events[-1] == {"ms": v.now, "event": "disarmed", "why": "command"}
+    v.run(1000, every=manual_control())
+    hb = v.heartbeat()
+    assert (hb.base_mode, hb.custom_mode) == (81, 19) and not v.ap.heartbeat_said_armed
+    assert v.command(ARM, 0) == ACCEPTED  # already disarmed: still ACCEPTED
+    assert v.command(ARM, 0.5) == mavlink2.MAV_RESULT_UNSUPPORTED and not v.ap.armed  # neither 0 nor 1
+    assert v.ap.counters.commands_unsupported == 1
+    assert [e["event"] for e in v.ap.events] == ["armed", "disarmed"]  # and no second event
+
+
+def test_the_pilot_input_failsafe_before_arming_sends_its_text_but_is_no_failsafe_event():
+    # failsafe_pilot_input_check has no armed test: FS_PILOT_TIMEOUT after boot, with no input yet,
+    # "Lost manual control" goes out and the heartbeat says CRITICAL; the disarm that follows is a
+    # no-op on a disarmed vehicle (AP_Arming_Sub::disarm), so nothing happened to the run.
+    v = Vehicle()
+    v.run(2900)
+    assert v.texts() == []
+    v.run(200)
+    assert v.texts() == [(mavlink2.MAV_SEVERITY_CRITICAL, "Lost manual control")]
+    v.run(1000)
+    assert v.heartbeat().system_status == mavlink2.MAV_STATE_CRITICAL
+    assert v.ap.events == [] and not v.ap.armed
+    assert v.command(ARM, 1) == ACCEPTED
+    v.run(100, every=manual_control())  # the first input clears it; armed, a later loss is a failsafe
+    v.run(3100)
+    assert [(e["event"], e.get("failsafe")) for e in v.ap.events] == [("armed", None), ("failsafe", "pilot_input"),
+                                                                       ("disarmed", None)]
+
+
 def test_arming_is_refused_with_ardusubs_text_when_the_rc_calibration_fails():
     v = Vehicle({"RC3_MIN": 1400})
     assert v.command(ARM, 1) == FAILED and not v.ap.armed
@@ -430,11 +470,11 @@ def test_manual_control_mapping_gives_the_laws_wrench_through_ardusub_to_its_qua
         realized = VEHICLE.configuration @ (40.0 * made * np.abs(made))
         assert np.abs(realized - wanted).max() < 0.15  # 1 us steps of a 40 N thruster
     counters = mapper.counters.as_dict()
-    assert counters["saturated_steps"] == 0 and counters["unsolved"] == 0
+    assert counters["clipped_steps"] == 0 and counters["unsolved"] == 0
     assert counters["quantization_max_us"] <= 0.5 + 1e-9  # the nearest microsecond, after ArduSub's truncation
     big = mapper.mixer_inputs(np.full(8, 0.9) * np.array([1, 1, -1, -1, 0, 0, 0, 0]))  # hard forward
     x, *_ = mapper.axes(big)
-    assert x == 1000 and mapper.counters.saturated["forward"] == 1  # the gain caps translation at half
+    assert x == 1000 and mapper.counters.clipped["forward"] == 1  # the gain caps translation at half
 
 
 def test_passthrough_mapping_one_pwm_per_thruster():
@@ -442,7 +482,7 @@ def test_passthrough_mapping_one_pwm_per_thruster():
     channels = mapper.channels(np.array([0.5, -0.5, 0.25, 0, 1.2, -1, 0.00124, 0.00126]))
     assert channels[:8] == [65535] * 8 and channels[16:] == [0, 0]
     assert channels[8:16] == [1700, 1300, 1600, 1500, 1900, 1100, 1500, 1501]
-    assert mapper.counters.saturated_steps == 1
+    assert mapper.counters.clipped_steps == 1
     assert PassthroughMapper.release()[8:16] == [65534] * 8
 
 
@@ -477,3 +517,81 @@ def test_a_release_before_the_50_hz_read_took_the_neutral_leaves_the_last_pwm():
     v.send(override({8 + n: 65534 for n in range(1, 9)}))  # in the same pass: no read in between
     v.run(100)
     assert v.commands == [0.5] * 8
+
+
+# -- after the run: the vehicle stays until it is disarmed (issue #23) --------------------------
+
+def _vehicle_after_a_run(factor: float = 4.0):
+    """The emulated ArduSub of `sqs-cosim plant --autopilot ardusub` on 127.0.0.1, armed, its run over."""
+    from sqs_cosim.bridge.ardusub.vehicle import ArduSubMode, VehicleClock
+    from sqs_cosim.bridge.options import LinkOptions, VehicleOptions
+    from sqs_cosim.cosim.execution import Outcome
+    from sqs_cosim.cosim.timebase import Timebase
+
+    link = LinkOptions(url="udp:127.0.0.1:0", system_id=1, component_id=1, peer_system_id=255,
+                       peer_component_id=190, signing_key_file=None, link_id=0)
+    mode = ArduSubMode(link, VehicleOptions(realtime_factor=factor, autopilot="ardusub"), VEHICLE, log=lambda _: None)
+    mode.open()
+    mode._timebase, mode._clock, mode._last_state = Timebase(1000, 10_000), VehicleClock(factor), STATE
+    mode.autopilot.arm(0, force=True)
+    outcome = Outcome(complete=True, reason="", controller_steps=100, plant_steps=1000, sim_time_s=1.0,
+                      wall_time_s=0.25)
+    return mode, outcome
+
+
+def test_after_the_run_the_vehicle_answers_the_disarm_and_says_so_before_it_ends():
+    from sqs_cosim.bridge.link import Link
+    from sqs_cosim.bridge.transport import open_transport
+
+    mode, outcome = _vehicle_after_a_run()
+    station = Link(open_transport(f"udpout:127.0.0.1:{mode._link.transport.local_address[1]}"), 255, 190, {(1, 1)})
+    heard: list = []
+
+    def gcs():  # a ground station that disarms once the vehicle speaks, then listens
+        deadline = time.monotonic() + 3.0
+        sent = False
+        while time.monotonic() < deadline and not any(m.get_type() == "HEARTBEAT" and m.base_mode == 81 for m in heard):
+            station.send(messages.controller_heartbeat())
+            if not sent:
+                station.send(mavlink2.MAVLink_command_long_message(1, 1, ARM, 0, 0, 0, 0, 0, 0, 0, 0))
+                sent = True
+            heard.extend(m for m, _ in station.receive(0.02))
+
+    thread = threading.Thread(target=gcs)
+    thread.start()
+    started = time.monotonic()
+    try:
+        mode._serve_until_disarmed(outcome)
+    finally:
+        thread.join()
+        station.close()
+        mode.close()
+    assert not mode.autopilot.armed and time.monotonic() - started < 1.0  # within a heartbeat at x4
+    acks = [(m.command, m.result) for m in heard if m.get_type() == "COMMAND_ACK"]
+    assert acks == [(ARM, ACCEPTED)]
+    assert mode.autopilot.events[-1]["event"] == "disarmed" and mode.autopilot.events[-1]["ms"] >= 1000  # after t = 1 s
+
+
+def test_after_the_run_a_vehicle_nobody_disarms_ends_once_the_gcs_is_silent():
+    from sqs_cosim.bridge.ardusub.vehicle import GCS_GONE_S
+
+    mode, outcome = _vehicle_after_a_run()
+    mode.autopilot.params.set("FS_PILOT_INPUT", 0)  # no pilot-input failsafe: nothing disarms it
+    started = time.monotonic()
+    try:
+        mode._serve_until_disarmed(outcome)
+    finally:
+        mode.close()
+    assert mode.autopilot.armed and GCS_GONE_S <= time.monotonic() - started < GCS_GONE_S + 0.5
+    # With ArduSub's default FS_PILOT_INPUT 2, its own failsafe disarms it first, 3 s of vehicle
+    # time after the last input (0.75 s at x4), and the vehicle ends after a heartbeat says so.
+    mode, outcome = _vehicle_after_a_run()
+    started = time.monotonic()
+    try:
+        mode._serve_until_disarmed(outcome)
+    finally:
+        mode.close()
+    assert not mode.autopilot.armed and not mode.autopilot.heartbeat_said_armed
+    assert mode.autopilot.events[-1] == {"ms": mode.autopilot.events[-1]["ms"], "event": "disarmed",
+                                         "why": "pilot_input failsafe"}
+    assert time.monotonic() - started < GCS_GONE_S

@@ -142,6 +142,7 @@ class EmulatedArduSub:
         self._pending_input = False      # a pilot input arrived since the last 50 Hz read
         self._state: VehicleState | None = None
         self.last_stream_ms = -1
+        self.heartbeat_said_armed = False  # what the newest HEARTBEAT sent said
         self._backlog: list = []
         # An sqs-cosim station's fingerprint (no part of ArduSub): given the TUNNEL, answers it
         # and refuses a station that differs (`fingerprint.Exchange.hear`); True if it was one.
@@ -207,7 +208,12 @@ class EmulatedArduSub:
     def _act(self, action, now_ms: int) -> None:
         if action.text:
             self.send_text(action.severity, action.text)
-        if action.event:
+        # A failsafe is an event of the run only when it acts on an armed vehicle. ArduSub runs the
+        # pilot-input check disarmed too (ArduSub/failsafe.cpp, failsafe_pilot_input_check: no armed
+        # test), so FS_PILOT_TIMEOUT after boot with no input yet it sends "Lost manual control"
+        # (above, as ArduSub does) and sets the neutral controls (below), but its disarm is then a
+        # no-op (ArduSub/AP_Arming_Sub.cpp: AP_Arming_Sub::disarm returns at once when disarmed).
+        if action.event and self.armed:
             self.events.append({"ms": now_ms, "event": "failsafe", "failsafe": action.event,
                                 "action": "disarm" if action.disarm or action.mode else
                                 ("neutral" if action.neutral else "warn")})
@@ -400,10 +406,11 @@ class EmulatedArduSub:
                 if not ok:
                     self.send_text(mavlink2.MAV_SEVERITY_CRITICAL, why)
                     result = mavlink2.MAV_RESULT_FAILED
-            elif p1 == 0.0:
+            elif p1 == 0.0:  # ACCEPTED, also when already disarmed (GCS_Common.cpp)
                 self.disarm(now_ms, why="command")
-            else:
-                result = mavlink2.MAV_RESULT_DENIED
+            else:  # neither arm nor disarm: handle_command_component_arm_disarm's UNSUPPORTED
+                self.counters.commands_unsupported += 1
+                result = mavlink2.MAV_RESULT_UNSUPPORTED
         elif command == mavlink2.MAV_CMD_DO_SET_MODE:
             result = (self.set_mode(p2, now_ms) if int(p1) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                       else mavlink2.MAV_RESULT_FAILED)
@@ -480,6 +487,7 @@ class EmulatedArduSub:
         if now_ms >= self._next_heartbeat:
             self._next_heartbeat = now_ms + c.HEARTBEAT_PERIOD_MS
             self.link.send(self.heartbeat())
+            self.heartbeat_said_armed = self.armed
         due = self.streams.due(now_ms)
         if due:
             self.last_stream_ms = now_ms

@@ -27,8 +27,9 @@ signal; a state older than --ardusub-stale-ms, a vehicle that disarms or leaves 
 changed pilot gain ends it with an error. However it ends (the watchdog, in `finally`):
 neutral input (MANUAL_CONTROL centred; passthrough 1500 on channels 9..16, then 65534,
 which releases them), each sent for 100 ms of vehicle time so that ArduSub's 50 Hz RC read
-takes the neutral before the release, then a disarm. `ArduSubProfile` runs the station in the
-controller process (`controller_process.run_controller`).
+takes the neutral before the release, then a disarm, retried until its COMMAND_ACK and confirmed
+by a heartbeat without SAFETY_ARMED (or a warning in the report that it was not).
+`ArduSubProfile` runs the station in the controller process (`controller_process.run_controller`).
 Limits (the experiment's [limits], `controller.limit_crossed` on each state before the law's
 step): a crossing ends the drive with "limit crossed: ..."; the watchdog above then sends the
 neutral and the disarm, and the station waits for a heartbeat with the armed flag cleared
@@ -46,6 +47,7 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from ...cosim.observers import SATURATED_STEPS
 from ...errors import AutopilotError, StationStopped
 from ...experiment import Experiment
 from ...limits import LIMIT_REASON
@@ -68,6 +70,8 @@ PARAM_TRIES, PARAM_WAIT_S = 3, 0.5
 COMMAND_TRIES, COMMAND_WAIT_S = 3, 1.0
 STREAM_WAIT_S = 5.0
 ARMED_HEARTBEAT_S = 3.0
+DISARM_TRIES = 3            # COMMAND_TRIES x COMMAND_WAIT_S: a ground station's retries
+DISARMED_HEARTBEAT_S = 3.0  # ArduSub's heartbeat is 1 Hz: three chances
 WATCHDOG_REPEATS = 5
 WATCHDOG_PERIOD_S = 0.02   # of vehicle time: ArduSub's 50 Hz RC read
 GAIN_TOLERANCE = 1e-4
@@ -118,6 +122,7 @@ class ArduSubStation:
         self._end = EndOfRun(signed)
         self._armed_sent = False
         self._errors: list[tuple[float, float]] = []
+        self._saturated_steps = 0       # the law's (summary.json's saturated_steps; the vehicle's side cannot see it)
         self._next_heartbeat = 0.0
         self._gcs_heartbeat = messages.heartbeat(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID)
         self.exchange: Exchange | None = None  # offered until arming; an emulated ArduSub answers, a real one never
@@ -403,6 +408,7 @@ class ArduSubStation:
                 return True
         output = self.controller.step(t, eta, nu)
         self.stats.steps += 1
+        self._saturated_steps += output.n_saturated > 0
         self._errors.append((t, float(np.linalg.norm(output.eta_err[:3]))))
         self._send_input(output)
         return t >= self.duration_s - 1.5 * self.period_us / 1e6
@@ -425,8 +431,10 @@ class ArduSubStation:
     # -- the watchdog ------------------------------------------------------------------
 
     def safe_stop(self) -> dict:
-        """Neutral, then (passthrough) release, then disarm; what was sent."""
-        sent = {"neutral": 0, "release": 0, "disarm": None}
+        """The station's one shutdown, for every ending (the duration over, an error, a signal):
+        neutral, then (passthrough) release, then the disarm, confirmed; what was sent and what
+        the vehicle answered. A vehicle that does not confirm is a `warning` (also logged)."""
+        sent = {"neutral": 0, "release": 0, "disarm": None, "disarm_acknowledged": False, "armed": self._armed()}
         if not self._armed_sent:
             return sent
         # Each for WATCHDOG_REPEATS x 20 ms of vehicle time: ArduSub reads its RC input at 50 Hz, and a
@@ -444,9 +452,36 @@ class ArduSubStation:
                 self._override(PassthroughMapper.release())
                 sent["release"] += 1
                 self._poll(pause)
-        result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, tries=1, wait_s=0.5, stoppable=False)
-        sent["disarm"] = _result_name(result) if result != -1 else "sent, no ACK"
-        return sent
+        return sent | self._disarm()
+
+    def _disarm(self) -> dict:
+        """MAV_CMD_COMPONENT_ARM_DISARM(0), retried as a ground station retries a command until its
+        COMMAND_ACK, then a HEARTBEAT without MAV_MODE_FLAG_SAFETY_ARMED, heard after the command
+        went out. ArduPilot answers ACCEPTED, also to a vehicle already disarmed, and FAILED only
+        when its disarm refuses (libraries/GCS_MAVLink/GCS_Common.cpp,
+        handle_command_component_arm_disarm); the heartbeat comes at 1 Hz of the vehicle's time."""
+        heard = self.stats.vehicle_heartbeats
+        result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, tries=DISARM_TRIES, stoppable=False)
+        acknowledged = result == mavlink2.MAV_RESULT_ACCEPTED
+        confirmed = acknowledged and self._wait(lambda: self.stats.vehicle_heartbeats > heard and not self._armed(),
+                                                DISARMED_HEARTBEAT_S / min(1.0, self.factor), stoppable=False)
+        answer = _result_name(result) if result != -1 else "sent, no ACK"
+        report = {"disarm": answer, "disarm_acknowledged": acknowledged, "armed": self._armed()}
+        if not acknowledged:
+            report["warning"] = (f"the vehicle did not acknowledge the disarm ({answer}, {DISARM_TRIES} tries); its "
+                                 f"last heartbeat said {_armed_name(report['armed'])}: disarm it by hand if it is")
+        elif not confirmed:
+            report["warning"] = (f"the vehicle acknowledged the disarm, but no heartbeat within "
+                                 f"{DISARMED_HEARTBEAT_S:g} s said disarmed: disarm it by hand if it is armed")
+        if "warning" in report:
+            self.log(f"station: {report['warning']}")
+        return report
+
+    def _armed(self) -> bool | None:
+        """What the vehicle's newest HEARTBEAT says (None: none heard)."""
+        if self._heartbeat is None:
+            return None
+        return bool(self._heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
 
     def wait_disarmed(self, timeout_s: float = LIMIT_DISARM_WAIT_S) -> bool:
         """After the watchdog's disarm: True once a vehicle heartbeat has the armed flag cleared,
@@ -462,7 +497,7 @@ class ArduSubStation:
                    "pilot_gain": self.pilot_gain, "t0_ms": self.t0_ms, "vehicle_texts": self.texts[-10:],
                    "limit": self.limit, "limit_disarmed": self.limit_disarmed,
                    "fingerprint": self.fingerprint,
-                   "state": dataclasses.asdict(self.assembler.counters)}
+                   "state": dataclasses.asdict(self.assembler.counters), SATURATED_STEPS: self._saturated_steps}
         if self.mapper is not None:
             report["quantization"] = self.mapper.counters.as_dict()
         if self._errors:
@@ -528,6 +563,10 @@ class ArduSubProfile:
         except OSError as exc:  # the link itself failed: nothing more can be sent
             watchdog = {"error": str(exc)}
         return station.report() | {"watchdog": watchdog}
+
+
+def _armed_name(armed: bool | None) -> str:
+    return "nothing (no heartbeat heard)" if armed is None else "armed" if armed else "disarmed"
 
 
 def _result_name(result: int) -> str:

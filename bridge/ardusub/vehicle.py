@@ -51,6 +51,8 @@ from .table import require_ardusub_table
 PROFILE = "ardusub"
 PRE_RUN_PERIOD_S = 0.01
 LIMIT_DISARM_WAIT_S = 5.0  # simulated time a limit's run goes on for the ground station to disarm the vehicle
+AFTER_RUN_S = 5.0   # wall s (more below x 1) the vehicle waits after the run for the station's disarm
+GCS_GONE_S = 1.5    # wall s without a GCS heartbeat (the station sends one every 1/factor s): it is gone
 
 
 class VehicleClock:
@@ -66,6 +68,10 @@ class VehicleClock:
 
     def run_ms(self, time_us: int) -> int:
         return self.offset_ms + time_us // 1000
+
+    def after_run_ms(self, end_us: int, since: float) -> int:
+        """After the run's end (end_us of simulated time, at monotonic `since`): on the wall clock x factor."""
+        return self.run_ms(end_us) + int((time.monotonic() - since) * 1000.0 * self.factor)
 
 
 def _state_of(eta, nu) -> VehicleState:
@@ -98,6 +104,7 @@ class ArduSubMode:
         self._clock: VehicleClock | None = None
         self._timebase: Timebase | None = None
         self._armed_us = 0
+        self._last_state: VehicleState | None = None
         self._limit_us: int | None = None
 
     def open(self) -> None:
@@ -105,7 +112,7 @@ class ArduSubMode:
         options, link_options = self.options, self.link_options
         params, settings = load_parameters(self._motors, options.ardusub_params)
         key = load_key(link_options.signing_key_file) if link_options.signing_key_file else None
-        tlog = TlogWriter(link_options.tlog) if link_options.tlog else None
+        tlog = TlogWriter(link_options.tlog, link_options.tlog_time) if link_options.tlog else None
         # ArduSub listens to everyone (peers None); what it accepts from whom is its own rule.
         self._link = Link(open_transport(link_options.url), params.integer("SYSID_THISMAV"), c.AUTOPILOT_COMPONENT,
                           None, signing_key=key, link_id=link_options.link_id, tlog=tlog)
@@ -146,7 +153,8 @@ class ArduSubMode:
 
     def commands(self, step: int, time_us: int, plant) -> np.ndarray:
         autopilot = self.autopilot
-        commands = autopilot.tick(self._clock.run_ms(time_us), _state_of(plant.eta, plant.nu))
+        self._last_state = _state_of(plant.eta, plant.nu)
+        commands = autopilot.tick(self._clock.run_ms(time_us), self._last_state)
         if autopilot.armed:  # armed over this period
             self._armed_us += self._timebase.controller_period_us
         return np.array(commands)
@@ -172,6 +180,7 @@ class ArduSubMode:
         autopilot = self.autopilot
         if autopilot is None:
             return {}
+        self._serve_until_disarmed(outcome)
         send_end_of_run(self._link, autopilot.heartbeat)  # the emulation's own word that the run is over
         offset = self._clock.offset_ms
         events = [dict(event, t_s=round((event.pop("ms") - offset) / 1000.0, 3)) for event in autopilot.events]
@@ -191,6 +200,33 @@ class ArduSubMode:
                     sitl=autopilot.settings.sitl)
                 | link_summary(self.link_options.url, self.link_options.signing_key_file, self._link.counters_dict())
                 | remote_controller_summary(None))  # the controller's own, from its report (the launcher)
+
+    def _serve_until_disarmed(self, outcome: Outcome) -> None:
+        """A vehicle is still there when the run is over: the emulation stays on the wire, the
+        plant held at its last state, until the ground station's disarm has been answered and a
+        heartbeat has said disarmed (so the station can confirm it); bounded, and cut short when
+        no GCS heartbeat has come for a while (nobody is left to disarm it)."""
+        autopilot, clock = self.autopilot, self._clock
+        if self._last_state is None or (not autopilot.armed and not autopilot.heartbeat_said_armed):
+            return
+        end_us = outcome.plant_steps * self._timebase.plant_step_us
+        state = self._last_state
+        if outcome.final_state is not None:
+            state = _state_of(*outcome.final_state)
+        start = time.monotonic()
+        deadline = start + AFTER_RUN_S / min(1.0, self.factor)
+        heard, heard_at = autopilot.counters.heartbeats_from_gcs, start
+        while autopilot.armed or autopilot.heartbeat_said_armed:
+            now = time.monotonic()
+            if autopilot.counters.heartbeats_from_gcs != heard:
+                heard, heard_at = autopilot.counters.heartbeats_from_gcs, now
+            if now > deadline or now - heard_at > GCS_GONE_S:
+                if autopilot.armed:
+                    self.log(f"sqs-cosim plant: the run is over and no ground station disarmed the vehicle "
+                             f"within {now - start:.1f} s; it ends armed")
+                return
+            autopilot.tick(clock.after_run_ms(end_us, start), state)
+            time.sleep(PRE_RUN_PERIOD_S / self.factor)
 
     def close(self) -> None:
         if self._link is not None:

@@ -19,7 +19,9 @@ vehicle's, until it is disarmed). After the last of those periods the run ends i
 the limit named; what came before is in result.csv, every row.
 
 A run ends complete, or incomplete with a reason (Ctrl-C, SIGTERM, an FMU or controller
-error, a limit); either way observers are finished, so what was computed is on disk.
+error, a limit); either way observers are finished, so what was computed is on disk. A
+complete run's outcome carries the plant's state at the stop time (`final_state`), after the
+last period.
 """
 
 from __future__ import annotations
@@ -119,6 +121,7 @@ class Outcome:
     overruns: int | None = None  # paced runs only
     max_lateness_s: float | None = None
     limit: str | None = None  # the crossed limit that ended the run (`limits.crossed_limit`)
+    final_state: tuple[np.ndarray, np.ndarray] | None = None  # (eta, nu) at sim_time_s; complete runs only
 
     @classmethod
     def not_started(cls, reason: str) -> "Outcome":
@@ -163,7 +166,7 @@ def run_execution(
     plant_step, set_commands = plant.step, plant.set_commands  # bound once: the loop is the hot path
     controller_commands = controller.commands
     keep_state = bool(observers) or bool(sensing)
-    eta = nu = None
+    eta = nu = final_state = None
     crossed = None  # the limit crossed, from its period on
     on_limit = getattr(controller, "on_limit", neutral_on_limit)
     try:
@@ -214,6 +217,7 @@ def run_execution(
             reason = LIMIT_REASON + crossed
         else:
             complete = True
+            final_state = (plant.eta.copy(), plant.nu.copy())  # the state at the stop time (result.csv's last row)
     except KeyboardInterrupt:
         reason = "interrupted (SIGINT)"
     except RunStopped as exc:
@@ -233,6 +237,7 @@ def run_execution(
             overruns=pacer.overruns if pacer is not None else None,
             max_lateness_s=pacer.max_lateness_s if pacer is not None else None,
             limit=crossed,
+            final_state=final_state,
         )
         for observer in observers:
             try:

@@ -41,6 +41,7 @@ def tracking_error(eta_ref: np.ndarray, eta: np.ndarray) -> list[float]:
 
 
 _FINISHED = frozenset({"finished"})
+SATURATED_STEPS = "saturated_steps"  # the one saturation count: the law's, whichever side runs it
 RECORDER_SECTION = Section("recorder", "TrackingRecorder.metrics", (
     Key("rms_position_error_m", "number|null", "m", "RMS of |position error| over the periods (null: none)",
         when=_FINISHED),
@@ -49,13 +50,16 @@ RECORDER_SECTION = Section("recorder", "TrackingRecorder.metrics", (
     Key("max_position_error_m", "number|null", "m", "the largest |position error|", when=_FINISHED),
     Key("final_position_error_m", "number|null", "m", "|position error| of the last period", when=_FINISHED),
     Key("rms_attitude_error_rad", "number|null", "rad", "RMS of |attitude error| (angles wrapped)", when=_FINISHED),
-    Key("saturated_steps", "integer", "", "controller periods in which some command saturated", when=_FINISHED),
+    Key(SATURATED_STEPS, "integer|null", "", "controller periods in which the law clipped some thruster command to "
+        "[-1, 1] (result.csv's n_saturated > 0); in the ArduSub profile, whose link carries no diagnostics, the "
+        "station's count (merged by the launcher; null from the plant alone)", when=_FINISHED),
 ))
 
 
 class TrackingRecorder:
     """Writes result.csv (one row per controller period, the state and the reference at the
-    same instant) and keeps the errors for `metrics()`. With `path` None it keeps the errors
+    same instant, and for a complete run a last row at the stop time) and keeps the periods'
+    errors for `metrics()`. With `path` None it keeps the errors
     only (a sweep's case whose folder is not kept: no writer process, same figures)."""
 
     def __init__(self, path: Path | None, trajectory: Trajectory, writer_cpus: frozenset[int] | None = None,
@@ -67,6 +71,7 @@ class TrackingRecorder:
         self._times: list[float] = []
         self._errors: list[list[float]] = []
         self._saturated_steps = 0
+        self._outputs = 0  # periods that carried the controller's output (none in the ArduSub profile)
 
     def on_step(self, record: StepRecord) -> None:
         eta_ref = self.trajectory.eta(record.time_s)
@@ -76,6 +81,7 @@ class TrackingRecorder:
         self._errors.append(error)
         if output is not None:
             self._saturated_steps += output.n_saturated > 0
+            self._outputs += 1
         if self.csv is None:
             return
         row = self._row  # one preallocated row, filled by slices (cheaper than concatenating)
@@ -95,7 +101,23 @@ class TrackingRecorder:
 
     def on_finish(self, outcome: Outcome) -> None:
         if self.csv is not None:
+            if outcome.final_state is not None and self._times:
+                self._write_stop_row(outcome.sim_time_s, *outcome.final_state)
             self.csv.close()
+
+    def _write_stop_row(self, time_s: float, eta: np.ndarray, nu: np.ndarray) -> None:
+        """The row at the stop time t = duration (complete runs): the state there, with its reference
+        and error; the commands, thrust and theta_hat_norm those of the last period (held to its
+        end); n_saturated 0, since no controller step is made there. The metrics stay the periods'."""
+        row = self._row  # still holds the last period's commands, thrust and theta_hat_norm
+        eta_ref = self.trajectory.eta(time_s)
+        row[0] = time_s
+        row[1:7] = eta
+        row[7:13] = eta_ref
+        row[13:19] = tracking_error(eta_ref, eta)
+        row[19:25] = nu
+        row[42] = 0.0
+        self.csv.write(row)
 
     @property
     def steps(self) -> int:
@@ -121,7 +143,7 @@ class TrackingRecorder:
             max_position_error_m=float(position.max()),
             final_position_error_m=float(position[-1]),
             rms_attitude_error_rad=rms(attitude),
-            saturated_steps=self._saturated_steps,
+            saturated_steps=self._saturated_steps if self._outputs else None,
         )
 
 
