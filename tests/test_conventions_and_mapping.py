@@ -232,9 +232,11 @@ def test_a_unit_message_says_who_stated_which_unit(plant_fmus):
     base = dataclasses.replace(builtin_mapping(), builtin=False)
     stated = dataclasses.replace(base, thrusters=dataclasses.replace(base.thrusters, unit="lbf"))
     assert check_mapping(md, stated)[0] == ("inputs.thrusters (thruster 1): the FMU declares 'thruster_cmd_1' in 1, "
-                                            "the mapping says lbf (inputs.thrusters.unit)")
+                                            "the mapping says lbf (inputs.thrusters.unit); they must agree: state 1, "
+                                            "or leave inputs.thrusters.unit out to take the FMU's")
     wrong = dataclasses.replace(base, outputs=base.outputs | {"euler": ("phi", "theta", "u")})
-    assert check_mapping(md, wrong)[0] == "outputs.euler[3]: the FMU declares 'u' in m/s, the role needs rad"
+    assert check_mapping(md, wrong)[0] == ("outputs.euler[3]: the FMU declares 'u' in m/s, the role needs rad, and m/s "
+                                           "does not convert to rad; map a variable in rad or a unit that converts to it")
 
 
 def test_scale_and_offset_may_be_given_per_thruster():
@@ -248,9 +250,8 @@ def test_scale_and_offset_may_be_given_per_thruster():
                                                         "offset": [0.0] * 7 + [0.5]}}}, "m").thrusters
     np.testing.assert_array_equal(thruster_input_values(mixed, vehicle, commands),
                                   np.array(signs) * commands + np.array([0.0] * 7 + [0.5]))
-    assert mixed.expected_unit is None  # scaled: the quantity's own unit no longer holds
     plain = mapping_from_dict({"inputs": {"thrusters": {"variables": names, "scale": [1] * 8}}}, "m").thrusters
-    assert plain.expected_unit == "1"
+    assert plain.scale == (1.0,) * 8 and plain.quantity_unit == "1"
     with pytest.raises(ConfigError, match=r"'inputs.thrusters.scale' must be one number or 8 \(one per thruster "
                                           r"variable\), got 3"):
         mapping_from_dict({"inputs": {"thrusters": {"variables": names, "scale": [1, -1, 1]}}}, "bad.toml")

@@ -214,12 +214,14 @@ def test_fmu_check_passes_the_late_plant_with_warnings(third_party_fmus, capsys)
     fmu = third_party_fmus["late"]
     assert main(["fmu", "check", str(fmu), "--mapping", str(LATE_MAPPING)]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0] == f"{fmu}: FMI 2.0, co-simulation; mapping {LATE_MAPPING}: 0 errors, 3 warnings"
+    assert lines[0] == f"{fmu}: FMI 2.0, co-simulation; mapping {LATE_MAPPING}: 0 errors, 4 warnings"
     # pythonfmu writes no InitialUnknowns: the validator says so, a run does not mind.
     assert lines[1].startswith("  warning: FMI: ModelStructure/InitialUnknowns does not contain")
-    assert lines[2].startswith("  warning: initialization (experiment helix): LateHeadingPlant.fmu: its outputs "
+    # nor units: each mapped variable is taken in its role's unit
+    assert lines[2].startswith("  warning: mapping: the FMU declares no unit for 16 mapped variables (north, ")
+    assert lines[3].startswith("  warning: initialization (experiment helix): LateHeadingPlant.fmu: its outputs "
                                "after initialization do not reflect the start values written")
-    assert "the run starts from the plant's state" in lines[3]
+    assert "the run starts from the plant's state" in lines[4]
 
 
 def test_fmu_check_fails_what_run_refuses(third_party_fmus, tmp_path, capsys):
@@ -227,7 +229,7 @@ def test_fmu_check_fails_what_run_refuses(third_party_fmus, tmp_path, capsys):
     strict = late_mapping(tmp_path, accept_plant_initial_state=None)
     assert main(["fmu", "check", str(fmu), "--mapping", str(strict)]) == 1
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].endswith(": 1 error, 2 warnings")
+    assert lines[0].endswith(": 1 error, 3 warnings")
     assert lines[1].startswith("  error: initialization (experiment helix): LateHeadingPlant.fmu starts away from "
                                "the experiment's initial state")
     assert main(["run", "--in-process", "--fmu", str(fmu), "--mapping", str(strict), "--duration", "1",
@@ -238,7 +240,7 @@ def test_fmu_check_fails_what_run_refuses(third_party_fmus, tmp_path, capsys):
     rest.write_text(default_experiment_path().read_text().replace("omega_rad_s = 0.05", "omega_rad_s = 1e-9")
                     .replace("climb_m_s = 0.05", "climb_m_s = 0.0"))
     assert main(["fmu", "check", str(fmu), "--mapping", str(strict), "--config", str(rest)]) == 0
-    assert capsys.readouterr().out.splitlines()[0].endswith(": 0 errors, 2 warnings")
+    assert capsys.readouterr().out.splitlines()[0].endswith(": 0 errors, 3 warnings")
 
 
 @pytest.mark.parametrize("edit, finding", [

@@ -140,14 +140,17 @@ def test_fmu_check_passes_a_fitting_mapping_and_lists_what_a_partial_one_lacks(t
 
     fmu = third_party_fmus["quaternion"]
     assert main(["fmu", "check", str(fmu), "--mapping", str(HERE / "ned_quaternion_rpm_plant.toml")]) == 0
-    assert capsys.readouterr().out.splitlines()[0].endswith(": 0 errors, 0 warnings")
+    lines = capsys.readouterr().out.splitlines()
+    # Its speeds are stated in rpm; nothing else has a unit (a quaternion needs none): one warning.
+    assert lines[0].endswith(": 0 errors, 1 warning")
+    assert lines[1].startswith("  warning: mapping: the FMU declares no unit for 18 mapped variables (north, east, ")
     # Without [start] (every role optional) and with a misspelt output: the one error, with the candidates.
     text = (HERE / "ned_quaternion_rpm_plant.toml").read_text()
     partial = tmp_path / "partial.toml"
     partial.write_text(text[:text.index("[start]")].replace('"vel_east"', '"vel_est"'))
     assert main(["fmu", "check", str(fmu), "--mapping", str(partial)]) == 1
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].endswith(": 1 error, 0 warnings") and len(lines) == 2
+    assert lines[0].endswith(": 1 error, 1 warning") and len(lines) == 3
     assert lines[1].startswith("  error: mapping: outputs.linear_velocity[2]: the FMU has no variable 'vel_est'; "
                                "candidates: vel_east, ")
 
@@ -159,8 +162,9 @@ def test_fmu_check_warns_of_validator_findings_a_run_does_not_mind(third_party_f
 
     assert main(["fmu", "check", str(third_party_fmus["enu"]), "--mapping", str(HERE / "enu_flu_newton_plant.toml")]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].endswith(": 0 errors, 1 warning")
+    assert lines[0].endswith(": 0 errors, 2 warnings")
     assert lines[1].startswith("  warning: FMI: ModelStructure/InitialUnknowns does not contain the expected set")
+    assert lines[2].startswith("  warning: mapping: the FMU declares no unit for ")  # PythonFMU writes none
 
 
 def test_a_foreign_fmu_without_a_mapping_gets_a_runnable_hint(third_party_fmus, tmp_path, capsys):

@@ -54,7 +54,7 @@ def _check(args: argparse.Namespace) -> int:
     """What `run` would do with this FMU and mapping, short of stepping it: errors are what
     `run` refuses (exit 1), warnings what it runs with (exit 0). One finding a line."""
     from ..fmu.archive import binary_problems, interface_of, read_description, validation_findings
-    from ..mapping.check import check_mapping
+    from ..mapping.check import check_mapping, mapping_warnings
     from ..mapping.plant_mapping import builtin_mapping, load_mapping
     from ..run_setup import layout_problem
 
@@ -75,6 +75,7 @@ def _check(args: argparse.Namespace) -> int:
         if events:
             errors.append(MODEL_EXCHANGE_EVENTS.format(name=args.fmu.name, n=events))
     errors += [f"mapping: {p}" for p in check_mapping(md, mapping)]
+    warnings += [f"mapping: {w}" for w in mapping_warnings(md, mapping)]
     problem = layout_problem(experiment, mapping)
     if problem is not None:
         errors.append(f"mapping: {problem}")
@@ -92,7 +93,7 @@ def _check_system(path: Path, mapping, experiment) -> int:
     from ..errors import ConfigError
     from ..fmu.archive import validation_findings
     from ..fmu.ssd import read_system
-    from ..mapping.check import check_mapping
+    from ..mapping.check import check_mapping, mapping_warnings
 
     if mapping.builtin:
         raise ConfigError("an SSP system needs --mapping: a mapping file that names the system's connectors")
@@ -105,6 +106,7 @@ def _check_system(path: Path, mapping, experiment) -> int:
             warnings += [f"{component.name} ({component.source}): FMI: {p} (the validator's finding; a run does "
                          "not depend on it)" for p in remarks]
         errors += [f"mapping: {p}" for p in check_mapping(system.model_description, mapping)]
+        warnings += [f"mapping: {w}" for w in mapping_warnings(system.model_description, mapping)]
         head = (f"{path}: SSP system '{system.name}' of {len(system.components)} FMUs, {mapping.ssp_scheme} in the "
                 f"order {', '.join(system.order() if mapping.ssp_scheme == 'gauss-seidel' else [c.name for c in system.components])}"
                 f"; mapping {mapping.origin}")

@@ -8,21 +8,11 @@ from __future__ import annotations
 import difflib
 import math
 
-from .plant_mapping import START_ROLES, PlantMapping
+from .plant_mapping import PlantMapping
+from .variable_units import mapped_variables, unit_plan, unitless_warning
 
 _REAL = ("Real", "Float64")
-_UNSPECIFIED_UNITS = ("", "1", "dimensionless", "-")
-_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES} | {"thrust": "N"}
-
-
-def _role_unit(role: str) -> str:
-    """The unit of an output or start role ('outputs.position[1]' -> 'm')."""
-    return _ROLE_UNITS[role.split(".", 1)[1].split("[", 1)[0]]
-
-
-def _unit(variable) -> str:
-    declared = getattr(variable, "declaredType", None)
-    return variable.unit or (declared.unit if declared is not None else None) or ""
+_CAUSALITY = {"inputs": "input", "outputs": "output", "start": "start"}  # of a role, by its table
 
 
 def _settable_at_start(variable) -> bool:
@@ -38,7 +28,6 @@ class _Checker:
         self.md = md
         self.variables = {v.name: v for v in md.modelVariables}
         self.problems: list[str] = []
-        self.stated_units: dict[str, str] = {}  # role -> what the mapping itself says of its unit
 
     def candidates(self, name: str, want) -> str:
         pool = [v.name for v in self.md.modelVariables if want(v)]
@@ -49,44 +38,31 @@ class _Checker:
         more = "" if close or len(pool) <= 6 else f", ... ({len(pool)} in all)"
         return f"; candidates: {', '.join(shown)}{more}"
 
-    def check(self, role: str, name: str, causality: str, unit: str | None) -> None:
-        """One mapped variable: causality 'input', 'output' or 'start'."""
+    def check(self, role: str, name: str, causality: str) -> bool:
+        """One mapped variable: causality 'input', 'output' or 'start'; False after a problem."""
         wants = {
             "input": lambda v: v.causality == "input" and v.type in _REAL,
             "output": lambda v: v.causality in ("output", "local") and v.type in _REAL,
             "start": lambda v: _settable_at_start(v) and v.causality != "input" and v.type in _REAL,
         }[causality]
         variable = self.variables.get(name)
+        problem = None
         if variable is None:
-            self.problems.append(f"{role}: the FMU has no variable '{name}'{self.candidates(name, wants)}")
-            return
-        if causality == "input" and variable.causality != "input":
-            self.problems.append(f"{role}: '{name}' is a {variable.causality}, not an input"
-                                 f"{self.candidates(name, wants)}")
-            return
-        if causality == "output" and variable.causality not in ("output", "local"):
-            self.problems.append(f"{role}: '{name}' is a {variable.causality}, not an output"
-                                 f"{self.candidates(name, wants)}")
-            return
-        if causality == "start" and not _settable_at_start(variable):
-            self.problems.append(f"{role}: '{name}' ({variable.causality}, initial {variable.initial}) cannot take "
-                                 f"a start value; map a parameter{self.candidates(name, wants)}")
-            return
-        if variable.type not in _REAL:
-            self.problems.append(f"{role}: '{name}' is {variable.type}, not a float64 (Real)")
-            return
-        if causality in ("input", "output") and variable.variability not in ("continuous", "discrete", None):
-            self.problems.append(f"{role}: '{name}' has variability {variable.variability}; "
-                                 "a signal must be continuous or discrete")
-            return
-        declared = _unit(variable)
-        # A thruster input's "1" is a unit: a command; it is not the thrust in N the mapping says.
-        unspecified = ("",) if role.startswith("inputs.thrusters") else _UNSPECIFIED_UNITS
-        if unit is not None and declared not in unspecified and declared != unit:
-            wanted = self.stated_units.get(role, f"the role needs {unit}")
-            hint = (f" (if it is in {unit} all the same, say so: inputs.thrusters.unit = \"{declared}\")"
-                    if role.startswith("inputs.thrusters") and role not in self.stated_units else "")
-            self.problems.append(f"{role}: the FMU declares '{name}' in {declared}, {wanted}{hint}")
+            problem = f"the FMU has no variable '{name}'{self.candidates(name, wants)}"
+        elif causality == "input" and variable.causality != "input":
+            problem = f"'{name}' is a {variable.causality}, not an input{self.candidates(name, wants)}"
+        elif causality == "output" and variable.causality not in ("output", "local"):
+            problem = f"'{name}' is a {variable.causality}, not an output{self.candidates(name, wants)}"
+        elif causality == "start" and not _settable_at_start(variable):
+            problem = (f"'{name}' ({variable.causality}, initial {variable.initial}) cannot take "
+                       f"a start value; map a parameter{self.candidates(name, wants)}")
+        elif variable.type not in _REAL:
+            problem = f"'{name}' is {variable.type}, not a float64 (Real)"
+        elif causality in ("input", "output") and variable.variability not in ("continuous", "discrete", None):
+            problem = f"'{name}' has variability {variable.variability}; a signal must be continuous or discrete"
+        if problem is not None:
+            self.problems.append(f"{role}: {problem}")
+        return problem is None
 
     def parameter(self, name: str, value) -> None:
         variable = self.variables.get(name)
@@ -128,19 +104,21 @@ def check_mapping(md, mapping: PlantMapping) -> list[str]:
         pool = [v.name for v in md.modelVariables if want(v)]
         shown = ", ".join(pool[:8]) + (f", ... ({len(pool)} in all)" if len(pool) > 8 else "")
         checker.problems.append(f"unmapped required role '{role}'" + (f"; the FMU's candidates: {shown}" if pool else ""))
-    for role, name in _input_roles(mapping):
-        unit = mapping.thrusters.expected_unit if role.startswith("inputs.thrusters") else "m/s"
-        if role.startswith("inputs.thrusters") and mapping.thrusters.unit is not None:
-            checker.stated_units[role] = f"the mapping says {unit} (inputs.thrusters.unit)"
-        checker.check(role, name, "input", unit)
-    for role, name in _output_roles(mapping):
-        checker.check(role, name, "output", _role_unit(role))
-    for role, name in _start_roles(mapping):
-        checker.check(role, name, "start", _role_unit(role))
+    units = unit_plan(md, mapping)
+    for v in mapped_variables(mapping):
+        if checker.check(v.label, v.name, _CAUSALITY[v.key.split(".")[0]]) and v.label in units.problems:
+            checker.problems.append(units.problems[v.label])
     for name, value in mapping.parameters.items():
         checker.parameter(name, value)
     checker.problems += _roles_shared(mapping)
     return checker.problems
+
+
+def mapping_warnings(md, mapping: PlantMapping) -> list[str]:
+    """What a run goes ahead with but a user should look at: mapped variables of roles with
+    units that neither the FMU nor the mapping gives a unit."""
+    warning = unitless_warning(unit_plan(md, mapping).unitless)
+    return [warning] if warning else []
 
 
 def _roles_shared(mapping: PlantMapping) -> list[str]:
@@ -148,33 +126,13 @@ def _roles_shared(mapping: PlantMapping) -> list[str]:
     thruster) or an output read for two state components ([x, x, x]) runs to completion with a
     wrong result, so it is refused. The same variable may be an output and a start value."""
     problems = []
-    for what, roles in (("input", _input_roles(mapping)), ("output", _output_roles(mapping)),
-                        ("start value", _start_roles(mapping))):
+    for table, what in (("inputs", "input"), ("outputs", "output"), ("start", "start value")):
         first: dict[str, str] = {}
-        for role, name in roles:
-            if name in first:
-                problems.append(f"{role}: '{name}' already serves {first[name]}; an FMU {what} serves one role")
+        for v in mapped_variables(mapping):
+            if v.key.split(".")[0] != table:
+                continue
+            if v.name in first:
+                problems.append(f"{v.label}: '{v.name}' already serves {first[v.name]}; an FMU {what} serves one role")
             else:
-                first[name] = role
+                first[v.name] = v.label
     return problems
-
-
-def _input_roles(mapping: PlantMapping):
-    if mapping.thrusters is not None:
-        yield from ((f"inputs.thrusters (thruster {k})", name)
-                    for k, name in zip(mapping.thrusters.slots, mapping.thrusters.variables))
-    if mapping.current is not None:
-        yield from ((f"inputs.current[{axis}]", name) for axis, name in zip("123", mapping.current))
-
-
-def _output_roles(mapping: PlantMapping):
-    for role, names in mapping.outputs.items():
-        yield from ((f"outputs.{role}[{i}]", name) for i, name in enumerate(names, start=1))
-    if mapping.thrust_outputs is not None:
-        yield from ((f"outputs.thrust[{i}]", name) for i, name in enumerate(mapping.thrust_outputs, start=1))
-
-
-def _start_roles(mapping: PlantMapping):
-    for role, names in mapping.start.items():
-        yield from ((f"start.{role}" if role == "heading" else f"start.{role}[{i}]", name)
-                    for i, name in enumerate(names, start=1))

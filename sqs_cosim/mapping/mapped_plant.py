@@ -33,12 +33,15 @@ from .conventions import (
 )
 from .plant_mapping import PlantMapping, ThrusterInputs
 from .start import check_first_step, settle_initial_state
+from .variable_units import UnitPlan, unit_plan
 
 
-def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, commands: np.ndarray) -> np.ndarray:
+def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, commands: np.ndarray,
+                          conversion: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The FMU's thruster inputs for 8 normalized commands: the command clipped to [-1, 1]
     (as our plant clamps it), as the mapped quantity (F = c_th Omega |Omega|, Omega = cmd omega_max),
-    then scale and offset."""
+    then gain * value + bias: `conversion` (`UnitPlan.gains`, the FMU's unit with scale and
+    offset), or the mapping's scale and offset alone."""
     slots = np.asarray(thrusters.slots) - 1
     command = np.clip(np.asarray(commands, dtype=float)[slots], -1.0, 1.0)
     if thrusters.quantity == "command":
@@ -46,7 +49,8 @@ def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, com
     else:
         omega = command * vehicle.omega_max_rad_s
         value = omega if thrusters.quantity == "propeller_speed_rad_s" else vehicle.c_th_n_s2 * omega * np.abs(omega)
-    return np.asarray(thrusters.scale) * value + np.asarray(thrusters.offset)  # per thruster, or one for all
+    gain, bias = conversion if conversion is not None else (thrusters.scale, thrusters.offset)
+    return np.asarray(gain) * value + np.asarray(bias)  # per thruster, or one for all
 
 
 def applied_thrust(vehicle: VehicleParams, commands: np.ndarray, slots) -> np.ndarray:
@@ -58,10 +62,12 @@ def applied_thrust(vehicle: VehicleParams, commands: np.ndarray, slots) -> np.nd
     return thrust
 
 
-def start_values(mapping: PlantMapping, eta0: np.ndarray, nu0: np.ndarray) -> dict[str, float]:
+def start_values(mapping: PlantMapping, eta0: np.ndarray, nu0: np.ndarray,
+                 units: UnitPlan | None = None) -> dict[str, float]:
     """The FMU's start values that carry the initial state (NED/FRD eta0, nu0), in the FMU's
     conventions, for the [start] roles the mapping has; velocities in the frames the mapping
-    gives for its outputs, the heading as the yaw in the FMU's world frame."""
+    gives for its outputs, the heading as the yaw in the FMU's world frame; in the FMU's units
+    (`units`, else the roles')."""
     world, body = mapping.world_frame, mapping.body_frame
     eta0, nu0 = np.asarray(eta0, dtype=float), np.asarray(nu0, dtype=float)
     values: dict[str, np.ndarray] = {"position": world_vector_to_ned(eta0[:3], world),
@@ -82,7 +88,8 @@ def start_values(mapping: PlantMapping, eta0: np.ndarray, nu0: np.ndarray) -> di
         values["angular_velocity"] = euler_rates_to_ned_frd(body_rates_to_euler_rates(eta0, nu0[3:]), world, body)
     result: dict[str, float] = {}
     for role, names in mapping.start.items():
-        result.update({name: float(value) for name, value in zip(names, values[role])})
+        gain, bias = units.gains(f"start.{role}", len(names)) if units is not None else ([1.0] * len(names), [0.0] * len(names))
+        result.update({name: float(g * value + b) for name, value, g, b in zip(names, values[role], gain, bias)})
     return result
 
 
@@ -108,6 +115,7 @@ class MappedPlant:
             problems = check_mapping(md, mapping)
             if problems:
                 raise mapping_problem(mapping, problems, path)
+            self.units = unit_plan(md, mapping)
             self.slave = FmuSlave(path, instance_name) if interface == "coSimulation" else \
                 MeSlave(path, instance_name, step_s=mapping.model_exchange_step_s)
         else:
@@ -117,6 +125,7 @@ class MappedPlant:
             if problems:
                 source.close()
                 raise mapping_problem(mapping, problems, path)
+            self.units = unit_plan(source.model_description, mapping)
         self.mapping = mapping
         self.vehicle = vehicle
         self.eta = np.zeros(6)
@@ -128,7 +137,7 @@ class MappedPlant:
         self._first_step_check = False
         try:
             values = dict(mapping.parameters)
-            values.update(start_values(mapping, eta0, nu0))
+            values.update(start_values(mapping, eta0, nu0, self.units))
             self.slave.initialize(0.0, values)
             self._bind()
             self.slave.read(self._outputs)
@@ -153,15 +162,28 @@ class MappedPlant:
         inputs = list(m.thrusters.variables) + list(m.current or ())
         self._n_thrusters = len(m.thrusters.variables)
         self._inputs = self.slave.real_block(inputs)
+        self._thruster_units = tuple(np.array(a) for a in self.units.gains("inputs.thrusters", self._n_thrusters))
+        self._current_units = tuple(np.array(a) for a in self.units.gains("inputs.current", 3))
         outputs: list[str] = []
+        gains: list[float] = []
+        biases: list[float] = []
         self._slices: dict[str, slice] = {}
         for role, names in list(m.outputs.items()) + ([("thrust", m.thrust_outputs)] if m.thrust_outputs else []):
             self._slices[role] = slice(len(outputs), len(outputs) + len(names))
             outputs += names
+            gain, bias = self.units.gains(f"outputs.{role}", len(names))
+            gains += gain
+            biases += bias
         self._outputs = self.slave.real_block(outputs)
+        # The outputs in the roles' units: (FMU value - bias) / gain; skipped when every
+        # variable is in its role's unit already, which keeps the FMU's bits as they are.
+        self._output_units = None if all(g == 1.0 for g in gains) and not any(biases) \
+            else (np.array(gains), np.array(biases))
 
     def _convert_outputs(self) -> None:
         m, v, s = self.mapping, self._outputs.values, self._slices
+        if self._output_units is not None:
+            v = (v - self._output_units[1]) / self._output_units[0]
         world, body = m.world_frame, m.body_frame
         self.eta[:3] = world_vector_to_ned(v[s["position"]], world)
         quaternion = quaternion_to_ned_frd(v[s["quaternion"]], world, body) if "quaternion" in s else None
@@ -194,7 +216,8 @@ class MappedPlant:
 
     def set_commands(self, commands: np.ndarray) -> None:
         self._commands[:] = commands
-        self._inputs.values[:self._n_thrusters] = thruster_input_values(self.mapping.thrusters, self.vehicle, commands)
+        self._inputs.values[:self._n_thrusters] = thruster_input_values(self.mapping.thrusters, self.vehicle, commands,
+                                                                        self._thruster_units)
 
     def set_current(self, current_ned_m_s: np.ndarray) -> None:
         if self.mapping.current is None:
@@ -202,7 +225,8 @@ class MappedPlant:
                 raise ConfigError(f"mapping {self.mapping.origin} maps no current inputs "
                                   "([inputs.current]); this plant cannot take an ocean current")
             return
-        self._inputs.values[self._n_thrusters:] = world_vector_to_ned(current_ned_m_s, self.mapping.world_frame)
+        gain, bias = self._current_units
+        self._inputs.values[self._n_thrusters:] = gain * world_vector_to_ned(current_ned_m_s, self.mapping.world_frame) + bias
 
     def step(self, time_s: float, step_s: float) -> None:
         self.slave.write(self._inputs)

@@ -35,35 +35,62 @@ STATE_ROLES = (("position", 3, "m"), ("euler", 3, "rad"), ("quaternion", 4, "1")
                ("linear_velocity", 3, "m/s"), ("angular_velocity", 3, "rad/s"))
 # [start] has one more: the heading alone (yaw in the FMU's world frame), one variable.
 HEADING_ROLE = ("heading", 1, "rad")
+CURRENT_UNIT = "m/s"  # inputs.current, in world_frame axes
+THRUST_UNIT = "N"  # outputs.thrust
 START_ROLES = STATE_ROLES + (HEADING_ROLE,)
 DEFAULT_START_TOLERANCE = 1e-6  # per state component, in m, rad, m/s, rad/s
 LATE_OUTPUT_POLICIES = ("start_values", "refuse")
 _TABLES = ("plant", "inputs", "outputs", "start", "parameters")
 _PLANT_KEYS = ("name", "world_frame", "body_frame", "model_exchange_step_s", "ssp_scheme")
-_THRUSTER_KEYS = ("variables", "slots", "quantity", "scale", "offset", "unit")
+_SCALING_KEYS = ("unit", "scale", "offset")
+_THRUSTER_KEYS = ("variables", "slots", "quantity") + _SCALING_KEYS
+_ROLE_KEYS = ("variables",) + _SCALING_KEYS  # a role written as a table: [outputs.euler] variables, unit, ...
 _OUTPUT_KEYS = tuple(r[0] for r in STATE_ROLES) + ("linear_velocity_frame", "angular_velocity_frame", "thrust")
 _START_OPTION_KEYS = ("accept_plant_initial_state", "tolerance", "late_outputs")
 _START_KEYS = tuple(r[0] for r in START_ROLES) + _START_OPTION_KEYS
 
 
 @dataclasses.dataclass(frozen=True)
+class Scaling:
+    """What a mapping states of one role's variables: the unit the FMU's values are in (one
+    for all, or one each; None: what the FMU declares, else the role's own unit), and then
+    FMU value = scale * (value in that unit) + offset, one number or one each (a sign: -1).
+    `variable_units` resolves it against the FMU."""
+
+    unit: str | tuple[str | None, ...] | None = None
+    scale: float | tuple[float, ...] = 1.0
+    offset: float | tuple[float, ...] = 0.0
+
+    def unit_of(self, index: int) -> str | None:
+        return self.unit[index] if isinstance(self.unit, tuple) else self.unit
+
+    def scale_of(self, index: int) -> float:
+        return self.scale[index] if isinstance(self.scale, tuple) else self.scale
+
+    def offset_of(self, index: int) -> float:
+        return self.offset[index] if isinstance(self.offset, tuple) else self.offset
+
+
+@dataclasses.dataclass(frozen=True)
 class ThrusterInputs:
-    """FMU value = scale * q(command) + offset, q the `quantity` of the clipped command; scale
-    and offset one number for every thruster, or one each (a thruster mounted reversed: -1)."""
+    """FMU value = scale * q(command) + offset, q the `quantity` of the clipped command in the
+    FMU's unit (`unit`, or what the FMU declares; converted from the quantity's); scale and
+    offset one number for every thruster, or one each (a thruster mounted reversed: -1)."""
 
     variables: tuple[str, ...]
     slots: tuple[int, ...]  # the canonical thruster (1..8) each variable serves
     quantity: str = "command"
     scale: float | tuple[float, ...] = 1.0
     offset: float | tuple[float, ...] = 0.0
-    unit: str | None = None  # the unit the FMU receives; None: the quantity's, when unscaled
+    unit: str | tuple[str | None, ...] | None = None  # the unit the FMU receives; None: as it declares
 
     @property
-    def expected_unit(self) -> str | None:
-        if self.unit is not None:
-            return self.unit
-        unscaled = all(s == 1.0 for s in _each(self.scale)) and all(o == 0.0 for o in _each(self.offset))
-        return THRUSTER_QUANTITIES[self.quantity] if unscaled else None
+    def scaling(self) -> Scaling:
+        return Scaling(self.unit, self.scale, self.offset)
+
+    @property
+    def quantity_unit(self) -> str:
+        return THRUSTER_QUANTITIES[self.quantity]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,6 +117,9 @@ class PlantMapping:
     thrust_outputs: tuple[str, ...] | None = None  # N, one per thruster variable
     start: dict[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)  # START_ROLES keys, all optional
     start_policy: StartPolicy = StartPolicy()
+    # What the file states of the other roles' units, scale and offset, by role
+    # ("outputs.euler", "start.heading", "inputs.current", "outputs.thrust"); a role absent: nothing.
+    scaling: dict[str, Scaling] = dataclasses.field(default_factory=dict)
     parameters: dict[str, float | int | bool] = dataclasses.field(default_factory=dict)
     model_exchange_step_s: float = ME_DEFAULT_STEP_S
     ssp_scheme: str = "gauss-seidel"  # an SSP system's co-simulation scheme (`--ssp` only)
@@ -165,18 +195,48 @@ def _number(value: Any, key: str, origin: str) -> float:
     return float(value)
 
 
-def _per_thruster(value: Any, count: int, key: str, origin: str) -> float | tuple[float, ...]:
-    """One finite number, or a list of one per thruster variable."""
+def _per_variable(value: Any, count: int, key: str, origin: str, what: str) -> float | tuple[float, ...]:
+    """One finite number, or a list of one per (thruster) variable."""
     if not isinstance(value, list):
         return _number(value, key, origin)
     if len(value) != count:
-        raise ConfigError(f"{origin}: '{key}' must be one number or {count} (one per thruster variable), "
+        raise ConfigError(f"{origin}: '{key}' must be one number or {count} (one per {what}), "
                           f"got {len(value)}")
     return tuple(_number(v, f"{key}[{k}]", origin) for k, v in enumerate(value, start=1))
 
 
-def _each(value: float | tuple[float, ...]) -> tuple[float, ...]:
-    return value if isinstance(value, tuple) else (value,)
+def _units(value: Any, count: int, key: str, origin: str) -> str | tuple[str, ...]:
+    """One unit name, or a list of one per variable."""
+    if isinstance(value, str) and value.strip():
+        return value.strip()
+    if isinstance(value, list) and len(value) == count and all(isinstance(v, str) and v.strip() for v in value):
+        return tuple(v.strip() for v in value)
+    raise ConfigError(f"{origin}: '{key}' must be a unit (a string such as \"deg\") or a list of {count}, "
+                      f"one per variable, got {value!r}")
+
+
+def _scaling(table: dict, count: int, key: str, origin: str, what: str = "variable") -> Scaling:
+    """unit, scale and offset of a role table (each optional)."""
+    return Scaling(
+        unit=_units(table["unit"], count, f"{key}.unit", origin) if "unit" in table else None,
+        scale=_per_variable(table.get("scale", 1.0), count, f"{key}.scale", origin, what),
+        offset=_per_variable(table.get("offset", 0.0), count, f"{key}.offset", origin, what),
+    )
+
+
+def _role(value: Any, key: str, origin: str, length: int | None, scaling: dict[str, Scaling]) -> tuple[str, ...]:
+    """A role's variables: a list of names, or a table with `variables` and optionally `unit`,
+    `scale`, `offset` (kept in `scaling` under `key`)."""
+    if not isinstance(value, dict):
+        return _names(value, key, origin, length)
+    _unknown(value, _ROLE_KEYS, f"{key}.", origin)
+    if "variables" not in value:
+        raise ConfigError(f"{origin}: missing key '{key}.variables'")
+    names = _names(value["variables"], f"{key}.variables", origin, length)
+    found = _scaling(value, len(names), key, origin)
+    if found != Scaling():
+        scaling[key] = found
+    return names
 
 
 def _choice(value: Any, choices: tuple[str, ...], key: str, origin: str) -> str:
@@ -200,31 +260,31 @@ def _thrusters(table: Any, origin: str) -> ThrusterInputs:
             or not all(isinstance(s, int) and not isinstance(s, bool) and 1 <= s <= N_THRUSTER_SLOTS for s in slots)):
         raise ConfigError(f"{origin}: 'inputs.thrusters.slots' must give a distinct thruster number "
                           f"1..{N_THRUSTER_SLOTS} for each of the {len(names)} variables")
-    unit = table.get("unit")
-    if unit is not None and not isinstance(unit, str):
-        raise ConfigError(f"{origin}: 'inputs.thrusters.unit' must be a string")
+    scaling = _scaling(table, len(names), "inputs.thrusters", origin, "thruster variable")
     return ThrusterInputs(
         variables=names, slots=tuple(slots),
         quantity=_choice(table.get("quantity", "command"), tuple(THRUSTER_QUANTITIES), "inputs.thrusters.quantity", origin),
-        scale=_per_thruster(table.get("scale", 1.0), len(names), "inputs.thrusters.scale", origin),
-        offset=_per_thruster(table.get("offset", 0.0), len(names), "inputs.thrusters.offset", origin),
-        unit=unit,
+        scale=scaling.scale, offset=scaling.offset, unit=scaling.unit,
     )
 
 
-def _state_roles(table: Any, allowed: tuple[str, ...], prefix: str, origin: str) -> dict[str, tuple[str, ...]]:
+def _state_roles(table: Any, allowed: tuple[str, ...], prefix: str, origin: str,
+                 scaling: dict[str, Scaling]) -> dict[str, tuple[str, ...]]:
     if not isinstance(table, dict):
         raise ConfigError(f"{origin}: '[{prefix.rstrip('.')}]' must be a table")
     _unknown(table, allowed, prefix, origin)
     lengths = {key: length for key, length, _ in STATE_ROLES}
-    return {key: _names(table[key], prefix + key, origin, lengths[key]) for key in lengths if key in table}
+    return {key: _role(table[key], prefix + key, origin, lengths[key], scaling) for key in lengths if key in table}
 
 
-def _start(table: Any, origin: str) -> tuple[dict[str, tuple[str, ...]], StartPolicy]:
-    """[start]: the state roles, `heading = "VAR"`, and the policy keys."""
-    roles = _state_roles(table, _START_KEYS, "start.", origin)
+def _start(table: Any, origin: str, scaling: dict[str, Scaling]) -> tuple[dict[str, tuple[str, ...]], StartPolicy]:
+    """[start]: the state roles, `heading = "VAR"` (or a table with `variables = ["VAR"]`), and
+    the policy keys."""
+    roles = _state_roles(table, _START_KEYS, "start.", origin, scaling)
     if "heading" in table:
         heading = table["heading"]
+        if isinstance(heading, dict):
+            heading = _role(heading, "start.heading", origin, 1, scaling)[0]
         if not isinstance(heading, str) or not heading:
             raise ConfigError(f"{origin}: 'start.heading' must be one FMU variable name (a string), "
                               f"got {heading!r}")
@@ -257,20 +317,20 @@ def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
     _unknown(inputs, ("thrusters", "current"), "inputs.", origin)
     thrusters = _thrusters(inputs["thrusters"], origin) if "thrusters" in inputs else None
     current = None
+    scaling: dict[str, Scaling] = {}
     if "current" in inputs:
         table = inputs["current"]
         if not isinstance(table, dict):
             raise ConfigError(f"{origin}: 'inputs.current' must be a table")
-        _unknown(table, ("variables",), "inputs.current.", origin)
-        current = _names(table.get("variables"), "inputs.current.variables", origin, 3)
+        current = _role(table, "inputs.current", origin, 3, scaling)
 
     outputs_table = data.get("outputs", {})
-    outputs = _state_roles(outputs_table, _OUTPUT_KEYS, "outputs.", origin)
+    outputs = _state_roles(outputs_table, _OUTPUT_KEYS, "outputs.", origin, scaling)
     thrust = None
     if "thrust" in outputs_table:
         count = len(thrusters.variables) if thrusters else None
-        thrust = _names(outputs_table["thrust"], "outputs.thrust", origin, count)
-    start, policy = _start(data.get("start", {}), origin)
+        thrust = _role(outputs_table["thrust"], "outputs.thrust", origin, count, scaling)
+    start, policy = _start(data.get("start", {}), origin, scaling)
     parameters = data.get("parameters", {})
     if not isinstance(parameters, dict):
         raise ConfigError(f"{origin}: '[parameters]' must be a table of FMU variable = value")
@@ -292,6 +352,7 @@ def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
         thrust_outputs=thrust,
         start=start,
         start_policy=policy,
+        scaling=scaling,
         parameters=dict(parameters),
         model_exchange_step_s=me_step,
         ssp_scheme=_choice(plant.get("ssp_scheme", SSP_SCHEMES[0]), SSP_SCHEMES, "plant.ssp_scheme", origin),
