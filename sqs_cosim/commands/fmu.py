@@ -1,4 +1,4 @@
-"""`sqs-cosim fmu build | validate | info | check`: the plant FMUs, and any other FMU."""
+"""`sqs-cosim fmu build | validate | info | check | mapping`: the plant FMUs, and any other FMU."""
 
 from __future__ import annotations
 
@@ -28,6 +28,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="experiment whose initial state the check initializes the plant with "
                             "(default: the packaged helix)")
     check.set_defaults(handler=_check, duration=None)
+
+    mapping = fmu_sub.add_parser("mapping", help="write a mapping template from an FMU's variables, ready to edit")
+    mapping.add_argument("fmu", type=Path, help="path to an .fmu file")
+    mapping.add_argument("--out", type=Path, default=None,
+                         help="mapping file to write (default: standard output); never overwritten")
+    mapping.set_defaults(handler=_mapping)
 
     for name, handler, text in (
         ("validate", _validate, "check an FMU against the FMI standard (default: the plant FMUs)"),
@@ -85,6 +91,30 @@ def _check(args: argparse.Namespace) -> int:
     kind = "co-simulation" if interface == "coSimulation" else "model exchange (integrated by sqs-cosim, RK4)"
     _report(f"{args.fmu}: FMI {md.fmiVersion}, {kind}; mapping {mapping.origin}", errors, warnings)
     return 1 if errors else 0
+
+
+def _mapping(args: argparse.Namespace) -> int:
+    """The template on stdout, or in --out (a new file: an edited mapping is never overwritten)."""
+    from ..errors import ConfigError
+    from ..fmu.archive import read_description
+    from ..mapping.template import mapping_template
+    from ..output_paths import check_output_file
+
+    if args.out is not None:
+        if args.out.exists():
+            raise ConfigError(f"--out {args.out} exists; give a new file name (a mapping is never overwritten)")
+        check_output_file(args.out, "--out")
+    md = read_description(args.fmu)  # not an FMU: one line, exit 2
+    text = mapping_template(md, args.fmu.name)
+    if args.out is None:
+        print(text, end="")
+        return 0
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text, encoding="utf-8")
+    unsure = sum(1 for line in text.splitlines() if "# unsure" in line)
+    print(f"{args.out}: mapping template for {args.fmu.name}, {unsure} unsure role{'s' if unsure != 1 else ''} "
+          f"commented; edit it, then run: sqs-cosim fmu check {args.fmu} --mapping {args.out}")
+    return 0
 
 
 def _check_system(path: Path, mapping, experiment) -> int:
