@@ -86,6 +86,21 @@ def third_party_fmus(tmp_path_factory) -> dict[str, Path]:
     }
 
 
+@pytest.fixture(scope="session")
+def degree_fmus(tmp_path_factory) -> dict[str, Path]:
+    """The worked example of docs/swapping-fmus.md: a pythonfmu3 plant in degrees and newtons
+    with three thrusters reversed, declaring its units ("units") or not ("unitless")."""
+    from pythonfmu3.builder import FmuBuilder
+
+    out = tmp_path_factory.mktemp("degree_fmus")
+    physics = [str(THIRD_PARTY_DIR / "vehicle_rk4.py")]
+    return {
+        "units": FmuBuilder.build_FMU(THIRD_PARTY_DIR / "degree_newton_plant.py", dest=out, project_files=physics),
+        "unitless": FmuBuilder.build_FMU(THIRD_PARTY_DIR / "degree_newton_unitless_plant.py", dest=out,
+                                         project_files=physics + [str(THIRD_PARTY_DIR / "degree_newton_plant.py")]),
+    }
+
+
 # The controller's test setting: the BlueROV2 Heavy, the paper's helix (our r, a, b), the
 # 50 % nominal model, and its design over 60 s with nominal points every 5 s (our choices).
 @pytest.fixture(scope="session")
