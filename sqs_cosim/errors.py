@@ -17,6 +17,11 @@ class ConfigError(SqsCosimError, ValueError):
     """A configuration or parameter file is invalid; the message names the key."""
 
 
+class UnitError(ConfigError):
+    """Two units that do not convert: one unknown, or of another dimension. The mapping check
+    words it for the variable, with who stated each unit and the fix."""
+
+
 class FmuError(SqsCosimError, RuntimeError):
     """An FMU call failed; the message carries the FMU's own log line where there is one."""
 

@@ -37,9 +37,9 @@ def test_the_table_converts_between_units_of_one_dimension(source, target, gain,
 
 
 def test_units_of_other_dimensions_or_unknown_do_not_convert():
-    with pytest.raises(units.UnitProblem, match=r"^m/s does not convert to rad \(another dimension\)$"):
+    with pytest.raises(units.UnitError, match=r"^m/s does not convert to rad \(another dimension\)$"):
         units.affine("m/s", "rad")
-    with pytest.raises(units.UnitProblem, match=r"^'furlong' is not a unit sqs-cosim knows"):
+    with pytest.raises(units.UnitError, match=r"^'furlong' is not a unit sqs-cosim knows"):
         units.affine("m", "furlong")
 
 

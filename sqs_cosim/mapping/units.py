@@ -16,6 +16,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from ..errors import UnitError
+
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 LABELS = ("", "1", "dimensionless", "-")
 
@@ -51,11 +53,6 @@ _TABLE: dict[str, tuple[tuple[int, ...], float]] = {
     "N.m": (_MOMENT, 1.0), "N*m": (_MOMENT, 1.0), "Nm": (_MOMENT, 1.0), "kN.m": (_MOMENT, 1e3),
 }
 KNOWN_UNITS = tuple(_TABLE)
-
-
-class UnitProblem(ValueError):
-    """Why two units do not convert (unknown, or of different dimensions); the caller words
-    it for its variable. Not an SqsCosimError: it never reaches a user as it is."""
 
 
 def is_label(unit: str | None) -> bool:
@@ -94,7 +91,7 @@ def same_dimension(a: tuple[int, ...], b: tuple[int, ...]) -> bool:
 
 def affine(source: str, target: str, defined: dict[str, Unit] | None = None) -> tuple[float, float]:
     """(gain, bias) with value in `target` = gain * value in `source` + bias; (1, 0) when
-    either is a label or both are the same name. UnitProblem when a unit is unknown or the
+    either is a label or both are the same name. UnitError when a unit is unknown or the
     dimensions differ."""
     if source == target or is_label(source) or is_label(target):
         return 1.0, 0.0
@@ -102,12 +99,12 @@ def affine(source: str, target: str, defined: dict[str, Unit] | None = None) -> 
     for name in (source, target):
         unit = lookup(name, defined)
         if unit is None:
-            raise UnitProblem(f"'{name}' is not a unit sqs-cosim knows (known: {', '.join(KNOWN_UNITS)}, "
+            raise UnitError(f"'{name}' is not a unit sqs-cosim knows (known: {', '.join(KNOWN_UNITS)}, "
                               "or any unit the FMU defines in its UnitDefinitions)")
         units.append(unit)
     a, b = units
     if not same_dimension(a.dimension, b.dimension):
-        raise UnitProblem(f"{source} does not convert to {target} (another dimension)")
+        raise UnitError(f"{source} does not convert to {target} (another dimension)")
     # SI = fa * x + oa = fb * y + ob  =>  y = (fa / fb) x + (oa - ob) / fb
     gain = a.factor / b.factor
     return gain, (a.offset - b.offset) / b.factor

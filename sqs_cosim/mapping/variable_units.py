@@ -122,7 +122,7 @@ def resolve_one(v: MappedVariable, declared: str, defined: dict[str, u.Unit]) ->
         return f"{v.label}: {said}, the role needs {v.role_unit}"
     try:
         a, b = u.affine(v.role_unit, unit, defined)
-    except u.UnitProblem:
+    except u.UnitError:
         if u.lookup(unit, defined) is None:
             fix = (f"state the unit of its values in the mapping: {v.key} = {{ variables = [...], unit = \"...\" }}"
                    if source == "FMU" else f"correct {v.key}.unit")
