@@ -147,6 +147,7 @@ def test_the_documented_mapping_example_is_a_valid_complete_mapping():
     mapping = mapping_from_dict(tomllib.loads(example), "docs/swapping-fmus.md")
     assert mapping.missing_roles() == []
     assert mapping.world_frame == "ENU" and mapping.thrusters.slots == (1, 2, 3, 4, 5, 6)
+    assert mapping.scaling["outputs.position"].unit == "m" and mapping.thrusters.unit == "N"
 
 
 def test_split_step_matches_the_c_plants_substeps():

@@ -5,6 +5,8 @@ degrees and newtons with thrusters mounted reversed, run through a mapping alone
 
 from __future__ import annotations
 
+import re
+import textwrap
 import tomllib
 from pathlib import Path
 
@@ -160,7 +162,7 @@ def test_without_the_signs_the_worked_example_flies_otherwise(degree_fmus, our_r
     path.write_text(edited(template(fmu, path, capsys), DEGREE_EDITS[:1]))
     run_tracking(experiment(2.0), tmp_path / "run", InProcessMode(), PlantSource.fmu(fmu, load_mapping(path)), QUIET)
     theirs = read_result(tmp_path / "run" / "result.csv")
-    assert np.abs(theirs["x"] - our_run["x"]).max() > 1e-3
+    assert max(np.abs(theirs[n] - our_run[n]).max() for n in "xyz") > 0.1  # 0.6 m in 2 s
 
 
 def test_fmu_check_warns_of_a_plant_in_degrees_that_declares_no_units(degree_fmus, capsys):
@@ -179,3 +181,16 @@ def test_fmu_check_warns_of_a_plant_in_degrees_that_declares_no_units(degree_fmu
     # With its units declared, the same mapping checks clean.
     assert check_passes(degree_fmus["units"], HERE / "degree_newton_plant.toml", capsys)[0].endswith(
         ": 0 errors, 0 warnings")
+
+
+def test_the_worked_example_of_the_docs_is_the_template_and_edits_tested_here(degree_fmus, tmp_path, capsys):
+    """docs/swapping-fmus.md shows an excerpt of the template and the edits: held to the code."""
+    page = (Path(__file__).resolve().parent.parent / "docs" / "swapping-fmus.md").read_text(encoding="utf-8")
+    section = page[page.index("## Worked example"):page.index("## Systems of FMUs")]
+    blocks = [textwrap.dedent(b) for b in re.findall(r"```toml\n(.*?)```", section, re.S)]
+    generated = template(degree_fmus["units"], tmp_path / "t.toml", capsys).splitlines()
+    excerpt = [line for line in blocks[0].splitlines() if line.strip()]
+    assert excerpt and all(line in generated for line in excerpt)
+    assert [line for line in blocks[1].splitlines() if line.strip()] == [new for _, new in DEGREE_EDITS]
+    stated = [line for line in blocks[2].splitlines() if line.strip()]
+    assert stated == [UNITLESS_EDITS[1][1], UNITLESS_EDITS[2][1]]
