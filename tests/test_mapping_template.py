@@ -194,3 +194,34 @@ def test_the_worked_example_of_the_docs_is_the_template_and_edits_tested_here(de
     assert [line for line in blocks[1].splitlines() if line.strip()] == [new for _, new in DEGREE_EDITS]
     stated = [line for line in blocks[2].splitlines() if line.strip()]
     assert stated == [UNITLESS_EDITS[1][1], UNITLESS_EDITS[2][1]]
+
+
+def test_fmu_check_of_a_foreign_fmu_without_a_mapping_says_how_to_write_one(degree_fmus, capsys):
+    """Issue #23: it gave 47 errors whose candidates were noise ('p'; candidates: up)."""
+    fmu = degree_fmus["units"]
+    assert main(["fmu", "check", str(fmu)]) == 1
+    assert capsys.readouterr().out.splitlines()[1:] == [
+        f"  error: mapping: {fmu.name} has none of our plant's variables (thruster_cmd_1, x, phi, u, ...), so it needs "
+        f"a mapping file; write one from its variables: sqs-cosim fmu mapping {fmu} --out DegreeNewtonPlant.toml, "
+        "edit it, then check it with --mapping DegreeNewtonPlant.toml"]
+
+
+def test_the_candidates_of_a_role_are_scored_as_the_template_scores_them(degree_fmus):
+    import dataclasses
+
+    from fmpy import read_model_description
+
+    from sqs_cosim.mapping.check import check_mapping
+    from sqs_cosim.mapping.plant_mapping import builtin_mapping
+
+    md = read_model_description(str(degree_fmus["units"]))
+    problems = check_mapping(md, dataclasses.replace(builtin_mapping(), builtin=False))
+    assert len(problems) == 47
+    for line in ("outputs.angular_velocity[1]: the FMU has no variable 'p'; candidates: roll_rate",
+                 "outputs.euler[3]: the FMU has no variable 'psi'; candidates: yaw_deg, heading_deg",
+                 "outputs.linear_velocity[1]: the FMU has no variable 'u'; candidates: surge_speed",
+                 "start.euler[1]: the FMU has no variable 'phi0'; candidates: init_roll_deg",
+                 "inputs.thrusters (thruster 3): the FMU has no variable 'thruster_cmd_3'; candidates: motor_force_3"):
+        assert line in problems
+    # Nothing fits the quaternion or the current by name: no list of unrelated variables.
+    assert "outputs.quaternion[1]: the FMU has no variable 'q_w'" in problems

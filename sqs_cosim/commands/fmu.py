@@ -60,7 +60,7 @@ def _check(args: argparse.Namespace) -> int:
     """What `run` would do with this FMU and mapping, short of stepping it: errors are what
     `run` refuses (exit 1), warnings what it runs with (exit 0). One finding a line."""
     from ..fmu.archive import binary_problems, interface_of, read_description, validation_findings
-    from ..mapping.check import check_mapping, mapping_warnings
+    from ..mapping.check import check_mapping, foreign_to_builtin, mapping_warnings
     from ..mapping.plant_mapping import builtin_mapping, load_mapping
     from ..run_setup import layout_problem
 
@@ -80,8 +80,9 @@ def _check(args: argparse.Namespace) -> int:
         events = event_indicator_count(md)
         if events:
             errors.append(MODEL_EXCHANGE_EVENTS.format(name=args.fmu.name, n=events))
-    errors += [f"mapping: {p}" for p in check_mapping(md, mapping)]
-    warnings += [f"mapping: {w}" for w in mapping_warnings(md, mapping)]
+    foreign = foreign_to_builtin(md, mapping, args.fmu)
+    errors += [f"mapping: {p}" for p in ([foreign] if foreign else check_mapping(md, mapping))]
+    warnings += [f"mapping: {w}" for w in ([] if foreign else mapping_warnings(md, mapping))]
     problem = layout_problem(experiment, mapping)
     if problem is not None:
         errors.append(f"mapping: {problem}")

@@ -24,12 +24,25 @@ def _settable_at_start(variable) -> bool:
 
 
 class _Checker:
-    def __init__(self, md):
+    def __init__(self, md, mapping: PlantMapping):
         self.md = md
+        self.mapping = mapping
         self.variables = {v.name: v for v in md.modelVariables}
         self.problems: list[str] = []
 
-    def candidates(self, name: str, want) -> str:
+    def candidates(self, name: str, want, mapped=None) -> str:
+        """'; candidates: ...': the variables that fit the role by causality, unit and the
+        words of their names (`template.component_candidates`), else similar names."""
+        if mapped is not None:
+            from .template import component_candidates  # the template's scoring imports this module
+
+            m = self.mapping
+            fit = [n for n in component_candidates(self.md, mapped.key, mapped.index, m.world_frame, m.body_frame,
+                                                   m.linear_velocity_frame, m.angular_velocity_frame) if n != name]
+            pool = [v.name for v in self.md.modelVariables if want(v)]
+            close = difflib.get_close_matches(name, pool, n=4, cutoff=0.5) if name else []
+            shown = (fit + [n for n in close if n not in fit])[:4]
+            return f"; candidates: {', '.join(shown)}" if shown else ""
         pool = [v.name for v in self.md.modelVariables if want(v)]
         close = difflib.get_close_matches(name, pool, n=4, cutoff=0.5) if name else []
         shown = close or pool[:6]
@@ -38,7 +51,7 @@ class _Checker:
         more = "" if close or len(pool) <= 6 else f", ... ({len(pool)} in all)"
         return f"; candidates: {', '.join(shown)}{more}"
 
-    def check(self, role: str, name: str, causality: str) -> bool:
+    def check(self, role: str, name: str, causality: str, mapped=None) -> bool:
         """One mapped variable: causality 'input', 'output' or 'start'; False after a problem."""
         wants = {
             "input": lambda v: v.causality == "input" and v.type in _REAL,
@@ -48,14 +61,14 @@ class _Checker:
         variable = self.variables.get(name)
         problem = None
         if variable is None:
-            problem = f"the FMU has no variable '{name}'{self.candidates(name, wants)}"
+            problem = f"the FMU has no variable '{name}'{self.candidates(name, wants, mapped)}"
         elif causality == "input" and variable.causality != "input":
-            problem = f"'{name}' is a {variable.causality}, not an input{self.candidates(name, wants)}"
+            problem = f"'{name}' is a {variable.causality}, not an input{self.candidates(name, wants, mapped)}"
         elif causality == "output" and variable.causality not in ("output", "local"):
-            problem = f"'{name}' is a {variable.causality}, not an output{self.candidates(name, wants)}"
+            problem = f"'{name}' is a {variable.causality}, not an output{self.candidates(name, wants, mapped)}"
         elif causality == "start" and not _settable_at_start(variable):
             problem = (f"'{name}' ({variable.causality}, initial {variable.initial}) cannot take "
-                       f"a start value; map a parameter{self.candidates(name, wants)}")
+                       f"a start value; map a parameter{self.candidates(name, wants, mapped)}")
         elif variable.type not in _REAL:
             problem = f"'{name}' is {variable.type}, not a float64 (Real)"
         elif causality in ("input", "output") and variable.variability not in ("continuous", "discrete", None):
@@ -95,7 +108,7 @@ def _declared_bounds(variable) -> tuple[float, float] | None:
 
 def check_mapping(md, mapping: PlantMapping) -> list[str]:
     """Every problem of `mapping` against the FMU described by `md`, one line each."""
-    checker = _Checker(md)
+    checker = _Checker(md, mapping)
     for role in mapping.missing_roles():
         kind = "input" if role.startswith("inputs") else "output" if role.startswith("outputs") else "start"
         want = {"input": lambda v: v.causality == "input",
@@ -106,12 +119,26 @@ def check_mapping(md, mapping: PlantMapping) -> list[str]:
         checker.problems.append(f"unmapped required role '{role}'" + (f"; the FMU's candidates: {shown}" if pool else ""))
     units = unit_plan(md, mapping)
     for v in mapped_variables(mapping):
-        if checker.check(v.label, v.name, _CAUSALITY[v.key.split(".")[0]]) and v.label in units.problems:
+        if checker.check(v.label, v.name, _CAUSALITY[v.key.split(".")[0]], v) and v.label in units.problems:
             checker.problems.append(units.problems[v.label])
     for name, value in mapping.parameters.items():
         checker.parameter(name, value)
     checker.problems += _roles_shared(mapping)
     return checker.problems
+
+
+def foreign_to_builtin(md, mapping: PlantMapping, fmu_path) -> str | None:
+    """For an FMU held to the built-in mapping (no --mapping) that has none of our plant's
+    variables: the one problem to report, with the command that writes its mapping, in place
+    of one line per role (47 of them)."""
+    if not mapping.builtin:
+        return None
+    names = {v.name for v in md.modelVariables}
+    if any(v.name in names for v in mapped_variables(mapping)):
+        return None
+    return (f"{fmu_path.name} has none of our plant's variables (thruster_cmd_1, x, phi, u, ...), so it needs a "
+            f"mapping file; write one from its variables: sqs-cosim fmu mapping {fmu_path} --out "
+            f"{fmu_path.stem}.toml, edit it, then check it with --mapping {fmu_path.stem}.toml")
 
 
 def mapping_warnings(md, mapping: PlantMapping) -> list[str]:

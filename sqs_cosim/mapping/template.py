@@ -449,3 +449,29 @@ def render(t: Template) -> str:
 
 def mapping_template(md, fmu_name: str) -> str:
     return render(build_template(md, fmu_name))
+
+
+# -- candidates for one role component (`fmu check`'s messages) ------------------------------
+
+def component_candidates(md, key: str, index: int, world: str = "NED", body: str = "FRD",
+                         linear_frame: str = "body", angular_frame: str = "body") -> list[str]:
+    """The FMU variables that best fit component `index` of the role `key` ('outputs.euler',
+    'start.heading', 'inputs.thrusters' ...) in the mapping's frames, best first; [] when the
+    names say nothing (the caller then falls back on similar names)."""
+    pool = _Variables(md)
+    table, role = key.split(".", 1)
+    if key == "inputs.thrusters":
+        choice = _thrusters(pool)[0]
+        return [choice.variables[index]] if choice is not None and index < len(choice.variables) else []
+    if role == "heading":
+        role, index = "euler", 2
+    axes = {"position": _WORLD_AXES[world], "euler": _EULER_AXES, "quaternion": _QUATERNION_AXES,
+            "current": _WORLD_AXES[world],
+            "linear_velocity": _BODY_AXES[body] if linear_frame == "body" else _WORLD_AXES[world],
+            "angular_velocity": {"body": _RATE_AXES[body], "world": _WORLD_AXES[world]}.get(angular_frame)}.get(role)
+    if axes is None or index >= len(axes):
+        return []
+    variables = {"inputs": pool.inputs, "outputs": pool.outputs, "start": pool.settable}[table]
+    unit = CURRENT_UNIT if role == "current" else _ROLE_UNITS[role]
+    ranked, _ = _pick(variables, role, axes, unit, table == "start", set(), pool.fits)
+    return [c.name for c in ranked[index][:4]]
