@@ -175,3 +175,20 @@ def test_role_tables_are_checked_as_the_thruster_table_is():
     heading = mapping_from_dict({"start": {"heading": {"variables": ["yaw0"], "unit": "deg"}}}, "m.toml")
     assert heading.start["heading"] == ("yaw0",) and heading.scaling["start.heading"] == Scaling(unit="deg")
     assert np.isfinite(heading.start_policy.tolerance)
+
+
+def test_a_unit_the_fmu_declares_but_nobody_defines_is_refused_until_the_mapping_says_what_it_is():
+    md = description(*(variable(n, unit="furlong") for n in STATE["position"]),
+                     *(variable(n) for role, names in STATE.items() if role != "position" for n in names),
+                     *(variable(f"F{k}", "input") for k in range(1, 9)))
+    m = mapping_from_dict({"inputs": {"thrusters": {"variables": [f"F{k}" for k in range(1, 9)]}},
+                           "outputs": dict(STATE)}, "m.toml")
+    assert check_mapping(md, m)[0].startswith(
+        "outputs.position[1]: the FMU declares 'x' in furlong, a unit sqs-cosim does not know (the role needs m); "
+        "state the unit of its values in the mapping: outputs.position = { variables = [...], unit = \"...\" } "
+        "(known: m, mm, ")
+    stated = mapping_from_dict({"inputs": {"thrusters": {"variables": [f"F{k}" for k in range(1, 9)]}},
+                                "outputs": dict(STATE) | {"position": {"variables": STATE["position"], "unit": "ft"}}},
+                               "m.toml")
+    assert check_mapping(md, stated) == []
+    assert unit_plan(md, stated).resolved[("outputs.position", 0)].gain == pytest.approx(1 / 0.3048)

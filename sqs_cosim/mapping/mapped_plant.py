@@ -33,7 +33,7 @@ from .conventions import (
 )
 from .plant_mapping import PlantMapping, ThrusterInputs
 from .start import check_first_step, settle_initial_state
-from .variable_units import UnitPlan, unit_plan
+from .variable_units import UnitPlan, is_identity, to_fmu, unit_plan
 
 
 def thruster_input_values(thrusters: ThrusterInputs, vehicle: VehicleParams, commands: np.ndarray,
@@ -88,8 +88,10 @@ def start_values(mapping: PlantMapping, eta0: np.ndarray, nu0: np.ndarray,
         values["angular_velocity"] = euler_rates_to_ned_frd(body_rates_to_euler_rates(eta0, nu0[3:]), world, body)
     result: dict[str, float] = {}
     for role, names in mapping.start.items():
-        gain, bias = units.gains(f"start.{role}", len(names)) if units is not None else ([1.0] * len(names), [0.0] * len(names))
-        result.update({name: float(g * value + b) for name, value, g, b in zip(names, values[role], gain, bias)})
+        role_values = list(values[role][:len(names)])
+        if units is not None:
+            role_values = to_fmu(role_values, *units.gains(f"start.{role}", len(names)))
+        result.update({name: float(value) for name, value in zip(names, role_values)})
     return result
 
 
@@ -163,7 +165,8 @@ class MappedPlant:
         self._n_thrusters = len(m.thrusters.variables)
         self._inputs = self.slave.real_block(inputs)
         self._thruster_units = tuple(np.array(a) for a in self.units.gains("inputs.thrusters", self._n_thrusters))
-        self._current_units = tuple(np.array(a) for a in self.units.gains("inputs.current", 3))
+        current = self.units.gains("inputs.current", 3)
+        self._current_units = None if is_identity(*current) else tuple(np.array(a) for a in current)
         outputs: list[str] = []
         gains: list[float] = []
         biases: list[float] = []
@@ -177,8 +180,7 @@ class MappedPlant:
         self._outputs = self.slave.real_block(outputs)
         # The outputs in the roles' units: (FMU value - bias) / gain; skipped when every
         # variable is in its role's unit already, which keeps the FMU's bits as they are.
-        self._output_units = None if all(g == 1.0 for g in gains) and not any(biases) \
-            else (np.array(gains), np.array(biases))
+        self._output_units = None if is_identity(gains, biases) else (np.array(gains), np.array(biases))
 
     def _convert_outputs(self) -> None:
         m, v, s = self.mapping, self._outputs.values, self._slices
@@ -225,8 +227,10 @@ class MappedPlant:
                 raise ConfigError(f"mapping {self.mapping.origin} maps no current inputs "
                                   "([inputs.current]); this plant cannot take an ocean current")
             return
-        gain, bias = self._current_units
-        self._inputs.values[self._n_thrusters:] = gain * world_vector_to_ned(current_ned_m_s, self.mapping.world_frame) + bias
+        current = world_vector_to_ned(current_ned_m_s, self.mapping.world_frame)
+        if self._current_units is not None:
+            current = self._current_units[0] * current + self._current_units[1]
+        self._inputs.values[self._n_thrusters:] = current
 
     def step(self, time_s: float, step_s: float) -> None:
         self.slave.write(self._inputs)

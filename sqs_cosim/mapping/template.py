@@ -102,8 +102,8 @@ class _Variables:
         """+2 for a declared unit of the role's dimension, 0 for none or one unknown, None
         for one of another dimension (never that role's)."""
         unit = declared_unit(variable)
-        if u.is_label(unit):
-            return 0 if not u.is_label(role_unit) or unit else 1
+        if u.is_label(unit):  # a declared "1" counts for a role without dimension (a quaternion)
+            return 1 if unit and u.is_label(role_unit) else 0
         dimension = u.dimension_of(unit, self.defined)
         if dimension is None:
             return 0

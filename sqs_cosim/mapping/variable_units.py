@@ -87,6 +87,19 @@ class UnitPlan:
         return ([r.gain if r else 1.0 for r in found], [r.bias if r else 0.0 for r in found])
 
 
+def is_identity(gains, biases) -> bool:
+    """No conversion at all: the values pass as they are, their bits (a -0.0 too) kept."""
+    return all(g == 1.0 for g in gains) and not any(biases)
+
+
+def to_fmu(values, gains, biases):
+    """The FMU's values of role values (gain * value + bias), the values themselves when the
+    map is the identity (as `is_identity` says)."""
+    if is_identity(gains, biases):
+        return values
+    return [g * v + b for v, g, b in zip(values, gains, biases)]
+
+
 def _statement(v: MappedVariable, unit: str, source: str) -> str:
     if source == "mapping":
         return f"the mapping says '{v.name}' is in {unit} ({v.key}.unit)"
