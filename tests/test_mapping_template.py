@@ -225,3 +225,55 @@ def test_the_candidates_of_a_role_are_scored_as_the_template_scores_them(degree_
         assert line in problems
     # Nothing fits the quaternion or the current by name: no list of unrelated variables.
     assert "outputs.quaternion[1]: the FMU has no variable 'q_w'" in problems
+
+
+# -- the scoring, on made-up model descriptions -------------------------------------------------
+
+def _variable(name, causality="output", unit=None, dimensions=(), variability="continuous", initial=None):
+    import types
+
+    return types.SimpleNamespace(name=name, causality=causality, type="Float64", unit=unit, declaredType=None,
+                                 variability=variability, initial=initial, dimensions=list(dimensions),
+                                 derivative=None, min=None, max=None, start=None)
+
+
+def _description(*variables):
+    import types
+
+    return types.SimpleNamespace(modelVariables=list(variables), unitDefinitions=[])
+
+
+def test_names_are_read_as_words():
+    from sqs_cosim.mapping.template import words
+
+    assert words("start_vel_fwd") == ["start", "vel", "fwd"]
+    assert words("rollRateDeg") == ["roll", "rate", "deg"]
+    assert words("thruster_cmd_1") == ["thruster", "cmd", "1"]
+    assert words("phi0") == ["phi", "0"]
+    assert words("vx") == ["vel", "x"] and words("qw") == ["quat", "w"]
+
+
+def test_the_template_reads_frames_and_kinds_from_the_names_and_lists_what_it_cannot_map():
+    from sqs_cosim.mapping.template import build_template, mapping_template
+
+    md = _description(
+        *(_variable(f"T{k}", "input", "N") for k in range(1, 7)),
+        *(_variable(n, unit="m") for n in ("posX", "posY", "posZ")),  # no world axis word: NED assumed
+        *(_variable(n, unit="deg") for n in ("roll", "pitch", "yaw")),
+        *(_variable(n, unit="m/s") for n in ("vel_east", "vel_north", "vel_up")),  # world velocities, ENU
+        *(_variable(n, unit="m/s") for n in ("u_dot", "v_dot", "w_dot")),  # derivatives: no state
+        *(_variable(n, "local") for n in ("p", "q", "r")),  # locals without a unit: unsure
+        _variable("forces", "output", "N", dimensions=[object()]),
+    )
+    t = build_template(md, "made_up.fmu")
+    assert t.world == "ENU"  # the velocities say so; x/y/z read as east, north, up
+    assert t.quantity == "thrust_n" and len(t.thrusters.variables) == 6
+    assert t.outputs["linear_velocity"].variables == ["vel_east", "vel_north", "vel_up"]
+    assert t.outputs["linear_velocity"].frame == "world ENU"
+    assert t.outputs["angular_velocity"].variables == ["p", "q", "r"] and not t.outputs["angular_velocity"].sure
+    text = mapping_template(md, "made_up.fmu")
+    tomllib.loads(text)
+    assert '# angular_velocity = ["p", "q", "r"]    # unsure: ' in text
+    assert 'linear_velocity_frame = "world"' in text
+    assert "# slots = [1, 2, 3, 4, 5, 6]" in text
+    assert text.rstrip().endswith("# Arrays, which a mapping does not map (scalars only): forces")
