@@ -245,6 +245,19 @@ def test_fmu_check_checks_a_system(auv_ssp, tmp_path, capsys):
     assert not (tmp_path / "out").exists() and not (tmp_path / "o").exists()
 
 
+def test_a_mapping_template_of_a_system_names_its_connectors(auv_ssp, tmp_path, capsys):
+    """`fmu mapping` of an SSP system: the roles of auv_system.toml, from the connectors alone
+    (no component.variable name), nothing unsure; fmu check passes it as it is."""
+    template = tmp_path / "auv.toml"
+    assert main(["fmu", "mapping", str(auv_ssp), "--out", str(template)]) == 0
+    capsys.readouterr()
+    ours, hand = load_mapping(template), load_mapping(MAPPING)
+    assert (ours.thrusters, ours.outputs, ours.thrust_outputs, ours.start) == \
+        (hand.thrusters, hand.outputs, hand.thrust_outputs, hand.start)
+    assert "# unsure" not in template.read_text()
+    assert main(["fmu", "check", str(auv_ssp), "--mapping", str(template)]) == 0
+
+
 @pytest.mark.parametrize("edit, message", [
     (lambda t: t.replace('endConnector="cmd_1"/>', 'endConnector="cmd_one"/>'),
      "connection command_1 -> thrusters.cmd_one: component 'thrusters' has no variable 'cmd_one'"),

@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     check.set_defaults(handler=_check, duration=None)
 
     mapping = fmu_sub.add_parser("mapping", help="write a mapping template from an FMU's variables, ready to edit")
-    mapping.add_argument("fmu", type=Path, help="path to an .fmu file")
+    mapping.add_argument("fmu", type=Path, help="path to an .fmu file, or an SSP system (.ssp, .ssd)")
     mapping.add_argument("--out", type=Path, default=None,
                          help="mapping file to write (default: standard output); never overwritten")
     mapping.set_defaults(handler=_mapping)
@@ -105,7 +105,16 @@ def _mapping(args: argparse.Namespace) -> int:
         if args.out.exists():
             raise ConfigError(f"--out {args.out} exists; give a new file name (a mapping is never overwritten)")
         check_output_file(args.out, "--out")
-    md = read_description(args.fmu)  # not an FMU: one line, exit 2
+    if args.fmu.suffix.lower() in (".ssp", ".ssd"):
+        from ..fmu.ssd import read_system
+
+        system = read_system(args.fmu)  # a system that cannot be read: one line, exit 2
+        try:
+            md = system.model_description
+        finally:
+            system.close()
+    else:
+        md = read_description(args.fmu)  # not an FMU: one line, exit 2
     text = mapping_template(md, args.fmu.name)
     if args.out is None:
         print(text, end="")

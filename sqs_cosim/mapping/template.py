@@ -94,6 +94,10 @@ class _Variables:
         self.all = [v for v in md.modelVariables if v.type in ("Real", "Float64")]
         self.arrays = [v.name for v in self.all if getattr(v, "dimensions", None)]
         scalar = [v for v in self.all if not getattr(v, "dimensions", None) and v.variability != "constant"]
+        if str(getattr(md, "fmiVersion", "")).startswith("SSP"):
+            # An SSP system: its mapping names the system's connectors; component.variable
+            # names (`fmu check` takes them too) would only double every candidate.
+            scalar = [v for v in scalar if "." not in v.name]
         self.inputs = [v for v in scalar if v.causality == "input"]
         self.outputs = [v for v in scalar if v.causality in ("output", "local") and not _is_derivative(v)]
         self.settable = [v for v in scalar if _settable_at_start(v) and v.causality != "input"]
