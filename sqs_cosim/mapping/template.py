@@ -224,6 +224,7 @@ class Template:
     start: dict[str, Choice]
     units: dict[str, str]  # role key -> what to say of its units
     arrays: list[str]
+    left: dict[str, list[str]] = dataclasses.field(default_factory=dict)  # inputs, outputs no role took
 
 
 def _total(choices) -> int:
@@ -264,8 +265,11 @@ def build_template(md, fmu_name: str) -> Template:
             role_units[f"{table}.{role}"] = _unit_note(pool, c.variables, _ROLE_UNITS[role])
     if current is not None:
         role_units["inputs.current"] = _unit_note(pool, current.variables, CURRENT_UNIT)
+    used = {n for c in [thrusters, current, thrust, *outputs.values()] if c is not None for n in c.variables}
+    left = {"inputs": [v.name for v in pool.inputs if v.name not in used],
+            "outputs": [v.name for v in pool.outputs if v.name not in used]}
     return Template(fmu_name, world, body, thrusters, quantity, quantity_note, thruster_unit, current, outputs,
-                    thrust, start, role_units, pool.arrays)
+                    thrust, start, role_units, pool.arrays, left)
 
 
 def _state_roles(pool, fits, world, body, start, frames_from=None) -> dict[str, Choice]:
@@ -446,6 +450,9 @@ def render(t: Template) -> str:
         else:
             out += _line(role, choice, comment)
     out += ["# accept_plant_initial_state = false    # true: start from the plant's own state, with a warning"]
+    for kind, names in t.left.items():
+        if names:  # where to look for what a role lacks
+            out += ["", f"# {kind.capitalize()} no role took: {', '.join(names)}"]
     if t.arrays:
         out += ["", f"# Arrays, which a mapping does not map (scalars only): {', '.join(t.arrays)}"]
     return "\n".join(out) + "\n"
