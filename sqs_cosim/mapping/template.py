@@ -13,6 +13,7 @@ belongs to ("x" a position, "u" a velocity, "p" a rate). Pure functions of the m
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import re
 
@@ -120,13 +121,14 @@ def _is_derivative(variable) -> bool:
     return getattr(variable, "derivative", None) is not None
 
 
-def _split_start(name: str) -> tuple[list[str], bool]:
+@functools.lru_cache(maxsize=65536)  # each name is scored for every role, frame and component
+def _split_start(name: str) -> tuple[tuple[str, ...], bool]:
     """The words without start markers, and whether there was one ("phi0", "init_north")."""
     found = words(name)
     start = any(w in _START_WORDS for w in found) or bool(re.search(r"[A-Za-z_]0$", name))
     if re.search(r"[A-Za-z]0$", name) and found and found[-1] == "0":
         found = found[:-1]
-    return [w for w in found if w not in _START_WORDS and w not in _UNIT_WORDS], start
+    return tuple(w for w in found if w not in _START_WORDS and w not in _UNIT_WORDS), start
 
 
 def _score(name: str, role: str, axes: tuple[set, ...], index: int, start: bool) -> int | None:
@@ -390,6 +392,13 @@ def _line(key: str, choice: Choice, comment: str = "") -> list[str]:
             + (f"; {comment}" if comment else "")]
 
 
+_LISTED = 40  # names listed in one comment line; the rest counted
+
+
+def _some(names: list[str]) -> str:
+    return ", ".join(names[:_LISTED]) + (f", ... ({len(names)} in all)" if len(names) > _LISTED else "")
+
+
 def render(t: Template) -> str:
     """The template as a TOML mapping file, its unsure roles commented."""
     out = [
@@ -452,9 +461,9 @@ def render(t: Template) -> str:
     out += ["# accept_plant_initial_state = false    # true: start from the plant's own state, with a warning"]
     for kind, names in t.left.items():
         if names:  # where to look for what a role lacks
-            out += ["", f"# {kind.capitalize()} no role took: {', '.join(names)}"]
+            out += ["", f"# {kind.capitalize()} no role took: {_some(names)}"]
     if t.arrays:
-        out += ["", f"# Arrays, which a mapping does not map (scalars only): {', '.join(t.arrays)}"]
+        out += ["", f"# Arrays, which a mapping does not map (scalars only): {_some(t.arrays)}"]
     return "\n".join(out) + "\n"
 
 
