@@ -8,19 +8,13 @@ from __future__ import annotations
 import difflib
 import math
 
+from .causality import settable_at_start
 from .plant_mapping import PlantMapping
+from .template import component_candidates
 from .variable_units import mapped_variables, unit_plan, unitless_warning
 
 _REAL = ("Real", "Float64")
 _CAUSALITY = {"inputs": "input", "outputs": "output", "start": "start"}  # of a role, by its table
-
-
-def _settable_at_start(variable) -> bool:
-    """A parameter, or a variable whose start value the FMU takes (initial exact or approx)."""
-    if variable.causality in ("parameter", "input"):
-        return True
-    return variable.causality in ("output", "local") and variable.initial in ("exact", "approx") \
-        and variable.variability != "constant"
 
 
 class _Checker:
@@ -34,8 +28,6 @@ class _Checker:
         """'; candidates: ...': the variables that fit the role by causality, unit and the
         words of their names (`template.component_candidates`), else similar names."""
         if mapped is not None:
-            from .template import component_candidates  # the template's scoring imports this module
-
             m = self.mapping
             fit = [n for n in component_candidates(self.md, mapped.key, mapped.index, m.world_frame, m.body_frame,
                                                    m.linear_velocity_frame, m.angular_velocity_frame) if n != name]
@@ -56,7 +48,7 @@ class _Checker:
         wants = {
             "input": lambda v: v.causality == "input" and v.type in _REAL,
             "output": lambda v: v.causality in ("output", "local") and v.type in _REAL,
-            "start": lambda v: _settable_at_start(v) and v.causality != "input" and v.type in _REAL,
+            "start": lambda v: settable_at_start(v) and v.causality != "input" and v.type in _REAL,
         }[causality]
         variable = self.variables.get(name)
         problem = None
@@ -66,7 +58,7 @@ class _Checker:
             problem = f"'{name}' is a {variable.causality}, not an input{self.candidates(name, wants, mapped)}"
         elif causality == "output" and variable.causality not in ("output", "local"):
             problem = f"'{name}' is a {variable.causality}, not an output{self.candidates(name, wants, mapped)}"
-        elif causality == "start" and not _settable_at_start(variable):
+        elif causality == "start" and not settable_at_start(variable):
             problem = (f"'{name}' ({variable.causality}, initial {variable.initial}) cannot take "
                        f"a start value; map a parameter{self.candidates(name, wants, mapped)}")
         elif variable.type not in _REAL:
@@ -82,7 +74,7 @@ class _Checker:
         want = lambda v: v.causality == "parameter"  # noqa: E731
         if variable is None:
             self.problems.append(f"parameters: the FMU has no variable '{name}'{self.candidates(name, want)}")
-        elif not _settable_at_start(variable):
+        elif not settable_at_start(variable):
             self.problems.append(f"parameters: '{name}' is a {variable.causality} and cannot be set")
         elif isinstance(value, bool) != (variable.type == "Boolean"):
             self.problems.append(f"parameters: '{name}' is {variable.type}, given {type(value).__name__} {value!r}")
@@ -113,7 +105,7 @@ def check_mapping(md, mapping: PlantMapping) -> list[str]:
         kind = "input" if role.startswith("inputs") else "output" if role.startswith("outputs") else "start"
         want = {"input": lambda v: v.causality == "input",
                 "output": lambda v: v.causality == "output",
-                "start": lambda v: _settable_at_start(v) and v.causality != "input"}[kind]
+                "start": lambda v: settable_at_start(v) and v.causality != "input"}[kind]
         pool = [v.name for v in md.modelVariables if want(v)]
         shown = ", ".join(pool[:8]) + (f", ... ({len(pool)} in all)" if len(pool) > 8 else "")
         checker.problems.append(f"unmapped required role '{role}'" + (f"; the FMU's candidates: {shown}" if pool else ""))

@@ -18,7 +18,7 @@ import json
 import re
 
 from . import units as u
-from .check import _settable_at_start
+from .causality import settable_at_start
 from .plant_mapping import CURRENT_UNIT, START_ROLES, THRUST_UNIT, THRUSTER_QUANTITIES
 from .variable_units import declared_unit
 
@@ -101,7 +101,7 @@ class _Variables:
             scalar = [v for v in scalar if "." not in v.name]
         self.inputs = [v for v in scalar if v.causality == "input"]
         self.outputs = [v for v in scalar if v.causality in ("output", "local") and not _is_derivative(v)]
-        self.settable = [v for v in scalar if _settable_at_start(v) and v.causality != "input"]
+        self.settable = [v for v in scalar if settable_at_start(v) and v.causality != "input"]
 
     def fits(self, variable, role_unit: str) -> int | None:
         """+2 for a declared unit of the role's dimension, 0 for none or one unknown, None
