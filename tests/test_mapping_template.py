@@ -140,7 +140,11 @@ def test_the_worked_example_runs_through_a_mapping_alone_as_our_plant(degree_fmu
     margin over that, while a wrong sign or unit is off by more than 1e-3 (the next test)."""
     fmu = degree_fmus[plant]
     path = tmp_path / "mapping.toml"
-    path.write_text(edited(template(fmu, path, capsys), edits))
+    text = template(fmu, path, capsys)
+    # With no unit declared, the template points at the one its names give (roll_deg).
+    assert text.count("no unit declared: taken in rad, but the names say deg: if so, state it") == \
+        (2 if plant == "unitless" else 0)
+    path.write_text(edited(text, edits))
     unitless = [line for line in check_passes(fmu, path, capsys) if "declares no unit" in line]
     if plant == "units":
         assert unitless == []

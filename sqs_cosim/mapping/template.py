@@ -364,12 +364,25 @@ def _thrust_outputs(pool, count: int, outputs: dict[str, Choice]) -> Choice | No
     return None
 
 
+# Unit words in names, by the dimension of the role they appear in: "roll_deg" is in deg,
+# "yaw_rate_deg" in deg/s. Only a hint in the template: a name is no declaration.
+_NAMED_UNITS = {"rad": {"deg": "deg", "degs": "deg", "degree": "deg", "degrees": "deg"},
+                "rad/s": {"deg": "deg/s", "degs": "deg/s", "dps": "deg/s", "rpm": "rpm"},
+                "m": {"mm": "mm", "cm": "cm", "ft": "ft"},
+                "m/s": {"knots": "knot", "kn": "knot", "fps": "ft/s"}}
+
+
 def _unit_note(pool, names: list[str], role_unit: str) -> str:
     variables = {v.name: v for v in pool.all}
     declared = [declared_unit(variables[n]) for n in names]
     if u.is_label(role_unit):
         return ""
     if all(u.is_label(d) for d in declared):
+        said = {_NAMED_UNITS.get(role_unit, {}).get(w) for n in names for w in words(n)} - {None}
+        if len(said) == 1:
+            named = said.pop()
+            return (f"no unit declared: taken in {role_unit}, but the names say {named}: if so, state it: "
+                    f"{{ variables = [...], unit = \"{named}\" }}")
         return f"no unit declared: taken in {role_unit}"
     shown = sorted({d for d in declared if not u.is_label(d)})
     converted = [d for d in shown if d != role_unit]
