@@ -15,7 +15,7 @@ import dataclasses
 from typing import Iterator
 
 from . import units as u
-from .plant_mapping import CURRENT_UNIT, START_ROLES, THRUST_UNIT, PlantMapping, Scaling
+from .plant_mapping import CURRENT_UNIT, START_ROLES, THRUST_UNIT, THRUSTER_QUANTITIES, PlantMapping, Scaling
 
 _ROLE_UNITS = {key: unit for key, _, unit in START_ROLES}
 # A scale within this of the unit's own factor repeats the conversion the unit makes (a
@@ -43,8 +43,7 @@ def mapped_variables(mapping: PlantMapping) -> Iterator[MappedVariable]:
         for i, (slot, name) in enumerate(zip(t.slots, t.variables)):
             yield MappedVariable(f"inputs.thrusters (thruster {slot})", "inputs.thrusters", i, name,
                                  t.quantity_unit, t.scaling)
-    for key, names, unit in (("inputs.current", mapping.current, CURRENT_UNIT),):
-        yield from _role(mapping, key, names, unit)
+    yield from _role(mapping, "inputs.current", mapping.current, CURRENT_UNIT)
     for role, names in mapping.outputs.items():
         yield from _role(mapping, f"outputs.{role}", names, _ROLE_UNITS[role])
     yield from _role(mapping, "outputs.thrust", mapping.thrust_outputs, THRUST_UNIT)
@@ -153,8 +152,6 @@ def resolve_one(v: MappedVariable, declared: str, defined: dict[str, u.Unit]) ->
 
 def _quantity_hint(unit: str, defined) -> str:
     """For a thruster input in a unit of another quantity: the quantity that has it."""
-    from .plant_mapping import THRUSTER_QUANTITIES
-
     dimension = u.dimension_of(unit, defined)
     for quantity, words in (("thrust_n", "a thrust"), ("propeller_speed_rad_s", "a propeller speed")):
         if dimension is not None and u.same_dimension(dimension, u.dimension_of(THRUSTER_QUANTITIES[quantity])):
