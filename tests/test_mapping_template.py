@@ -281,3 +281,18 @@ def test_the_template_reads_frames_and_kinds_from_the_names_and_lists_what_it_ca
     assert 'linear_velocity_frame = "world"' in text
     assert "# slots = [1, 2, 3, 4, 5, 6]" in text
     assert text.rstrip().endswith("# Arrays, which a mapping does not map (scalars only): forces")
+
+
+def test_a_run_of_a_plant_in_degrees_declaring_no_units_ends_pointing_at_units(degree_fmus, tmp_path):
+    """Issue #23: read as radians, its degrees reach the pitch singularity within seconds (here
+    with its rates' unit stated, 10 s), and the run died on a message about Euler angles
+    alone; now it names the unitless angles and the fix."""
+    mapping = tmp_path / "rates_only.toml"  # the rates' unit stated, the angles' forgotten
+    mapping.write_text(edited((HERE / "degree_newton_plant.toml").read_text(), [UNITLESS_EDITS[2], UNITLESS_EDITS[4]]))
+    summary = run_tracking(experiment(15.0), tmp_path / "run", InProcessMode(),
+                           PlantSource.fmu(degree_fmus["unitless"], load_mapping(mapping)), QUIET)
+    assert summary["complete"] is False and summary["steps"] < 1500  # 10 s here
+    assert summary["reason"].startswith("pitch theta = ")
+    assert summary["reason"].endswith(
+        "; the FMU declares no unit for roll_deg, pitch_deg, yaw_deg, taken in rad: if they are in degrees, state it "
+        "in the mapping: euler = { variables = [...], unit = \"deg\" }")

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError, FmuError
+from ..errors import ConfigError, FmuError, SingularityError
 from ..fmu.archive import preflight
 from ..fmu.me_slave import MeSlave
 from ..fmu.slave import FmuSlave
-from ..vehicle.kinematics import euler_to_quaternion, quaternion_to_euler, unwrap_to
+from ..vehicle.kinematics import check_pitch, euler_to_quaternion, quaternion_to_euler, unwrap_to
 from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from .check import check_mapping
 from .conventions import (
@@ -137,6 +137,9 @@ class MappedPlant:
         self._commands = np.zeros(N_THRUSTER_SLOTS)
         self._previous_angles: np.ndarray | None = None
         self._first_step_check = False
+        # Euler angles nobody gave a unit, taken in rad: angles in degrees read so reach the
+        # pitch singularity within seconds (issue #23: 1.55 s), which must then point at units.
+        self._unitless_angles = [n for n in mapping.outputs.get("euler", ()) if n in self.units.unitless]
         try:
             values = dict(mapping.parameters)
             values.update(start_values(mapping, eta0, nu0, self.units))
@@ -216,6 +219,16 @@ class MappedPlant:
         else:
             self.thrust_n[:] = applied_thrust(self.vehicle, self._commands, m.thrusters.slots)
 
+    def _convert_checked(self) -> None:
+        """`_convert_outputs`, with a pitch singularity said to be, perhaps, a unit's."""
+        try:
+            self._convert_outputs()
+            check_pitch(self.eta[4])
+        except SingularityError as exc:
+            raise SingularityError(
+                f"{exc}; the FMU declares no unit for {', '.join(self._unitless_angles)}, taken in rad: if they are "
+                "in degrees, state it in the mapping: euler = { variables = [...], unit = \"deg\" }") from None
+
     def set_commands(self, commands: np.ndarray) -> None:
         self._commands[:] = commands
         self._inputs.values[:self._n_thrusters] = thruster_input_values(self.mapping.thrusters, self.vehicle, commands,
@@ -236,7 +249,10 @@ class MappedPlant:
         self.slave.write(self._inputs)
         self.slave.do_step(time_s, step_s)
         self.slave.read(self._outputs)
-        self._convert_outputs()
+        if self._unitless_angles:
+            self._convert_checked()
+        else:
+            self._convert_outputs()
         if self._first_step_check:  # late outputs: the first step must show the written start values
             self._first_step_check = False
             problem = check_first_step(self.initial_state, self.eta, self.nu, Path(self.slave.path).name)
