@@ -81,6 +81,13 @@ def _merge_report(summary: dict[str, Any], report: dict[str, Any]) -> None:
     summary.setdefault("link", {})[LINK_CONTROLLER_KEY.name] = report  # what it reports is the bridge's to say
 
 
+def _controller_limit(summary: dict[str, Any], report: dict[str, Any]) -> None:
+    """A limit only the controller saw (its view of the state: a real vehicle's, or the
+    station's with sensor noise) ends the run as much as the plant's own would."""
+    if report.get("limit") and summary.get("complete"):
+        summary.update(RUN_SECTION.part(complete=False, reason=report["reason"], limit=report["limit"]))
+
+
 def merge_results(summary_path: Path, report_path: Path, mode: str, codes: dict[str, int],
                   died: tuple[str, str] | None, interrupted: str, placement: dict[str, Any]) -> dict[str, Any]:
     """summary.json with the controller's report and each process's exit merged in, written
@@ -90,6 +97,7 @@ def merge_results(summary_path: Path, report_path: Path, mode: str, codes: dict[
     report = _controller_report(report_path)
     if report is not None:
         _merge_report(summary, report)
+        _controller_limit(summary, report)
     processes = {side: dict(exit=code) for side, code in codes.items()}
     summary.update(LAUNCH_SECTION.part(processes=PROCESSES_KEY.build(**processes),
                                        cpu_affinity=CPU_AFFINITY_KEY.build(**placement)))

@@ -115,3 +115,25 @@ def test_a_real_time_run_crossing_a_limit_holds_zero_thrust_until_the_controller
     assert crossing < len(rows["z"]) <= crossing + 1 + 3  # at most the failsafe's timeout (3 periods) after it
     assert all(rows[f"thruster_cmd_{k}"][crossing:].max() == rows[f"thruster_cmd_{k}"][crossing:].min() == 0.0
                for k in range(1, 9))
+
+
+def test_a_limit_only_the_controller_saw_ends_the_launched_run_incomplete(tmp_path):
+    """The station watches what the vehicle reports (a real one's navigation, or a noisy
+    view): when only it crossed a limit, the plant's summary says complete, and the launcher's
+    merge must not let it (it did: the vehicle was disarmed and the run reported complete)."""
+    from sqs_cosim.bridge.launch_summary import merge_results
+    from sqs_cosim.cosim.summary import write_summary
+
+    summary_path, report_path = tmp_path / "summary.json", tmp_path / "controller.json"
+    write_summary(summary_path, {"mode": "ardusub", "complete": True, "reason": "", "limit": None})
+    limit = "east 0.400812 m outside east_range_m [-1, 0.4]"
+    report_path.write_text(json.dumps({"reason": "limit crossed: " + limit, "limit": limit, "steps": 10}))
+    merged = merge_results(summary_path, report_path, "ardusub", {"plant": 0, "controller": 1}, None, "", {})
+    assert (merged["complete"], merged["reason"], merged["limit"]) == (False, "limit crossed: " + limit, limit)
+    assert json.loads(summary_path.read_text())["reason"] == "limit crossed: " + limit
+    # The plant's own crossing (already incomplete) keeps its reason and its limit.
+    write_summary(summary_path, {"mode": "ardusub", "complete": False, "reason": "limit crossed: depth 2 m outside "
+                                 "depth_range_m [0, 1]", "limit": "depth 2 m outside depth_range_m [0, 1]"})
+    report_path.write_text(json.dumps({"reason": "limit crossed: " + limit, "limit": limit}))
+    merged = merge_results(summary_path, report_path, "ardusub", {"plant": 1, "controller": 1}, None, "", {})
+    assert merged["limit"] == "depth 2 m outside depth_range_m [0, 1]"

@@ -32,9 +32,8 @@ by a heartbeat without SAFETY_ARMED (or a warning in the report that it was not)
 `ArduSubProfile` runs the station in the controller process (`controller_process.run_controller`).
 Limits (the experiment's [limits], `controller.limit_crossed` on each state before the law's
 step): a crossing ends the drive with "limit crossed: ..."; the watchdog above then sends the
-neutral and the disarm, and the station waits for a heartbeat with the armed flag cleared
-(`wait_disarmed`, at most LIMIT_DISARM_WAIT_S of vehicle time): the report's `limit` and
-`limit_disarmed`.
+neutral and the disarm and waits for the disarmed heartbeat: the report's `limit`, and
+`limit_disarmed` when that heartbeat came.
 """
 
 from __future__ import annotations
@@ -77,7 +76,6 @@ WATCHDOG_PERIOD_S = 0.02   # of vehicle time: ArduSub's 50 Hz RC read
 GAIN_TOLERANCE = 1e-4
 NAMED_VALUE_RATE_HZ = 2
 DURATION_OVER = "the experiment's duration is over"
-LIMIT_DISARM_WAIT_S = 3.0  # of vehicle time, after a limit's disarm: ArduSub's heartbeat is 1 Hz
 
 
 @dataclasses.dataclass
@@ -115,7 +113,7 @@ class ArduSubStation:
         self.texts: list[str] = []
         self.t0_ms: int | None = None
         self.limit: str | None = None            # the limit a state crossed (`limits.crossed_limit`)
-        self.limit_disarmed: bool | None = None  # then: a heartbeat said disarmed within LIMIT_DISARM_WAIT_S
+        self.limit_disarmed: bool | None = None  # then: the watchdog saw a heartbeat say disarmed
         self._limit_crossed = getattr(controller, "limit_crossed", None)
         self._heartbeat = None           # the vehicle's newest HEARTBEAT
         self._acks: list = []
@@ -483,12 +481,6 @@ class ArduSubStation:
             return None
         return bool(self._heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
 
-    def wait_disarmed(self, timeout_s: float = LIMIT_DISARM_WAIT_S) -> bool:
-        """After the watchdog's disarm: True once a vehicle heartbeat has the armed flag cleared,
-        within timeout_s of vehicle time."""
-        return self._wait(lambda: not self._heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED,
-                          timeout_s / self.factor, stoppable=False)
-
     # -- the report --------------------------------------------------------------------
 
     def report(self) -> dict:
@@ -557,9 +549,9 @@ class ArduSubProfile:
     def finish(self) -> dict:
         station = self.station
         try:
-            watchdog = station.safe_stop()
-            if station.limit is not None and station._heartbeat is not None:
-                station.limit_disarmed = station.wait_disarmed()
+            watchdog = station.safe_stop()  # which waits for the disarmed heartbeat
+            if station.limit is not None:
+                station.limit_disarmed = watchdog.get("armed") is False
         except OSError as exc:  # the link itself failed: nothing more can be sent
             watchdog = {"error": str(exc)}
         return station.report() | {"watchdog": watchdog}

@@ -92,8 +92,8 @@ STATION_FIELDS = (  # under link.controller: the station's report (`ArduSubStati
     Key("fingerprint", "string", "", "the vehicle's answer to the station's fingerprint: \"agreed\", \"not "
         "answered\" (a real ArduSub), \"not offered\" (the run ended first)", modes=_A),
     Key("vehicle_texts", "array", "", "the vehicle's last 10 STATUSTEXTs", modes=_A),
-    Key("limit_disarmed", "boolean|null", "", "after a limit: a heartbeat with the armed flag cleared came within "
-        "3 s of vehicle time of the watchdog's disarm; null: no limit was crossed", modes=_A),
+    Key("limit_disarmed", "boolean|null", "", "after a limit: the watchdog's disarm was confirmed by a heartbeat "
+        "with the armed flag cleared (watchdog.armed false); null: no limit was crossed", modes=_A),
     Key("state", "object", "", "the state assembly's counters (`ardusub.state.StateCounters`)", modes=_A, fields=(
         _count("attitudes", "ATTITUDE messages taken"),
         _count("positions", "LOCAL_POSITION_NED messages taken"),
