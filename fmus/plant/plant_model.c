@@ -20,6 +20,8 @@ SPAN_CHECK(cmd, VR_thruster_cmd_1, VR_thruster_cmd_8, PLANT_N_THRUSTERS);
 SPAN_CHECK(current, VR_current_n, VR_current_d, 3);
 SPAN_CHECK(state, VR_x, VR_r, PLANT_N_STATES);
 SPAN_CHECK(nu_dot, VR_u_dot, VR_r_dot, PLANT_N_DOF);
+SPAN_CHECK(accel, VR_accel_x, VR_accel_z, 3);
+SPAN_CHECK(specific_force, VR_specific_force_x, VR_specific_force_z, 3);
 SPAN_CHECK(quat, VR_q_w, VR_q_z, 4);
 SPAN_CHECK(thrust, VR_thrust_1, VR_thrust_8, PLANT_N_THRUSTERS);
 SPAN_CHECK(r_g, VR_x_g, VR_z_g, 3);
@@ -80,6 +82,8 @@ double *plant_real_slot(PlantModel *m, unsigned int vr)
     if (IN_SPAN(vr, VR_current_n, 3)) return &m->current_ned[vr - VR_current_n];
     if (IN_SPAN(vr, VR_x, PLANT_N_STATES)) return &m->state[vr - VR_x];
     if (IN_SPAN(vr, VR_u_dot, PLANT_N_DOF)) return &m->nu_dot[vr - VR_u_dot];
+    if (IN_SPAN(vr, VR_accel_x, 3)) return &m->accel[vr - VR_accel_x];
+    if (IN_SPAN(vr, VR_specific_force_x, 3)) return &m->specific_force[vr - VR_specific_force_x];
     if (IN_SPAN(vr, VR_q_w, 4)) return &m->quaternion[vr - VR_q_w];
     if (IN_SPAN(vr, VR_thrust_1, PLANT_N_THRUSTERS)) return &m->thrust[vr - VR_thrust_1];
     return parameter_slot(&m->p, vr);
@@ -426,12 +430,33 @@ static void euler_to_quaternion(const double eta[PLANT_N_DOF], double q[4])
         for (i = 0; i < 4; i++) q[i] = -q[i];
 }
 
+/* The body origin's acceleration relative to NED in body axes, v_dot + omega x v (the body-
+ * frame form of d/dt R v, Fossen Eq. 2.39), and what an accelerometer there reads: that minus
+ * gravity, g R^T e_z = g [-s theta, c theta s phi, c theta c phi]. With g ArduPilot's
+ * GRAVITY_MSS, level at rest reads [0, 0, -9.80665], the reaction holding the vehicle up: what
+ * ArduPilot SITL's JSON link takes as imu.accel_body (libraries/SITL/SIM_JSON.cpp). Outputs
+ * only: nothing here feeds back into the state. */
+static void accelerometer(PlantModel *m)
+{
+    const double *eta = m->state, *nu = m->state + PLANT_N_DOF;
+    const double g = PLANT_STANDARD_GRAVITY_M_S2, cth = cos(eta[4]);
+    const double gravity[3] = {-g * sin(eta[4]), g * cth * sin(eta[3]), g * cth * cos(eta[3])};
+    double transport[3];
+    int i;
+    cross(nu + 3, nu, transport);
+    for (i = 0; i < 3; i++) {
+        m->accel[i] = m->nu_dot[i] + transport[i];
+        m->specific_force[i] = m->accel[i] - gravity[i];
+    }
+}
+
 /* nu_dot = f at the current state with the step's tau, and the attitude quaternion. */
 static PlantStatus compute_outputs(PlantModel *m, const double tau[PLANT_N_DOF])
 {
     double ds[PLANT_N_STATES];
     if (derivative(m, tau, m->state, ds)) return PLANT_FAILED;
     memcpy(m->nu_dot, ds + PLANT_N_DOF, sizeof m->nu_dot);
+    accelerometer(m);
     euler_to_quaternion(m->state, m->quaternion);
     return PLANT_OK;
 }

@@ -59,6 +59,8 @@ typedef struct {
     double partial_s;
     /* Outputs computed after each step. */
     double nu_dot[PLANT_N_DOF];
+    double accel[3];                         /* v_dot + omega x v, body FRD */
+    double specific_force[3];                /* accel minus standard gravity, body FRD */
     double quaternion[4];                    /* w, x, y, z with w >= 0 */
     double thrust[PLANT_N_THRUSTERS];
     int clamped_steps;

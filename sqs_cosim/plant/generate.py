@@ -26,7 +26,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from .. import __version__
-from ..vehicle.kinematics import PITCH_SINGULARITY_MARGIN_RAD
+from ..vehicle.kinematics import PITCH_SINGULARITY_MARGIN_RAD, STANDARD_GRAVITY_M_S2
 from ..vehicle.params import VehicleParams
 from ..vehicle.vehicle_file import load_vehicle
 from .variables import DEFAULT_INTERNAL_STEP_S, MIN_INTERNAL_STEP_S, UNITS, PlantVariable, plant_variables
@@ -113,6 +113,7 @@ def model_guid(source_dir: Path, variables: tuple[PlantVariable, ...]) -> str:
         digest.update(name.encode() + b"\0" + (source_dir / name).read_bytes() + b"\0")
     digest.update(table_text(variables).encode())
     digest.update(repr(PITCH_SINGULARITY_MARGIN_RAD).encode())
+    digest.update(repr(STANDARD_GRAVITY_M_S2).encode())
     return "{" + str(uuid.uuid5(_UUID_NAMESPACE, digest.hexdigest())) + "}"
 
 
@@ -134,6 +135,8 @@ def _c_header(variables: tuple[PlantVariable, ...], guid: str) -> str:
         f'#define PLANT_GUID "{guid}"',
         "/* |cos(theta)| below sin(margin) is the 3-2-1 Euler singularity (kinematics.py). */",
         f"#define PLANT_PITCH_SINGULARITY_MARGIN_RAD {_c_double(PITCH_SINGULARITY_MARGIN_RAD)}",
+        "/* The g the accelerometer outputs subtract (kinematics.py: ArduPilot's GRAVITY_MSS). */",
+        f"#define PLANT_STANDARD_GRAVITY_M_S2 {_c_double(STANDARD_GRAVITY_M_S2)}",
         "/* The smallest internal_step (variables.py): below it a doStep would not end. */",
         f"#define PLANT_MIN_INTERNAL_STEP_S {_c_double(MIN_INTERNAL_STEP_S)}",
         "",

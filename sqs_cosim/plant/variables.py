@@ -107,6 +107,13 @@ def plant_variables(params: VehicleParams) -> tuple[PlantVariable, ...]:
     for name, unit, desc in zip(STATE_NAMES[6:], _STATE_UNITS[6:], _STATE_DESCRIPTIONS[6:]):
         rows.append((f"{name}_dot", "output", "Real", unit.replace("/s", "/s2"),
                      f"{desc.split(' (')[0]} derivative (body FRD)", None))
+    for axis in "xyz":
+        rows.append((f"accel_{axis}", "output", "Real", "m/s2",
+                     f"acceleration of the body origin relative to NED, {axis} in body FRD: v_dot + omega x v", None))
+    for axis in "xyz":
+        rows.append((f"specific_force_{axis}", "output", "Real", "m/s2",
+                     f"accelerometer at the body origin, {axis} in body FRD: acceleration minus standard gravity "
+                     "(level at rest: 0, 0, -9.80665)", None))
     for comp in "wxyz":
         rows.append((f"q_{comp}", "output", "Real", "1",
                      f"attitude quaternion, {comp} component (body to NED, w >= 0)", None))

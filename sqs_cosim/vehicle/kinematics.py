@@ -18,6 +18,12 @@ STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r
 # |theta| within this of 90 degrees is treated as the Euler singularity (cos(theta) < ~1.7e-3).
 PITCH_SINGULARITY_MARGIN_RAD = math.radians(0.1)
 
+# Standard gravity, the g an accelerometer model subtracts (`specific_force_body`): the value
+# ArduPilot calls GRAVITY_MSS, so that our plant level at rest reads exactly what ArduSub
+# expects of its IMU, [0, 0, -9.80665] (libraries/SITL/examples/JSON/pybullet/robot.py
+# subtracts the same constant). The FMU's C gets it generated from here (plant/generate.py).
+STANDARD_GRAVITY_M_S2 = 9.80665
+
 
 def skew(a: np.ndarray) -> np.ndarray:
     """S(a) with S(a) b = a x b (Fossen Eq. 2.9)."""
@@ -160,3 +166,22 @@ def euler_angles(w: float, x: float, y: float, z: float) -> tuple[float, float, 
     theta = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - x * z))))
     psi = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return phi, theta, psi
+
+
+def body_acceleration(nu: np.ndarray, nu_dot: np.ndarray) -> np.ndarray:
+    """The body origin's acceleration relative to NED, in body FRD axes (m/s^2): the body-frame
+    derivative of v plus the transport term, v_dot + omega x v (Fossen Eq. 2.39's d/dt R v)."""
+    nu, nu_dot = np.asarray(nu, dtype=float), np.asarray(nu_dot, dtype=float)
+    return nu_dot[:3] + np.cross(nu[3:6], nu[:3])
+
+
+def gravity_body(phi: float, theta: float) -> np.ndarray:
+    """Standard gravity, g e_z of NED, in body FRD axes: g R^T e_z = g [-s theta, c theta s phi, c theta c phi]."""
+    cth = math.cos(theta)
+    return STANDARD_GRAVITY_M_S2 * np.array([-math.sin(theta), cth * math.sin(phi), cth * math.cos(phi)])
+
+
+def specific_force_body(eta: np.ndarray, acceleration_body_m_s2: np.ndarray) -> np.ndarray:
+    """What an accelerometer at the body origin reads, body FRD (m/s^2): the acceleration minus
+    gravity. Level at rest it is [0, 0, -g]: the reaction that holds the vehicle up."""
+    return np.asarray(acceleration_body_m_s2, dtype=float) - gravity_body(eta[3], eta[4])
