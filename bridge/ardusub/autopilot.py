@@ -33,12 +33,13 @@ from typing import Callable, NamedTuple
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from ...vehicle.kinematics import euler_to_quaternion, rotation_body_to_ned
+from ...vehicle.kinematics import STANDARD_GRAVITY_M_S2, euler_to_quaternion, rotation_body_to_ned
 from ...vehicle.params import ArduSubMotors
 from .. import messages
 from ..fastpath import c_string
 from ..link import Link
 from . import constants as c
+from .esc import thruster_commands
 from .failsafe import GcsFailsafe, PilotInputFailsafe
 from .joystick import F32, PilotInputs, RcCalibration, initial_gain, manual_mode_inputs, transform
 from .mixer import N_MOTORS, SpoolLogic, mix, throttle_bidirectional, thrust_to_pwm
@@ -51,7 +52,7 @@ RC_READ_MS = 1000 // c.RC_READ_HZ
 GCS_CHECK_MS = 300
 PARAMS_PER_TICK = 20        # PARAM_REQUEST_LIST answers per pass (ArduPilot spreads them too)
 SEA_LEVEL_PA = 101325.0
-GRAVITY = 9.80665
+GRAVITY = STANDARD_GRAVITY_M_S2  # ArduPilot's GRAVITY_MSS
 _NEUTRAL = PilotInputs(*(F32(0),) * 3, F32(0), F32(0), F32(0))
 _ARMING_CHANNELS = (("Roll", 2), ("Pitch", 1), ("Throttle", 3), ("Yaw", 4))  # AP_Arming rc_checks_copter_sub
 
@@ -254,11 +255,7 @@ class EmulatedArduSub:
             else:
                 pwm = 0
             self.servo_pwm[n - 1] = pwm
-        commands = [0.0] * N_MOTORS
-        for n, thruster in enumerate(self.motor_thruster, start=1):
-            pwm = self.servo_pwm[n - 1]
-            commands[thruster - 1] = 0.0 if pwm == 0 else min(1.0, max(-1.0, (pwm - 1500) / 400.0))
-        self.thruster_commands = commands
+        self.thruster_commands = thruster_commands(self.servo_pwm, self.motor_thruster, N_MOTORS)
 
     # -- arming and modes ------------------------------------------------------------
 
