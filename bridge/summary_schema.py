@@ -17,10 +17,11 @@ from ..cosim.summary_schema import Section, markdown
 from .ardusub.summary import ARDUSUB_SECTION
 from .launch_summary import LAUNCH_SECTION
 from .link_summary import LINK_SECTION
+from .sitl.summary import SITL_SECTION
 
 SECTIONS: tuple[Section, ...] = (
     MODE_SECTION, RUN_SECTION, EXPERIMENT_SECTION, PLANT_SECTION, PACING_SECTION, RECORDER_SECTION,
-    CONTROLLER_SECTION, LINK_SECTION, ARDUSUB_SECTION, LAUNCH_SECTION,
+    CONTROLLER_SECTION, LINK_SECTION, ARDUSUB_SECTION, SITL_SECTION, LAUNCH_SECTION,
 )
 
 

@@ -58,7 +58,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     plant.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     plant.add_argument("--connect-timeout-s", type=float,
                        help=f"wait this long for the controller's HEARTBEAT (default {VehicleOptions.connect_timeout_s:g} s)")
+    plant.add_argument("--sitl", choices=("ardupilot",),
+                       help="answer ArduPilot SITL's JSON physics link instead of a MAVLink controller "
+                            "(sim_vehicle.py --model JSON; docs/ardusub.md#arduSub-sitl-through-the-json-physics-link)")
+    plant.add_argument("--port", type=int, help="--sitl: the UDP port SITL sends its servo frames to (default 9002)")
+    plant.add_argument("--bind", metavar="ADDRESS",
+                       help="--sitl: the address to listen on (default 127.0.0.1, loopback only)")
+    plant.add_argument("--sitl-rate", type=float, metavar="HZ",
+                       help="--sitl: SITL's frame rate, its SIM_RATE_HZ; each frame steps the plant 1/HZ (default 400)")
     plant.set_defaults(handler=functools.partial(_plant, plant))
+
+    params = sub.add_parser("ardusub-params", help="write the .parm file ArduSub SITL loads for the vehicle "
+                                                   "behind the JSON link (--defaults / --add-param-file)")
+    params.add_argument("--vehicle", metavar="FILE",
+                        help="a packaged vehicle name or a vehicle TOML file (default: the packaged helix's, "
+                             "bluerov2_heavy)")
+    params.add_argument("--out", type=Path, metavar="FILE", help="write here (default: stdout)")
+    params.add_argument("--ardusub-input", choices=("manual_control", "rc_passthrough"), default="manual_control",
+                        help="the station's input: SERVO1..8_FUNCTION the motors (33..40) or RCIN9..16 (59..66)")
+    params.add_argument("--sitl-rate", type=float, metavar="HZ", help="SIM_RATE_HZ, the plant's frame rate (default 400)")
+    params.set_defaults(handler=_ardusub_params)
 
     controller = sub.add_parser("controller", help="run the SQS-adaptive controller alone, over MAVLink")
     _add_side_flags(controller, CONTROLLER_IDS, PLANT_IDS)
@@ -139,11 +158,41 @@ class _WarnedUnsigned:
         self._mode.close()
 
 
+# The flags of `plant` that the SITL JSON link takes; the others are the MAVLink link's.
+SITL_FLAGS = ("sitl", "port", "bind", "sitl_rate", "config", "design", "duration", "fmu", "ssp", "mapping", "out",
+              "no_plots", "connect_timeout_s", "port_file", "cpu")
+
+
+def _sitl_plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """`plant --sitl ardupilot`: the run skeleton with ArduPilot SITL as its controller slave."""
+    from ..bridge.sitl.server import SitlJsonMode, SitlOptions, sitl_experiment
+    from ..tracking_run import run_tracking
+
+    others = [a.option_strings[0] for a in flags.given_options(parser, args) if a.dest not in SITL_FLAGS]
+    if others:
+        raise ConfigError(f"{others[0]} is the MAVLink link's; --sitl answers SITL's JSON physics link instead")
+    flags.check_outputs(args)
+    given = {"bind": args.bind, "port": args.port, "frame_rate_hz": args.sitl_rate,
+             "connect_timeout_s": args.connect_timeout_s, "port_file": args.port_file}
+    options = SitlOptions(kind=args.sitl, **{k: v for k, v in given.items() if v is not None})
+    experiment = sitl_experiment(flags.experiment_from(args), options)
+    plant = flags.plant_from(args, experiment)
+    writer_cpus = pin_this_process(args.cpu) if args.cpu is not None else None
+    run = flags.run_options_from(args, writer_cpus=writer_cpus, when_stuck=flags.end_when_stuck(args.out))
+    summary = run_tracking(experiment, args.out, SitlJsonMode(options, experiment.vehicle()), plant, run)
+    return flags.report_run(summary, args.out)
+
+
 def _plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from ..bridge.launch_plan import PlantSide
     from ..bridge.plant_process import vehicle_mode
     from ..tracking_run import run_tracking
 
+    if args.sitl is not None:
+        return _sitl_plant(parser, args)
+    for flag in ("port", "bind", "sitl_rate"):
+        if getattr(args, flag) is not None:
+            raise ConfigError(f"--{flag.replace('_', '-')} needs --sitl ardupilot")
     document = _from_plan_or_flags(parser, args, "plant")
     side = PlantSide.from_json(document) if document is not None else _plant_side(args)
     # Pinned, the plant hands the CPUs it leaves to its result writer.
@@ -155,6 +204,26 @@ def _plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         mode = _WarnedUnsigned(mode, side.link.url)
     summary = run_tracking(side.experiment, side.out_dir, mode, side.plant, run)
     return flags.report_run(summary, side.out_dir)
+
+
+def _ardusub_params(args: argparse.Namespace) -> int:
+    from ..bridge.ardusub.sitl_params import parm_text
+    from ..bridge.sitl.wire import DEFAULT_FRAME_RATE_HZ
+    from ..vehicle.vehicle_file import load_vehicle, vehicle_file
+
+    path = vehicle_file(args.vehicle, "--vehicle", "sqs-cosim ardusub-params") if args.vehicle else None
+    vehicle = load_vehicle(path)
+    text = parm_text(vehicle, str(path) if path else "the packaged bluerov2_heavy", args.ardusub_input,
+                     args.sitl_rate if args.sitl_rate is not None else DEFAULT_FRAME_RATE_HZ)
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    from ..output_paths import check_output_file
+
+    check_output_file(args.out, "--out")
+    args.out.write_text(text)
+    print(f"wrote {args.out}")
+    return 0
 
 
 def _controller_side(args: argparse.Namespace):

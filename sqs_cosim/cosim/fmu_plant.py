@@ -21,6 +21,9 @@ COMMAND_NAMES = tuple(f"thruster_cmd_{k}" for k in range(1, N_THRUSTER_SLOTS + 1
 CURRENT_NAMES = ("current_n", "current_e", "current_d")
 QUATERNION_NAMES = ("q_w", "q_x", "q_y", "q_z")
 THRUST_NAMES = tuple(f"thrust_{k}" for k in range(1, N_THRUSTER_SLOTS + 1))
+# Read only by modes that ask for them (`accelerations`): the hot path reads none of these.
+ACCELERATION_NAMES = ("accel_x", "accel_y", "accel_z")
+SPECIFIC_FORCE_NAMES = ("specific_force_x", "specific_force_y", "specific_force_z")
 
 
 class FmuPlant:
@@ -33,6 +36,7 @@ class FmuPlant:
     def __init__(self, fmu_path: str | Path, start_values: dict[str, float | bool] | None = None,
                  instance_name: str = "plant"):
         self.slave = FmuSlave(fmu_path, instance_name)
+        self._accelerations = None
         try:
             self.slave.initialize(0.0, start_values)
             self._inputs = self.slave.real_block(COMMAND_NAMES + CURRENT_NAMES)
@@ -46,6 +50,23 @@ class FmuPlant:
         self.quaternion = values[12:16]
         self.thrust_n = values[16:24]
         self.slave.read(self._outputs)
+        self._start_state = None  # the snapshot `restart` returns to, taken on first need
+        self._time_offset_s = 0.0  # master time minus FMU time: 0 until a restart
+
+    def keep_start(self) -> None:
+        """Snapshot the state now (the initial state, before any step) for `restart`."""
+        if self._start_state is None:
+            self._start_state = self.slave.get_state()
+
+    def restart(self, time_s: float) -> None:
+        """Back to the state `keep_start` kept, the FMU's time with it, while the master's time
+        goes on at `time_s` (its steps are then offset by time_s: the master's time never goes
+        back). For a physics engine whose client restarted (ArduPilot SITL's JSON link)."""
+        if self._start_state is None:
+            raise FmuError("the plant's start state was not kept (keep_start), so it cannot restart")
+        self.slave.set_state(self._start_state)
+        self._time_offset_s = time_s - self.slave.start_time_s
+        self.slave.read(self._outputs)
 
     def set_commands(self, commands: np.ndarray) -> None:
         self._inputs.values[:N_THRUSTER_SLOTS] = commands
@@ -55,8 +76,17 @@ class FmuPlant:
 
     def step(self, time_s: float, step_s: float) -> None:
         self.slave.write(self._inputs)
-        self.slave.do_step(time_s, step_s)
+        self.slave.do_step(time_s - self._time_offset_s, step_s)
         self.slave.read(self._outputs)
+
+    def accelerations(self) -> tuple[np.ndarray, np.ndarray]:
+        """The body origin's acceleration and the specific force an accelerometer there reads,
+        both body FRD, m/s^2, from the dynamics at the last step (our FMU's own outputs; read on
+        request, one FMU call, so that the modes that do not need them pay nothing)."""
+        if self._accelerations is None:
+            self._accelerations = self.slave.real_block(ACCELERATION_NAMES + SPECIFIC_FORCE_NAMES)
+        values = self.slave.read(self._accelerations)
+        return values[:3].copy(), values[3:].copy()
 
     @property
     def ssp_summary(self) -> None:

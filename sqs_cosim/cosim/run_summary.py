@@ -12,7 +12,8 @@ _FINISHED = frozenset({"finished"})
 
 MODE_SECTION = Section("mode", "the mode's `name`; ArduSubMode.finish names the input", (
     Key("mode", "string", "", "in-process, mavlink-lockstep, mavlink-realtime, or ardusub-INPUT (the input that "
-        "drove the emulated ArduSub: manual_control, rc_passthrough; plain ardusub when none did)"),
+        "drove the emulated ArduSub: manual_control, rc_passthrough; plain ardusub when none did), or sitl-json (the "
+        "plant behind ArduPilot SITL's JSON physics link)"),
 ))
 
 RUN_SECTION = Section("run", "tracking_run.outcome_summary", (

@@ -25,7 +25,8 @@ IN_PROCESS = "in-process"
 LOCKSTEP = "mavlink-lockstep"
 REALTIME = "mavlink-realtime"
 ARDUSUB = "ardusub"
-ALL_MODES = frozenset({IN_PROCESS, LOCKSTEP, REALTIME, ARDUSUB})
+SITL_JSON = "sitl-json"  # the plant behind ArduPilot SITL's JSON physics link (bridge/sitl)
+ALL_MODES = frozenset({IN_PROCESS, LOCKSTEP, REALTIME, ARDUSUB, SITL_JSON})
 GENERIC = frozenset({LOCKSTEP, REALTIME})   # the generic MAVLink profile
 MAVLINK = GENERIC | {ARDUSUB}                # every mode with a link
 

@@ -263,6 +263,19 @@ class FmuSlave:
             return bool(self._guarded(f"get {name}", lambda: self._fmu.getBoolean(vr))[0])
         raise FmuError(f"{self.path.name}: cannot read '{name}' of type {var.type}")
 
+    def get_state(self):
+        """A snapshot of the FMU's whole state (FMI's get FMU state; an FMU that cannot: FmuError)."""
+        if self.fmi_version == 2:
+            return self._guarded("fmi2GetFMUstate", self._fmu.getFMUstate)
+        return self._guarded("fmi3GetFMUState", self._fmu.getFMUState)
+
+    def set_state(self, state) -> None:
+        """Put the FMU back to a snapshot of `get_state` (its time too)."""
+        if self.fmi_version == 2:
+            self._guarded("fmi2SetFMUstate", lambda: self._fmu.setFMUstate(state))
+        else:
+            self._guarded("fmi3SetFMUState", lambda: self._fmu.setFMUState(state))
+
     # -- hot path -------------------------------------------------------------------------
 
     def _bind_hot_path(self) -> None:

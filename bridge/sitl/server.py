@@ -1,0 +1,285 @@
+"""`sqs-cosim plant --sitl ardupilot`: the plant behind ArduPilot SITL's JSON physics link, as
+the run skeleton's controller slave (`SitlJsonMode`).
+
+Real ArduSub SITL (the autopilot's own code, built for a PC) sends its servo outputs each
+frame and blocks until the physics answers (libraries/SITL/SIM_JSON.cpp, JSON::update); here
+the physics is the plant of any source (our FMU, a mapped FMU, an SSP system), with the
+manipulators, recorder and summary of every mode. The wire is `bridge.sitl.wire`.
+
+Lockstep by frame. The skeleton's period is SITL's frame, 1/frame_rate (`sitl_experiment`:
+the plant's communication step and the period are both the frame, whole microseconds, so
+the master's integer timebase holds the time exactly and SITL's clock, which follows our
+timestamps, with it). Period k:
+
+  1. the state at t_k answers the frame of period k - 1 (to that frame's sender), stamped
+     t_k since the last (re)start;
+  2. the next new frame is awaited: a resend (the same frame_count) gets the same reply
+     again without a step; a frame_count that goes back is a SITL restart, and the plant
+     returns to its initial state; skipped counts are counted; datagrams that are not servo
+     packets are counted and ignored;
+  3. its PWM becomes the thruster commands (`ardusub.esc`, through the vehicle file's
+     [ardusub] table; MOT_n_DIRECTION stays ArduSub's own, applied in its mixer).
+
+The accelerometer reads the plant's specific force where the plant gives one (our FMU, from
+the dynamics), else the finite difference of the NED velocity over the frame, which lags by
+half a frame (`wire.finite_difference_accel`); the summary says which.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import socket
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from ...controller.offline_design import Design
+from ...cosim.execution import Outcome
+from ...cosim.manipulators import SensedPlant
+from ...cosim.run_summary import CONTROLLER_SECTION, MODE_SECTION
+from ...cosim.summary_schema import SITL_JSON
+from ...cosim.timebase import US_PER_S, Timebase
+from ...errors import ConfigError, FmuError, LinkError
+from ...experiment import Experiment
+from ...vehicle.kinematics import rotation_body_to_ned, specific_force_body
+from ...vehicle.params import N_THRUSTER_SLOTS, VehicleParams
+from ..ardusub.esc import thruster_commands
+from ..ardusub.table import require_ardusub_table
+from . import wire
+from .summary import SITL_SECTION
+
+SITL_KINDS = ("ardupilot",)     # --sitl: whose SITL (ArduPilot's JSON link, SIM_JSON.cpp)
+DEFAULT_FRAME_RATE_HZ = wire.DEFAULT_FRAME_RATE_HZ
+HOME_ALTITUDE_M = wire.HOME_ALTITUDE_M
+POLL_S = 0.1                    # a wait for a frame wakes this often (a signal is then seen)
+RECV_BYTES = 2048               # more than any servo packet: a longer datagram is counted, not cut
+
+
+@dataclasses.dataclass(frozen=True)
+class SitlOptions:
+    kind: str = "ardupilot"
+    bind: str = wire.DEFAULT_BIND
+    port: int = wire.DEFAULT_PORT
+    frame_rate_hz: float = DEFAULT_FRAME_RATE_HZ
+    connect_timeout_s: float = 60.0     # for SITL's first frame
+    idle_s: float = 10.0                # no frame for this long ends the run (SITL resends every ~1 s)
+    port_file: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in SITL_KINDS:
+            raise ConfigError(f"--sitl must be one of {', '.join(SITL_KINDS)}, got {self.kind!r}")
+        if not 0 <= self.port <= 65535:
+            raise ConfigError(f"--port must be 0..65535, got {self.port}")
+        if wire.frame_period_us(self.frame_rate_hz) is None:
+            raise ConfigError(wire.rate_not_whole_us(self.frame_rate_hz, "--sitl-rate"))
+        for name in ("connect_timeout_s", "idle_s"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
+
+    @property
+    def frame_period_us(self) -> int:
+        return wire.frame_period_us(self.frame_rate_hz)
+
+
+def sitl_experiment(experiment: Experiment, options: SitlOptions) -> Experiment:
+    """The experiment as the skeleton runs it behind SITL: one period, and one plant step, per
+    frame (SITL's ArduSub is the controller; its frame is the period)."""
+    period_s = options.frame_period_us / US_PER_S
+    return experiment.with_changes(plant_step_s=period_s, controller={"dt_s": period_s})
+
+
+def _ned_velocity(plant) -> np.ndarray:
+    return rotation_body_to_ned(*plant.eta[3:6]) @ plant.nu[:3]
+
+
+class SitlJsonMode:
+    """The controller slave of the SITL mode: ArduPilot SITL across the JSON link."""
+
+    name = SITL_JSON
+
+    def __init__(self, options: SitlOptions, vehicle: VehicleParams, log=None):
+        self.options = options
+        self._motors = require_ardusub_table(vehicle)
+        self.log = log if log is not None else (lambda text: print(text, file=sys.stderr, flush=True))
+        self._sock: socket.socket | None = None
+        self._period_us = options.frame_period_us
+        self._frame: wire.ServoFrame | None = None     # the frame being stepped (answered next period)
+        self._sender = None
+        self._senders: set = set()
+        self._last_count: int | None = None
+        self._last_reply: bytes | None = None
+        self._restart_us = 0                            # master time of the last (re)start
+        self._previous_velocity: np.ndarray | None = None
+        self._plant = None
+        self._acceleration = None
+        self.counters = {"frames": 0, "frames_32": 0, "resends": 0, "missed_frames": 0, "rate_mismatches": 0}
+        self.malformed = dict.fromkeys(wire.MALFORMED_KINDS, 0)
+        self.restarts: list[dict[str, Any]] = []
+        self._rates: list[int] = []
+
+    # -- the skeleton's protocol -----------------------------------------------------
+
+    def open(self) -> None:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind((self.options.bind, self.options.port))
+        except OSError as exc:
+            sock.close()
+            raise ConfigError(f"cannot listen for SITL on {self.options.bind}:{self.options.port}: "
+                              f"{exc.strerror or exc}") from None
+        sock.settimeout(POLL_S)
+        self._sock = sock
+
+    def connect(self, experiment: Experiment, design: Design, timebase: Timebase):
+        if timebase.controller_period_us != self._period_us or timebase.decimation != 1:
+            raise ConfigError(f"the SITL mode steps one frame of {self._period_us} us per period; run it on "
+                              "sitl_experiment(experiment)")
+        host, port = self._sock.getsockname()[:2]
+        if self.options.port_file:
+            _write_port_file(self.options.port_file, f"{host}:{port}")
+        self.log(f"sqs-cosim plant: waiting for ArduPilot SITL's servo frames on udp {host}:{port} "
+                 f"(--model JSON:{host}; SIM_RATE_HZ {self.options.frame_rate_hz:g}; home altitude 0)")
+        frame = self._receive(time.monotonic() + self.options.connect_timeout_s, "its first frame")
+        rate_hz = frame.frame_rate_hz
+        if not wire.rate_matches(rate_hz, self.options.frame_rate_hz):
+            if wire.frame_period_us(rate_hz) is None:
+                raise ConfigError(wire.rate_not_whole_us(rate_hz, "SITL's frame rate (its SIM_RATE_HZ)"))
+            raise ConfigError(f"SITL's frame rate (its SIM_RATE_HZ) is {rate_hz} Hz and the plant's "
+                              f"{self.options.frame_rate_hz:g} Hz: give --sitl-rate {rate_hz}, or set SIM_RATE_HZ "
+                              f"{self.options.frame_rate_hz:g} in SITL")
+        self._accept(frame)
+        return self
+
+    last_output = None  # no controller diagnostics across this link
+
+    def commands(self, step: int, time_us: int, plant) -> np.ndarray:
+        if self._plant is None:  # period 0: the plant at its initial state
+            self._plant = plant._plant if isinstance(plant, SensedPlant) else plant  # for the last answer
+            keep = getattr(plant, "keep_start", None)
+            if keep is not None:
+                keep()
+            self._acceleration = "plant" if hasattr(plant, "accelerations") else "finite_difference"
+        else:
+            self._answer(time_us, plant)
+            frame = self._next_frame(time_us, plant)
+            self._accept(frame)
+        self._previous_velocity = _ned_velocity(plant)
+        return np.array(thruster_commands(self._frame.pwm_us, self._motors.motor_thruster, N_THRUSTER_SLOTS))
+
+    def finish(self, outcome: Outcome) -> dict[str, Any]:
+        if self._plant is not None and outcome.complete and self._sock is not None:
+            # The last frame's answer: the state at the end (SITL blocks until it comes).
+            self._answer(outcome.plant_steps * self._period_us, self._plant)
+        # The controller is SITL's ArduSub (and whatever drives it), not in this process.
+        return (MODE_SECTION.values(mode=self.name) | CONTROLLER_SECTION.part(theta_hat_final=None)
+                | SITL_SECTION.values(sitl=self.report()))
+
+    def close(self) -> None:
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    # -- the frames ------------------------------------------------------------------
+
+    def report(self) -> dict[str, Any]:
+        host, port = (self._sock.getsockname()[:2] if self._sock is not None else (self.options.bind, self.options.port))
+        lag = 0.0 if self._acceleration in (None, "plant") else self._period_us / US_PER_S / 2
+        return SITL_SECTION.keys[0].build(
+            bind=host, port=port, frame_rate_hz=self.options.frame_rate_hz, frame_period_us=self._period_us,
+            sitl_frame_rate_hz=[min(self._rates), max(self._rates)] if self._rates else None,
+            **self.counters, restarts=self.restarts, malformed=dict(self.malformed), senders=len(self._senders),
+            acceleration=self._acceleration or "plant", acceleration_lag_s=lag, home_altitude_m=HOME_ALTITUDE_M)
+
+    def _accept(self, frame: wire.ServoFrame) -> None:
+        self._frame = frame
+        self._last_count = frame.frame_count
+        self.counters["frames"] += 1
+        self.counters["frames_32"] += len(frame.pwm_us) == 32
+        self._rates = [min(self._rates[0], frame.frame_rate_hz), max(self._rates[1], frame.frame_rate_hz)] \
+            if self._rates else [frame.frame_rate_hz, frame.frame_rate_hz]
+        if not wire.rate_matches(frame.frame_rate_hz, self.options.frame_rate_hz):
+            self.counters["rate_mismatches"] += 1
+
+    def _next_frame(self, time_us: int, plant) -> wire.ServoFrame:
+        """The next new frame; resends answered on the way, a restart acted on."""
+        while True:
+            frame = self._receive(time.monotonic() + self.options.idle_s, "a frame")
+            kind, missed = wire.frame_kind(frame.frame_count, self._last_count)
+            if kind == wire.RESEND:
+                self.counters["resends"] += 1
+                self._send(self._last_reply)
+                continue
+            if kind == wire.RESTART:
+                self._restart(frame, time_us, plant)
+            self.counters["missed_frames"] += missed
+            return frame
+
+    def _restart(self, frame: wire.ServoFrame, time_us: int, plant) -> None:
+        restart = getattr(plant, "restart", None)
+        if restart is None:
+            raise FmuError(f"SITL restarted (frame_count {self._last_count} -> {frame.frame_count}) and this plant "
+                           "cannot go back to its initial state (only our FMU can): start the plant again")
+        restart(time_us / US_PER_S)
+        self.restarts.append({"t_s": time_us / US_PER_S, "frame_count_before": self._last_count,
+                              "frame_count_after": frame.frame_count})
+        self._restart_us = time_us
+        self.log(f"sqs-cosim plant: SITL restarted (frame_count {self._last_count} -> {frame.frame_count}) at "
+                 f"t = {time_us / US_PER_S:g} s; the plant is back at its initial state")
+        self._previous_velocity = None
+
+    def _receive(self, deadline: float, what: str) -> wire.ServoFrame:
+        """The next servo packet (from anyone: the reply goes to its sender); the rest counted."""
+        while True:
+            try:
+                data, sender = self._sock.recvfrom(RECV_BYTES)
+            except socket.timeout:
+                if time.monotonic() > deadline:
+                    host, port = self._sock.getsockname()[:2]
+                    raise LinkError(f"ArduPilot SITL sent no servo frame on udp {host}:{port} while waiting for "
+                                    f"{what} ({'--connect-timeout-s' if what != 'a frame' else 'idle'} "
+                                    f"{self.options.connect_timeout_s if what != 'a frame' else self.options.idle_s:g} s)")
+                continue
+            problem = wire.packet_problem(data)
+            if problem is not None:
+                self.malformed[problem] += 1
+                continue
+            self._sender = sender
+            self._senders.add(sender)
+            return wire.decode_servo_packet(data)
+
+    # -- the replies -----------------------------------------------------------------
+
+    def _answer(self, time_us: int, plant) -> None:
+        self._last_reply = wire.encode_reply(self._state(time_us, plant))
+        self._send(self._last_reply)
+
+    def _state(self, time_us: int, plant) -> wire.PhysicsState:
+        velocity = _ned_velocity(plant)
+        if self._acceleration == "plant":
+            _, specific_force = plant.accelerations()
+        else:
+            dt_s = self._period_us / US_PER_S
+            accel_ned = wire.finite_difference_accel(velocity, self._previous_velocity, dt_s)
+            accel_body = rotation_body_to_ned(*plant.eta[3:6]).T @ accel_ned
+            specific_force = specific_force_body(plant.eta, accel_body)
+        return wire.PhysicsState(
+            timestamp_s=(time_us - self._restart_us) / US_PER_S, gyro_rad_s=plant.nu[3:6],
+            accel_body_m_s2=specific_force, position_ned_m=plant.eta[:3], velocity_ned_m_s=velocity,
+            quaternion_wxyz=plant.quaternion)
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self._sock.sendto(data, self._sender)
+        except OSError as exc:  # SITL gone: it resends if it is there, else the idle limit ends the run
+            self.log(f"sqs-cosim plant: could not answer SITL at {self._sender}: {exc}")
+
+
+def _write_port_file(path: str, text: str) -> None:
+    import os
+
+    tmp = f"{path}.tmp"
+    with open(tmp, "w", encoding="utf-8") as handle:
+        handle.write(text + "\n")
+    os.replace(tmp, path)
