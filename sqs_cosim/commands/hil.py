@@ -60,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help=f"wait this long for the controller's HEARTBEAT (default {VehicleOptions.connect_timeout_s:g} s)")
     plant.add_argument("--sitl", choices=("ardupilot",),
                        help="answer ArduPilot SITL's JSON physics link instead of a MAVLink controller "
-                            "(sim_vehicle.py --model JSON; docs/ardusub.md#arduSub-sitl-through-the-json-physics-link)")
+                            "(sim_vehicle.py --model JSON; docs/ardusub.md#ardusub-sitl-through-the-json-physics-link)")
     plant.add_argument("--port", type=int, help="--sitl: the UDP port SITL sends its servo frames to (default 9002)")
     plant.add_argument("--bind", metavar="ADDRESS",
                        help="--sitl: the address to listen on (default 127.0.0.1, loopback only)")
