@@ -268,19 +268,24 @@ buoyancy = 112.8
 """
 
 
-def test_a_neutral_vehicle_held_still_reads_minus_g(tmp_path):
+@pytest.mark.parametrize("mapped, source, lag_s", [
+    ("", "finite_difference", PERIOD_US / 2e6),  # no acceleration role: the velocity differenced
+    ('specific_force = ["specific_force_x", "specific_force_y", "specific_force_z"]\n', "plant", 0.0),
+    ('acceleration = ["accel_x", "accel_y", "accel_z"]\n', "plant", 0.0),
+])
+def test_a_neutral_vehicle_held_still_reads_minus_g(tmp_path, mapped, source, lag_s):
     from sqs_cosim.plant.build import ensure_plant_fmu
 
     mapping = tmp_path / "neutral.toml"
-    mapping.write_text(NEUTRAL_MAPPING)
-    plant = PlantSource.fmu(ensure_plant_fmu(2), mapping)  # a mapped plant: the finite difference
+    mapping.write_text(NEUTRAL_MAPPING.replace("[start]\n", mapped + "[start]\n"))
+    plant = PlantSource.fmu(ensure_plant_fmu(2), mapping)  # our FMU through a mapping, at rest
     with sitl_server(tmp_path, 10, plant=plant) as (client, result):
         replies = [client.step([1500] * 8) for _ in range(10)]
     for reply in replies:
         np.testing.assert_allclose(reply["imu"]["accel_body"], [0.0, 0.0, -G], rtol=0, atol=1e-9)
         assert reply["velocity"] == [0.0, 0.0, 0.0] and reply["imu"]["gyro"] == [0.0, 0.0, 0.0]
     sitl = result["summary"]["sitl"]
-    assert sitl["acceleration"] == "finite_difference" and sitl["acceleration_lag_s"] == PERIOD_US / 2e6
+    assert sitl["acceleration"] == source and sitl["acceleration_lag_s"] == lag_s
 
 
 def test_our_replies_give_the_depth_sitl_would_compute_with_home_at_zero(tmp_path):

@@ -160,7 +160,9 @@ class SitlJsonMode:
             keep = getattr(plant, "keep_start", None)
             if keep is not None:
                 keep()
-            self._acceleration = "plant" if hasattr(plant, "accelerations") else "finite_difference"
+            accelerations = getattr(plant, "accelerations", None)  # our FMU's, or a mapping's roles
+            self._acceleration = "plant" if accelerations is not None and accelerations() is not None \
+                else "finite_difference"
         else:
             self._answer(time_us, plant)
             frame = self._next_frame(time_us, plant)

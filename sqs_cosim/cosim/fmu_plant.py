@@ -79,7 +79,7 @@ class FmuPlant:
         self.slave.do_step(time_s - self._time_offset_s, step_s)
         self.slave.read(self._outputs)
 
-    def accelerations(self) -> tuple[np.ndarray, np.ndarray]:
+    def accelerations(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The body origin's acceleration and the specific force an accelerometer there reads,
         both body FRD, m/s^2, from the dynamics at the last step (our FMU's own outputs; read on
         request, one FMU call, so that the modes that do not need them pay nothing)."""

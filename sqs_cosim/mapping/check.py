@@ -8,11 +8,11 @@ from __future__ import annotations
 import difflib
 import math
 
-from .plant_mapping import START_ROLES, PlantMapping
+from .plant_mapping import ACCELERATION_ROLES, START_ROLES, PlantMapping
 
 _REAL = ("Real", "Float64")
 _UNSPECIFIED_UNITS = ("", "1", "dimensionless", "-")
-_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES} | {"thrust": "N"}
+_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES + ACCELERATION_ROLES} | {"thrust": "N"}
 
 
 def _role_unit(role: str) -> str:

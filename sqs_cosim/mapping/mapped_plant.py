@@ -16,7 +16,13 @@ from ..errors import ConfigError, FmuError
 from ..fmu.archive import preflight
 from ..fmu.me_slave import MeSlave
 from ..fmu.slave import FmuSlave
-from ..vehicle.kinematics import euler_to_quaternion, quaternion_to_euler, unwrap_to
+from ..vehicle.kinematics import (
+    euler_to_quaternion,
+    gravity_body,
+    quaternion_to_euler,
+    specific_force_body,
+    unwrap_to,
+)
 from ..vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from .check import check_mapping
 from .conventions import (
@@ -214,6 +220,17 @@ class MappedPlant:
             problem = check_first_step(self.initial_state, self.eta, self.nu, Path(self.slave.path).name)
             if problem is not None:
                 raise FmuError(problem)
+
+    def accelerations(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The body origin's acceleration and the specific force, body FRD, m/s^2, from the
+        mapped [outputs] acceleration / specific_force (either gives the other with gravity);
+        None when the mapping maps neither (`FmuPlant.accelerations`)."""
+        s, v, body = self._slices, self._outputs.values, self.mapping.body_frame
+        accel = body_vector_to_frd(v[s["acceleration"]], body) if "acceleration" in s else None
+        if "specific_force" in s:
+            force = body_vector_to_frd(v[s["specific_force"]], body)
+            return (accel if accel is not None else force + gravity_body(self.eta[3], self.eta[4])), force
+        return None if accel is None else (accel, specific_force_body(self.eta, accel))
 
     # summary.json's clamped_steps: an output of our FMU that a mapping has no role for.
     clamped_steps: int | None = None

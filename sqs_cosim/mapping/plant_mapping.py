@@ -33,6 +33,10 @@ ANGULAR_VELOCITY_FRAMES = ("body", "world", "euler_rates")
 # The roles of the state, in [outputs] and [start]: (key, length, unit).
 STATE_ROLES = (("position", 3, "m"), ("euler", 3, "rad"), ("quaternion", 4, "1"),
                ("linear_velocity", 3, "m/s"), ("angular_velocity", 3, "rad/s"))
+# [outputs] may also map what an accelerometer needs (ArduPilot SITL's JSON link, bridge/sitl), both
+# optional, in the FMU's body frame: the body origin's acceleration and the specific force
+# (acceleration minus gravity). Unmapped, that link differences the velocity instead.
+ACCELERATION_ROLES = (("acceleration", 3, "m/s2"), ("specific_force", 3, "m/s2"))
 # [start] has one more: the heading alone (yaw in the FMU's world frame), one variable.
 HEADING_ROLE = ("heading", 1, "rad")
 START_ROLES = STATE_ROLES + (HEADING_ROLE,)
@@ -41,7 +45,8 @@ LATE_OUTPUT_POLICIES = ("start_values", "refuse")
 _TABLES = ("plant", "inputs", "outputs", "start", "parameters")
 _PLANT_KEYS = ("name", "world_frame", "body_frame", "model_exchange_step_s", "ssp_scheme")
 _THRUSTER_KEYS = ("variables", "slots", "quantity", "scale", "offset", "unit")
-_OUTPUT_KEYS = tuple(r[0] for r in STATE_ROLES) + ("linear_velocity_frame", "angular_velocity_frame", "thrust")
+_OUTPUT_KEYS = (tuple(r[0] for r in STATE_ROLES + ACCELERATION_ROLES)
+                + ("linear_velocity_frame", "angular_velocity_frame", "thrust"))
 _START_OPTION_KEYS = ("accept_plant_initial_state", "tolerance", "late_outputs")
 _START_KEYS = tuple(r[0] for r in START_ROLES) + _START_OPTION_KEYS
 
@@ -216,7 +221,7 @@ def _state_roles(table: Any, allowed: tuple[str, ...], prefix: str, origin: str)
     if not isinstance(table, dict):
         raise ConfigError(f"{origin}: '[{prefix.rstrip('.')}]' must be a table")
     _unknown(table, allowed, prefix, origin)
-    lengths = {key: length for key, length, _ in STATE_ROLES}
+    lengths = {key: length for key, length, _ in STATE_ROLES + ACCELERATION_ROLES}  # `allowed` has refused the rest
     return {key: _names(table[key], prefix + key, origin, lengths[key]) for key in lengths if key in table}
 
 
