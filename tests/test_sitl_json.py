@@ -11,6 +11,7 @@ import contextlib
 import json
 import math
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -246,6 +247,21 @@ def test_malformed_packets_are_ignored_and_counted(tmp_path):
     sitl = result["summary"]["sitl"]
     assert sitl["malformed"] == {"short": 3, "long": 1, "wrong_magic": 1}
     assert sitl["frames"] == 3 and sitl["missed_frames"] == 1
+
+
+def test_a_sitl_that_goes_away_mid_frame_does_not_stop_the_server(tmp_path):
+    with sitl_server(tmp_path, 4) as (client, result):
+        client.step(MOVES[0])
+        client.step(MOVES[1])
+        client.send_raw(client.packet(MOVES[2]))
+        client.sock.close()  # gone before the answer, which meets a closed port
+        time.sleep(0.3)
+        other = SitlJsonClient(client.address[1])  # a SITL from another port goes on counting
+        other.frame_counter = 3
+        reply = other.step(MOVES[3])
+        other.close()
+    assert reply["timestamp"] == 4 * PERIOD_US / 1e6  # answered at the end of the run, to the new sender
+    assert result["summary"]["complete"] and result["summary"]["sitl"]["senders"] == 2
 
 
 NEUTRAL_MAPPING = """

@@ -131,6 +131,9 @@ class SitlJsonMode:
                               f"{exc.strerror or exc}") from None
         sock.settimeout(POLL_S)
         self._sock = sock
+        if not _loopback(self.options.bind):
+            self.log(f"sqs-cosim plant: warning: listening for SITL on {self.options.bind}, beyond loopback: any "
+                     "sender that reaches it steps the plant and gets its state")
 
     def connect(self, experiment: Experiment, design: Design, timebase: Timebase):
         if timebase.controller_period_us != self._period_us or timebase.decimation != 1:
@@ -236,7 +239,10 @@ class SitlJsonMode:
         while True:
             try:
                 data, sender = self._sock.recvfrom(RECV_BYTES)
-            except socket.timeout:
+            except (socket.timeout, ConnectionRefusedError, ConnectionResetError):
+                # An answer to a sender that is gone (a SITL that stopped) draws an ICMP "port
+                # unreachable", which some systems report on the next receive even on an unconnected
+                # socket (Windows; Linux only on connected ones): not ours to end the run on.
                 if time.monotonic() > deadline:
                     host, port = self._sock.getsockname()[:2]
                     raise LinkError(f"ArduPilot SITL sent no servo frame on udp {host}:{port} while waiting for "
@@ -276,6 +282,15 @@ class SitlJsonMode:
             self._sock.sendto(data, self._sender)
         except OSError as exc:  # SITL gone: it resends if it is there, else the idle limit ends the run
             self.log(f"sqs-cosim plant: could not answer SITL at {self._sender}: {exc}")
+
+
+def _loopback(address: str) -> bool:
+    import ipaddress
+
+    try:
+        return ipaddress.ip_address(address).is_loopback
+    except ValueError:
+        return address == "localhost"
 
 
 def _write_port_file(path: str, text: str) -> None:
