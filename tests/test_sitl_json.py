@@ -329,6 +329,29 @@ def test_a_frame_rate_sitl_does_not_share_is_refused_in_one_line(tmp_path):
     assert result["summary"]["steps"] == 0
 
 
+def test_no_sitl_ends_the_wait_with_what_to_start(tmp_path):
+    with sitl_server(tmp_path, 2, connect_timeout_s=0.3) as (client, result):
+        pass
+    port = int((tmp_path / "sitl.port").read_text().rsplit(":", 1)[1])
+    assert result["summary"]["reason"] == (
+        f"no servo frame from ArduPilot SITL on udp 127.0.0.1:{port} within --connect-timeout-s 0.3 s: start SITL "
+        f"with --model JSON:127.0.0.1 (sim_vehicle.py -v ArduSub --model JSON) sending to port {port}")
+
+
+def test_a_port_in_use_is_refused_in_one_line(tmp_path, capsys):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
+        holder.bind(("127.0.0.1", 0))
+        port = holder.getsockname()[1]
+        code = main(["plant", "--sitl", "ardupilot", "--port", str(port), "--out", str(tmp_path / "out")])
+    assert code == 2
+    assert capsys.readouterr().err == (
+        f"sqs-cosim: error: cannot listen for SITL on udp 127.0.0.1:{port}: Address already in use; give --port "
+        "another port (and SITL the same), or --bind an address of this machine\n")
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_plant_rate_that_is_not_whole_microseconds_is_refused(tmp_path, capsys):
     code = main(["plant", "--sitl", "ardupilot", "--sitl-rate", "1200", "--out", str(tmp_path / "out")])
     assert code == 2

@@ -127,8 +127,9 @@ class SitlJsonMode:
             sock.bind((self.options.bind, self.options.port))
         except OSError as exc:
             sock.close()
-            raise ConfigError(f"cannot listen for SITL on {self.options.bind}:{self.options.port}: "
-                              f"{exc.strerror or exc}") from None
+            raise ConfigError(f"cannot listen for SITL on udp {self.options.bind}:{self.options.port}: "
+                              f"{exc.strerror or exc}; give --port another port (and SITL the same), or --bind "
+                              "an address of this machine") from None
         sock.settimeout(POLL_S)
         self._sock = sock
         if not _loopback(self.options.bind):
@@ -144,7 +145,7 @@ class SitlJsonMode:
             _write_port_file(self.options.port_file, f"{host}:{port}")
         self.log(f"sqs-cosim plant: waiting for ArduPilot SITL's servo frames on udp {host}:{port} "
                  f"(--model JSON:{host}; SIM_RATE_HZ {self.options.frame_rate_hz:g}; home altitude 0)")
-        frame = self._receive(time.monotonic() + self.options.connect_timeout_s, "its first frame")
+        frame = self._receive(time.monotonic() + self.options.connect_timeout_s, first=True)
         rate_hz = frame.frame_rate_hz
         if not wire.rate_matches(rate_hz, self.options.frame_rate_hz):
             if wire.frame_period_us(rate_hz) is None:
@@ -210,7 +211,7 @@ class SitlJsonMode:
     def _next_frame(self, time_us: int, plant) -> wire.ServoFrame:
         """The next new frame; resends answered on the way, a restart acted on."""
         while True:
-            frame = self._receive(time.monotonic() + self.options.idle_s, "a frame")
+            frame = self._receive(time.monotonic() + self.options.idle_s)
             kind, missed = wire.frame_kind(frame.frame_count, self._last_count)
             if kind == wire.RESEND:
                 self.counters["resends"] += 1
@@ -234,7 +235,7 @@ class SitlJsonMode:
                  f"t = {time_us / US_PER_S:g} s; the plant is back at its initial state")
         self._previous_velocity = None
 
-    def _receive(self, deadline: float, what: str) -> wire.ServoFrame:
+    def _receive(self, deadline: float, first: bool = False) -> wire.ServoFrame:
         """The next servo packet (from anyone: the reply goes to its sender); the rest counted."""
         while True:
             try:
@@ -245,9 +246,13 @@ class SitlJsonMode:
                 # socket (Windows; Linux only on connected ones): not ours to end the run on.
                 if time.monotonic() > deadline:
                     host, port = self._sock.getsockname()[:2]
-                    raise LinkError(f"ArduPilot SITL sent no servo frame on udp {host}:{port} while waiting for "
-                                    f"{what} ({'--connect-timeout-s' if what != 'a frame' else 'idle'} "
-                                    f"{self.options.connect_timeout_s if what != 'a frame' else self.options.idle_s:g} s)")
+                    if first:
+                        raise LinkError(f"no servo frame from ArduPilot SITL on udp {host}:{port} within "
+                                        f"--connect-timeout-s {self.options.connect_timeout_s:g} s: start SITL with "
+                                        f"--model JSON:{host} (sim_vehicle.py -v ArduSub --model JSON) sending to "
+                                        f"port {port}")
+                    raise LinkError(f"ArduPilot SITL sent no servo frame for {self.options.idle_s:g} s on udp "
+                                    f"{host}:{port} (SITL re-sends every second while it waits): it has stopped")
                 continue
             problem = wire.packet_problem(data)
             if problem is not None:
