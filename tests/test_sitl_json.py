@@ -362,11 +362,18 @@ def test_a_plant_rate_that_is_not_whole_microseconds_is_refused(tmp_path, capsys
     assert not (tmp_path / "out").exists()
 
 
-def test_the_mavlink_flags_are_refused_with_sitl(tmp_path, capsys):
-    code = main(["plant", "--sitl", "ardupilot", "--link", "udp:127.0.0.1:0", "--out", str(tmp_path / "out")])
-    assert code == 2
-    assert capsys.readouterr().err == ("sqs-cosim: error: --link is the MAVLink link's; --sitl answers SITL's JSON "
-                                       "physics link instead\n")
+@pytest.mark.parametrize("argv, message", [
+    (["--sitl", "ardupilot", "--link", "udp:127.0.0.1:0"], "--link has no effect with --sitl ardupilot"),
+    (["--sitl", "ardupilot", "--realtime"], "--realtime has no effect with --sitl ardupilot"),
+    (["--sitl", "ardupilot", "--autopilot", "ardusub"], "--autopilot has no effect with --sitl ardupilot"),
+    (["--sitl", "ardupilot", "--port", "70000"], "--port must be 0..65535, got 70000"),
+    (["--port", "9002", "--link", "udp:127.0.0.1:0"], "--port needs --sitl ardupilot"),
+    (["--sitl-rate", "400", "--link", "udp:127.0.0.1:0"], "--sitl-rate needs --sitl ardupilot"),
+])
+def test_flags_that_do_not_go_with_sitl_are_refused(argv, message, tmp_path, capsys):
+    assert main(["plant", *argv, "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == f"sqs-cosim: error: {message}\n"
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.processes

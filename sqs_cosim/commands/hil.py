@@ -167,10 +167,11 @@ def _sitl_plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> in
     """`plant --sitl ardupilot`: the run skeleton with ArduPilot SITL as its controller slave."""
     from ..bridge.sitl.server import SitlJsonMode, SitlOptions, sitl_experiment
     from ..tracking_run import run_tracking
+    from .run_modes import refusal
 
     others = [a.option_strings[0] for a in flags.given_options(parser, args) if a.dest not in SITL_FLAGS]
-    if others:
-        raise ConfigError(f"{others[0]} is the MAVLink link's; --sitl answers SITL's JSON physics link instead")
+    if others:  # the MAVLink link's flags: SITL's JSON physics link takes their place
+        raise ConfigError(refusal(others[0], "--sitl ardupilot"))
     flags.check_outputs(args)
     given = {"bind": args.bind, "port": args.port, "frame_rate_hz": args.sitl_rate,
              "connect_timeout_s": args.connect_timeout_s, "port_file": args.port_file}
