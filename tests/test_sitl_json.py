@@ -18,6 +18,8 @@ import numpy as np
 import pytest
 from mavlink_tools import PYTHON, wait_for_file
 from sitl_json_client import SitlJsonClient, older_parser_text
+from test_ssp_system import MAPPING as SSP_MAPPING
+from test_ssp_system import auv_ssp, system_fmus  # noqa: F401 - their fixtures, for the SSP plant
 
 from sqs_cosim.bridge.sitl import wire
 from sqs_cosim.bridge.sitl.server import SitlJsonMode, SitlOptions, sitl_experiment
@@ -393,3 +395,28 @@ def test_the_command_serves_sitl_and_writes_its_results(tmp_path, procs):
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["complete"] and summary["sitl"]["frames"] == 10
     assert problems(summary, SECTIONS, {"finished"}) == []
+
+
+def test_an_ssp_system_behind_sitl_answers_as_our_fmu(tmp_path, auv_ssp):
+    """The SSP system of tests/test_ssp_system.py (a thruster model feeding a hull model; with
+    Gauss-Seidel our plant to round-off) behind the same link: the same replies as our FMU's,
+    with the accelerometer from the finite difference."""
+    ours, system = tmp_path / "ours", tmp_path / "system"
+    ours.mkdir()
+    system.mkdir()
+    with sitl_server(ours, len(MOVES)) as (client, _):
+        expected = [client.step(pwm) for pwm in MOVES]
+    with sitl_server(system, len(MOVES), plant=PlantSource.ssp(auv_ssp, SSP_MAPPING)) as (client, result):
+        replies = [client.step(pwm) for pwm in MOVES]
+    for a, b in zip(expected, replies):
+        assert a["timestamp"] == b["timestamp"]
+        np.testing.assert_allclose(b["position"], a["position"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b["quaternion"], a["quaternion"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b["velocity"], a["velocity"], rtol=0, atol=1e-12)
+    # The accelerometer: the mean acceleration over each frame (the velocity differenced), minus gravity.
+    for before, now in zip(replies, replies[1:]):
+        accel_ned = (np.array(now["velocity"]) - before["velocity"]) / (PERIOD_US / 1e6)
+        body = rotation_body_to_ned(*quaternion_to_euler(now["quaternion"])).T @ accel_ned
+        np.testing.assert_allclose(now["imu"]["accel_body"], _plant_acceleration_minus_gravity(body, now["quaternion"]),
+                                   rtol=0, atol=1e-9)
+    assert result["summary"]["sitl"]["acceleration"] == "finite_difference"
