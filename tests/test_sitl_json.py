@@ -397,7 +397,7 @@ def test_the_command_serves_sitl_and_writes_its_results(tmp_path, procs):
     assert problems(summary, SECTIONS, {"finished"}) == []
 
 
-def test_an_ssp_system_behind_sitl_answers_as_our_fmu(tmp_path, auv_ssp):
+def test_an_ssp_system_behind_sitl_answers_as_our_fmu(tmp_path, auv_ssp):  # noqa: F811 - the fixture
     """The SSP system of tests/test_ssp_system.py (a thruster model feeding a hull model; with
     Gauss-Seidel our plant to round-off) behind the same link: the same replies as our FMU's,
     with the accelerometer from the finite difference."""
