@@ -141,6 +141,17 @@ def test_a_reply_is_framed_by_newlines_and_refuses_what_sitl_cannot_read():
         wire.encode_reply(state._replace(gyro_rad_s=[math.nan, 0.0, 0.0]))
 
 
+def test_a_state_sitl_cannot_read_is_the_plants_error():
+    from sqs_cosim.bridge.sitl.server import reply_bytes
+    from sqs_cosim.errors import FmuError
+
+    state = wire.PhysicsState(0.5, [0.0, 0.0, 0.0], [0.0, 0.0, -G], [0.0, 0.0, math.inf], [0.0] * 3, [1.0, 0, 0, 0])
+    with pytest.raises(FmuError) as refused:
+        reply_bytes(state)
+    assert str(refused.value) == ("the plant's state at t = 0.5 s cannot go to SITL: position is not finite: [0.0, "
+                                  "0.0, inf] (SITL's parser reads plain numbers only)")
+
+
 def test_depth_as_sitl_computes_it_needs_home_at_altitude_zero():
     # AP_Baro_SITL for ArduSub: P = 101325 + 1024 * 9.80665 * depth, depth = -altitude, with
     # altitude = int(home_cm - down * 100) / 100 (SIM_Aircraft.cpp update_position, fill_fdm).
@@ -320,14 +331,18 @@ def test_our_replies_give_the_depth_sitl_would_compute_with_home_at_zero(tmp_pat
     assert result["summary"]["sitl"]["home_altitude_m"] == 0.0
 
 
-def test_a_frame_rate_sitl_does_not_share_is_refused_in_one_line(tmp_path):
+@pytest.mark.parametrize("rate_hz, reason", [
+    (1200, "SITL's frame rate (its SIM_RATE_HZ) 1200 Hz is a frame of 833.333 us, which the plant cannot step in "
+           "whole microseconds: choose a rate that divides 1000000 (SITL's SIM_RATE_HZ; 400 by default, as "
+           "`sqs-cosim ardusub-params` writes it)"),
+    (500, "SITL's frame rate (its SIM_RATE_HZ) is 500 Hz and the plant's 400 Hz: give --sitl-rate 500, or set "
+          "SIM_RATE_HZ 400 in SITL"),
+])
+def test_a_frame_rate_sitl_does_not_share_is_refused_in_one_line(tmp_path, rate_hz, reason):
     with sitl_server(tmp_path, 2) as (client, result):
-        client.frame_rate_hz = 1200
+        client.frame_rate_hz = rate_hz
         client.send_raw(client.packet([1500] * 8))
-    assert result["summary"]["reason"] == (
-        "SITL's frame rate (its SIM_RATE_HZ) 1200 Hz is a frame of 833.333 us, which the plant cannot step in whole "
-        "microseconds: choose a rate that divides 1000000 (SITL's SIM_RATE_HZ; 400 by default, as "
-        "`sqs-cosim ardusub-params` writes it)")
+    assert result["summary"]["reason"] == reason
     assert result["summary"]["steps"] == 0
 
 

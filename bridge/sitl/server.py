@@ -41,7 +41,7 @@ from ...cosim.manipulators import SensedPlant
 from ...cosim.run_summary import CONTROLLER_SECTION, MODE_SECTION
 from ...cosim.summary_schema import SITL_JSON
 from ...cosim.timebase import US_PER_S, Timebase
-from ...errors import ConfigError, FmuError, LinkError
+from ...errors import ConfigError, FmuError, LinkError, SqsCosimError
 from ...experiment import Experiment
 from ...vehicle.kinematics import rotation_body_to_ned, specific_force_body
 from ...vehicle.params import N_THRUSTER_SLOTS, VehicleParams
@@ -177,7 +177,10 @@ class SitlJsonMode:
     def finish(self, outcome: Outcome) -> dict[str, Any]:
         if self._plant is not None and outcome.complete and self._sock is not None:
             # The last frame's answer: the state at the end (SITL blocks until it comes).
-            self._answer(outcome.plant_steps * self._period_us, self._plant)
+            try:
+                self._answer(outcome.plant_steps * self._period_us, self._plant)
+            except SqsCosimError as exc:  # the summary is still written; SITL's wait ends on its side
+                self.log(f"sqs-cosim plant: the last frame got no answer: {exc}")
         # The controller is SITL's ArduSub (and whatever drives it), not in this process.
         return (MODE_SECTION.values(mode=self.name) | CONTROLLER_SECTION.part(theta_hat_final=None)
                 | SITL_SECTION.values(sitl=self.report()))
@@ -265,7 +268,7 @@ class SitlJsonMode:
     # -- the replies -----------------------------------------------------------------
 
     def _answer(self, time_us: int, plant) -> None:
-        self._last_reply = wire.encode_reply(self._state(time_us, plant))
+        self._last_reply = reply_bytes(self._state(time_us, plant))
         self._send(self._last_reply)
 
     def _state(self, time_us: int, plant) -> wire.PhysicsState:
@@ -287,6 +290,15 @@ class SitlJsonMode:
             self._sock.sendto(data, self._sender)
         except OSError as exc:  # SITL gone: it resends if it is there, else the idle limit ends the run
             self.log(f"sqs-cosim plant: could not answer SITL at {self._sender}: {exc}")
+
+
+def reply_bytes(state: wire.PhysicsState) -> bytes:
+    """The reply of a state; a plant state SITL cannot read (NaN, infinite) is the plant's error."""
+    try:
+        return wire.encode_reply(state)
+    except ValueError as exc:
+        raise FmuError(f"the plant's state at t = {state.timestamp_s:g} s cannot go to SITL: {exc} (SITL's parser "
+                       "reads plain numbers only)") from None
 
 
 def _loopback(address: str) -> bool:
