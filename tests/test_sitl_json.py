@@ -26,6 +26,7 @@ from sqs_cosim.bridge.sitl.server import SitlJsonMode, SitlOptions, sitl_experim
 from sqs_cosim.bridge.summary_schema import SECTIONS
 from sqs_cosim.cli import main
 from sqs_cosim.cosim.execution import run_execution
+from sqs_cosim.cosim.manipulators import make_manipulators, validate_manipulators
 from sqs_cosim.cosim.summary_schema import problems
 from sqs_cosim.cosim.timebase import Timebase
 from sqs_cosim.run_plan import PlantSource, RunOptions, load_run_experiment
@@ -46,10 +47,11 @@ def _options(tmp_path: Path, **changes) -> SitlOptions:
 
 
 @contextlib.contextmanager
-def sitl_server(tmp_path: Path, frames: int, plant: PlantSource | None = None, **options):
+def sitl_server(tmp_path: Path, frames: int, plant: PlantSource | None = None, manipulators=(), **options):
     """The SITL mode of the run skeleton in a thread, for `frames` frames; yields (client, result)."""
     opts = _options(tmp_path, **options)
     experiment = sitl_experiment(load_run_experiment(None, frames * opts.frame_period_us / 1e6), opts)
+    experiment = experiment.with_changes(manipulators=tuple(manipulators))
     mode = SitlJsonMode(opts, experiment.vehicle(), log=lambda text: None)
     result: dict = {}
 
@@ -78,7 +80,7 @@ def _plant_acceleration_minus_gravity(accel_body, quaternion) -> np.ndarray:
     return np.asarray(accel_body) - rotation_body_to_ned(phi, theta, psi).T @ np.array([0.0, 0.0, G])
 
 
-def _in_process(pwms, experiment):
+def _in_process(pwms, experiment, manipulators=()):
     """The same commands in process: the master stepping our FMU, the state at each period."""
     from sqs_cosim.bridge.ardusub.table import require_ardusub_table
 
@@ -96,7 +98,8 @@ def _in_process(pwms, experiment):
             return commands
 
     with make_plant(experiment, PlantSource.ours(experiment.fmi_version)) as plant:
-        run_execution(plant, Replay(), Timebase(PERIOD_US, PERIOD_US), len(pwms))
+        run_execution(plant, Replay(), Timebase(PERIOD_US, PERIOD_US), len(pwms),
+                      manipulators=make_manipulators(list(manipulators)))
         seen.append((plant.eta.copy(), plant.quaternion.copy(), plant.accelerations()))
     return seen
 
@@ -211,6 +214,21 @@ def test_fields_units_and_lockstep_timestamps(tmp_path):
     assert summary["plant_step_s"] == summary["controller_period_s"] == 0.0025
     written = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert problems(written, SECTIONS, {"finished"}) == []
+
+
+def test_the_manipulators_act_as_in_every_mode(tmp_path):
+    manipulators = validate_manipulators([{"kind": "current", "velocity_ned_m_s": [0.3, -0.2, 0.1]},
+                                          {"kind": "thruster_failure", "thruster": 2, "from_s": 0.02, "value": 0.0}],
+                                         "test")
+    experiment = sitl_experiment(load_run_experiment(None, 0.05), _options(tmp_path))
+    expected = _in_process(MOVES, experiment, manipulators)
+    plain = _in_process(MOVES, experiment)
+    with sitl_server(tmp_path, len(MOVES), manipulators=manipulators) as (client, result):
+        replies = [client.step(pwm) for pwm in MOVES]
+    for k, reply in enumerate(replies, start=1):
+        assert reply["position"] == list(expected[k][0][:3]) and reply["quaternion"] == list(expected[k][1])
+    assert replies[-1]["position"] != list(plain[-1][0][:3])
+    assert result["summary"]["manipulators"] == list(manipulators)
 
 
 def test_a_resend_is_answered_with_the_same_bytes_without_a_step(tmp_path):
