@@ -16,8 +16,17 @@ period (the first is 0); in real time a state may skip periods, up to `MAX_STAMP
 one forged far-future state cannot make every genuine one look stale. Only accepted states
 move the reply address of a listening endpoint (`Link.follow`).
 
+Given an `Exchange` (`fingerprint`), no state is answered before the plant's fingerprint has come
+and agreed: until then this side offers its own, follows the vehicle's HEARTBEAT (a listening
+endpoint can then send) and refuses an ArduSub, whose HEARTBEAT says so.
+
 The loop ends on the vehicle's POWEROFF heartbeats (`end_of_run`: one on a signed link, two on
 an unsigned one), on SIGTERM/SIGINT, or after `idle_s` without a state once states have come.
+
+Limits (the experiment's [limits], `controller.limit_crossed` before each step of the law): the
+first state that crosses one is answered with neutral (zero) commands and no step of the law,
+and so is every state after it; the reason is then "limit crossed: ..." however the loop ends
+(the vehicle ends the run once it has the neutral answer).
 """
 
 from __future__ import annotations
@@ -25,9 +34,15 @@ from __future__ import annotations
 import dataclasses
 import time
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from ..cosim.state_codec import AngleUnwrapper, decode_state, to_float32
+from ..errors import LinkError
+from ..limits import LIMIT_REASON
+from ..vehicle.params import N_THRUSTER_SLOTS
 from . import messages
 from .end_of_run import REASON, EndOfRun
+from .fingerprint import ANSWER_WAIT_S, TUNNEL, Exchange, profile_mismatch, received
 from .link import Link
 
 MAX_STAMP_JUMP_US = 10_000_000  # real time: a state at most 10 s of vehicle time after the last
@@ -43,6 +58,8 @@ class ControllerStats:
     skipped_states: int = 0
     non_finite_states: int = 0
     vehicle_heartbeats: int = 0
+    fingerprints: int = 0
+    early_states: int = 0
     other_messages: int = 0
 
 
@@ -51,11 +68,13 @@ DEFAULT_IDLE_S = 10.0  # no state for this long, once states have come, ends the
 
 class ControllerLink:
     def __init__(self, link: Link, controller, period_us: int, lockstep: bool = True, idle_s: float | None = None,
-                 signed: bool = False):
+                 signed: bool = False, exchange: Exchange | None = None):
         """controller: anything with step(t_s, eta, nu) -> output (commands, n_saturated, theta_hat);
         period_us: the controller period, by which lockstep stamps advance; idle_s: None is
-        DEFAULT_IDLE_S (`--idle-s`, whose one default this is)."""
+        DEFAULT_IDLE_S (`--idle-s`, whose one default this is); exchange: the fingerprint
+        exchange with the plant, which must agree before any state is answered (None: none)."""
         self.link = link
+        self.exchange = exchange
         self.controller = controller
         self.lockstep = lockstep
         self.idle_s = idle_s if idle_s is not None else DEFAULT_IDLE_S
@@ -63,6 +82,8 @@ class ControllerLink:
         self.signed = signed
         self.stats = ControllerStats()
         self.reason = ""
+        self.limit: str | None = None  # the limit crossed (`limits.crossed_limit`), from then on neutral
+        self._limit_crossed = getattr(controller, "limit_crossed", None)
         self._unwrapper = AngleUnwrapper()
         self._last_stamp = -1
         self._answer: tuple | None = None
@@ -74,11 +95,19 @@ class ControllerLink:
 
     def _answer_state(self, state) -> None:
         eta, nu = decode_state(state, self._unwrapper)
-        output = self.controller.step(state.time_usec * 1e-6, eta, nu)
-        self._answer = (messages.diagnostics(state.time_usec, output.n_saturated, output.theta_hat),
-                        messages.actuator_controls(state.time_usec, to_float32(output.commands), self.lockstep))
+        t_s = state.time_usec * 1e-6
+        if self.limit is None and self._limit_crossed is not None:
+            self.limit = self._limit_crossed(t_s, eta)
+            if self.limit is not None:
+                self.reason = LIMIT_REASON + self.limit
+        if self.limit is not None:  # neutral, no step of the law
+            self._answer = (messages.actuator_controls(state.time_usec, (0.0,) * N_THRUSTER_SLOTS, self.lockstep),)
+        else:
+            output = self.controller.step(t_s, eta, nu)
+            self._answer = (messages.diagnostics(state.time_usec, output.n_saturated, output.theta_hat),
+                            messages.actuator_controls(state.time_usec, to_float32(output.commands), self.lockstep))
+            self.stats.steps += 1
         self._last_stamp = state.time_usec
-        self.stats.steps += 1
         self.link.send(*self._answer)
 
     def serve(self, should_stop=lambda: False) -> str:
@@ -86,14 +115,23 @@ class ControllerLink:
         link, stats = self.link, self.stats
         last_state_at = None
         end = EndOfRun(self.signed)
+        exchange = self.exchange
+        first_early_state = None
         now = time.monotonic()
         while not should_stop():
             link.heartbeat_due(now)
+            connecting = exchange is not None and not exchange.agreed
+            if connecting:
+                exchange.offer_due(now)
             newest = None
-            for message, source in link.receive(0.2):
+            for message, source in link.receive(0.05 if connecting else 0.2):
                 msgid = message.get_msgId()
                 if msgid == messages.ODOMETRY:
                     stats.states += 1
+                    if connecting and not exchange.agreed:  # the plant asks again once it has this side's
+                        stats.early_states += 1
+                        first_early_state = first_early_state or now
+                        continue
                     stamp = message.time_usec
                     if stamp < self._last_stamp:
                         stats.stale_states += 1
@@ -115,23 +153,42 @@ class ControllerLink:
                             newest = (state, source)
                 elif msgid == messages.HEARTBEAT:
                     stats.vehicle_heartbeats += 1
+                    if connecting:
+                        self._connecting_heartbeat(message, source)
                     if end.hear(message):
-                        self.reason = REASON
+                        self.reason = self.reason or REASON  # a limit's reason stays
                         return self.reason
+                elif msgid == TUNNEL and exchange is not None and received(message) is not None:
+                    stats.fingerprints += 1
+                    if not exchange.agreed:
+                        link.follow(source)  # the plant is there: the answer goes to it
+                    exchange.hear(message)
                 else:
                     stats.other_messages += 1
             now = time.monotonic()  # after the wait: when the newest state arrived, at the latest
+            if first_early_state is not None and not exchange.agreed and now - first_early_state > ANSWER_WAIT_S:
+                raise LinkError(f"the vehicle sends states but no fingerprint within {ANSWER_WAIT_S:g} s: it is not "
+                                "an sqs-cosim plant of this version; start it with this sqs-cosim "
+                                "(docs/mavlink-hil.md#what-the-two-sides-must-agree-on)")
             if newest is not None:
                 self.answer(*newest)
                 last_state_at = now
             elif last_state_at is not None and now - last_state_at > self.idle_s:
-                self.reason = f"no state from the vehicle for {self.idle_s:g} s"
+                self.reason = self.reason or f"no state from the vehicle for {self.idle_s:g} s"
                 return self.reason
         self.reason = self.reason or "stopped"
         return self.reason
 
+    def _connecting_heartbeat(self, message, source) -> None:
+        """Before the fingerprints agree: follow the vehicle (a listening endpoint may then
+        offer), and refuse an ArduSub, whose HEARTBEAT names its autopilot."""
+        self.link.follow(source)
+        if message.autopilot == mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            raise self.exchange.refuse(profile_mismatch("controller", "generic", "plant", "ardusub"))
+
     def report(self) -> dict:
-        report = dict(self.link.counters_dict()) | dataclasses.asdict(self.stats) | {"reason": self.reason}
+        report = (dict(self.link.counters_dict()) | dataclasses.asdict(self.stats)
+                  | {"reason": self.reason, "limit": self.limit})
         summary = getattr(self.controller, "adaptation_summary", None)
         if summary is not None:  # theta_hat_final (full precision) and the adaptation's health
             report |= summary()

@@ -14,7 +14,9 @@ message with its source address; the link never follows a source by itself. A li
 a source and calls `follow(source)`: the first such source, then another only after the
 current one has been silent for `PEER_SILENCE_S` (or at once, when the packet was signed).
 So neither spoofed traffic from elsewhere nor a frame the application refuses (a NaN
-setpoint, a stale stamp) can steer the replies.
+setpoint, a stale stamp) can steer the replies. While `strangers` is a list, the HEARTBEATs
+and TUNNELs refused for their ids (signed ones only with a good signature) are kept there too,
+for a side that connects to see a peer of another profile (`vehicle_link`).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from .transport import Transport
 FAST_IDS = frozenset((messages.ODOMETRY, messages.HIL_ACTUATOR_CONTROLS, messages.DEBUG_FLOAT_ARRAY,
                       messages.HEARTBEAT))
 MAX_DATAGRAM = 4096  # a MAVLink 2 frame is at most 280 bytes; bigger datagrams are refused
+STRANGER_IDS = frozenset((messages.HEARTBEAT, mavlink2.MAVLINK_MSG_ID_TUNNEL))  # what `strangers` keeps
 PEER_SILENCE_S = 2.0
 HEARTBEAT_PERIOD_S = 1.0
 _V2, _V1 = 0xFD, 0xFE
@@ -61,6 +64,7 @@ class LinkCounters:
     bad_signature: int = 0
     replayed: int = 0             # signed, but timestamp not above the stream's last
     send_dropped: int = 0
+    send_no_peer: int = 0
     send_errors: int = 0
     peer_moves: int = 0           # the reply address moved to another source
     not_followed: int = 0         # accepted messages from another address while the peer was alive
@@ -101,6 +105,11 @@ class Link:
         self._next_heartbeat = 0.0
         self._peer_seen = 0.0
         self._stream_buffer = bytearray()
+        # None: off. A list: the HEARTBEATs and TUNNELs of senders that are not peers, as
+        # (message, source), for an application that wants to know who else is on the link
+        # (a side of another profile, at connect); they stay refused and counted (wrong_ids).
+        self.strangers: list | None = None
+        self._new_strangers: list = []
 
     @property
     def system_id(self) -> int:
@@ -156,6 +165,9 @@ class Link:
                     continue
                 self._parse(data, messages_, stream=False)
             out += [(message, source) for message in messages_]
+            if self._new_strangers:
+                self.strangers += [(message, source) for message in self._new_strangers]
+                del self._new_strangers[:]
             if self._refused != self._dropped_logged:
                 self._log_refusals(source)
         return out
@@ -225,7 +237,7 @@ class Link:
             i += total
             if self.tlog is not None:
                 self.tlog.write(bytes(frame))
-            if self._admit(frame, magic, flags):
+            if self._admit(frame, magic, flags, message):
                 out.append(message)
         return i
 
@@ -247,7 +259,7 @@ class Link:
             return None
         return message
 
-    def _admit(self, frame: bytearray, magic: int, flags: int) -> bool:
+    def _admit(self, frame: bytearray, magic: int, flags: int, message) -> bool:
         counters = self.counters
         ids = (frame[5], frame[6]) if magic == _V2 else (frame[3], frame[4])
         if self._signed:
@@ -259,6 +271,11 @@ class Link:
                 return False
         if self.peers is not None and ids not in self.peers:
             self._refuse("wrong_ids")
+            if self.strangers is not None and message.get_msgId() in STRANGER_IDS:
+                # Refused all the same; only kept for the application to see who else is there
+                # (on a signed link only with a good signature: a forger cannot be "heard").
+                if not self._signed or self._verifier.check(frame, *ids) == "ok":
+                    self._new_strangers.append(message)
             return False
         if self._signed:
             verdict = self._verifier.check(frame, *ids)
@@ -290,6 +307,7 @@ class Link:
 
     def counters_dict(self) -> dict[str, int]:
         self.counters.send_dropped = self.transport.send_dropped
+        self.counters.send_no_peer = self.transport.send_no_peer
         self.counters.send_errors = self.transport.send_errors
         return self.counters.as_dict()
 

@@ -34,7 +34,9 @@ COUNTERS = Group("link counters", "What each end of a MAVLink link counts (`brid
     _count("mavlink1_refused", "MAVLink 1 frames refused by a signed link"),
     _count("bad_signature", "signed frames whose signature is wrong"),
     _count("replayed", "signed frames whose timestamp is not above their stream's last"),
-    _count("send_dropped", "sends dropped (a full socket buffer, no peer yet)"),
+    _count("send_dropped", "sends the socket dropped (a full buffer, a partial TCP write): packets lost"),
+    _count("send_no_peer", "sends with no peer to send to yet (a listening end before its peer's first packet: "
+           "its heartbeats while it waits), not losses"),
     _count("send_errors", "sends that failed"),
     _count("peer_moves", "times the reply address moved to another source"),
     _count("not_followed", "accepted messages from another address while the peer was alive"),
@@ -68,6 +70,7 @@ VEHICLE_FIELDS = _ENDPOINT + (COUNTERS,) + (  # the plant's end of the generic p
     _count("diagnostics", "sqs_ctrl diagnostics received", modes=_G),
     _count("other_messages", "other messages received", modes=_G),
     _count("controller_heartbeats", "the controller's HEARTBEATs", modes=_G),
+    _count("fingerprints", "the controller's fingerprints received (each answered; docs/mavlink-hil.md)", modes=_G),
     _count("failsafe_steps", "controller periods under the zero-thrust failsafe", modes=_RT),
     _count("failsafe_events", "times the failsafe began", modes=_RT),
     Key("max_setpoint_age_ms", "number", "ms", "the oldest setpoint applied", modes=_RT),
@@ -86,8 +89,13 @@ CONTROLLER_FIELDS = (COUNTERS,) + (  # the generic controller's end (`Controller
     _count("skipped_states", "states not stepped on (real time: a newer one was there)", modes=_G),
     _count("non_finite_states", "states with NaN or infinite values, refused", modes=_G),
     _count("vehicle_heartbeats", "the vehicle's HEARTBEATs"),
+    _count("fingerprints", "the plant's fingerprints received", modes=_G),
+    _count("early_states", "states before the plant's fingerprint, not answered (the plant sends them again)",
+           modes=_G),
     _count("other_messages", "other messages received"),
     Key("reason", "string", "", "why the controller stopped"),
+    Key("limit", "string|null", "", "the [limits] limit a state crossed, which stopped the controller (neutral "
+        "commands from then on; the ArduSub station also disarms); null: none"),
 )
 
 LINK_SECTION = Section("link", "VehicleLinkMode.finish (bridge/plant_process.py)", (

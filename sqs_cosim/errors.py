@@ -17,6 +17,11 @@ class ConfigError(SqsCosimError, ValueError):
     """A configuration or parameter file is invalid; the message names the key."""
 
 
+class UnitError(ConfigError):
+    """Two units that do not convert: one unknown, or of another dimension. The mapping check
+    words it for the variable, with who stated each unit and the fix."""
+
+
 class FmuError(SqsCosimError, RuntimeError):
     """An FMU call failed; the message carries the FMU's own log line where there is one."""
 
@@ -66,6 +71,12 @@ class RunStopped(Exception):
 
 class LinkError(SqsCosimError, ConnectionError):
     """The MAVLink peer did not answer as the protocol requires; the message says how."""
+
+
+class MismatchError(SqsCosimError, ValueError):
+    """The two sides of a MAVLink run do not agree on what they must share (the profile, the
+    experiment, its layout and vehicle, the design): the message names the first difference
+    and the fix. Found at connect, before the first step."""
 
 
 class StationStopped(Exception):

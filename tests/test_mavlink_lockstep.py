@@ -60,6 +60,9 @@ def test_run_over_mavlink_equals_in_process_and_leaves_nothing_behind(tmp_path, 
     assert summary["theta_hat_final"] == in_process["theta_hat_final"]  # the controller's own, float64
     link = summary["link"]
     assert link["setpoints"] == 300 and link["dropped"] == 0 and link["controller"]["steps"] == 300
+    # A clean loopback run loses no send; the plant's heartbeats before the controller's first
+    # packet had nowhere to go (send_no_peer, docs/results.md), the controller's end always had one.
+    assert link["send_dropped"] == 0 == link["controller"]["send_dropped"] == link["controller"]["send_no_peer"]
     assert summary["processes"] == {"plant": {"exit": 0}, "controller": {"exit": 0}}
     for name in ("tracking.png", "errors.png", "design.npz", "plant.log", "controller.log"):
         assert (out / name).stat().st_size > 0
@@ -165,9 +168,11 @@ class Attacker:
                 flipped[12 + rng.randrange(20)] ^= 1 << rng.randrange(8)  # inside the payload
                 victim(direction, bytes(flipped))
                 self._count("bit_flipped")
-                # An old genuine state or setpoint, replayed (HEARTBEATs, which the first
-                # packets may include, would not count as stale).
-                old = [p for p in genuine[:20] if p[0] == 0xFD and p[7] | p[8] << 8 | p[9] << 16 != 0]
+                # An old genuine state or setpoint, replayed (HEARTBEATs and fingerprints, which
+                # the first packets include, would not count as stale). A setpoint's datagram
+                # starts with its DEBUG_FLOAT_ARRAY.
+                old = [p for p in genuine[:20] if p[0] == 0xFD and p[7] | p[8] << 8 | p[9] << 16 in (
+                    mavlink2.MAVLINK_MSG_ID_ODOMETRY, mavlink2.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY)]
                 victim(direction, old[rng.randrange(len(old))])
                 self._count("replayed")
                 victim(direction, bytes(5000))

@@ -103,6 +103,7 @@ class Counters:
     commands_unsupported: int = 0
     params_set: int = 0
     heartbeats_from_gcs: int = 0
+    fingerprints: int = 0            # sqs-cosim's fingerprint offers (TUNNEL), answered by `on_fingerprint`
     statustexts: int = 0
     other_messages: int = 0
 
@@ -142,7 +143,11 @@ class EmulatedArduSub:
         self._pending_input = False      # a pilot input arrived since the last 50 Hz read
         self._state: VehicleState | None = None
         self.last_stream_ms = -1
+        self.heartbeat_said_armed = False  # what the newest HEARTBEAT sent said
         self._backlog: list = []
+        # An sqs-cosim station's fingerprint (no part of ArduSub): given the TUNNEL, answers it
+        # and refuses a station that differs (`fingerprint.Exchange.hear`); True if it was one.
+        self.on_fingerprint: Callable[[object], bool] | None = None
 
     # -- parameters ------------------------------------------------------------------
 
@@ -204,7 +209,12 @@ class EmulatedArduSub:
     def _act(self, action, now_ms: int) -> None:
         if action.text:
             self.send_text(action.severity, action.text)
-        if action.event:
+        # A failsafe is an event of the run only when it acts on an armed vehicle. ArduSub runs the
+        # pilot-input check disarmed too (ArduSub/failsafe.cpp, failsafe_pilot_input_check: no armed
+        # test), so FS_PILOT_TIMEOUT after boot with no input yet it sends "Lost manual control"
+        # (above, as ArduSub does) and sets the neutral controls (below), but its disarm is then a
+        # no-op (ArduSub/AP_Arming_Sub.cpp: AP_Arming_Sub::disarm returns at once when disarmed).
+        if action.event and self.armed:
             self.events.append({"ms": now_ms, "event": "failsafe", "failsafe": action.event,
                                 "action": "disarm" if action.disarm or action.mode else
                                 ("neutral" if action.neutral else "warn")})
@@ -363,6 +373,9 @@ class EmulatedArduSub:
         elif msgid == mavlink2.MAVLINK_MSG_ID_PARAM_SET:
             if self._for_me(message.target_system):
                 self._param_set(c_string(message.param_id), message.param_value)
+        elif msgid == mavlink2.MAVLINK_MSG_ID_TUNNEL and self.on_fingerprint is not None \
+                and self.on_fingerprint(message):
+            counters.fingerprints += 1
         elif msgid == mavlink2.MAVLINK_MSG_ID_REQUEST_DATA_STREAM:
             if self._for_me(message.target_system):
                 for group in self.streams.request_data_stream(message.req_stream_id, message.req_message_rate,
@@ -390,10 +403,11 @@ class EmulatedArduSub:
                 if not ok:
                     self.send_text(mavlink2.MAV_SEVERITY_CRITICAL, why)
                     result = mavlink2.MAV_RESULT_FAILED
-            elif p1 == 0.0:
+            elif p1 == 0.0:  # ACCEPTED, also when already disarmed (GCS_Common.cpp)
                 self.disarm(now_ms, why="command")
-            else:
-                result = mavlink2.MAV_RESULT_DENIED
+            else:  # neither arm nor disarm: handle_command_component_arm_disarm's UNSUPPORTED
+                self.counters.commands_unsupported += 1
+                result = mavlink2.MAV_RESULT_UNSUPPORTED
         elif command == mavlink2.MAV_CMD_DO_SET_MODE:
             result = (self.set_mode(p2, now_ms) if int(p1) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                       else mavlink2.MAV_RESULT_FAILED)
@@ -470,6 +484,7 @@ class EmulatedArduSub:
         if now_ms >= self._next_heartbeat:
             self._next_heartbeat = now_ms + c.HEARTBEAT_PERIOD_MS
             self.link.send(self.heartbeat())
+            self.heartbeat_said_armed = self.armed
         due = self.streams.due(now_ms)
         if due:
             self.last_stream_ms = now_ms

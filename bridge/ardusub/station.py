@@ -27,8 +27,14 @@ signal; a state older than --ardusub-stale-ms, a vehicle that disarms or leaves 
 changed pilot gain ends it with an error. However it ends (the watchdog, in `finally`):
 neutral input (MANUAL_CONTROL centred; passthrough 1500 on channels 9..16, then 65534,
 which releases them), each sent for 100 ms of vehicle time so that ArduSub's 50 Hz RC read
-takes the neutral before the release, then a disarm. `ArduSubProfile` runs the station in the
-controller process (`controller_process.run_controller`).
+takes the neutral before the release, then a disarm, retried until its COMMAND_ACK and confirmed
+by a heartbeat without SAFETY_ARMED (or a warning in the report that it was not).
+`ArduSubProfile` runs the station in the controller process (`controller_process.run_controller`).
+Limits (the experiment's [limits], `controller.limit_crossed` on each state before the law's
+step): a crossing ends the drive with "limit crossed: ..."; the watchdog above then sends the
+neutral and the disarm, and the station waits for a heartbeat with the armed flag cleared
+(`wait_disarmed`, at most LIMIT_DISARM_WAIT_S of vehicle time): the report's `limit` and
+`limit_disarmed`.
 """
 
 from __future__ import annotations
@@ -41,13 +47,16 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from ...cosim.observers import SATURATED_STEPS
 from ...errors import AutopilotError, StationStopped
 from ...experiment import Experiment
+from ...limits import LIMIT_REASON
 from ...vehicle.params import VehicleParams
 from .. import messages
 from ..end_of_run import REASON as END_OF_RUN
 from ..end_of_run import EndOfRun
 from ..fastpath import c_string
+from ..fingerprint import TUNNEL, Exchange, Fingerprint, profile_mismatch
 from ..link import HEARTBEAT_PERIOD_S, Link
 from ..options import LinkOptions, StationOptions
 from ..vehicle_link import LinkError
@@ -61,11 +70,14 @@ PARAM_TRIES, PARAM_WAIT_S = 3, 0.5
 COMMAND_TRIES, COMMAND_WAIT_S = 3, 1.0
 STREAM_WAIT_S = 5.0
 ARMED_HEARTBEAT_S = 3.0
+DISARM_TRIES = 3            # COMMAND_TRIES x COMMAND_WAIT_S: a ground station's retries
+DISARMED_HEARTBEAT_S = 3.0  # ArduSub's heartbeat is 1 Hz: three chances
 WATCHDOG_REPEATS = 5
 WATCHDOG_PERIOD_S = 0.02   # of vehicle time: ArduSub's 50 Hz RC read
 GAIN_TOLERANCE = 1e-4
 NAMED_VALUE_RATE_HZ = 2
 DURATION_OVER = "the experiment's duration is over"
+LIMIT_DISARM_WAIT_S = 3.0  # of vehicle time, after a limit's disarm: ArduSub's heartbeat is 1 Hz
 
 
 @dataclasses.dataclass
@@ -102,13 +114,20 @@ class ArduSubStation:
         self.pilot_gain: float | None = None
         self.texts: list[str] = []
         self.t0_ms: int | None = None
+        self.limit: str | None = None            # the limit a state crossed (`limits.crossed_limit`)
+        self.limit_disarmed: bool | None = None  # then: a heartbeat said disarmed within LIMIT_DISARM_WAIT_S
+        self._limit_crossed = getattr(controller, "limit_crossed", None)
         self._heartbeat = None           # the vehicle's newest HEARTBEAT
         self._acks: list = []
         self._end = EndOfRun(signed)
         self._armed_sent = False
         self._errors: list[tuple[float, float]] = []
+        self._saturated_steps = 0       # the law's (summary.json's saturated_steps; the vehicle's side cannot see it)
         self._next_heartbeat = 0.0
         self._gcs_heartbeat = messages.heartbeat(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID)
+        self.exchange: Exchange | None = None  # offered until arming; an emulated ArduSub answers, a real one never
+        self._tunnels: list = []
+        self.fingerprint = "not offered"
 
     # -- receiving ---------------------------------------------------------------------
 
@@ -117,6 +136,8 @@ class ArduSubStation:
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + HEARTBEAT_PERIOD_S / max(1.0, self.factor)
             self.link.send(self._gcs_heartbeat)
+        if self.exchange is not None and not self._armed_sent:
+            self.exchange.offer_due(now)
         for message, source in self.link.receive(timeout_s):
             msgid = message.get_msgId()
             if msgid == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
@@ -134,6 +155,8 @@ class ArduSubStation:
             elif msgid == mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
                 if c_string(message.name) == "PilotGain" and math.isfinite(message.value):
                     self.pilot_gain = float(message.value)
+            elif msgid == TUNNEL and not self._armed_sent:
+                self._tunnels.append(message)  # compared where setup may stop (`_agree`), never in the watchdog
             elif msgid == mavlink2.MAVLINK_MSG_ID_STATUSTEXT:
                 text = c_string(message.text)
                 self.texts.append(text)
@@ -147,10 +170,20 @@ class ArduSubStation:
         while not done():
             if stoppable and self.should_stop():
                 raise StationStopped()
+            if stoppable:
+                self._agree()
             if time.monotonic() > deadline:
                 return False
             self._poll(0.02)
         return True
+
+    def _agree(self) -> None:
+        """Compare the fingerprints the vehicle sent (an emulated ArduSub answers the offer; a
+        MismatchError names the first difference)."""
+        tunnels, self._tunnels = self._tunnels, []
+        for message in tunnels:
+            if self.exchange is not None and self.exchange.hear(message):
+                self.fingerprint = "agreed"
 
     def _last_text(self) -> str:
         return f" (the vehicle said: {self.texts[-1]!r})" if self.texts else ""
@@ -189,6 +222,9 @@ class ArduSubStation:
             raise LinkError(f"no HEARTBEAT from the vehicle (system {self.vehicle_id}, component 1) within "
                             f"{options.connect_timeout_s:g} s on {self.link.transport.endpoint.url}")
         hb = self._heartbeat
+        if hb.type == c.MAV_TYPE_SUBMARINE and hb.autopilot == mavlink2.MAV_AUTOPILOT_GENERIC \
+                and self.exchange is not None:  # the sqs-cosim plant's own profile
+            raise self.exchange.refuse(profile_mismatch("controller", "ardusub", "plant", "generic"))
         if hb.type != c.MAV_TYPE_SUBMARINE or hb.autopilot != c.MAV_AUTOPILOT_ARDUPILOTMEGA:
             raise AutopilotError(f"the vehicle is not ArduSub: its HEARTBEAT says type {hb.type}, autopilot "
                                  f"{hb.autopilot} (ArduSub: {c.MAV_TYPE_SUBMARINE}, {c.MAV_AUTOPILOT_ARDUPILOTMEGA}); "
@@ -297,6 +333,11 @@ class ArduSubStation:
                                  f"{c.MODE_NAMES.get(self._heartbeat.custom_mode, self._heartbeat.custom_mode)}")
 
     def arm(self) -> None:
+        self._agree()
+        if self.fingerprint != "agreed" and self.exchange is not None:
+            self.fingerprint = "not answered"
+            self.log("station: the vehicle did not answer the fingerprint (a real ArduSub never does): that it runs "
+                     "the same experiment is not checked")
         self._armed_sent = True
         result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         if result != mavlink2.MAV_RESULT_ACCEPTED:
@@ -317,7 +358,7 @@ class ArduSubStation:
             now = time.monotonic()
             if self._end.over:  # a last state that came with the vehicle's end is still the run's
                 taken = self.assembler.take()
-                self.reason = DURATION_OVER if taken is not None and self._step(taken) else END_OF_RUN
+                self.reason = self._last_reason() if taken is not None and self._step(taken) else END_OF_RUN
                 return self.reason
             hb = self._heartbeat
             armed = bool(hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
@@ -345,19 +386,29 @@ class ArduSubStation:
                 continue
             last_state_at = now
             if self._step(taken):
-                self.reason = DURATION_OVER
+                self.reason = self._last_reason()
                 return self.reason
         self.reason = self.reason or "stopped"
         return self.reason
 
+    def _last_reason(self) -> str:
+        return LIMIT_REASON + self.limit if self.limit is not None else DURATION_OVER
+
     def _step(self, taken) -> bool:
-        """One step of the law on a taken state, its input sent; True when it was the last."""
+        """One step of the law on a taken state, its input sent; True when it was the last (the
+        duration is over, or the state crossed a limit: then no step and no input)."""
         stamp, eta, nu = taken
         if self.t0_ms is None:  # the first state after the arming ACK, taken or not
             self.t0_ms = self.assembler.first_after_mark
         t = (stamp - self.t0_ms) / 1000.0
+        if self._limit_crossed is not None:
+            self.limit = self._limit_crossed(t, eta)
+            if self.limit is not None:
+                self.log(f"station: {LIMIT_REASON}{self.limit} at t = {t:.3f} s: neutral, disarm")
+                return True
         output = self.controller.step(t, eta, nu)
         self.stats.steps += 1
+        self._saturated_steps += output.n_saturated > 0
         self._errors.append((t, float(np.linalg.norm(output.eta_err[:3]))))
         self._send_input(output)
         return t >= self.duration_s - 1.5 * self.period_us / 1e6
@@ -380,8 +431,10 @@ class ArduSubStation:
     # -- the watchdog ------------------------------------------------------------------
 
     def safe_stop(self) -> dict:
-        """Neutral, then (passthrough) release, then disarm; what was sent."""
-        sent = {"neutral": 0, "release": 0, "disarm": None}
+        """The station's one shutdown, for every ending (the duration over, an error, a signal):
+        neutral, then (passthrough) release, then the disarm, confirmed; what was sent and what
+        the vehicle answered. A vehicle that does not confirm is a `warning` (also logged)."""
+        sent = {"neutral": 0, "release": 0, "disarm": None, "disarm_acknowledged": False, "armed": self._armed()}
         if not self._armed_sent:
             return sent
         # Each for WATCHDOG_REPEATS x 20 ms of vehicle time: ArduSub reads its RC input at 50 Hz, and a
@@ -399,9 +452,42 @@ class ArduSubStation:
                 self._override(PassthroughMapper.release())
                 sent["release"] += 1
                 self._poll(pause)
-        result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, tries=1, wait_s=0.5, stoppable=False)
-        sent["disarm"] = _result_name(result) if result != -1 else "sent, no ACK"
-        return sent
+        return sent | self._disarm()
+
+    def _disarm(self) -> dict:
+        """MAV_CMD_COMPONENT_ARM_DISARM(0), retried as a ground station retries a command until its
+        COMMAND_ACK, then a HEARTBEAT without MAV_MODE_FLAG_SAFETY_ARMED, heard after the command
+        went out. ArduPilot answers ACCEPTED, also to a vehicle already disarmed, and FAILED only
+        when its disarm refuses (libraries/GCS_MAVLink/GCS_Common.cpp,
+        handle_command_component_arm_disarm); the heartbeat comes at 1 Hz of the vehicle's time."""
+        heard = self.stats.vehicle_heartbeats
+        result = self._command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, tries=DISARM_TRIES, stoppable=False)
+        acknowledged = result == mavlink2.MAV_RESULT_ACCEPTED
+        confirmed = acknowledged and self._wait(lambda: self.stats.vehicle_heartbeats > heard and not self._armed(),
+                                                DISARMED_HEARTBEAT_S / min(1.0, self.factor), stoppable=False)
+        answer = _result_name(result) if result != -1 else "sent, no ACK"
+        report = {"disarm": answer, "disarm_acknowledged": acknowledged, "armed": self._armed()}
+        if not acknowledged:
+            report["warning"] = (f"the vehicle did not acknowledge the disarm ({answer}, {DISARM_TRIES} tries); its "
+                                 f"last heartbeat said {_armed_name(report['armed'])}: disarm it by hand if it is")
+        elif not confirmed:
+            report["warning"] = (f"the vehicle acknowledged the disarm, but no heartbeat within "
+                                 f"{DISARMED_HEARTBEAT_S:g} s said disarmed: disarm it by hand if it is armed")
+        if "warning" in report:
+            self.log(f"station: {report['warning']}")
+        return report
+
+    def _armed(self) -> bool | None:
+        """What the vehicle's newest HEARTBEAT says (None: none heard)."""
+        if self._heartbeat is None:
+            return None
+        return bool(self._heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def wait_disarmed(self, timeout_s: float = LIMIT_DISARM_WAIT_S) -> bool:
+        """After the watchdog's disarm: True once a vehicle heartbeat has the armed flag cleared,
+        within timeout_s of vehicle time."""
+        return self._wait(lambda: not self._heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED,
+                          timeout_s / self.factor, stoppable=False)
 
     # -- the report --------------------------------------------------------------------
 
@@ -409,7 +495,9 @@ class ArduSubStation:
         report = dict(self.link.counters_dict()) | dataclasses.asdict(self.stats)
         report |= {"reason": self.reason, "input": self.options.input, "stream_method": self.stream_method,
                    "pilot_gain": self.pilot_gain, "t0_ms": self.t0_ms, "vehicle_texts": self.texts[-10:],
-                   "state": dataclasses.asdict(self.assembler.counters)}
+                   "limit": self.limit, "limit_disarmed": self.limit_disarmed,
+                   "fingerprint": self.fingerprint,
+                   "state": dataclasses.asdict(self.assembler.counters), SATURATED_STEPS: self._saturated_steps}
         if self.mapper is not None:
             report["quantization"] = self.mapper.counters.as_dict()
         if self._errors:
@@ -434,6 +522,7 @@ class ArduSubProfile:
     and an error is noted as the reason before it is raised again."""
 
     heartbeat = None  # the station sends its own, at the vehicle's pace
+    profile = "ardusub"
 
     def __init__(self, options: StationOptions):
         self.options = options
@@ -443,10 +532,12 @@ class ArduSubProfile:
         require_ardusub_table(experiment.vehicle())
 
     def start(self, experiment: Experiment, link_options: LinkOptions, link: Link, controller, period_us: int,
-              should_stop) -> None:
+              should_stop, own: Fingerprint) -> None:
         self.station = ArduSubStation(link, controller, experiment.vehicle(), self.options,
                                       link_options.peer_system_id, period_us, experiment.duration_s,
                                       signed=link.signed, should_stop=should_stop)
+        self.station.exchange = Exchange(link, own, "controller", "plant",
+                                         (link_options.peer_system_id, c.AUTOPILOT_COMPONENT))
 
     def serve(self) -> None:
         station = self.station
@@ -467,9 +558,15 @@ class ArduSubProfile:
         station = self.station
         try:
             watchdog = station.safe_stop()
+            if station.limit is not None and station._heartbeat is not None:
+                station.limit_disarmed = station.wait_disarmed()
         except OSError as exc:  # the link itself failed: nothing more can be sent
             watchdog = {"error": str(exc)}
         return station.report() | {"watchdog": watchdog}
+
+
+def _armed_name(armed: bool | None) -> str:
+    return "nothing (no heartbeat heard)" if armed is None else "armed" if armed else "disarmed"
 
 
 def _result_name(result: int) -> str:

@@ -21,8 +21,10 @@ STATION_QUANTIZATION = Group("station's input counters", "What the controller's 
                              "made (`bridge.ardusub.inputs.InputCounters`): under `link.controller.quantization` "
                              "and, beside the vehicle's own, under `ardusub.quantization.controller`.", (
     _count("steps", "controller steps turned into an input"),
-    _count("saturated_steps", "steps with an axis clipped to its limit"),
-    Key("saturated", "object", "", "steps clipped, by axis", modes=_A),
+    _count("clipped_steps", "steps whose input had an axis clipped to what ArduSub's input carries (manual_control: "
+           "roll, pitch +-1, yaw, forward, lateral +-gain, throttle +-gain x JS_THR_GAIN; rc_passthrough: a PWM "
+           "beyond 1100..1900); not the law's saturation, which is saturated_steps"),
+    Key("clipped", "object", "", "steps clipped, by axis (manual_control)", modes=_A),
     Key("quantization_rms_us", "number", "us", "RMS of |the PWM the vehicle makes - the PWM wanted|", modes=_A),
     Key("quantization_max_us", "number", "us", "the largest such difference", modes=_A),
     _count("unsolved", "steps whose wrench the Newton steps did not meet to 1e-3 N"),
@@ -43,6 +45,7 @@ VEHICLE_COUNTERS = (  # the emulated ArduSub's (`autopilot.Counters`, `EmulatedA
     _count("commands_unsupported", "COMMAND_LONGs answered UNSUPPORTED"),
     _count("params_set", "PARAM_SETs applied"),
     _count("heartbeats_from_gcs", "the ground station's HEARTBEATs"),
+    _count("fingerprints", "sqs-cosim fingerprints received and answered (docs/mavlink-hil.md)"),
     _count("statustexts", "STATUSTEXTs sent"),
     _count("other_messages", "other messages received"),
     Key("gain", "number", "", "the pilot gain at the end", modes=_A),
@@ -86,7 +89,11 @@ STATION_FIELDS = (  # under link.controller: the station's report (`ArduSubStati
     Key("stream_method", "string|null", "", "how the station asked for the vehicle's streams", modes=_A),
     Key("pilot_gain", "number|null", "", "the vehicle's pilot gain the station read", modes=_A),
     Key("t0_ms", "integer|null", "ms", "the vehicle's time_boot_ms at the run's t = 0", modes=_A),
+    Key("fingerprint", "string", "", "the vehicle's answer to the station's fingerprint: \"agreed\", \"not "
+        "answered\" (a real ArduSub), \"not offered\" (the run ended first)", modes=_A),
     Key("vehicle_texts", "array", "", "the vehicle's last 10 STATUSTEXTs", modes=_A),
+    Key("limit_disarmed", "boolean|null", "", "after a limit: a heartbeat with the armed flag cleared came within "
+        "3 s of vehicle time of the watchdog's disarm; null: no limit was crossed", modes=_A),
     Key("state", "object", "", "the state assembly's counters (`ardusub.state.StateCounters`)", modes=_A, fields=(
         _count("attitudes", "ATTITUDE messages taken"),
         _count("positions", "LOCAL_POSITION_NED messages taken"),
@@ -104,7 +111,13 @@ STATION_FIELDS = (  # under link.controller: the station's report (`ArduSubStati
     Key("watchdog", "object", "", "what the station's end-of-run watchdog sent", modes=_A, fields=(
         _count("neutral", "neutral inputs sent"),
         _count("release", "passthrough releases sent"),
-        Key("disarm", "string|null", "", "the disarm command's answer", modes=_A),
+        Key("disarm", "string|null", "", "the disarm command's COMMAND_ACK result (MAV_RESULT_ACCEPTED), \"sent, "
+            "no ACK\" after its tries, or null: never armed by the station", modes=_A),
+        Key("disarm_acknowledged", "boolean", "", "the vehicle answered the disarm with MAV_RESULT_ACCEPTED", modes=_A),
+        Key("armed", "boolean|null", "", "what the vehicle's newest HEARTBEAT said at the end (SAFETY_ARMED); "
+            "null: none heard", modes=_A),
+        Key("warning", "string", "", "the disarm was not acknowledged, or no heartbeat said disarmed after it: the "
+            "vehicle may still be armed", modes=_A, when=frozenset({"disarm unconfirmed"})),
         Key("error", "string", "", "the link failed, nothing more could be sent", modes=_A,
             when=frozenset({"link failed"})),
     )),

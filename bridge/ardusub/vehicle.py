@@ -33,6 +33,7 @@ from ...experiment import Experiment
 from ...run_setup import initial_state
 from ...vehicle.params import VehicleParams
 from ..end_of_run import send_end_of_run
+from ..fingerprint import Exchange, fingerprint
 from ..link import Link
 from ..link_summary import link_summary, remote_controller_summary
 from ..messages import DEFAULT_ORIGIN
@@ -49,6 +50,9 @@ from .table import require_ardusub_table
 
 PROFILE = "ardusub"
 PRE_RUN_PERIOD_S = 0.01
+LIMIT_DISARM_WAIT_S = 5.0  # simulated time a limit's run goes on for the ground station to disarm the vehicle
+AFTER_RUN_S = 5.0   # wall s (more below x 1) the vehicle waits after the run for the station's disarm
+GCS_GONE_S = 1.5    # wall s without a GCS heartbeat (the station sends one every 1/factor s): it is gone
 
 
 class VehicleClock:
@@ -65,6 +69,10 @@ class VehicleClock:
     def run_ms(self, time_us: int) -> int:
         return self.offset_ms + time_us // 1000
 
+    def after_run_ms(self, end_us: int, since: float) -> int:
+        """After the run's end (end_us of simulated time, at monotonic `since`): on the wall clock x factor."""
+        return self.run_ms(end_us) + int((time.monotonic() - since) * 1000.0 * self.factor)
+
 
 def _state_of(eta, nu) -> VehicleState:
     euler = tuple(float(v) for v in eta[3:6])
@@ -77,8 +85,11 @@ class ArduSubMode:
 
     name = PROFILE
 
-    def __init__(self, link_options: LinkOptions, options: VehicleOptions, vehicle: VehicleParams, log=None):
-        """vehicle: the experiment's; ArduSub drives it through its [ardusub] table."""
+    def __init__(self, link_options: LinkOptions, options: VehicleOptions, vehicle: VehicleParams, log=None,
+                 given_design: Design | None = None):
+        """vehicle: the experiment's; ArduSub drives it through its [ardusub] table; given_design:
+        the --design file's, for the fingerprint (`plant_process.VehicleLinkMode`)."""
+        self.given_design = given_design
         motors = require_ardusub_table(vehicle)
         if options.gcs:
             raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground "
@@ -93,13 +104,15 @@ class ArduSubMode:
         self._clock: VehicleClock | None = None
         self._timebase: Timebase | None = None
         self._armed_us = 0
+        self._last_state: VehicleState | None = None
+        self._limit_us: int | None = None
 
     def open(self) -> None:
         """Parameters first (a bad file opens nothing), then the link: the vehicle is booted."""
         options, link_options = self.options, self.link_options
         params, settings = load_parameters(self._motors, options.ardusub_params)
         key = load_key(link_options.signing_key_file) if link_options.signing_key_file else None
-        tlog = TlogWriter(link_options.tlog) if link_options.tlog else None
+        tlog = TlogWriter(link_options.tlog, link_options.tlog_time) if link_options.tlog else None
         # ArduSub listens to everyone (peers None); what it accepts from whom is its own rule.
         self._link = Link(open_transport(link_options.url), params.integer("SYSID_THISMAV"), c.AUTOPILOT_COMPONENT,
                           None, signing_key=key, link_id=link_options.link_id, tlog=tlog)
@@ -112,6 +125,9 @@ class ArduSubMode:
         if self.options.port_file:
             write_port_file(self.options.port_file, self._link)
         self._timebase = timebase
+        exchange = Exchange(self._link, own=fingerprint(experiment, self.given_design, PROFILE), side="plant",
+                            peer_side="controller", target=None)
+        self.autopilot.on_fingerprint = exchange.hear
         eta0, nu0 = initial_state(experiment)
         state = _state_of(eta0, nu0)
         autopilot, clock = self.autopilot, self._clock
@@ -125,6 +141,7 @@ class ArduSubMode:
                 time.sleep(PRE_RUN_PERIOD_S / self.factor)
         # The run starts at the arming instant; every stream starts afresh, so the first state
         # after the ACK is the run's t = 0, stamped later than any state before it.
+        exchange.deciding = False  # armed: a station that offered nothing (a GCS) drives, and nothing can refuse it now
         clock.offset_ms = max(clock.pre_run_ms(), autopilot.last_stream_ms + 1)
         autopilot.streams.restart()
         self.log(f"sqs-cosim plant: armed by the ground station at {clock.offset_ms} ms; the run starts")
@@ -136,10 +153,26 @@ class ArduSubMode:
 
     def commands(self, step: int, time_us: int, plant) -> np.ndarray:
         autopilot = self.autopilot
-        commands = autopilot.tick(self._clock.run_ms(time_us), _state_of(plant.eta, plant.nu))
+        self._last_state = _state_of(plant.eta, plant.nu)
+        commands = autopilot.tick(self._clock.run_ms(time_us), self._last_state)
         if autopilot.armed:  # armed over this period
             self._armed_us += self._timebase.controller_period_us
         return np.array(commands)
+
+    def on_limit(self, step: int, time_us: int, plant) -> tuple[np.ndarray, bool]:
+        """After a limit is crossed (`cosim.execution`) the vehicle carries on as ArduSub would:
+        its thrusters are what it outputs, and the ground station, seeing the crossing too, sends
+        the neutral and the disarm. The run may end once the vehicle is disarmed, or
+        LIMIT_DISARM_WAIT_S after the crossing if it never is."""
+        if self._limit_us is None:
+            self._limit_us = time_us
+        commands = self.commands(step, time_us, plant)
+        disarmed = not self.autopilot.armed
+        if not disarmed and time_us - self._limit_us >= LIMIT_DISARM_WAIT_S * 1e6:
+            self.log(f"sqs-cosim plant: a limit was crossed and the vehicle is still armed "
+                     f"{LIMIT_DISARM_WAIT_S:g} s later; the run ends")
+            return commands, True
+        return commands, disarmed
 
     # -- the end ---------------------------------------------------------------------
 
@@ -147,6 +180,7 @@ class ArduSubMode:
         autopilot = self.autopilot
         if autopilot is None:
             return {}
+        self._serve_until_disarmed(outcome)
         send_end_of_run(self._link, autopilot.heartbeat)  # the emulation's own word that the run is over
         offset = self._clock.offset_ms
         events = [dict(event, t_s=round((event.pop("ms") - offset) / 1000.0, 3)) for event in autopilot.events]
@@ -166,6 +200,33 @@ class ArduSubMode:
                     sitl=autopilot.settings.sitl)
                 | link_summary(self.link_options.url, self.link_options.signing_key_file, self._link.counters_dict())
                 | remote_controller_summary(None))  # the controller's own, from its report (the launcher)
+
+    def _serve_until_disarmed(self, outcome: Outcome) -> None:
+        """A vehicle is still there when the run is over: the emulation stays on the wire, the
+        plant held at its last state, until the ground station's disarm has been answered and a
+        heartbeat has said disarmed (so the station can confirm it); bounded, and cut short when
+        no GCS heartbeat has come for a while (nobody is left to disarm it)."""
+        autopilot, clock = self.autopilot, self._clock
+        if self._last_state is None or (not autopilot.armed and not autopilot.heartbeat_said_armed):
+            return
+        end_us = outcome.plant_steps * self._timebase.plant_step_us
+        state = self._last_state
+        if outcome.final_state is not None:
+            state = _state_of(*outcome.final_state)
+        start = time.monotonic()
+        deadline = start + AFTER_RUN_S / min(1.0, self.factor)
+        heard, heard_at = autopilot.counters.heartbeats_from_gcs, start
+        while autopilot.armed or autopilot.heartbeat_said_armed:
+            now = time.monotonic()
+            if autopilot.counters.heartbeats_from_gcs != heard:
+                heard, heard_at = autopilot.counters.heartbeats_from_gcs, now
+            if now > deadline or now - heard_at > GCS_GONE_S:
+                if autopilot.armed:
+                    self.log(f"sqs-cosim plant: the run is over and no ground station disarmed the vehicle "
+                             f"within {now - start:.1f} s; it ends armed")
+                return
+            autopilot.tick(clock.after_run_ms(end_us, start), state)
+            time.sleep(PRE_RUN_PERIOD_S / self.factor)
 
     def close(self) -> None:
         if self._link is not None:

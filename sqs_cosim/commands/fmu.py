@@ -1,4 +1,4 @@
-"""`sqs-cosim fmu build | validate | info | check`: the plant FMUs, and any other FMU."""
+"""`sqs-cosim fmu build | validate | info | check | mapping`: the plant FMUs, and any other FMU."""
 
 from __future__ import annotations
 
@@ -29,6 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "(default: the packaged helix)")
     check.set_defaults(handler=_check, duration=None)
 
+    mapping = fmu_sub.add_parser("mapping", help="write a mapping template from an FMU's variables, ready to edit")
+    mapping.add_argument("fmu", type=Path, help="path to an .fmu file, or an SSP system (.ssp, .ssd)")
+    mapping.add_argument("--out", type=Path, default=None,
+                         help="mapping file to write (default: standard output); never overwritten")
+    mapping.set_defaults(handler=_mapping)
+
     for name, handler, text in (
         ("validate", _validate, "check an FMU against the FMI standard (default: the plant FMUs)"),
         ("info", _info, "list an FMU's variables with units and start values (default: the FMI 2 plant)"),
@@ -54,7 +60,7 @@ def _check(args: argparse.Namespace) -> int:
     """What `run` would do with this FMU and mapping, short of stepping it: errors are what
     `run` refuses (exit 1), warnings what it runs with (exit 0). One finding a line."""
     from ..fmu.archive import binary_problems, interface_of, read_description, validation_findings
-    from ..mapping.check import check_mapping
+    from ..mapping.check import check_mapping, foreign_to_builtin, mapping_warnings
     from ..mapping.plant_mapping import builtin_mapping, load_mapping
     from ..run_setup import layout_problem
 
@@ -74,7 +80,9 @@ def _check(args: argparse.Namespace) -> int:
         events = event_indicator_count(md)
         if events:
             errors.append(MODEL_EXCHANGE_EVENTS.format(name=args.fmu.name, n=events))
-    errors += [f"mapping: {p}" for p in check_mapping(md, mapping)]
+    foreign = foreign_to_builtin(md, mapping, args.fmu)
+    errors += [f"mapping: {p}" for p in ([foreign] if foreign else check_mapping(md, mapping))]
+    warnings += [f"mapping: {w}" for w in ([] if foreign else mapping_warnings(md, mapping))]
     problem = layout_problem(experiment, mapping)
     if problem is not None:
         errors.append(f"mapping: {problem}")
@@ -86,13 +94,46 @@ def _check(args: argparse.Namespace) -> int:
     return 1 if errors else 0
 
 
+def _mapping(args: argparse.Namespace) -> int:
+    """The template on stdout, or in --out (a new file: an edited mapping is never overwritten)."""
+    from ..errors import ConfigError
+    from ..fmu.archive import read_description
+    from ..mapping.template import mapping_template
+    from ..output_paths import check_output_file
+
+    if args.out is not None:
+        if args.out.exists():
+            raise ConfigError(f"--out {args.out} exists; give a new file name (a mapping is never overwritten)")
+        check_output_file(args.out, "--out")
+    if args.fmu.suffix.lower() in (".ssp", ".ssd"):
+        from ..fmu.ssd import read_system
+
+        system = read_system(args.fmu)  # a system that cannot be read: one line, exit 2
+        try:
+            md = system.model_description
+        finally:
+            system.close()
+    else:
+        md = read_description(args.fmu)  # not an FMU: one line, exit 2
+    text = mapping_template(md, args.fmu.name)
+    if args.out is None:
+        print(text, end="")
+        return 0
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text, encoding="utf-8")
+    unsure = sum(1 for line in text.splitlines() if "# unsure" in line)
+    print(f"{args.out}: mapping template for {args.fmu.name}, {unsure} unsure role{'s' if unsure != 1 else ''} "
+          f"commented; edit it, then run: sqs-cosim fmu check {args.fmu} --mapping {args.out}")
+    return 0
+
+
 def _check_system(path: Path, mapping, experiment) -> int:
     """`fmu check` of an SSP system: each component's FMI findings, the mapping against the
     system's connectors, the system initialized as a run would."""
     from ..errors import ConfigError
     from ..fmu.archive import validation_findings
     from ..fmu.ssd import read_system
-    from ..mapping.check import check_mapping
+    from ..mapping.check import check_mapping, mapping_warnings
 
     if mapping.builtin:
         raise ConfigError("an SSP system needs --mapping: a mapping file that names the system's connectors")
@@ -105,6 +146,7 @@ def _check_system(path: Path, mapping, experiment) -> int:
             warnings += [f"{component.name} ({component.source}): FMI: {p} (the validator's finding; a run does "
                          "not depend on it)" for p in remarks]
         errors += [f"mapping: {p}" for p in check_mapping(system.model_description, mapping)]
+        warnings += [f"mapping: {w}" for w in mapping_warnings(system.model_description, mapping)]
         head = (f"{path}: SSP system '{system.name}' of {len(system.components)} FMUs, {mapping.ssp_scheme} in the "
                 f"order {', '.join(system.order() if mapping.ssp_scheme == 'gauss-seidel' else [c.name for c in system.components])}"
                 f"; mapping {mapping.origin}")

@@ -100,7 +100,7 @@ def _link_options(args: argparse.Namespace, side: str, autopilot: str):
                        peer_system_id=peer_ids[0], peer_component_id=peer_ids[1],
                        signing_key_file=str(args.signing_key_file) if args.signing_key_file else None,
                        link_id=default_link_id if args.link_id is None else args.link_id,
-                       tlog=str(args.tlog) if args.tlog else None)
+                       tlog=str(args.tlog) if args.tlog else None, tlog_time=args.tlog_time or "wall")
 
 
 def _from_plan_or_flags(parser: argparse.ArgumentParser, args: argparse.Namespace, side: str):
@@ -132,6 +132,13 @@ def _plant_side(args: argparse.Namespace):
                           "hears everyone (set SYSID_THISMAV / SYSID_MYGCS in --ardusub-params)")
     return PlantSide(experiment, args.out, plant, run, vehicle, _link_options(args, "plant", vehicle.autopilot),
                      args.cpu)
+
+
+def _given_design(run):
+    """The --design file's design (None: the side designs from the experiment)."""
+    from ..controller.offline_design import Design
+
+    return Design.load(run.design_file) if run.design_file is not None else None
 
 
 class _WarnedUnsigned:
@@ -200,7 +207,7 @@ def _plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     writer_cpus = pin_this_process(side.cpu) if side.cpu is not None else None
     run = dataclasses.replace(side.run, realtime_factor=side.vehicle.pacing, writer_cpus=writer_cpus,
                               when_stuck=flags.end_when_stuck(side.out_dir))
-    mode = vehicle_mode(side.link, side.vehicle, side.experiment)
+    mode = vehicle_mode(side.link, side.vehicle, side.experiment, _given_design(side.run))
     if document is None and side.link.signing_key_file is None:  # by hand; a launcher signs unless told not to
         mode = _WarnedUnsigned(mode, side.link.url)
     summary = run_tracking(side.experiment, side.out_dir, mode, side.plant, run)
@@ -244,13 +251,12 @@ def _controller_side(args: argparse.Namespace):
 def _controller(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from ..bridge.controller_process import GenericProfile, run_controller
     from ..bridge.launch_plan import ControllerSide
-    from ..controller.offline_design import Design
 
     document = _from_plan_or_flags(parser, args, "controller")
     side = ControllerSide.from_json(document) if document is not None else _controller_side(args)
     if side.cpu is not None:
         pin_this_process(side.cpu)
-    design = Design.load(side.run.design_file) if side.run.design_file is not None else None
+    design = _given_design(side.run)
     if side.station is not None:
         from ..bridge.ardusub.station import ArduSubProfile
 
@@ -258,10 +264,18 @@ def _controller(parser: argparse.ArgumentParser, args: argparse.Namespace) -> in
                                 report=side.report, port_file=side.port_file)
         print(f"controller (ArduSub, {side.station.input}): {report['steps']} steps driven, {report['dropped']} "
               f"packets refused; ended: {report['reason']}")
-        return 0
+        return _limit_status(report)
     report = run_controller(side.experiment, side.link, GenericProfile(lockstep=not side.run.realtime,
                                                                        idle_s=side.idle_s),
                             design=design, report=side.report, port_file=side.port_file)
     print(f"controller: {report['steps']} steps answered, {report['dropped']} packets refused; "
           f"ended: {report['reason']}")
+    return _limit_status(report)
+
+
+def _limit_status(report: dict) -> int:
+    """A controller that stopped the run at a limit ended it incomplete: exit status 1, as a run's."""
+    if report.get("limit"):
+        print(f"sqs-cosim: error: run incomplete: {report['reason']}", file=sys.stderr)
+        return 1
     return 0

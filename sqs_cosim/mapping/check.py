@@ -8,39 +8,33 @@ from __future__ import annotations
 import difflib
 import math
 
-from .plant_mapping import ACCELERATION_ROLES, START_ROLES, PlantMapping
+from .causality import settable_at_start
+from .plant_mapping import PlantMapping
+from .template import component_candidates
+from .variable_units import mapped_variables, unit_plan, unitless_warning
 
 _REAL = ("Real", "Float64")
-_UNSPECIFIED_UNITS = ("", "1", "dimensionless", "-")
-_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES + ACCELERATION_ROLES} | {"thrust": "N"}
-
-
-def _role_unit(role: str) -> str:
-    """The unit of an output or start role ('outputs.position[1]' -> 'm')."""
-    return _ROLE_UNITS[role.split(".", 1)[1].split("[", 1)[0]]
-
-
-def _unit(variable) -> str:
-    declared = getattr(variable, "declaredType", None)
-    return variable.unit or (declared.unit if declared is not None else None) or ""
-
-
-def _settable_at_start(variable) -> bool:
-    """A parameter, or a variable whose start value the FMU takes (initial exact or approx)."""
-    if variable.causality in ("parameter", "input"):
-        return True
-    return variable.causality in ("output", "local") and variable.initial in ("exact", "approx") \
-        and variable.variability != "constant"
+_CAUSALITY = {"inputs": "input", "outputs": "output", "start": "start"}  # of a role, by its table
 
 
 class _Checker:
-    def __init__(self, md):
+    def __init__(self, md, mapping: PlantMapping):
         self.md = md
+        self.mapping = mapping
         self.variables = {v.name: v for v in md.modelVariables}
         self.problems: list[str] = []
-        self.stated_units: dict[str, str] = {}  # role -> what the mapping itself says of its unit
 
-    def candidates(self, name: str, want) -> str:
+    def candidates(self, name: str, want, mapped=None) -> str:
+        """'; candidates: ...': the variables that fit the role by causality, unit and the
+        words of their names (`template.component_candidates`), else similar names."""
+        if mapped is not None:
+            m = self.mapping
+            fit = [n for n in component_candidates(self.md, mapped.key, mapped.index, m.world_frame, m.body_frame,
+                                                   m.linear_velocity_frame, m.angular_velocity_frame) if n != name]
+            pool = [v.name for v in self.md.modelVariables if want(v)]
+            close = difflib.get_close_matches(name, pool, n=4, cutoff=0.5) if name else []
+            shown = (fit + [n for n in close if n not in fit])[:4]
+            return f"; candidates: {', '.join(shown)}" if shown else ""
         pool = [v.name for v in self.md.modelVariables if want(v)]
         close = difflib.get_close_matches(name, pool, n=4, cutoff=0.5) if name else []
         shown = close or pool[:6]
@@ -49,51 +43,38 @@ class _Checker:
         more = "" if close or len(pool) <= 6 else f", ... ({len(pool)} in all)"
         return f"; candidates: {', '.join(shown)}{more}"
 
-    def check(self, role: str, name: str, causality: str, unit: str | None) -> None:
-        """One mapped variable: causality 'input', 'output' or 'start'."""
+    def check(self, role: str, name: str, causality: str, mapped=None) -> bool:
+        """One mapped variable: causality 'input', 'output' or 'start'; False after a problem."""
         wants = {
             "input": lambda v: v.causality == "input" and v.type in _REAL,
             "output": lambda v: v.causality in ("output", "local") and v.type in _REAL,
-            "start": lambda v: _settable_at_start(v) and v.causality != "input" and v.type in _REAL,
+            "start": lambda v: settable_at_start(v) and v.causality != "input" and v.type in _REAL,
         }[causality]
         variable = self.variables.get(name)
+        problem = None
         if variable is None:
-            self.problems.append(f"{role}: the FMU has no variable '{name}'{self.candidates(name, wants)}")
-            return
-        if causality == "input" and variable.causality != "input":
-            self.problems.append(f"{role}: '{name}' is a {variable.causality}, not an input"
-                                 f"{self.candidates(name, wants)}")
-            return
-        if causality == "output" and variable.causality not in ("output", "local"):
-            self.problems.append(f"{role}: '{name}' is a {variable.causality}, not an output"
-                                 f"{self.candidates(name, wants)}")
-            return
-        if causality == "start" and not _settable_at_start(variable):
-            self.problems.append(f"{role}: '{name}' ({variable.causality}, initial {variable.initial}) cannot take "
-                                 f"a start value; map a parameter{self.candidates(name, wants)}")
-            return
-        if variable.type not in _REAL:
-            self.problems.append(f"{role}: '{name}' is {variable.type}, not a float64 (Real)")
-            return
-        if causality in ("input", "output") and variable.variability not in ("continuous", "discrete", None):
-            self.problems.append(f"{role}: '{name}' has variability {variable.variability}; "
-                                 "a signal must be continuous or discrete")
-            return
-        declared = _unit(variable)
-        # A thruster input's "1" is a unit: a command; it is not the thrust in N the mapping says.
-        unspecified = ("",) if role.startswith("inputs.thrusters") else _UNSPECIFIED_UNITS
-        if unit is not None and declared not in unspecified and declared != unit:
-            wanted = self.stated_units.get(role, f"the role needs {unit}")
-            hint = (f" (if it is in {unit} all the same, say so: inputs.thrusters.unit = \"{declared}\")"
-                    if role.startswith("inputs.thrusters") and role not in self.stated_units else "")
-            self.problems.append(f"{role}: the FMU declares '{name}' in {declared}, {wanted}{hint}")
+            problem = f"the FMU has no variable '{name}'{self.candidates(name, wants, mapped)}"
+        elif causality == "input" and variable.causality != "input":
+            problem = f"'{name}' is a {variable.causality}, not an input{self.candidates(name, wants, mapped)}"
+        elif causality == "output" and variable.causality not in ("output", "local"):
+            problem = f"'{name}' is a {variable.causality}, not an output{self.candidates(name, wants, mapped)}"
+        elif causality == "start" and not settable_at_start(variable):
+            problem = (f"'{name}' ({variable.causality}, initial {variable.initial}) cannot take "
+                       f"a start value; map a parameter{self.candidates(name, wants, mapped)}")
+        elif variable.type not in _REAL:
+            problem = f"'{name}' is {variable.type}, not a float64 (Real)"
+        elif causality in ("input", "output") and variable.variability not in ("continuous", "discrete", None):
+            problem = f"'{name}' has variability {variable.variability}; a signal must be continuous or discrete"
+        if problem is not None:
+            self.problems.append(f"{role}: {problem}")
+        return problem is None
 
     def parameter(self, name: str, value) -> None:
         variable = self.variables.get(name)
         want = lambda v: v.causality == "parameter"  # noqa: E731
         if variable is None:
             self.problems.append(f"parameters: the FMU has no variable '{name}'{self.candidates(name, want)}")
-        elif not _settable_at_start(variable):
+        elif not settable_at_start(variable):
             self.problems.append(f"parameters: '{name}' is a {variable.causality} and cannot be set")
         elif isinstance(value, bool) != (variable.type == "Boolean"):
             self.problems.append(f"parameters: '{name}' is {variable.type}, given {type(value).__name__} {value!r}")
@@ -119,28 +100,44 @@ def _declared_bounds(variable) -> tuple[float, float] | None:
 
 def check_mapping(md, mapping: PlantMapping) -> list[str]:
     """Every problem of `mapping` against the FMU described by `md`, one line each."""
-    checker = _Checker(md)
+    checker = _Checker(md, mapping)
     for role in mapping.missing_roles():
         kind = "input" if role.startswith("inputs") else "output" if role.startswith("outputs") else "start"
         want = {"input": lambda v: v.causality == "input",
                 "output": lambda v: v.causality == "output",
-                "start": lambda v: _settable_at_start(v) and v.causality != "input"}[kind]
+                "start": lambda v: settable_at_start(v) and v.causality != "input"}[kind]
         pool = [v.name for v in md.modelVariables if want(v)]
         shown = ", ".join(pool[:8]) + (f", ... ({len(pool)} in all)" if len(pool) > 8 else "")
         checker.problems.append(f"unmapped required role '{role}'" + (f"; the FMU's candidates: {shown}" if pool else ""))
-    for role, name in _input_roles(mapping):
-        unit = mapping.thrusters.expected_unit if role.startswith("inputs.thrusters") else "m/s"
-        if role.startswith("inputs.thrusters") and mapping.thrusters.unit is not None:
-            checker.stated_units[role] = f"the mapping says {unit} (inputs.thrusters.unit)"
-        checker.check(role, name, "input", unit)
-    for role, name in _output_roles(mapping):
-        checker.check(role, name, "output", _role_unit(role))
-    for role, name in _start_roles(mapping):
-        checker.check(role, name, "start", _role_unit(role))
+    units = unit_plan(md, mapping)
+    for v in mapped_variables(mapping):
+        if checker.check(v.label, v.name, _CAUSALITY[v.key.split(".")[0]], v) and v.label in units.problems:
+            checker.problems.append(units.problems[v.label])
     for name, value in mapping.parameters.items():
         checker.parameter(name, value)
     checker.problems += _roles_shared(mapping)
     return checker.problems
+
+
+def foreign_to_builtin(md, mapping: PlantMapping, fmu_path) -> str | None:
+    """For an FMU held to the built-in mapping (no --mapping) that has none of our plant's
+    variables: the one problem to report, with the command that writes its mapping, in place
+    of one line per role (47 of them)."""
+    if not mapping.builtin:
+        return None
+    names = {v.name for v in md.modelVariables}
+    if any(v.name in names for v in mapped_variables(mapping)):
+        return None
+    return (f"{fmu_path.name} has none of our plant's variables (thruster_cmd_1, x, phi, u, ...), so it needs a "
+            f"mapping file; write one from its variables: sqs-cosim fmu mapping {fmu_path} --out "
+            f"{fmu_path.stem}.toml, edit it, then check it with --mapping {fmu_path.stem}.toml")
+
+
+def mapping_warnings(md, mapping: PlantMapping) -> list[str]:
+    """What a run goes ahead with but a user should look at: mapped variables of roles with
+    units that neither the FMU nor the mapping gives a unit."""
+    warning = unitless_warning(unit_plan(md, mapping).unitless)
+    return [warning] if warning else []
 
 
 def _roles_shared(mapping: PlantMapping) -> list[str]:
@@ -148,33 +145,13 @@ def _roles_shared(mapping: PlantMapping) -> list[str]:
     thruster) or an output read for two state components ([x, x, x]) runs to completion with a
     wrong result, so it is refused. The same variable may be an output and a start value."""
     problems = []
-    for what, roles in (("input", _input_roles(mapping)), ("output", _output_roles(mapping)),
-                        ("start value", _start_roles(mapping))):
+    for table, what in (("inputs", "input"), ("outputs", "output"), ("start", "start value")):
         first: dict[str, str] = {}
-        for role, name in roles:
-            if name in first:
-                problems.append(f"{role}: '{name}' already serves {first[name]}; an FMU {what} serves one role")
+        for v in mapped_variables(mapping):
+            if v.key.split(".")[0] != table:
+                continue
+            if v.name in first:
+                problems.append(f"{v.label}: '{v.name}' already serves {first[v.name]}; an FMU {what} serves one role")
             else:
-                first[name] = role
+                first[v.name] = v.label
     return problems
-
-
-def _input_roles(mapping: PlantMapping):
-    if mapping.thrusters is not None:
-        yield from ((f"inputs.thrusters (thruster {k})", name)
-                    for k, name in zip(mapping.thrusters.slots, mapping.thrusters.variables))
-    if mapping.current is not None:
-        yield from ((f"inputs.current[{axis}]", name) for axis, name in zip("123", mapping.current))
-
-
-def _output_roles(mapping: PlantMapping):
-    for role, names in mapping.outputs.items():
-        yield from ((f"outputs.{role}[{i}]", name) for i, name in enumerate(names, start=1))
-    if mapping.thrust_outputs is not None:
-        yield from ((f"outputs.thrust[{i}]", name) for i, name in enumerate(mapping.thrust_outputs, start=1))
-
-
-def _start_roles(mapping: PlantMapping):
-    for role, names in mapping.start.items():
-        yield from ((f"start.{role}" if role == "heading" else f"start.{role}[{i}]", name)
-                    for i, name in enumerate(names, start=1))
