@@ -47,11 +47,13 @@ def _options(tmp_path: Path, **changes) -> SitlOptions:
 
 
 @contextlib.contextmanager
-def sitl_server(tmp_path: Path, frames: int, plant: PlantSource | None = None, manipulators=(), **options):
+def sitl_server(tmp_path: Path, frames: int, plant: PlantSource | None = None, manipulators=(), limits=None,
+                **options):
     """The SITL mode of the run skeleton in a thread, for `frames` frames; yields (client, result)."""
     opts = _options(tmp_path, **options)
     experiment = sitl_experiment(load_run_experiment(None, frames * opts.frame_period_us / 1e6), opts)
-    experiment = experiment.with_changes(manipulators=tuple(manipulators))
+    experiment = experiment.with_changes(manipulators=tuple(manipulators),
+                                         **({"limits": limits} if limits is not None else {}))
     mode = SitlJsonMode(opts, experiment.vehicle(), log=lambda text: None)
     result: dict = {}
 
@@ -229,6 +231,18 @@ def test_the_manipulators_act_as_in_every_mode(tmp_path):
         assert reply["position"] == list(expected[k][0][:3]) and reply["quaternion"] == list(expected[k][1])
     assert replies[-1]["position"] != list(plain[-1][0][:3])
     assert result["summary"]["manipulators"] == list(manipulators)
+
+
+def test_after_a_limit_sitl_is_served_until_its_outputs_are_neutral(tmp_path):
+    from sqs_cosim.limits import Limits
+
+    with sitl_server(tmp_path, 40, limits=Limits(max_position_error_m=1e-4)) as (client, result):
+        moving = [client.step(pwm) for pwm in MOVES]  # the error grows past 0.1 mm within these
+        last = client.step([1500] * 8)  # the station's neutral (and disarm): the run ends, answered
+    summary = result["summary"]
+    assert not summary["complete"] and summary["reason"].startswith("limit crossed: ")
+    assert summary["steps"] == len(MOVES) + 1 and last["timestamp"] == (len(MOVES) + 1) * PERIOD_US / 1e6
+    assert moving[-1]["timestamp"] == len(MOVES) * PERIOD_US / 1e6
 
 
 def test_a_resend_is_answered_with_the_same_bytes_without_a_step(tmp_path):

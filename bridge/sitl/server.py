@@ -47,6 +47,7 @@ from ...vehicle.kinematics import rotation_body_to_ned, specific_force_body
 from ...vehicle.params import N_THRUSTER_SLOTS, VehicleParams
 from ..ardusub.esc import thruster_commands
 from ..ardusub.table import require_ardusub_table
+from ..ardusub.vehicle import LIMIT_DISARM_WAIT_S
 from . import wire
 from .summary import SITL_SECTION
 
@@ -110,6 +111,8 @@ class SitlJsonMode:
         self._senders: set = set()
         self._last_count: int | None = None
         self._last_reply: bytes | None = None
+        self._pending = False                           # a frame stepped and not answered yet
+        self._limit_us: int | None = None               # when the run's [limits] were crossed
         self._restart_us = 0                            # master time of the last (re)start
         self._previous_velocity: np.ndarray | None = None
         self._plant = None
@@ -174,8 +177,24 @@ class SitlJsonMode:
         self._previous_velocity = _ned_velocity(plant)
         return np.array(thruster_commands(self._frame.pwm_us, self._motors.motor_thruster, N_THRUSTER_SLOTS))
 
+    def on_limit(self, step: int, time_us: int, plant) -> tuple[np.ndarray, bool]:
+        """After the experiment's [limits] are crossed (`cosim.execution`) SITL's ArduSub goes on
+        flying the plant, as the vehicle would, while its ground station (seeing the crossing
+        too) sends neutral and disarms it: its frames are served until its outputs are all
+        neutral, or for LIMIT_DISARM_WAIT_S if they never are."""
+        if self._limit_us is None:
+            self._limit_us = time_us
+        commands = self.commands(step, time_us, plant)
+        if not np.any(commands):
+            return commands, True
+        if time_us - self._limit_us >= LIMIT_DISARM_WAIT_S * 1e6:
+            self.log(f"sqs-cosim plant: a limit was crossed and SITL's outputs are not neutral "
+                     f"{LIMIT_DISARM_WAIT_S:g} s later; the run ends")
+            return commands, True
+        return commands, False
+
     def finish(self, outcome: Outcome) -> dict[str, Any]:
-        if self._plant is not None and outcome.complete and self._sock is not None:
+        if self._plant is not None and self._pending and self._sock is not None:
             # The last frame's answer: the state at the end (SITL blocks until it comes).
             try:
                 self._answer(outcome.plant_steps * self._period_us, self._plant)
@@ -203,6 +222,7 @@ class SitlJsonMode:
 
     def _accept(self, frame: wire.ServoFrame) -> None:
         self._frame = frame
+        self._pending = True
         self._last_count = frame.frame_count
         self.counters["frames"] += 1
         self.counters["frames_32"] += len(frame.pwm_us) == 32
@@ -268,6 +288,7 @@ class SitlJsonMode:
     # -- the replies -----------------------------------------------------------------
 
     def _answer(self, time_us: int, plant) -> None:
+        self._pending = False
         self._last_reply = reply_bytes(self._state(time_us, plant))
         self._send(self._last_reply)
 
