@@ -24,6 +24,7 @@ from ...errors import ConfigError
 from ...vehicle.params import VehicleParams
 from ..sitl.wire import DEFAULT_FRAME_RATE_HZ, HOME_ALTITUDE_M, frame_period_us, rate_not_whole_us
 from .constants import servo_motor, servo_rcin
+from .params import vehicle_setup
 from .table import require_ardusub_table
 
 INPUTS = ("manual_control", "rc_passthrough")
@@ -37,8 +38,7 @@ def sitl_parameters(vehicle: VehicleParams, input: str = "manual_control",
         raise ConfigError(f"--ardusub-input must be one of {', '.join(INPUTS)}, got {input!r}")
     if frame_period_us(frame_rate_hz) is None:
         raise ConfigError(rate_not_whole_us(frame_rate_hz, "--sitl-rate"))
-    params: dict[str, float] = {"FRAME_CONFIG": motors.frame_config}
-    params |= {f"MOT_{n}_DIRECTION": d for n, d in enumerate(motors.motor_direction, start=1)}
+    params = vehicle_setup(motors)  # FRAME_CONFIG and MOT_n_DIRECTION: the emulation's setup too
     for n in range(1, len(motors.motor_direction) + 1):
         params[f"SERVO{n}_FUNCTION"] = servo_motor(n) if input == "manual_control" else servo_rcin(8 + n)
     params["SIM_RATE_HZ"] = frame_rate_hz
