@@ -48,10 +48,13 @@ def _options(tmp_path: Path, **changes) -> SitlOptions:
 
 @contextlib.contextmanager
 def sitl_server(tmp_path: Path, frames: int, plant: PlantSource | None = None, manipulators=(), limits=None,
-                **options):
+                plant_step_s=None, **options):
     """The SITL mode of the run skeleton in a thread, for `frames` frames; yields (client, result)."""
     opts = _options(tmp_path, **options)
-    experiment = sitl_experiment(load_run_experiment(None, frames * opts.frame_period_us / 1e6), opts)
+    experiment = load_run_experiment(None, frames * opts.frame_period_us / 1e6)
+    if plant_step_s is not None:
+        experiment = experiment.with_changes(plant_step_s=plant_step_s)
+    experiment = sitl_experiment(experiment, opts)
     experiment = experiment.with_changes(manipulators=tuple(manipulators),
                                          **({"limits": limits} if limits is not None else {}))
     mode = SitlJsonMode(opts, experiment.vehicle(), log=lambda text: None)
@@ -82,7 +85,7 @@ def _plant_acceleration_minus_gravity(accel_body, quaternion) -> np.ndarray:
     return np.asarray(accel_body) - rotation_body_to_ned(phi, theta, psi).T @ np.array([0.0, 0.0, G])
 
 
-def _in_process(pwms, experiment, manipulators=()):
+def _in_process(pwms, experiment, manipulators=(), plant_step_us=PERIOD_US):
     """The same commands in process: the master stepping our FMU, the state at each period."""
     from sqs_cosim.bridge.ardusub.table import require_ardusub_table
 
@@ -96,11 +99,11 @@ def _in_process(pwms, experiment, manipulators=()):
             seen.append((plant.eta.copy(), plant.quaternion.copy(), plant.accelerations()))
             commands = np.zeros(8)
             for n, thruster in enumerate(motors, start=1):  # the ESC: (PWM - 1500) / 400
-                commands[thruster - 1] = (pwms[step][n - 1] - 1500) / 400.0
+                commands[thruster - 1] = (pwms[time_us // PERIOD_US][n - 1] - 1500) / 400.0
             return commands
 
     with make_plant(experiment, PlantSource.ours(experiment.fmi_version)) as plant:
-        run_execution(plant, Replay(), Timebase(PERIOD_US, PERIOD_US), len(pwms),
+        run_execution(plant, Replay(), Timebase(plant_step_us, PERIOD_US), len(pwms) * PERIOD_US // plant_step_us,
                       manipulators=make_manipulators(list(manipulators)))
         seen.append((plant.eta.copy(), plant.quaternion.copy(), plant.accelerations()))
     return seen
@@ -243,6 +246,17 @@ def test_after_a_limit_sitl_is_served_until_its_outputs_are_neutral(tmp_path):
     assert not summary["complete"] and summary["reason"].startswith("limit crossed: ")
     assert summary["steps"] == len(MOVES) + 1 and last["timestamp"] == (len(MOVES) + 1) * PERIOD_US / 1e6
     assert moving[-1]["timestamp"] == len(MOVES) * PERIOD_US / 1e6
+
+
+def test_a_plant_step_that_divides_the_frame_is_kept(tmp_path):
+    experiment = sitl_experiment(load_run_experiment(None, 0.05).with_changes(plant_step_s=5e-4), _options(tmp_path))
+    assert experiment.plant_step_s == 5e-4 and experiment.controller.dt_s == 2.5e-3
+    expected = _in_process(MOVES, experiment, plant_step_us=500)
+    with sitl_server(tmp_path, len(MOVES), plant_step_s=5e-4) as (client, result):
+        replies = [client.step(pwm) for pwm in MOVES]
+    for k, reply in enumerate(replies, start=1):
+        assert reply["timestamp"] == k * PERIOD_US / 1e6 and reply["position"] == list(expected[k][0][:3])
+    assert result["summary"]["plant_steps"] == 5 * len(MOVES)
 
 
 def test_a_resend_is_answered_with_the_same_bytes_without_a_step(tmp_path):

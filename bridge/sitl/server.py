@@ -85,10 +85,15 @@ class SitlOptions:
 
 
 def sitl_experiment(experiment: Experiment, options: SitlOptions) -> Experiment:
-    """The experiment as the skeleton runs it behind SITL: one period, and one plant step, per
-    frame (SITL's ArduSub is the controller; its frame is the period)."""
-    period_s = options.frame_period_us / US_PER_S
-    return experiment.with_changes(plant_step_s=period_s, controller={"dt_s": period_s})
+    """The experiment as the skeleton runs it behind SITL: one period per frame (SITL's ArduSub
+    is the controller; its frame is the period). The plant steps at the experiment's own step
+    where that divides the frame (0.5 ms: five steps a frame), else once a frame (the helix's
+    10 ms does not divide 2.5 ms; our FMU's RK4 keeps its internal_step either way)."""
+    frame_us = options.frame_period_us
+    step_us = round(experiment.plant_step_s * US_PER_S)
+    whole = step_us > 0 and abs(step_us - experiment.plant_step_s * US_PER_S) < 1e-6
+    plant_us = step_us if whole and frame_us % step_us == 0 else frame_us
+    return experiment.with_changes(plant_step_s=plant_us / US_PER_S, controller={"dt_s": frame_us / US_PER_S})
 
 
 def _ned_velocity(plant) -> np.ndarray:
@@ -140,8 +145,8 @@ class SitlJsonMode:
                      "sender that reaches it steps the plant and gets its state")
 
     def connect(self, experiment: Experiment, design: Design, timebase: Timebase):
-        if timebase.controller_period_us != self._period_us or timebase.decimation != 1:
-            raise ConfigError(f"the SITL mode steps one frame of {self._period_us} us per period; run it on "
+        if timebase.controller_period_us != self._period_us:
+            raise ConfigError(f"the SITL mode takes one frame of {self._period_us} us per period; run it on "
                               "sitl_experiment(experiment)")
         host, port = self._sock.getsockname()[:2]
         if self.options.port_file:
@@ -197,7 +202,7 @@ class SitlJsonMode:
         if self._plant is not None and self._pending and self._sock is not None:
             # The last frame's answer: the state at the end (SITL blocks until it comes).
             try:
-                self._answer(outcome.plant_steps * self._period_us, self._plant)
+                self._answer(outcome.controller_steps * self._period_us, self._plant)
             except SqsCosimError as exc:  # the summary is still written; SITL's wait ends on its side
                 self.log(f"sqs-cosim plant: the last frame got no answer: {exc}")
         # The controller is SITL's ArduSub (and whatever drives it), not in this process.
