@@ -142,7 +142,8 @@ def test_scale_and_offset_compose_with_the_unit():
     (plant(declare=False), {"start__euler": {"variables": ["roll0", "pitch0", "yaw0"], "unit": "grad"}},
      "start.euler[1]: the mapping says 'roll0' is in grad (start.euler.unit), a unit sqs-cosim does not know (the "
      "role needs rad); correct start.euler.unit (known: m, mm, cm, km, ft, in, rad, deg, degree, rad/s, deg/s, rpm, "
-     "rev/min, m/s, km/h, knot, kn, ft/s, N, kN, lbf, N.m, N*m, Nm, kN.m, and any unit the FMU defines)"),
+     "rev/min, m/s, km/h, knot, kn, ft/s, N, kN, lbf, N.m, N*m, Nm, kN.m, m/s2, m/s^2, ft/s2, and any unit the FMU "
+     "defines)"),
     (plant(thrust_unit="rpm"), {},
      "inputs.thrusters (thruster 1): the FMU declares 'F1' in rpm, the role needs N, and rpm does not convert to N; "
      "map a variable in N or a unit that converts to it"),

@@ -15,9 +15,17 @@ import dataclasses
 from typing import Iterator
 
 from . import units as u
-from .plant_mapping import CURRENT_UNIT, START_ROLES, THRUST_UNIT, THRUSTER_QUANTITIES, PlantMapping, Scaling
+from .plant_mapping import (
+    ACCELERATION_ROLES,
+    CURRENT_UNIT,
+    START_ROLES,
+    THRUST_UNIT,
+    THRUSTER_QUANTITIES,
+    PlantMapping,
+    Scaling,
+)
 
-_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES}
+_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES + ACCELERATION_ROLES}
 # A scale within this of the unit's own factor repeats the conversion the unit makes (a
 # mapping written before units converted: rpm with scale = 9.5493 and unit = "rpm").
 _REPEATED_RELATIVE = 1e-3
