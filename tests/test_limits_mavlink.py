@@ -29,17 +29,23 @@ def _gone(pids: dict) -> bool:
                for pid in pids.values())
 
 
+def _in_process_and_lockstep(tmp_path, config, duration: str, status: int):
+    """The experiment run in process and over MAVLink lockstep, each ending with `status`:
+    (in-process folder, lockstep folder, the lockstep command's result, and the two summaries)."""
+    reference = tmp_path / "in_process"
+    assert main(["run", "--in-process", "--config", str(config), "--duration", duration, "--no-plots",
+                 "--out", str(reference)]) == status
+    out = tmp_path / "mavlink"
+    result = subprocess.run(PYTHON + ["run", "--config", str(config), "--duration", duration, "--no-plots",
+                                      "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == status, result.stderr
+    return (reference, out, result, json.loads((out / "summary.json").read_text()),
+            json.loads((reference / "summary.json").read_text()))
+
+
 def test_a_lockstep_run_crossing_a_limit_ends_on_both_sides_naming_it(tmp_path):
     config = _limited(tmp_path, "depth_range_m = [-1.0, 0.05]")
-    reference = tmp_path / "in_process"
-    assert main(["run", "--in-process", "--config", str(config), "--duration", "3", "--no-plots",
-                 "--out", str(reference)]) == 1
-    out = tmp_path / "mavlink"
-    result = subprocess.run(PYTHON + ["run", "--config", str(config), "--duration", "3", "--no-plots",
-                                      "--out", str(out)], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 1, result.stderr
-    summary = json.loads((out / "summary.json").read_text())
-    in_process = json.loads((reference / "summary.json").read_text())
+    reference, out, result, summary, in_process = _in_process_and_lockstep(tmp_path, config, "3", status=1)
     limit = "depth 0.0503269 m outside depth_range_m [-1, 0.05]"
     assert summary["limit"] == in_process["limit"] == limit
     assert summary["complete"] is False and summary["reason"] == "limit crossed: " + limit
@@ -86,15 +92,7 @@ def test_an_anchored_lockstep_run_is_the_in_process_one(tmp_path):
     text = text.replace('# anchor = "vehicle"', 'anchor = "vehicle"')
     config = tmp_path / "anchored.toml"
     config.write_text(text)
-    reference = tmp_path / "in_process"
-    assert main(["run", "--in-process", "--config", str(config), "--duration", "2", "--no-plots",
-                 "--out", str(reference)]) == 0
-    out = tmp_path / "mavlink"
-    result = subprocess.run(PYTHON + ["run", "--config", str(config), "--duration", "2", "--no-plots",
-                                      "--out", str(out)], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
-    summary = json.loads((out / "summary.json").read_text())
-    in_process = json.loads((reference / "summary.json").read_text())
+    reference, out, _, summary, in_process = _in_process_and_lockstep(tmp_path, config, "2", status=0)
     assert summary["anchored_at"] == in_process["anchored_at"] and summary["anchored_at"][:3] == [25.0, -22.0, 3.0]
     assert summary["theta_hat_final"] == in_process["theta_hat_final"]
     assert_same_trajectory(reference / "result.csv", out / "result.csv")
