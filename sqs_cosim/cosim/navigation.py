@@ -1,0 +1,248 @@
+"""Navigation: what the controller is told the state is, from the sensors (`cosim.sensors`).
+
+    [navigation]
+    mode = "filter"                  # "truth" (default), "held" or "filter"
+    acceleration_std_m_s2 = 0.1      # filter: the white acceleration of its model
+    initial_position_std_m = 0.1     # filter: its initial standard deviations
+    initial_velocity_std_m_s = 0.05
+
+- `truth`: the plant's true state (the behaviour without sensors; sensors still sample and
+  are counted, but nothing of them reaches the controller);
+- `held`: each channel holds its latest measurement: attitude and rates the AHRS's, depth the
+  depth sensor's, body velocity the DVL's, north and east the acoustic fix's (and depth, when
+  there is no depth sensor);
+- `filter`: position and velocity from the Kalman filter of `cosim.nav_filter` (predicting at
+  each controller period, fusing DVL velocity rotated to NED by the AHRS attitude, depth and
+  fixes); attitude and rates the AHRS's, held; body velocity the filter's NED velocity rotated
+  back into the body by that attitude.
+
+Both start from the true state at t = 0 (the vehicle knows where it starts). A channel that no
+sensor measures stays the true state in `held` (attitude and rates without an AHRS, body
+velocity without a DVL, ...); in `filter` the position and velocity are always the filter's
+(without fixes the horizontal position is dead reckoning), and only attitude and rates without
+an AHRS are true. A measurement is used when it is delivered (sample time + latency), at the
+first controller period at or after that time, as a measurement of the state then: latency is
+not compensated, so it shows in the estimate as it would in a simple filter.
+
+`Perception` joins the sensors and the navigation for the master (`cosim.execution`): it
+samples the sensors when due, queues their measurements by delivery time, and hands the
+navigation's output on. A period more than `LOST_AFTER_S` after the last measurement that
+aided the navigation (DVL, depth, fix; in `held` any) counts as lost (summary.json's
+`navigation_lost_periods`): the filter then predicts alone, and its covariance grows.
+"""
+
+from __future__ import annotations
+
+import heapq
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..vehicle.kinematics import rotation_body_to_ned
+from . import nav_filter
+from .sensors import Measurement, SensorModel, make_sensors, validate_sensors
+from .summary_schema import Key, Section
+
+TRUTH, HELD, FILTER = "truth", "held", "filter"
+NAVIGATION_MODES = (TRUTH, HELD, FILTER)
+_DEFAULTS = {"mode": TRUTH, "acceleration_std_m_s2": 0.1, "initial_position_std_m": 0.1,
+             "initial_velocity_std_m_s": 0.05}
+DEFAULT_NAVIGATION = dict(_DEFAULTS)
+# The slowest sensor issue #25 names is an acoustic fix at 1 Hz: a second without any
+# measurement is more than a missed sample.
+LOST_AFTER_S = 1.0
+_AIDING = frozenset({"dvl", "depth", "position"})
+
+
+def validate_navigation(table: Any, origin: str) -> dict[str, Any]:
+    """The [navigation] table, checked, every key filled in."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{origin}: [navigation] must be a table")
+    for key in table:
+        if key not in _DEFAULTS:
+            raise ConfigError(f"{origin}: unknown key 'navigation.{key}'; expected one of {', '.join(_DEFAULTS)}")
+    result = dict(_DEFAULTS) | dict(table)
+    if result["mode"] not in NAVIGATION_MODES:
+        raise ConfigError(f"{origin}: 'navigation.mode' must be one of {', '.join(NAVIGATION_MODES)}, "
+                          f"got {result['mode']!r}")
+    for key in ("acceleration_std_m_s2", "initial_position_std_m", "initial_velocity_std_m_s"):
+        value = result[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+            raise ConfigError(f"{origin}: 'navigation.{key}' must be a standard deviation >= 0, got {value!r}")
+        result[key] = float(value)
+    return result
+
+
+def validate_sensing(sensor_tables: Any, navigation_table: Any,
+                     origin: str) -> tuple[tuple[dict[str, Any], ...], dict[str, Any]]:
+    """The [[sensor]] tables and the [navigation] table of an experiment file."""
+    return validate_sensors(sensor_tables, origin), validate_navigation(navigation_table, origin)
+
+
+class Navigation:
+    """The navigation of one run (see the module doc). `step` gives (eta, nu) for the
+    controller at `time_us` from the measurements delivered since the last step."""
+
+    def __init__(self, settings: dict[str, Any], sensors: Sequence[SensorModel]):
+        self.mode = settings["mode"]
+        self.settings = settings
+        self.sensors = list(sensors)
+        kinds = {sensor.kind for sensor in sensors}
+        self.has = {kind: kind in kinds for kind in ("ahrs", "depth", "dvl", "position")}
+        self.lost_after_us = int(LOST_AFTER_S * 1e6)
+        self.lost_periods = 0
+        self.rejected_updates = 0
+        self._time_us: int | None = None
+        self._last_aid_us = 0
+        self._eta = self._nu = None  # the held channels
+        self._x = self._p = None     # the filter
+
+    def _start(self, eta: np.ndarray, nu: np.ndarray) -> None:
+        self._eta, self._nu = np.array(eta, dtype=float), np.array(nu, dtype=float)
+        rotation = rotation_body_to_ned(*self._eta[3:6])
+        self._x = np.concatenate((self._eta[:3], rotation @ self._nu[:3]))
+        self._p = np.diag([self.settings["initial_position_std_m"] ** 2] * 3
+                          + [self.settings["initial_velocity_std_m_s"] ** 2] * 3)
+
+    def step(self, time_us: int, measurements: Sequence[Measurement], eta_true: np.ndarray,
+             nu_true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.mode == TRUTH:
+            return eta_true, nu_true
+        if self._time_us is None:
+            self._start(eta_true, nu_true)
+            self._time_us = time_us
+        if not self.has["ahrs"]:  # no sensor: the true attitude and rates
+            self._eta[3:6], self._nu[3:6] = eta_true[3:6], nu_true[3:6]
+        if self.mode == FILTER:
+            self._x, self._p = nav_filter.predict(self._x, self._p, (time_us - self._time_us) * 1e-6,
+                                                  self.settings["acceleration_std_m_s2"])
+        self._time_us = time_us
+        for measurement in measurements:
+            aided = self._fuse(measurement)
+            if aided:
+                self._last_aid_us = time_us
+        if time_us - self._last_aid_us > self.lost_after_us:
+            self.lost_periods += 1
+        if self.mode == HELD:
+            self._held_truth(eta_true, nu_true)
+            return self._eta.copy(), self._nu.copy()
+        rotation = rotation_body_to_ned(*self._eta[3:6])
+        eta = np.concatenate((self._x[:3], self._eta[3:6]))
+        nu = np.concatenate((rotation.T @ self._x[3:], self._nu[3:6]))
+        return eta, nu
+
+    def _held_truth(self, eta_true: np.ndarray, nu_true: np.ndarray) -> None:
+        """held: the channels no sensor measures are the truth."""
+        if not self.has["position"]:
+            self._eta[:2] = eta_true[:2]
+            if not self.has["depth"]:
+                self._eta[2] = eta_true[2]
+        if not self.has["dvl"]:
+            self._nu[:3] = nu_true[:3]
+
+    def _fuse(self, m: Measurement) -> bool:
+        """Take one measurement in; whether it aided the navigation."""
+        values = m.values
+        if m.kind == "ahrs":
+            self._eta[3:6], self._nu[3:6] = values[:3], values[3:]
+            return self.mode == HELD
+        if self.mode == HELD:
+            if m.kind == "depth":
+                self._eta[2] = values[0]
+            elif m.kind == "dvl":
+                self._nu[:3] = values
+            else:
+                self._eta[:2] = values[:2]
+                if not self.has["depth"]:
+                    self._eta[2] = values[2]
+            return True
+        if m.kind == "depth":
+            z, h, r = values, nav_filter.H_DEPTH, np.diag(m.std ** 2)
+        elif m.kind == "dvl":
+            rotation = rotation_body_to_ned(*self._eta[3:6])
+            z, h, r = rotation @ values, nav_filter.H_VELOCITY, nav_filter.velocity_measurement_noise(rotation, m.std)
+        else:  # a fix, weighed by the error the filter expects at its own estimate's slant range
+            std = self.sensors[m.sensor].std_at(self._x[:3])
+            z, h, r = values, nav_filter.H_POSITION, np.eye(3) * max(std, 1e-6) ** 2
+        if m.kind == "depth" and m.std[0] == 0:
+            r = np.array([[1e-12]])
+        elif m.kind == "dvl" and not np.any(m.std):
+            r = np.eye(3) * 1e-12
+        self._x, self._p, accepted = nav_filter.update(self._x, self._p, z, h, r)
+        self.rejected_updates += not accepted
+        return accepted
+
+    @property
+    def covariance(self) -> np.ndarray | None:
+        """The filter's covariance (None in the other modes)."""
+        return None if self.mode != FILTER or self._p is None else self._p.copy()
+
+
+class Perception:
+    """The sensors and the navigation of one run, for the master (see the module doc)."""
+
+    def __init__(self, sensors: Sequence[SensorModel], navigation: Navigation):
+        self.sensors = list(sensors)
+        self.navigation = navigation
+        self.estimating = navigation.mode != TRUTH
+        self._queue: list[tuple[int, int, Measurement]] = []
+        self._sequence = 0
+        self.next_due_us = min((s.next_due_us for s in self.sensors), default=None)
+
+    @property
+    def samples(self) -> bool:
+        return bool(self.sensors)
+
+    def sample(self, time_us: int, eta: np.ndarray, nu: np.ndarray) -> None:
+        """Every sensor due at time_us samples the true state (eta, nu) there."""
+        for sensor in self.sensors:
+            if time_us >= sensor.next_due_us:
+                measurement = sensor.sample(time_us, eta, nu)
+                if measurement is not None:
+                    heapq.heappush(self._queue, (measurement.delivery_us, self._sequence, measurement))
+                    self._sequence += 1
+        self.next_due_us = min(s.next_due_us for s in self.sensors)
+
+    def navigate(self, time_us: int, eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """At a controller period: sample what is due, deliver what has arrived, navigate."""
+        if self.sensors and time_us >= self.next_due_us:
+            self.sample(time_us, eta, nu)
+        delivered = []
+        while self._queue and self._queue[0][0] <= time_us:
+            delivered.append(heapq.heappop(self._queue)[2])
+        return self.navigation.step(time_us, delivered, eta, nu)
+
+    def summary(self) -> dict[str, Any]:
+        return NAVIGATION_SECTION.part(
+            sensor_counts=[{"kind": s.kind} | s.counts for s in self.sensors],
+            navigation_lost_periods=self.navigation.lost_periods if self.estimating else None,
+            navigation_rejected_updates=self.navigation.rejected_updates if self.estimating else None,
+        )
+
+
+def make_perception(sensors: Sequence[dict[str, Any]], navigation: dict[str, Any], seed: int) -> Perception | None:
+    """A fresh Perception for one run; None when there is nothing between the plant and the
+    controller (no sensor, navigation truth: today's run, bit for bit)."""
+    if not sensors and navigation["mode"] == TRUTH:
+        return None
+    models = make_sensors(sensors, seed)
+    return Perception(models, Navigation(navigation, models))
+
+
+def no_perception_summary() -> dict[str, Any]:
+    return NAVIGATION_SECTION.part(sensor_counts=[], navigation_lost_periods=None, navigation_rejected_updates=None)
+
+
+_FINISHED = frozenset({"finished"})
+NAVIGATION_SECTION = Section("navigation", "tracking_run.base_summary, Perception.summary", (
+    Key("sensors", "array", "", "the validated [[sensor]] tables, every key filled in (empty: none)"),
+    Key("navigation", "object", "", "the [navigation] table, every key filled in: mode (truth, held, filter), the "
+        "filter's acceleration_std_m_s2, initial_position_std_m, initial_velocity_std_m_s"),
+    Key("sensor_counts", "array", "", "per [[sensor]], in order: kind, samples taken, delivered, dropped "
+        "(dropout_probability) and lost (out of the device's range)", when=_FINISHED),
+    Key("navigation_lost_periods", "integer|null", "", "controller periods more than 1 s after the last "
+        "measurement that aided the navigation (null: navigation truth)", when=_FINISHED),
+    Key("navigation_rejected_updates", "integer|null", "", "filter updates refused as not finite (null: "
+        "navigation truth)", when=_FINISHED),
+))
