@@ -4,6 +4,8 @@ and tests/test_summary_schema.py holds both the table and real runs of each mode
 
 from __future__ import annotations
 
+from ..cosim.link_impairment import LINK_IMPAIRMENT_SECTION
+from ..cosim.navigation import NAVIGATION_SECTION
 from ..cosim.observers import RECORDER_SECTION
 from ..cosim.run_summary import (
     CONTROLLER_SECTION,
@@ -19,8 +21,8 @@ from .launch_summary import LAUNCH_SECTION
 from .link_summary import LINK_SECTION
 
 SECTIONS: tuple[Section, ...] = (
-    MODE_SECTION, RUN_SECTION, EXPERIMENT_SECTION, PLANT_SECTION, PACING_SECTION, RECORDER_SECTION,
-    CONTROLLER_SECTION, LINK_SECTION, ARDUSUB_SECTION, LAUNCH_SECTION,
+    MODE_SECTION, RUN_SECTION, EXPERIMENT_SECTION, NAVIGATION_SECTION, LINK_IMPAIRMENT_SECTION, PLANT_SECTION,
+    PACING_SECTION, RECORDER_SECTION, CONTROLLER_SECTION, LINK_SECTION, ARDUSUB_SECTION, LAUNCH_SECTION,
 )
 
 

@@ -1,6 +1,8 @@
 """Experiments: a TOML file with [experiment], [trajectory] and [controller] tables, and
-optional [[manipulator]] tables (ocean current, thruster failure, sensor noise) and [limits]
-(where a run must stop: `sqs_cosim.limits`).
+optional [[manipulator]] tables (ocean current, thruster failure, sensor noise), [limits]
+(where a run must stop: `sqs_cosim.limits`), [[sensor]] and [navigation] (what the vehicle
+measures and tells the controller: `cosim.sensors`, `cosim.navigation`) and [link] (the
+link's delays and losses: `cosim.link_impairment`).
 
 The default (`sqs_cosim/data/experiments/helix.toml`) is the paper's helix on the BlueROV2
 Heavy; every value in it that the paper does not give is labelled as our choice.
@@ -18,7 +20,10 @@ from typing import Any
 import numpy as np
 
 from .controller.config import ControllerConfig, controller_config_from_dict
+from .cosim.link_impairment import validate_link
 from .cosim.manipulators import validate_manipulators
+from .cosim.navigation import DEFAULT_NAVIGATION, validate_sensing
+from .cosim.sensors import check_sensor_rates
 from .errors import ConfigError
 from .limits import NO_LIMITS, Limits, limits_from_table
 from .tomlfile import read_toml
@@ -28,7 +33,8 @@ from .vehicle.vehicle_file import load_vehicle, vehicle_file
 
 DEFAULT_EXPERIMENT = "helix"
 _EXPERIMENT_KEYS = ("name", "duration_s", "plant_step_s", "fmi_version", "vehicle", "initial_error")
-_TABLES = ("experiment", "trajectory", "controller", "manipulator", "limits")
+_OPTIONAL_EXPERIMENT_KEYS = ("seed",)  # the sensors' and the link's generators derive from it (default 0)
+_TABLES = ("experiment", "trajectory", "controller", "manipulator", "limits", "sensor", "navigation", "link")
 # One run keeps every controller period's tracking error in memory for its summary figures
 # (about 150 bytes a period): 10^7 periods, 28 h at 100 Hz, stay near 1.5 GB.
 MAX_CONTROLLER_PERIODS = 10_000_000
@@ -54,6 +60,10 @@ class Experiment:
     limits: Limits = NO_LIMITS  # the validated [limits] table
     anchored_at: tuple[float, ...] | None = None  # anchor = "vehicle", resolved: the pose it took (m, rad)
     written_trajectory_spec: dict[str, Any] | None = None  # anchored: the [trajectory] table as written
+    seed: int = 0  # experiment.seed: every sensor's generator, and the link's, derive from it
+    sensors: tuple[dict[str, Any], ...] = ()  # validated [[sensor]] tables, in file order
+    navigation: dict[str, Any] = dataclasses.field(default_factory=lambda: dict(DEFAULT_NAVIGATION))
+    link: dict[str, Any] | None = None  # the validated [link] table; None: a perfect link
 
     def __post_init__(self) -> None:
         periods = self.duration_s / self.controller.dt_s
@@ -134,9 +144,9 @@ def experiment_from_dict(data: dict, origin: str) -> Experiment:
             raise ConfigError(f"{origin}: unknown table [{table}]; expected {', '.join(_TABLES)}")
     table = data.get("experiment", {})
     for key in table:
-        if key not in _EXPERIMENT_KEYS:
+        if key not in _EXPERIMENT_KEYS + _OPTIONAL_EXPERIMENT_KEYS:
             raise ConfigError(f"{origin}: unknown key 'experiment.{key}'; expected one of "
-                              f"{', '.join(_EXPERIMENT_KEYS)}")
+                              f"{', '.join(_EXPERIMENT_KEYS + _OPTIONAL_EXPERIMENT_KEYS)}")
     missing = [key for key in _EXPERIMENT_KEYS if key not in table]
     if missing:
         raise ConfigError(f"{origin}: missing key 'experiment.{missing[0]}'")
@@ -156,6 +166,12 @@ def experiment_from_dict(data: dict, origin: str) -> Experiment:
                           "(x, y, z in m; phi, theta, psi in rad)")
     if "trajectory" not in data:
         raise ConfigError(f"{origin}: missing table [trajectory]")
+    seed = table.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"{origin}: 'experiment.seed' must be an integer >= 0 (the sensors' and the link's "
+                          f"draws must be repeatable), got {seed!r}")
+    sensors, navigation = validate_sensing(data.get("sensor", []), data.get("navigation", {}), origin)
+    check_sensor_rates(sensors, positive("plant_step_s"), origin)
     experiment = Experiment(
         name=str(table["name"]),
         duration_s=positive("duration_s"),
@@ -168,6 +184,10 @@ def experiment_from_dict(data: dict, origin: str) -> Experiment:
         origin=origin,
         manipulators=validate_manipulators(data.get("manipulator", []), origin),
         limits=limits_from_table(data.get("limits", {}), origin),
+        seed=seed,
+        sensors=sensors,
+        navigation=navigation,
+        link=validate_link(data.get("link"), origin),
     )
     experiment.trajectory()  # validates the [trajectory] table now, with its own message
     return experiment

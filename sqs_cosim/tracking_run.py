@@ -21,7 +21,9 @@ from typing import Any, Callable, Protocol
 
 from .controller.offline_design import Design
 from .cosim.execution import ControllerSlave, InProcessController, Outcome, run_execution
+from .cosim.link_impairment import LINK_IMPAIRMENT_SECTION, LinkImpairment, no_link_summary
 from .cosim.manipulators import make_manipulators
+from .cosim.navigation import NAVIGATION_SECTION, make_perception, no_perception_summary
 from .cosim.observers import ProgressObserver, TrackingRecorder
 from .cosim.pacing import RealTimePacer
 from .cosim.run_summary import (
@@ -113,7 +115,9 @@ def base_summary(experiment: Experiment, design: Design, mode: str) -> dict[str,
                 manipulators=list(experiment.manipulators),
                 limits=experiment.limits.table(),
                 anchored_at=None if experiment.anchored_at is None else list(experiment.anchored_at),
-            ))
+            )
+            | NAVIGATION_SECTION.part(sensors=list(experiment.sensors), navigation=experiment.navigation)
+            | LINK_IMPAIRMENT_SECTION.part(link_impairments=experiment.link))
 
 
 def plant_summary(plant, fmu_path: Path | None, mapping: PlantMapping | None) -> dict[str, Any]:
@@ -248,9 +252,14 @@ def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any])
     """Connect the mode's controller, run the periods, and put the outcome into `summary`."""
     experiment, mode, timebase = plan.experiment, plan.mode, plan.timebase
     options = plan.options
+    perception = make_perception(experiment.sensors, experiment.navigation, experiment.seed)
+    link = None if experiment.link is None else LinkImpairment(experiment.link, timebase.controller_period_us,
+                                                               experiment.seed)
     recorder = TrackingRecorder(plan.out_dir / "result.csv" if options.result_csv else None, experiment.trajectory(),
-                                options.writer_cpus, plan.summary_path)
+                                options.writer_cpus, plan.summary_path,
+                                estimates=perception is not None and perception.estimating)
     observers = [recorder] + ([ProgressObserver(plan.plant_steps // timebase.decimation)] if options.progress else [])
+    summary.update(no_perception_summary() | no_link_summary())  # their counts, once the run has them
     try:
         slave = mode.connect(experiment, design, timebase)
     except (SqsCosimError, RunStopped, KeyboardInterrupt) as exc:
@@ -261,7 +270,9 @@ def _run_periods(plan: _RunPlan, design: Design, plant, summary: dict[str, Any])
         limits = LimitWatch(experiment.limits, recorder.trajectory) if experiment.limits.any else None
         outcome = run_execution(plant, slave, timebase, plan.plant_steps, observers, pacer=plan.pacer,
                                 manipulators=make_manipulators(experiment.manipulators), on_stuck=on_stuck,
-                                limits=limits)
+                                limits=limits, perception=perception, link=link)
+    summary.update(perception.summary() if perception is not None else no_perception_summary())
+    summary.update(link.summary() if link is not None else no_link_summary())
     summary.update(_clamped_steps(plant))
     summary.update(outcome_summary(outcome))
     summary.update(recorder.metrics())

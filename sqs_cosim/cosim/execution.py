@@ -18,6 +18,12 @@ state on (so the controller sees the crossing too) and may ask for more periods 
 vehicle's, until it is disarmed). After the last of those periods the run ends incomplete with
 the limit named; what came before is in result.csv, every row.
 
+Perception and link (optional, `cosim.navigation`, `cosim.link_impairment`): the sensors
+sample the true state when due (at plant steps), the navigation's output replaces the true
+state the controller reads (before the sensing manipulators), and the link delays or loses
+the state handed to the controller and the commands sent back; all on integer time. Limits
+check what the controller is handed; a limit's neutral answer bypasses the link.
+
 A run ends complete, or incomplete with a reason (Ctrl-C, SIGTERM, an FMU or controller
 error, a limit); either way observers are finished, so what was computed is on disk. A
 complete run's outcome carries the plant's state at the stop time (`final_state`), after the
@@ -36,7 +42,9 @@ from ..errors import SqsCosimError, describe_error
 from ..limits import LIMIT_REASON, LimitWatch
 from ..vehicle.params import N_THRUSTER_SLOTS
 from .fmu_plant import FmuPlant
+from .link_impairment import LinkImpairment
 from .manipulators import Manipulator, SensedPlant
+from .navigation import Perception
 from .pacing import RealTimePacer
 from .state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands, to_float32
 from .stop_signals import RunStopped, stop_at_period_end
@@ -55,6 +63,7 @@ class StepRecord:
     commands: np.ndarray
     thrust_n: np.ndarray
     controller_output: object | None
+    estimate: tuple[np.ndarray, np.ndarray] | None = None  # the navigation's (eta, nu), when it estimates
 
 
 class ControllerSlave(Protocol):
@@ -146,6 +155,8 @@ def run_execution(
     manipulators: Sequence[Manipulator] = (),
     on_stuck: Callable[[str], None] | None = None,
     limits: LimitWatch | None = None,
+    perception: Perception | None = None,
+    link: LinkImpairment | None = None,
 ) -> Outcome:
     """Run `plant_steps` plant steps (a whole number of controller periods). `on_stuck`: see
     `stop_signals.stop_at_period_end` (a stop signal the loop cannot answer, stuck in a call).
@@ -165,7 +176,9 @@ def run_execution(
     step_us = timebase.plant_step_us
     plant_step, set_commands = plant.step, plant.set_commands  # bound once: the loop is the hot path
     controller_commands = controller.commands
-    keep_state = bool(observers) or bool(sensing)
+    keep_state = bool(observers) or bool(sensing) or perception is not None or link is not None
+    sampling = perception is not None and perception.samples
+    estimate = None
     eta = nu = final_state = None
     crossed = None  # the limit crossed, from its period on
     on_limit = getattr(controller, "on_limit", neutral_on_limit)
@@ -178,23 +191,33 @@ def run_execution(
                     eta, nu = plant.eta.copy(), plant.nu.copy()
                 t_k = k * step_us / US_PER_S  # = timebase.time_s(k), inlined
                 seen = plant
-                if sensing:
+                if perception is not None or sensing:
                     seen_eta, seen_nu = eta, nu
+                    if perception is not None:
+                        seen_eta, seen_nu = perception.navigate(k * step_us, eta, nu)
+                        estimate = (seen_eta, seen_nu) if perception.estimating else None
                     for manipulator in sensing:
                         seen_eta, seen_nu = manipulator.sensed(t_k, seen_eta, seen_nu)
                     seen = SensedPlant(plant, seen_eta, seen_nu)
-                if limits is not None and crossed is None:  # the position the controller is handed
+                if link is not None and crossed is None:
+                    handed = link.state(k * step_us, seen.eta, seen.nu)
+                    seen = None if handed is None else SensedPlant(plant, *handed)
+                if limits is not None and crossed is None and seen is not None:  # the position the controller is handed
                     crossed = limits.check(k * step_us * 1e-6, to_float32(seen.eta[:3]))
                 if crossed is None:
-                    commands = controller_commands(k, k * step_us, seen)
+                    commands = controller_commands(k, k * step_us, seen) if seen is not None else None
+                    if link is not None:
+                        commands = link.commands(k * step_us, commands, N_THRUSTER_SLOTS)
                 else:
                     commands, may_end = on_limit(k, k * step_us, seen)
                 for manipulator in commanding:
                     commands = manipulator.commands(t_k, commands)
                 set_commands(commands)
-                if stepping:
+                if stepping or sampling:
                     for j in range(k, k + decimation):
                         t_j = j * step_us / US_PER_S
+                        if sampling and j != k and j * step_us >= perception.next_due_us:
+                            perception.sample(j * step_us, plant.eta, plant.nu)  # the period's start: navigate
                         for manipulator in stepping:
                             manipulator.before_step(t_j, plant)
                         plant_step(t_j, step_s)
@@ -205,7 +228,7 @@ def run_execution(
                     pacer.wait_until((k + decimation) * step_us / US_PER_S)
                 if observers:
                     record = StepRecord(done_periods, t_k, eta, nu, commands, plant.thrust_n.copy(),
-                                        controller.last_output if crossed is None else None)
+                                        controller.last_output if crossed is None else None, estimate)
                     for observer in observers:
                         observer.on_step(record)
                 done_periods += 1

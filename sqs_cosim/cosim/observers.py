@@ -31,6 +31,9 @@ RESULT_COLUMNS = (
     + tuple(f"thrust_{k}" for k in range(1, 9))
     + ("theta_hat_norm", "n_saturated")
 )
+# With a navigation that estimates ([navigation] mode held or filter), after those: what the
+# controller was told the state is (`cosim.navigation`), the same 12 quantities.
+ESTIMATE_COLUMNS = tuple(f"{n}_nav" for n in ETA_NAMES + NU_NAMES)
 
 
 def tracking_error(eta_ref: np.ndarray, eta: np.ndarray) -> list[float]:
@@ -53,6 +56,13 @@ RECORDER_SECTION = Section("recorder", "TrackingRecorder.metrics", (
     Key(SATURATED_STEPS, "integer|null", "", "controller periods in which the law clipped some thruster command to "
         "[-1, 1] (result.csv's n_saturated > 0); in the ArduSub profile, whose link carries no diagnostics, the "
         "station's count (merged by the launcher; null from the plant alone)", when=_FINISHED),
+    Key("rms_estimation_position_error_m", "number|null", "m", "RMS of |navigation position - true position| "
+        "over the periods (null: navigation truth)", when=_FINISHED),
+    Key("max_estimation_position_error_m", "number|null", "m", "the largest of the same", when=_FINISHED),
+    Key("rms_estimation_velocity_error_m_s", "number|null", "m/s", "RMS of |navigation body velocity - true| "
+        "(u, v, w)", when=_FINISHED),
+    Key("rms_estimation_attitude_error_rad", "number|null", "rad", "RMS of |navigation attitude - true| (angles "
+        "wrapped)", when=_FINISHED),
 ))
 
 
@@ -63,11 +73,15 @@ class TrackingRecorder:
     only (a sweep's case whose folder is not kept: no writer process, same figures)."""
 
     def __init__(self, path: Path | None, trajectory: Trajectory, writer_cpus: frozenset[int] | None = None,
-                 summary_path: Path | None = None):
-        """summary_path: the run's summary.json, for the writer to mark if the run dies (`CsvRecorder`)."""
+                 summary_path: Path | None = None, estimates: bool = False):
+        """summary_path: the run's summary.json, for the writer to mark if the run dies (`CsvRecorder`).
+        estimates: the records carry the navigation's estimate (ESTIMATE_COLUMNS are added)."""
         self.trajectory = trajectory
-        self.csv = CsvRecorder(path, RESULT_COLUMNS, writer_cpus, summary_path) if path is not None else None
-        self._row = np.zeros(len(RESULT_COLUMNS))
+        columns = RESULT_COLUMNS + (ESTIMATE_COLUMNS if estimates else ())
+        self.csv = CsvRecorder(path, columns, writer_cpus, summary_path) if path is not None else None
+        self._row = np.zeros(len(columns))
+        self._estimates = estimates
+        self._estimation_errors: list[list[float]] = []
         self._times: list[float] = []
         self._errors: list[list[float]] = []
         self._saturated_steps = 0
@@ -82,6 +96,14 @@ class TrackingRecorder:
         if output is not None:
             self._saturated_steps += output.n_saturated > 0
             self._outputs += 1
+        if self._estimates:
+            estimate = np.concatenate(record.estimate) if record.estimate is not None else np.full(12, math.nan)
+            truth = np.concatenate((record.eta, record.nu))
+            self._estimation_errors.append([
+                float(np.linalg.norm(estimate[:3] - truth[:3])), float(np.linalg.norm(estimate[6:9] - truth[6:9])),
+                float(np.linalg.norm(wrap_angle(estimate[3:6] - truth[3:6])))])
+            if self.csv is not None:
+                self._row[len(RESULT_COLUMNS):] = estimate
         if self.csv is None:
             return
         row = self._row  # one preallocated row, filled by slices (cheaper than concatenating)
@@ -130,7 +152,8 @@ class TrackingRecorder:
             nan = math.nan
             return RECORDER_SECTION.values(rms_position_error_m=nan, rms_position_error_final_third_m=nan,
                                            max_position_error_m=nan, final_position_error_m=nan,
-                                           rms_attitude_error_rad=nan, saturated_steps=0)
+                                           rms_attitude_error_rad=nan, saturated_steps=0,
+                                           **self._estimation_metrics())
         errors = np.array(self._errors)
         times = np.array(self._times)
         position = np.linalg.norm(errors[:, :3], axis=1)
@@ -144,7 +167,20 @@ class TrackingRecorder:
             final_position_error_m=float(position[-1]),
             rms_attitude_error_rad=rms(attitude),
             saturated_steps=self._saturated_steps if self._outputs else None,
+            **self._estimation_metrics(),
         )
+
+    def _estimation_metrics(self) -> dict[str, float | None]:
+        """The navigation's error against the true state (None without estimates)."""
+        if not self._estimation_errors:
+            return dict(rms_estimation_position_error_m=None, max_estimation_position_error_m=None,
+                        rms_estimation_velocity_error_m_s=None, rms_estimation_attitude_error_rad=None)
+        errors = np.array(self._estimation_errors)
+        rms = lambda values: float(np.sqrt(np.mean(values**2)))  # noqa: E731
+        return dict(rms_estimation_position_error_m=rms(errors[:, 0]),
+                    max_estimation_position_error_m=float(errors[:, 0].max()),
+                    rms_estimation_velocity_error_m_s=rms(errors[:, 1]),
+                    rms_estimation_attitude_error_rad=rms(errors[:, 2]))
 
 
 class ProgressObserver:
