@@ -11,8 +11,10 @@
 They act on the master's integer time (`cosim.execution`), the same in every mode, so a
 lockstep run stays the in-process run bit for bit with them on. Each controller period the
 vehicle sends the state it navigates to (one draw: lost or not, one draw: its jitter); the
-controller, at each period, is handed the newest state (by send time) that has arrived, and is
-not asked at all until one has. Each answer it gives is sent back the same way; the plant
+controller, at each period, is handed the newest state (by send time) that has arrived; the
+first, of t = 0, arrives at once, as a connection's set-up would carry it (so the controller
+is asked every period, as a lockstep controller process requires: its stamps advance by one
+period). Each answer it gives is sent back the same way; the plant
 applies the newest command that has arrived, held while no newer one comes, until it is older
 (against its send time) than `failsafe_timeout_ms`: then zero thrust, as the real-time plant's
 failsafe does (`bridge.vehicle_link.RealtimeControllerProxy`). Arrivals count at the first
@@ -86,9 +88,12 @@ class _Channel:
         self.newest: tuple[int, Any] | None = None  # (send time, payload) of the newest arrived
         self.sent = self.lost = 0
 
-    def send(self, time_us: int, payload: Any) -> None:
+    def send(self, time_us: int, payload: Any, at_once: bool = False) -> None:
         lost, jitter = self.rng.random(), self.rng.random()  # always both, in this order
         self.sent += 1
+        if at_once:
+            heapq.heappush(self._in_flight, (time_us, time_us, payload))
+            return
         if lost < self.loss:
             self.lost += 1
             return
@@ -120,12 +125,10 @@ class LinkImpairment:
         self.max_state_age_us = 0
         self._zero: np.ndarray | None = None
 
-    def state(self, time_us: int, eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Send the state of time_us; the newest arrived (eta, nu), or None before any has."""
-        self._state.send(time_us, (eta, nu))
+    def state(self, time_us: int, eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Send the state of time_us; the newest arrived (eta, nu) (the first at once)."""
+        self._state.send(time_us, (eta, nu), at_once=self._state.sent == 0)
         newest = self._state.receive(time_us)
-        if newest is None:
-            return None
         self.max_state_age_us = max(self.max_state_age_us, time_us - newest[0])
         return newest[1]
 
