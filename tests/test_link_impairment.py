@@ -27,7 +27,7 @@ def test_with_every_impairment_off_the_link_changes_nothing():
     for k in range(100):
         eta, nu = _state(k)
         handed = link.state(k * PERIOD_US, eta, nu)
-        assert handed[0] is eta and handed[1] is nu
+        assert np.array_equal(handed[0], eta) and np.array_equal(handed[1], nu)
         commands = np.full(8, k * 0.01)
         assert np.array_equal(link.commands(k * PERIOD_US, commands, 8), commands)
     assert link.failsafe_periods == 0 and link.summary()["link_impairment_counts"]["states_lost"] == 0

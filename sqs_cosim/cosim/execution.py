@@ -199,14 +199,13 @@ def run_execution(
                     for manipulator in sensing:
                         seen_eta, seen_nu = manipulator.sensed(t_k, seen_eta, seen_nu)
                     seen = SensedPlant(plant, seen_eta, seen_nu)
-                if link is not None and crossed is None:
-                    handed = link.state(k * step_us, seen.eta, seen.nu)
-                    seen = None if handed is None else SensedPlant(plant, *handed)
-                if limits is not None and crossed is None and seen is not None:  # the position the controller is handed
+                if link is not None and crossed is None:  # the newest state that has reached the controller
+                    seen = SensedPlant(plant, *link.state(k * step_us, seen.eta, seen.nu))
+                if limits is not None and crossed is None:  # the position the controller is handed
                     crossed = limits.check(k * step_us * 1e-6, to_float32(seen.eta[:3]))
                 if crossed is None:
-                    commands = controller_commands(k, k * step_us, seen) if seen is not None else None
-                    if link is not None:
+                    commands = controller_commands(k, k * step_us, seen)
+                    if link is not None:  # the newest command that has reached the plant
                         commands = link.commands(k * step_us, commands, N_THRUSTER_SLOTS)
                 else:
                     commands, may_end = on_limit(k, k * step_us, seen)

@@ -127,7 +127,8 @@ class LinkImpairment:
 
     def state(self, time_us: int, eta: np.ndarray, nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Send the state of time_us; the newest arrived (eta, nu) (the first at once)."""
-        self._state.send(time_us, (eta, nu), at_once=self._state.sent == 0)
+        self._state.send(time_us, (np.array(eta, dtype=float), np.array(nu, dtype=float)),  # copies: a plant's
+                         at_once=self._state.sent == 0)                                   # arrays may be reused
         newest = self._state.receive(time_us)
         self.max_state_age_us = max(self.max_state_age_us, time_us - newest[0])
         return newest[1]
