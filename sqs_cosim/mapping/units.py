@@ -37,6 +37,7 @@ def _dimension(**exponents: int) -> tuple[int, ...]:
 _LENGTH, _ANGLE = _dimension(m=1), _dimension(rad=1)
 _SPEED, _ANGULAR_SPEED = _dimension(m=1, s=-1), _dimension(rad=1, s=-1)
 _FORCE, _MOMENT = _dimension(kg=1, m=1, s=-2), _dimension(kg=1, m=2, s=-2)
+_ACCELERATION = _dimension(m=1, s=-2)  # the accelerometer roles (outputs.acceleration, specific_force)
 _DEGREE = math.pi / 180.0
 _FOOT = 0.3048
 # Every unit a role of the plant interface may come in without the FMU defining it; aliases
@@ -51,6 +52,7 @@ _TABLE: dict[str, tuple[tuple[int, ...], float]] = {
     "kn": (_SPEED, 1852.0 / 3600.0), "ft/s": (_SPEED, _FOOT),
     "N": (_FORCE, 1.0), "kN": (_FORCE, 1e3), "lbf": (_FORCE, 4.4482216152605),
     "N.m": (_MOMENT, 1.0), "N*m": (_MOMENT, 1.0), "Nm": (_MOMENT, 1.0), "kN.m": (_MOMENT, 1e3),
+    "m/s2": (_ACCELERATION, 1.0), "m/s^2": (_ACCELERATION, 1.0), "ft/s2": (_ACCELERATION, _FOOT),
 }
 KNOWN_UNITS = tuple(_TABLE)
 
