@@ -141,3 +141,15 @@ def test_a_bad_sensor_navigation_or_link_table_is_refused_at_load_in_one_line(tm
     err = capsys.readouterr().err.strip()
     assert err == f"sqs-cosim: error: {config}: {message}", err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_sweep_case_keeps_the_sensors_navigation_and_link_and_older_ids_stay(tmp_path):
+    from sqs_cosim.experiment import experiment_from_dict, load_experiment
+    from sqs_cosim.sweep.cases import experiment_dict
+
+    experiment = load_experiment(_config(tmp_path, "on", SENSORS + FILTER + LINK, experiment_seed=4))
+    again = experiment_from_dict(experiment_dict(experiment), "again")
+    assert (again.seed, again.sensors, again.navigation, again.link) == (
+        4, experiment.sensors, experiment.navigation, experiment.link)
+    plain = experiment_dict(load_experiment())  # nothing of them written: a case id of before is unchanged
+    assert set(plain) == {"experiment", "trajectory", "controller"} and "seed" not in plain["experiment"]

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..controller.config import nominal_vehicle_path
 from ..controller.offline_design import nominal_times
+from ..cosim.navigation import DEFAULT_NAVIGATION
 from ..cosim.timebase import Timebase
 from ..errors import ConfigError, SqsCosimError
 from ..experiment import Experiment, experiment_from_dict
@@ -101,6 +102,16 @@ def experiment_dict(experiment: Experiment) -> dict[str, Any]:
         data["manipulator"] = [_plain(dict(m)) for m in experiment.manipulators]
     if experiment.limits.any:
         data["limits"] = experiment.limits.table()
+    # what a real vehicle sees (issue #25), written only where it is not the default, so the
+    # ids of the sweeps before it stay what they were
+    if experiment.seed:
+        data["experiment"]["seed"] = experiment.seed
+    if experiment.sensors:
+        data["sensor"] = [_plain(dict(s)) for s in experiment.sensors]
+    if experiment.navigation != DEFAULT_NAVIGATION:
+        data["navigation"] = _plain(dict(experiment.navigation))
+    if experiment.link is not None:  # an unset key (None) is left out: TOML has no null
+        data["link"] = {k: _plain(v) for k, v in experiment.link.items() if v is not None}
     return data
 
 

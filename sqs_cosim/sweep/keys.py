@@ -15,7 +15,7 @@ from typing import Any
 
 from ..errors import ConfigError
 
-EXPERIMENT_TABLES = ("experiment", "trajectory", "controller")
+EXPERIMENT_TABLES = ("experiment", "trajectory", "controller", "navigation", "link")
 PLANT_KEYS = ("fmu", "ssp", "mapping")
 # Keys whose values are files: relative paths in a sweep file are relative to the sweep file.
 FILE_KEYS = ("experiment.vehicle", "controller.nominal_vehicle", "plant.fmu", "plant.ssp", "plant.mapping")
