@@ -4,6 +4,8 @@ and tests/test_summary_schema.py holds both the table and real runs of each mode
 
 from __future__ import annotations
 
+from ..cosim.link_impairment import LINK_IMPAIRMENT_SECTION
+from ..cosim.navigation import NAVIGATION_SECTION
 from ..cosim.observers import RECORDER_SECTION
 from ..cosim.run_summary import (
     CONTROLLER_SECTION,
@@ -20,8 +22,8 @@ from .link_summary import LINK_SECTION
 from .sitl.summary import SITL_SECTION
 
 SECTIONS: tuple[Section, ...] = (
-    MODE_SECTION, RUN_SECTION, EXPERIMENT_SECTION, PLANT_SECTION, PACING_SECTION, RECORDER_SECTION,
-    CONTROLLER_SECTION, LINK_SECTION, ARDUSUB_SECTION, SITL_SECTION, LAUNCH_SECTION,
+    MODE_SECTION, RUN_SECTION, EXPERIMENT_SECTION, NAVIGATION_SECTION, LINK_IMPAIRMENT_SECTION, PLANT_SECTION,
+    PACING_SECTION, RECORDER_SECTION, CONTROLLER_SECTION, LINK_SECTION, ARDUSUB_SECTION, SITL_SECTION, LAUNCH_SECTION,
 )
 
 
