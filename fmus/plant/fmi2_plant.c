@@ -103,11 +103,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     const char *name = instanceName ? instanceName : "";
     char text[2 * PLANT_MESSAGE_SIZE];
     Instance *c;
-    (void)fmuResourceLocation; /* the FMU has no resources */
+#ifndef FI_MODEL_RESOURCES
+    (void)fmuResourceLocation; /* the plant has no resources */
+#endif
     (void)visible;
     if (!functions) return NULL;
     if (fmuType != fmi2CoSimulation) {
-        send_log(functions, name, fmi2Error, "logStatusError", "fmi2Instantiate: sqs_plant supports Co-Simulation only");
+        send_log(functions, name, fmi2Error, "logStatusError", "fmi2Instantiate: " PLANT_MODEL_IDENTIFIER " supports Co-Simulation only");
         return NULL;
     }
     if (!fi_token_matches(fmuGUID, "fmi2Instantiate", "GUID", text, sizeof text)) {
@@ -122,6 +124,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         release(functions, c);
         return NULL;
     }
+#ifdef FI_MODEL_RESOURCES /* a model with resources reads them now: a bad one fails instantiation */
+    if (FI_MODEL_RESOURCES(&c->fi, "fmi2Instantiate", fmuResourceLocation) != FI_OK) {
+        fi_free_instance(&c->fi);
+        return NULL;
+    }
+#endif
     return c;
 }
 

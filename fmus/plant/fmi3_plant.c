@@ -84,7 +84,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
 {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     refuse(instanceEnvironment, logMessage,
-           "fmi3InstantiateModelExchange: sqs_plant supports Co-Simulation only");
+           "fmi3InstantiateModelExchange: " PLANT_MODEL_IDENTIFIER " supports Co-Simulation only");
     return NULL;
 }
 
@@ -99,7 +99,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
     refuse(instanceEnvironment, logMessage,
-           "fmi3InstantiateScheduledExecution: sqs_plant supports Co-Simulation only");
+           "fmi3InstantiateScheduledExecution: " PLANT_MODEL_IDENTIFIER " supports Co-Simulation only");
     return NULL;
 }
 
@@ -115,7 +115,10 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     const char *name = instanceName ? instanceName : "";
     char text[2 * PLANT_MESSAGE_SIZE];
     Instance *c;
-    (void)resourcePath; (void)visible; (void)earlyReturnAllowed; /* never returns early */
+#ifndef FI_MODEL_RESOURCES
+    (void)resourcePath; /* the plant has no resources */
+#endif
+    (void)visible; (void)earlyReturnAllowed; /* never returns early */
     (void)requiredIntermediateVariables; (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
     if (!fi_token_matches(instantiationToken, "fmi3InstantiateCoSimulation", "instantiationToken", text, sizeof text)) {
         refuse(instanceEnvironment, logMessage, text);
@@ -134,6 +137,12 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         free(c);
         return NULL;
     }
+#ifdef FI_MODEL_RESOURCES /* a model with resources reads them now: a bad one fails instantiation */
+    if (FI_MODEL_RESOURCES(&c->fi, "fmi3InstantiateCoSimulation", resourcePath) != FI_OK) {
+        fi_free_instance(&c->fi);
+        return NULL;
+    }
+#endif
     return c;
 }
 

@@ -292,6 +292,7 @@ static int settable(FiInstance *c, const char *function, unsigned int vr)
     if (causality == PLANT_INPUT) return 1;
     if (causality == PLANT_PARAMETER) {
         if (c->s.mode == FI_MODE_INSTANTIATED || c->s.mode == FI_MODE_INITIALIZATION) return 1;
+        if (PLANT_VARS[vr].tunable && c->s.mode == FI_MODE_STEPPING) return 1; /* read at each step */
         fi_log(c, FI_ERROR, "%s: parameter %s is fixed; set it before %s (called in state %s)", function,
                PLANT_VARS[vr].name, c->api->exit_initialization, mode_name(c, c->s.mode));
         return 0;

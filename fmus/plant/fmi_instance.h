@@ -13,7 +13,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "plant_model.h"
+/* The model: fmi_model.h names it (the plant's includes plant_model.h; another model of this
+ * layer, the controller FMU's, ships its own fmi_model.h with the same interface). Found on the
+ * include path, not beside this file, so that the FMU's own comes first. */
+#include <fmi_model.h>
 
 /* The values of fmi2Status and fmi3Status, OK .. Fatal: the wrappers cast (and check that). */
 typedef enum { FI_OK = 0, FI_WARNING = 1, FI_DISCARD = 2, FI_ERROR = 3, FI_FATAL = 4 } FiStatus;

@@ -194,6 +194,10 @@ class SqsAdaptiveController:
         """What this controller uses that the paper's law does not have (empty: the paper's)."""
         return self.config.beyond_paper()
 
+    def law_sections(self) -> dict[str, np.ndarray]:
+        """The constants the C step runs with (`FastLaw.sections`), for the controller FMU."""
+        return self._fast.sections()
+
     @property
     def theta_box(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(lower, upper) of the projection, or None without projection."""

@@ -275,6 +275,19 @@ class FastLaw:
         self._ref_address = self._ref.ctypes.data
         self._out_address = self._out.ctypes.data
 
+    def sections(self) -> dict[str, np.ndarray]:
+        """Every field of the SqsLaw this law steps with, by its name in the C library's layout
+        table ("SqsLaw.<field>"), as float64 values (ints exact), the pointers' arrays whole:
+        what the controller FMU's design file carries (`sqs_cosim.controller_fmu`)."""
+        out = {}
+        for name, ctype in SqsLaw._fields_:
+            if ctype is _double_p:
+                out[f"SqsLaw.{name}"] = np.ascontiguousarray(getattr(self, "_" + name), dtype=float).ravel()
+            else:
+                value = getattr(self._law, name)
+                out[f"SqsLaw.{name}"] = np.array(value[:] if hasattr(value, "_length_") else [value], dtype=float)
+        return out
+
     # -- the law's state ---------------------------------------------------------------
 
     @property

@@ -40,6 +40,12 @@ class PlantVariable:
     unit: str
     description: str
     start: float | int | bool | None = None
+    # A parameter that may also be set between steps (FMI variability "tunable"; the model
+    # reads it at each step). The plant has none; the controller FMU's gains are.
+    tunable: bool = False
+    # The variability when not the default (parameters "fixed", Real "continuous", else
+    # "discrete"): the controller FMU's Real outputs are "discrete", held over its period.
+    variability: str | None = None
 
     @property
     def c_name(self) -> str:
