@@ -12,6 +12,7 @@ import os
 import sys
 
 from . import __version__
+from .commands import export as export_commands
 from .commands import fmu as fmu_commands
 from .commands import hil as hil_commands
 from .commands import paper as paper_commands
@@ -35,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     paper_commands.register(sub)
     sweep_commands.register(sub)
     hil_commands.register(sub)
+    export_commands.register(sub)
     return parser
 
 

@@ -17,7 +17,8 @@ LAYERS = (
     ("sqs_cosim.vehicle", "sqs_cosim.trajectory", "sqs_cosim.limits", "sqs_cosim.cbuild",
      "sqs_cosim.fmu"),  # fmu: hosts any FMU; limits: where a run must stop
     ("sqs_cosim.controller", "sqs_cosim.plant"),  # plant: our own FMU (variables, generation, build)
-    ("sqs_cosim.cosim",),               # the master: slaves, algorithm, observers, manipulators, SSP stepping
+    ("sqs_cosim.cosim",                 # the master: slaves, algorithm, observers, manipulators, SSP stepping
+     "sqs_cosim.controller_fmu"),       # the controller as an FMU: the law (controller) in the plant's FMI layer
     ("sqs_cosim.mapping",),             # any plant FMU seen through a mapping file
     ("sqs_cosim.experiment",),
     ("sqs_cosim.run_plan",),            # what a run is asked to do: the plant, the run's options

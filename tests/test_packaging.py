@@ -46,6 +46,8 @@ def test_the_wheel_carries_every_c_source_an_installed_sqs_cosim_compiles(tmp_pa
         assert f"sqs_cosim/plant/c_sources/{c_file.name}" in names
     for c_file in (ROOT / "sqs_cosim" / "controller" / "c_law").glob("*.[ch]"):
         assert f"sqs_cosim/controller/c_law/{c_file.name}" in names
+    for c_file in (ROOT / "sqs_cosim" / "controller_fmu" / "c_sources").glob("*.[ch]"):
+        assert f"sqs_cosim/controller_fmu/c_sources/{c_file.name}" in names
     assert "sqs_cosim/data/vehicles/bluerov2_heavy.toml" in names
     assert "sqs_cosim/bridge/launcher.py" in names
     # The only top-level package is sqs_cosim (the bridge ships inside it).

@@ -384,10 +384,18 @@ PlantStatus ctrl_initialize(CtrlModel *m, double start_time)
     }
     m->start_time = start_time;
     m->n_steps = 0;
+    double us = m->law.dt_s * 1e6;
+    m->period_us = fabs(us - round(us)) <= 1e-6 * us && us < 1e15 ? (long long)round(us) : 0;
     return PLANT_OK;
 }
 
-double ctrl_time(const CtrlModel *m) { return m->start_time + (double)m->n_steps * m->law.dt_s; }
+/* t_k as the master's timebase gives it to the in-process controller (cosim/timebase.py:
+ * integer microseconds, then times 1e-6), so that both evaluate the law at the same double. */
+double ctrl_time(const CtrlModel *m)
+{
+    if (m->period_us) return m->start_time + (double)(m->n_steps * m->period_us) * 1e-6;
+    return m->start_time + (double)m->n_steps * m->law.dt_s;
+}
 
 static const char *const STATE_NAMES[12] = {"x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r"};
 

@@ -43,7 +43,8 @@ typedef struct {
     SqsLaw law;
     SqsLawState state;
     double start_time;
-    long long n_steps;                     /* time = start_time + n_steps dt, counted, not summed */
+    long long n_steps;                     /* steps taken: time is counted, not summed (ctrl_time) */
+    long long period_us;                   /* dt in whole microseconds, 0 when it is not one */
     char message[PLANT_MESSAGE_SIZE];
 } CtrlModel;
 

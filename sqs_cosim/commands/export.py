@@ -1,0 +1,50 @@
+"""`sqs-cosim export controller`: the SQS controller of an experiment as an FMI co-simulation FMU
+that other masters run (docs/controller-fmu.md)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import ConfigError
+from . import flags
+
+ANCHOR_REFUSED = ("the experiment's trajectory has anchor = \"vehicle\", which places the reference where the "
+                  "vehicle is when a run starts; a controller FMU carries its reference baked in: give the "
+                  "trajectory origin_ned_m and heading_rad instead of anchor")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    export = sub.add_parser("export", help="export the controller as an FMU other masters run")
+    export_sub = export.add_subparsers(dest="export_command", required=True, metavar="WHAT")
+    controller = export_sub.add_parser(
+        "controller", help="the SQS controller of an experiment (design, settings, reference) as a co-simulation FMU")
+    flags.add_experiment_flags(controller, design=False)
+    controller.add_argument("--out", type=Path, required=True, help="the FMU to write (.fmu)")
+    # A string, checked by the exporter: a wrong value is its one-line error, not argparse's.
+    controller.add_argument("--fmi-version", default="2", metavar="2|3", help="FMI version (default 2)")
+    controller.set_defaults(handler=_controller)
+
+
+def fmi_version_of(text: str) -> int:
+    if text not in ("2", "3"):
+        raise ConfigError(f"--fmi-version must be 2 or 3, got {text!r}")
+    return int(text)
+
+
+def _controller(args: argparse.Namespace) -> int:
+    from ..controller_fmu.build import export_controller_fmu
+    from ..output_paths import check_output_file
+    from ..run_setup import make_controller, make_design
+
+    version = fmi_version_of(args.fmi_version)
+    if args.out.suffix.lower() != ".fmu":
+        raise ConfigError(f"--out {args.out} must end in .fmu")
+    check_output_file(args.out, "--out")
+    experiment = flags.experiment_from(args)
+    if experiment.anchor_pending:
+        raise ConfigError(ANCHOR_REFUSED)
+    controller = make_controller(experiment, make_design(experiment))
+    path = export_controller_fmu(controller, args.out, version, experiment.duration_s)
+    print(f"FMI {version}.0 controller FMU of {experiment.name}: {path} (period {experiment.controller.dt_s:g} s)")
+    return 0

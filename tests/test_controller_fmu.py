@@ -1,0 +1,349 @@
+"""The controller FMU (`sqs-cosim export controller`, docs/controller-fmu.md): the same law as
+the in-process controller, run by fmpy and in closed loop with our plant FMU."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from sqs_cosim.cli import main
+from sqs_cosim.commands.export import ANCHOR_REFUSED
+from sqs_cosim.controller.fast import mirror_layout
+from sqs_cosim.controller_fmu.build import export_controller_fmu
+from sqs_cosim.controller_fmu.design_file import FILE_NAME, trajectory_sections
+from sqs_cosim.cosim.execution import InProcessController, StepRecord, run_execution
+from sqs_cosim.cosim.state_codec import AngleUnwrapper, decode_state, encode_state, quantize_commands
+from sqs_cosim.cosim.timebase import Timebase
+from sqs_cosim.errors import FmuError
+from sqs_cosim.experiment import default_experiment_path, load_experiment
+from sqs_cosim.fmu.slave import FmuSlave
+from sqs_cosim.run_plan import PlantSource
+from sqs_cosim.run_setup import make_controller, make_design, make_plant
+from sqs_cosim.trajectory import Helix, Lawnmower
+from sqs_cosim.vehicle.kinematics import STATE_NAMES
+
+DURATION_S = 10.0
+COMMANDS = [f"thruster_cmd_{k}" for k in range(1, 9)]
+
+
+@pytest.fixture(scope="module")
+def experiment():
+    return load_experiment().with_changes(duration_s=DURATION_S)
+
+
+@pytest.fixture(scope="module")
+def design(experiment):
+    return make_design(experiment)
+
+
+@pytest.fixture(scope="module")
+def fmus(experiment, design, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("controller_fmu")
+    controller = make_controller(experiment, design)
+    return {v: export_controller_fmu(controller, folder / f"ctrl{v}.fmu", v, DURATION_S) for v in (2, 3)}
+
+
+@pytest.fixture(scope="module")
+def in_process(experiment, design):
+    """Our in-process run of the experiment (the float32 link codec between the two sides), every period."""
+    records: list[StepRecord] = []
+
+    class Keep:
+        def on_step(self, record):
+            records.append(record)
+
+        def on_finish(self, outcome):
+            assert outcome.complete, outcome.reason
+
+    timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
+    with make_plant(experiment, PlantSource.ours(experiment.fmi_version)) as plant:
+        run_execution(plant, InProcessController(make_controller(experiment, design)), timebase,
+                      timebase.steps_for(DURATION_S), [Keep()])
+    return records
+
+
+class ControllerFmu:
+    """The controller FMU stepped by a loop of ours, through FmuSlave (fmpy underneath)."""
+
+    def __init__(self, path, name="controller"):
+        self.slave = FmuSlave(path, name)
+        self.slave.initialize(0.0)
+        self.inputs = self.slave.real_block(STATE_NAMES)
+        self.outputs = self.slave.real_block(COMMANDS)
+        self.dt = float(self.slave.model_description.defaultExperiment.stepSize)
+        self.k = 0
+
+    def step(self, eta, nu) -> np.ndarray:
+        self.inputs.values[:] = np.concatenate([eta, nu])
+        self.slave.write(self.inputs)
+        self.slave.do_step(self.k * self.dt, self.dt)
+        self.k += 1
+        return self.slave.read(self.outputs).copy()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_fmu_gives_the_in_process_controllers_commands_for_the_same_float64_states(
+        version, fmus, in_process, experiment, design):
+    """Driven with the plant states of an in-process run (float64, as result.csv has them), the
+    FMU's commands equal those of our controller given the same states and times, to 1e-12."""
+    ours = make_controller(experiment, design)
+    fmu = ControllerFmu(fmus[version])
+    try:
+        worst = 0.0
+        for record in in_process:
+            expected = ours.step(record.time_s, record.eta, record.nu).commands
+            got = fmu.step(record.eta, record.nu)
+            worst = max(worst, float(np.max(np.abs(got - expected))))
+        assert worst <= 1e-12, worst
+        assert fmu.slave.get_value("theta_hat_norm") == pytest.approx(np.linalg.norm(ours.theta_hat), rel=1e-12)
+    finally:
+        fmu.slave.close()
+
+
+def _closed_loop(experiment, controller_fmu, coupling):
+    """Our plant FMU and the controller FMU, stepped here: "link" as the in-process run couples
+    them (the float32 codec, Gauss-Seidel, controller first), "float64" the same order without the
+    codec, "jacobi" both from the outputs of the last communication point (the commands one
+    period late, as Ecos, libcosim and fmpy's SSP simulator step)."""
+    timebase = Timebase.from_seconds(experiment.plant_step_s, experiment.controller.dt_s)
+    fmu = ControllerFmu(controller_fmu)
+    states = []
+    try:
+        with make_plant(experiment, PlantSource.ours(experiment.fmi_version)) as plant:
+            unwrapper = AngleUnwrapper()
+            held = np.zeros(8)
+            for k in range(0, timebase.steps_for(DURATION_S), timebase.decimation):
+                states.append(np.concatenate([plant.eta, plant.nu]))
+                if coupling == "link":
+                    eta, nu = decode_state(encode_state(k * timebase.plant_step_us, plant.eta[:3], plant.quaternion,
+                                                        plant.nu), unwrapper)
+                    commands = quantize_commands(fmu.step(eta, nu))
+                elif coupling == "float64":
+                    commands = fmu.step(plant.eta.copy(), plant.nu.copy())
+                else:
+                    commands, held = held, fmu.step(plant.eta.copy(), plant.nu.copy())
+                plant.set_commands(commands)
+                for j in range(k, k + timebase.decimation):
+                    plant.step(timebase.time_s(j), timebase.plant_step_s)
+    finally:
+        fmu.slave.close()
+    return np.array(states)
+
+
+def test_plant_fmu_and_controller_fmu_coupled_as_in_process_equal_the_in_process_run(experiment, fmus, in_process):
+    """Coupled as the in-process run couples plant and controller, the two FMUs give its
+    trajectory bit for bit."""
+    states = _closed_loop(experiment, fmus[2], "link")
+    ours = np.array([np.concatenate([r.eta, r.nu]) for r in in_process])
+    assert np.array_equal(states, ours), float(np.max(np.abs(states - ours)))
+
+
+def test_the_coupling_differences_are_those_docs_state(experiment, fmus, in_process):
+    """docs/controller-fmu.md#coupling: over the packaged helix's first 10 s, without the link's
+    float32 codec the position moves by 1.6e-8 m at most; stepped as Jacobi (the commands one
+    period late) by 5.7e-5 m."""
+    ours = np.array([np.concatenate([r.eta, r.nu]) for r in in_process])[:, :3]
+    float64 = float(np.max(np.linalg.norm(_closed_loop(experiment, fmus[3], "float64")[:, :3] - ours, axis=1)))
+    jacobi = float(np.max(np.linalg.norm(_closed_loop(experiment, fmus[3], "jacobi")[:, :3] - ours, axis=1)))
+    print(f"largest position difference over {DURATION_S:g} s: float64 {float64:.3g} m, Jacobi {jacobi:.3g} m")
+    assert float64 < 1e-6
+    assert 1e-5 < jacobi < 1e-3
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmpy_validates_the_controller_fmu_and_it_carries_its_metadata(version, fmus):
+    assert validate_fmu(str(fmus[version])) == []
+    md = read_model_description(str(fmus[version]))
+    assert md.author and md.version and md.license and md.copyright and md.generationDateAndTime
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert not md.coSimulation.canHandleVariableCommunicationStepSize
+    assert float(md.defaultExperiment.stepSize) == 0.01
+    if version == 3:
+        assert float(md.coSimulation.fixedInternalStepSize) == 0.01
+    names = set(zipfile.ZipFile(fmus[version]).namelist())
+    assert {f"resources/{FILE_NAME}", "documentation/licenses/license.txt", "sources/sqs_law.c",
+            "extra/org.fmi-standard.fmi-ls-ref/sqs_controller_out.csv"} <= names
+    units = {v.name: v.unit for v in md.modelVariables}
+    assert [units[n] for n in STATE_NAMES] == ["m"] * 3 + ["rad"] * 3 + ["m/s"] * 3 + ["rad/s"] * 3
+    causality = {v.name: (v.causality, v.variability) for v in md.modelVariables}
+    assert causality["adaptation_gain_1"] == ("parameter", "tunable")
+    assert causality["regressor_on_reference"] == ("parameter", "fixed")
+
+
+def test_the_fmus_law_is_the_in_process_law(fmus, tmp_path):
+    """The FMU's binary carries sqs_law.c itself: its layout table equals fast.py's mirror."""
+    binary = _binary(fmus[2], tmp_path)
+    layout = binary.sqs_law_layout
+    from sqs_cosim.controller.fast import library_layout
+
+    assert layout and library_layout(binary) == mirror_layout()
+
+
+def _binary(fmu, folder) -> ctypes.CDLL:
+    with zipfile.ZipFile(fmu) as archive:
+        (name,) = [n for n in archive.namelist() if n.endswith(".so")]
+        path = folder / Path(name).name
+        path.write_bytes(archive.read(name))
+    return ctypes.CDLL(str(path))
+
+
+TRAJECTORIES = [
+    (Helix(5.0, 0.1, 0.05), 0.0),
+    (Helix(3.0, -0.2, -0.1, origin_ned_m=(10.0, -4.0, 2.0), heading_rad=0.7), 0.0),
+    (Lawnmower(20.0, 5.0, 4, 0.5), 1e-12),
+    (Lawnmower(12.0, 3.0, 3, 0.8, turn_side=-1, origin_ned_m=(-5.0, 7.0, 3.0), heading_rad=-2.0), 1e-12),
+]
+
+
+@pytest.mark.parametrize("trajectory, tolerance", TRAJECTORIES)
+def test_the_reference_in_c_equals_trajectory_py(trajectory, tolerance, fmus, tmp_path):
+    """eta_r, eta_dot_r, eta_ddot_r of the FMU's binary against trajectory.py at 4000 times,
+    before the start, over every leg and turn, and after the end: the helix bit for bit, the
+    lawnmower to 1e-12 (numpy's vector loops sum its turn quadrature)."""
+    binary = _binary(fmus[2], tmp_path)
+    sections = trajectory_sections(trajectory)
+    end = getattr(trajectory, "duration_s", 200.0)
+    times = np.concatenate([np.linspace(-5.0, end + 20.0, 3997), [0.0, end, 1e-9]])
+    out = np.zeros((times.size, 18))
+    pointer = ctypes.POINTER(ctypes.c_double)
+    binary.sqs_trajectory_table(*(np.ascontiguousarray(sections[k]).ctypes.data_as(pointer) for k in
+                                  ("trajectory", "trajectory.gl", "trajectory.legs")),
+                                times.ctypes.data_as(pointer), ctypes.c_int(times.size), out.ctypes.data_as(pointer))
+    expected = np.array([np.concatenate(trajectory.evaluate(float(t))) for t in times])
+    if tolerance == 0.0:
+        assert np.array_equal(out, expected)
+    else:
+        assert np.max(np.abs(out - expected)) <= tolerance * max(1.0, np.max(np.abs(expected)))
+
+
+def _damaged(fmu, tmp_path, change) -> Path:
+    copy = tmp_path / f"damaged_{fmu.name}"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(copy, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            dst.writestr(info, change(data) if info.filename == f"resources/{FILE_NAME}" else data)
+    return copy
+
+
+def _flip(data: bytes) -> bytes:
+    return data[:100] + bytes([data[100] ^ 1]) + data[101:]
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("change, why", [
+    (_flip, "damaged: checksum"),
+    (lambda data: data[:-8], "truncated or extended"),
+    (lambda data: b"not a design", "not a design file (no SQSDSGN1 header)"),
+    (lambda data: data[:8] + b"\x07" + data[9:], "format version 7, this build reads 1"),
+])
+def test_a_damaged_design_resource_is_an_error_at_instantiation_with_the_reason(version, change, why, fmus,
+                                                                                tmp_path):
+    with pytest.raises(FmuError) as failure:
+        FmuSlave(_damaged(fmus[version], tmp_path, change), "controller")
+    assert why in str(failure.value) and "re-export the FMU: sqs-cosim export controller" in str(failure.value)
+
+
+def test_the_design_of_another_export_is_refused(fmus, experiment, design, tmp_path):
+    other = export_controller_fmu(make_controller(experiment.with_changes(controller={"adaptation_gain": 5000.0}),
+                                                  design), tmp_path / "other.fmu", 2, DURATION_S)
+    theirs = zipfile.ZipFile(other).read(f"resources/{FILE_NAME}")
+    with pytest.raises(FmuError, match="the design of another export"):
+        FmuSlave(_damaged(fmus[2], tmp_path, lambda data: theirs), "controller")
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_snapshots_restore_state_commands_and_estimates_bit_for_bit(version, fmus, in_process):
+    """Get/set and serialize/deserialize (into another instance too): the 150 steps after a
+    snapshot give the same commands, wrench and estimates, bit for bit."""
+    names = COMMANDS + ["theta_hat_norm", "restoring_hat", "tau_X", "tau_N"]
+
+    def run_on(fmu, block):
+        out = [fmu.slave.read(block).copy()]
+        for record in in_process[150:300]:
+            fmu.step(record.eta, record.nu)
+            out.append(fmu.slave.read(block).copy())
+        return np.array(out)
+
+    fmu, other = ControllerFmu(fmus[version]), ControllerFmu(fmus[version], "other")
+    try:
+        block = fmu.slave.real_block(names)
+        raw = fmu.slave._fmu
+        for record in in_process[:150]:
+            fmu.step(record.eta, record.nu)
+        state = raw.getFMUState()
+        serialized = raw.serializeFMUState(state)
+        first = run_on(fmu, block)
+        raw.setFMUState(state)
+        fmu.k = 150
+        assert np.array_equal(run_on(fmu, block), first)
+        other.slave._fmu.setFMUState(other.slave._fmu.deserializeFMUState(serialized))
+        other.k = 150
+        assert np.array_equal(run_on(other, other.slave.real_block(names)), first)
+    finally:
+        fmu.slave.close()
+        other.slave.close()
+
+
+def test_fmi2_refuses_a_step_other_than_the_controller_period_with_a_log_line(fmus):
+    fmu = ControllerFmu(fmus[2])
+    try:
+        with pytest.raises(FmuError, match="communicationStepSize 0.02 s is not the controller period 0.01 s"):
+            fmu.slave.do_step(0.0, 0.02)
+    finally:
+        fmu.slave.close()
+
+
+def test_adaptation_can_be_switched_off_between_steps(fmus, in_process):
+    """adaptation_on is tunable: off, Theta_hat is held (every gain 0), the commands still come."""
+    fmu = ControllerFmu(fmus[2])
+    try:
+        for record in in_process[:100]:
+            fmu.step(record.eta, record.nu)
+        fmu.slave.set_values({"adaptation_on": False})
+        held = fmu.slave.get_value("theta_hat_norm")
+        assert held > 0.0
+        for record in in_process[100:200]:
+            assert np.any(fmu.step(record.eta, record.nu) != 0.0)
+        assert fmu.slave.get_value("theta_hat_norm") == held
+    finally:
+        fmu.slave.close()
+
+
+def test_fmu2slave_runs_the_fmu_as_any_fmpy_user_would(fmus, tmp_path):
+    """fmpy alone (no sqs_cosim class): instantiate, step at the period, read the commands."""
+    path = tmp_path / "plain"
+    with zipfile.ZipFile(fmus[2]) as archive:
+        archive.extractall(path)
+    md = read_model_description(str(fmus[2]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(path), modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([vr["x"], vr["y"], vr["psi"]], [4.0, 0.5, 1.6])
+    fmu.doStep(0.0, 0.01)
+    assert np.any(np.array(fmu.getReal([vr[n] for n in COMMANDS])) != 0.0)
+    assert fmu.getInteger([vr["nominal_point"]]) == [0]
+    fmu.terminate()
+    fmu.freeInstance()
+    shutil.rmtree(path)
+
+
+def test_export_refuses_an_anchored_trajectory_and_a_bad_fmi_version(tmp_path, capsys):
+    anchored = tmp_path / "anchored.toml"
+    anchored.write_text(default_experiment_path().read_text().replace("[trajectory]",
+                                                                      '[trajectory]\nanchor = "vehicle"'))
+    assert main(["export", "controller", "--config", str(anchored), "--out", str(tmp_path / "c.fmu")]) == 2
+    assert capsys.readouterr().err == f"sqs-cosim: error: {ANCHOR_REFUSED}\n"
+    assert main(["export", "controller", "--out", str(tmp_path / "c.fmu"), "--fmi-version", "4"]) == 2
+    assert capsys.readouterr().err == "sqs-cosim: error: --fmi-version must be 2 or 3, got '4'\n"
+    assert not (tmp_path / "c.fmu").exists()
