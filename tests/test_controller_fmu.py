@@ -347,3 +347,41 @@ def test_export_refuses_an_anchored_trajectory_and_a_bad_fmi_version(tmp_path, c
     assert main(["export", "controller", "--out", str(tmp_path / "c.fmu"), "--fmi-version", "4"]) == 2
     assert capsys.readouterr().err == "sqs-cosim: error: --fmi-version must be 2 or 3, got '4'\n"
     assert not (tmp_path / "c.fmu").exists()
+
+
+def test_a_placed_lawnmower_with_disturbance_adaptation_gives_the_same_commands(experiment, tmp_path):
+    """Another trajectory kind, placed, and the other estimates' slots (the disturbance, no
+    buoyancy): the FMU's commands equal our controller's over 20 s of states near the reference."""
+    from sqs_cosim.vehicle.kinematics import jacobian_inverse
+
+    spec = {"kind": "lawnmower", "leg_length_m": 4.0, "leg_spacing_m": 2.0, "n_legs": 3, "speed_m_s": 0.5,
+            "origin_ned_m": [1.0, -2.0, 3.0], "heading_rad": 0.4}
+    lawn = experiment.with_changes(trajectory_spec=spec, duration_s=20.0, controller={
+        "disturbance_adaptation": True, "restoring_adaptation": False, "adaptation_gain": 3000.0})
+    design = make_design(lawn)
+    ours = make_controller(lawn, design)
+    path = export_controller_fmu(make_controller(lawn, design), tmp_path / "lawn.fmu", 3, 20.0)
+    fmu = ControllerFmu(path)
+    trajectory = lawn.trajectory()
+    rng = np.random.default_rng(26)
+    try:
+        worst = 0.0
+        for k in range(2000):
+            t = k * 10000 * 1e-6  # the in-process controller's time (integer microseconds)
+            eta_r, eta_dot_r, _ = trajectory.evaluate(t)
+            eta = eta_r + rng.normal(0.0, 0.05, 6) * [1, 1, 1, 0.2, 0.2, 1]
+            nu = jacobian_inverse(eta) @ eta_dot_r + rng.normal(0.0, 0.02, 6)
+            worst = max(worst, float(np.max(np.abs(fmu.step(eta, nu) - ours.step(t, eta, nu).commands))))
+        assert worst <= 1e-12, worst
+        assert fmu.slave.get_value("restoring_hat") == 0.0
+    finally:
+        fmu.slave.close()
+
+
+def test_the_docs_variables_table_is_the_fmus_table():
+    from sqs_cosim.controller_fmu.variables import controller_variables, variables_markdown
+
+    packaged = load_experiment()
+    table = variables_markdown(controller_variables(make_controller(packaged, make_design(packaged))))
+    page = (Path(__file__).resolve().parent.parent / "docs" / "controller-fmu.md").read_text(encoding="utf-8")
+    assert table in page, "docs/controller-fmu.md's table differs from controller_variables(): paste variables_markdown()"

@@ -72,3 +72,15 @@ def controller_variables(controller: SqsAdaptiveController) -> tuple[PlantVariab
         PlantVariable(name, vr, causality, var_type, unit, desc, start, tunable, variability)
         for vr, (name, causality, var_type, unit, desc, start, tunable, variability) in enumerate(rows, start=1)
     )
+
+
+def variables_markdown(variables: tuple[PlantVariable, ...]) -> str:
+    """The table of docs/controller-fmu.md (a test holds the page to it, for the packaged helix)."""
+    from ..plant.generate import _variability
+
+    lines = ["| name | causality | variability | type | unit | start | description |", "|---|---|---|---|---|---|---|"]
+    for v in variables:
+        start = "" if v.start is None else (str(v.start).lower() if isinstance(v.start, bool) else repr(v.start))
+        lines.append(f"| `{v.name}` | {v.causality} | {_variability(v)} | {v.var_type} | {v.unit} | {start} | "
+                     f"{v.description.replace('|', '/')} |")
+    return "\n".join(lines) + "\n"
