@@ -385,3 +385,40 @@ def test_the_docs_variables_table_is_the_fmus_table():
     table = variables_markdown(controller_variables(make_controller(packaged, make_design(packaged))))
     page = (Path(__file__).resolve().parent.parent / "docs" / "controller-fmu.md").read_text(encoding="utf-8")
     assert table in page, "docs/controller-fmu.md's table differs from controller_variables(): paste variables_markdown()"
+
+
+def test_libcosim_runs_the_plant_fmu_and_the_controller_fmu_as_our_jacobi_loop(experiment, fmus):
+    """DNV's libcosim (FMI 2; its FMI 3 support crashes) steps the two FMUs connected name to
+    name: its fixed-step algorithm is Jacobi, and its trajectory is our Jacobi loop's."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    from sqs_cosim.plant.build import ensure_plant_fmu
+    from sqs_cosim.run_setup import initial_state, plant_start_values
+
+    step_s = experiment.plant_step_s
+    assert step_s == experiment.controller.dt_s  # one communication step for both
+    execution = CosimExecution.from_step_size(step_size=round(step_s * 1e9))
+    plant = execution.add_local_slave(CosimLocalSlave(fmu_path=str(ensure_plant_fmu(2)), instance_name="plant"))
+    controller = execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmus[2]), instance_name="controller"))
+    refs = [{(v.name.decode() if isinstance(v.name, bytes) else v.name): v.reference
+             for v in execution.slave_variables(index)} for index in (plant, controller)]
+    for name, value in plant_start_values(experiment.vehicle(), experiment.controller.layout,
+                                          *initial_state(experiment)).items():
+        if isinstance(value, bool):
+            assert execution.boolean_initial_value(plant, refs[0][name], value)
+        else:
+            assert execution.real_initial_value(plant, refs[0][name], float(value))
+    for name in STATE_NAMES:
+        assert execution.connect_real_variables(plant, refs[0][name], controller, refs[1][name]) == 0
+    for name in COMMANDS:
+        assert execution.connect_real_variables(controller, refs[1][name], plant, refs[0][name]) == 0
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    ours = _closed_loop(experiment, fmus[2], "jacobi")
+    states = [ours[0]]  # libcosim's observer reads after each step
+    for _ in range(len(ours) - 1):
+        assert execution.step(1)
+        states.append(observer.last_real_values(plant, [refs[0][n] for n in STATE_NAMES]))
+    assert np.max(np.abs(np.array(states) - ours)) <= 1e-12
