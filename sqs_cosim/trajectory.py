@@ -143,6 +143,11 @@ class _Placed(_Derivatives):
     def _shape(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def placement(self) -> tuple[bool, float, float, float, tuple[float, float, float]]:
+        """(identity, cos Delta, sin Delta, Delta, shift): the rigid motion `evaluate` applies,
+        as computed once here (the controller FMU's reference in C applies these numbers)."""
+        return self._identity, self._cos, self._sin, self._delta, tuple(float(v) for v in self._shift)
+
     def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         eta, eta_dot, eta_ddot = self._shape(t_s)
         if self._identity:
@@ -247,6 +252,11 @@ _GL_NODES = 0.5 * (_GL_NODES + 1.0)
 _GL_WEIGHTS = 0.5 * _GL_WEIGHTS
 
 
+def turn_quadrature() -> tuple[np.ndarray, np.ndarray]:
+    """The Gauss-Legendre nodes and weights on [0, 1] of the lawnmower's turns (copies)."""
+    return _GL_NODES.copy(), _GL_WEIGHTS.copy()
+
+
 def _turn_integrals(tau: float) -> tuple[float, float]:
     """(int_0^tau cos(pi h(s)) ds, int_0^tau sin(pi h(s)) ds)."""
     if tau <= 0.0:
@@ -311,6 +321,12 @@ class Lawnmower(_Placed):
             # (times turn_side), so legs stack on one side and psi stays in one band of width pi.
             self._turn_sign.append(self.turn_side * sign_k)
         self._place(origin_ned_m, heading_rad, anchor)
+
+    def legs(self) -> list[tuple[float, float, float, float]]:
+        """Per leg, in the shape's frame: its start (x, y), its heading and the sign of the turn
+        after it, as computed once here (the controller FMU's reference in C reads them)."""
+        return [(float(start[0]), float(start[1]), float(heading), float(sign))
+                for start, heading, sign in zip(self._leg_start, self._leg_heading, self._turn_sign)]
 
     def _straight(self, k: int, dt_s: float):
         psi = self._leg_heading[k]

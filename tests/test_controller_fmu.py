@@ -292,13 +292,44 @@ def test_snapshots_restore_state_commands_and_estimates_bit_for_bit(version, fmu
         other.slave.close()
 
 
-def test_fmi2_refuses_a_step_other_than_the_controller_period_with_a_log_line(fmus):
-    fmu = ControllerFmu(fmus[2])
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_step_other_than_the_controller_period_is_refused_with_a_log_line(version, fmus):
+    fmu = ControllerFmu(fmus[version])
     try:
-        with pytest.raises(FmuError, match="communicationStepSize 0.02 s is not the controller period 0.01 s"):
+        with pytest.raises(FmuError, match=f"fmi{version}DoStep: communicationStepSize 0.02 s is not the "
+                                           "controller period 0.01 s"):
             fmu.slave.do_step(0.0, 0.02)
     finally:
         fmu.slave.close()
+
+
+def test_a_non_finite_input_is_an_error_naming_it(fmus):
+    fmu = ControllerFmu(fmus[2])
+    try:
+        with pytest.raises(FmuError, match="input q is nan: the state must be finite"):
+            fmu.step(np.zeros(6), np.array([0.0, 0.0, 0.0, 0.0, np.nan, 0.0]))
+    finally:
+        fmu.slave.close()
+
+
+def test_regressor_on_reference_is_the_in_process_desired_compensation(fmus, in_process, experiment, design):
+    """The parameter set at initialization gives the commands of our controller made with
+    regressor_state = "reference" (same design: the regressor's state does not change it)."""
+    ours = make_controller(experiment.with_changes(controller={"regressor_state": "reference"}), design)
+    slave = FmuSlave(fmus[2], "controller")
+    try:
+        slave.initialize(0.0, {"regressor_on_reference": True})
+        inputs, outputs = slave.real_block(STATE_NAMES), slave.real_block(COMMANDS)
+        worst = 0.0
+        for k, record in enumerate(in_process[:500]):
+            inputs.values[:] = np.concatenate([record.eta, record.nu])
+            slave.write(inputs)
+            slave.do_step(k * 0.01, 0.01)
+            worst = max(worst, float(np.max(np.abs(slave.read(outputs) - ours.step(record.time_s, record.eta,
+                                                                                  record.nu).commands))))
+        assert worst <= 1e-12, worst
+    finally:
+        slave.close()
 
 
 def test_adaptation_can_be_switched_off_between_steps(fmus, in_process):
@@ -346,6 +377,8 @@ def test_export_refuses_an_anchored_trajectory_and_a_bad_fmi_version(tmp_path, c
     assert capsys.readouterr().err == f"sqs-cosim: error: {ANCHOR_REFUSED}\n"
     assert main(["export", "controller", "--out", str(tmp_path / "c.fmu"), "--fmi-version", "4"]) == 2
     assert capsys.readouterr().err == "sqs-cosim: error: --fmi-version must be 2 or 3, got '4'\n"
+    assert main(["export", "controller", "--out", str(tmp_path / "c.zip")]) == 2
+    assert capsys.readouterr().err == f"sqs-cosim: error: --out {tmp_path / 'c.zip'} must end in .fmu\n"
     assert not (tmp_path / "c.fmu").exists()
 
 

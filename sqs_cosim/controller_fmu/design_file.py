@@ -19,7 +19,7 @@ import struct
 import numpy as np
 
 from ..controller.adaptive_controller import SqsAdaptiveController
-from ..trajectory import _GL_NODES, _GL_WEIGHTS, Helix, Lawnmower, Trajectory
+from ..trajectory import Helix, Lawnmower, Trajectory, turn_quadrature
 
 MAGIC = b"SQSDSGN1"
 VERSION = 1
@@ -44,9 +44,9 @@ def trajectory_sections(trajectory: Trajectory) -> dict[str, np.ndarray]:
     """What sqs_trajectory.c evaluates a helix or lawnmower from: its parameters and the
     constants trajectory.py derived from them (placement, legs, turn time, quadrature)."""
     head = dict.fromkeys(TRAJECTORY_HEAD, 0.0)
-    head.update(kind=KINDS[type(trajectory)], identity=float(trajectory._identity), cos=trajectory._cos,
-                sin=trajectory._sin, delta=trajectory._delta, n_legs=1.0)
-    head["shift_x"], head["shift_y"], head["shift_z"] = (float(v) for v in trajectory._shift)
+    identity, cos, sin, delta, shift = trajectory.placement()
+    head.update(kind=KINDS[type(trajectory)], identity=float(identity), cos=cos, sin=sin, delta=delta, n_legs=1.0,
+                shift_x=shift[0], shift_y=shift[1], shift_z=shift[2])
     legs = np.zeros((1, 4))
     if isinstance(trajectory, Helix):
         head.update(radius=trajectory.radius_m, omega=trajectory.omega_rad_s, climb=trajectory.climb_m_s,
@@ -55,10 +55,9 @@ def trajectory_sections(trajectory: Trajectory) -> dict[str, np.ndarray]:
         head.update(speed=trajectory.speed_m_s, leg_length=trajectory.leg_length_m,
                     leg_duration=trajectory.leg_duration_s, turn_duration=trajectory.turn_duration_s,
                     period=trajectory.period_s, n_legs=float(trajectory.n_legs))
-        legs = np.array([[float(start[0]), float(start[1]), heading, sign] for start, heading, sign in
-                         zip(trajectory._leg_start, trajectory._leg_heading, trajectory._turn_sign)])
+        legs = np.array(trajectory.legs())
     return {"trajectory": np.array([float(head[k]) for k in TRAJECTORY_HEAD]),
-            "trajectory.gl": np.concatenate([_GL_NODES, _GL_WEIGHTS]).astype(float),
+            "trajectory.gl": np.concatenate(turn_quadrature()).astype(float),
             "trajectory.legs": legs.ravel()}
 
 
