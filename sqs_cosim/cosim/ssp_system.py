@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import ConfigError, FmuError
 from ..fmu.me_slave import DEFAULT_STEP_S, MeSlave
 from ..fmu.slave import REAL_TYPES, FmuSlave
-from ..fmu.ssd import SystemDescription, read_system
+from ..fmu.ssd import SystemDescription, driven_inputs, is_scalar_float64, read_system
 
 SCHEMES = ("gauss-seidel", "jacobi")  # the first is the default (a mapping's ssp_scheme)
 
@@ -57,6 +57,9 @@ class SspSystem:
         self.model_description = self.system.model_description
         self.variables = {v.name: v for v in self.model_description.modelVariables}
         self._values = np.zeros(len(self.variables))
+        for v in self.model_description.modelVariables:  # a driven component input starts at its start
+            if v.causality == "input" and v.start is not None and self.system.split(v.name) is not None:
+                self._values[v.valueReference] = float(v.start)
         self.slaves = {}
         try:
             for c in self.system.components:
@@ -104,21 +107,26 @@ class SspSystem:
     # -- life cycle -----------------------------------------------------------------------
 
     def _bind(self) -> None:
-        """Per component: its inputs (a block, and where each input's value comes from) and the
-        outputs the system reads (a block, and the system variables they fill)."""
+        """Per component: its inputs (a block, and where each input's value comes from: a
+        connection, or for an input nothing connects its own system variable, which the master
+        writes) and the outputs the system reads (a block, and the system variables they fill)."""
         vr = {name: v.valueReference for name, v in self.variables.items()}
         self._feeds = {}
         self._outputs = {}
         for name, slave in self.slaves.items():
+            component = self.system.by_name[name]
             incoming = [c for c in self.system.connections if c.end[0] == name
-                        and self.system.by_name[name].variables[c.end[1]].causality == "input"]
+                        and component.variables[c.end[1]].causality == "input"]
+            free = driven_inputs(self.system, component)  # fed by the master through the mapping
             sources = np.array([vr[c.start[1] if c.start[0] is None else f"{c.start[0]}.{c.start[1]}"]
-                                for c in incoming], dtype=int)
-            factors = np.array([c.factor for c in incoming])
-            offsets = np.array([c.offset for c in incoming])
-            self._feeds[name] = (slave.real_block(c.end[1] for c in incoming), sources, factors, offsets)
-            outputs = [v.name for v in self.system.by_name[name].model_description.modelVariables
-                       if v.causality == "output" and v.type in REAL_TYPES]
+                                for c in incoming] + [vr[f"{name}.{i}"] for i in free], dtype=int)
+            factors = np.array([c.factor for c in incoming] + [1.0] * len(free))
+            offsets = np.array([c.offset for c in incoming] + [0.0] * len(free))
+            inputs = [c.end[1] for c in incoming] + free
+            self._feeds[name] = (slave.real_block(inputs), sources, factors, offsets)
+            # Outputs of other types (Float32, integers, Boolean, arrays) are not the master's to read.
+            outputs = [v.name for v in component.model_description.modelVariables
+                       if v.causality == "output" and is_scalar_float64(v)]
             targets = [vr[f"{name}.{o}"] for o in outputs]
             self._outputs[name] = (slave.real_block(outputs), np.array(targets, dtype=int))
         # system outputs: copied from the component outputs they connect to
@@ -163,9 +171,12 @@ class SspSystem:
                             c.factor * float(value) + c.offset
             else:
                 element, inner = self.system.split(name)
-                if self.system.by_name[element].variables[inner].causality in ("input", "independent"):
+                if variable.causality in ("local", "independent") and \
+                        self.system.by_name[element].variables[inner].causality in ("input", "independent"):
                     raise FmuError(f"{self.path.name}: '{name}' is fed by the system's connections; set parameters "
                                    "or start values only")
+                if variable.causality == "input" and not isinstance(value, bool):  # a driven input's first value
+                    self._values[variable.valueReference] = float(value)
                 per_component[element][inner] = value
         self._bind()
         for name in self._order:

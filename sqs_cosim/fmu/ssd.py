@@ -14,7 +14,13 @@ variables (`sqs_cosim.mapping.check` holds it to them):
   type and unit those of the FMU variable it connects to;
 * `<component>.<variable>` names any variable of a component FMU (`<system>.<component>.
   <variable>` inside a nested system): its parameters can be set
-  (`[parameters]`, `[start]`) and its outputs read; its inputs are fed by the connections only.
+  (`[parameters]`, `[start]`) and its outputs read; an input that a connection feeds is fed by
+  it alone (a local of the system), one that nothing connects is an input of the system, which a
+  mapping may drive (the component-only form other tools write: no system connectors).
+
+Outputs of types the master does not read (Float32, the integers, Boolean, String, FMI 3
+arrays) are never read unless a mapping names them, and the mapping check refuses that in one
+line naming the type and dimensions.
 
 The system is stepped by `sqs_cosim.cosim.ssp_system.SspSystem`.
 """
@@ -124,11 +130,27 @@ class SystemDescription:
         shutil.rmtree(self._work_dir, ignore_errors=True)
 
 
-def _variable(name, causality, type_, unit, variability="continuous", initial=None, start=None):
+def _variable(name, causality, type_, unit, variability="continuous", initial=None, start=None, dimensions=()):
     """A variable of the system's own model description, shaped like fmpy's."""
     return types.SimpleNamespace(name=name, causality=causality, type=type_, unit=unit or None,
                                  variability=variability, initial=initial, declaredType=None, start=start,
-                                 description=None, valueReference=None)
+                                 description=None, valueReference=None, dimensions=list(dimensions),
+                                 min=None, max=None)
+
+
+SCALAR_FLOAT64 = ("Real", "Float64")  # what the master reads and writes of a component
+
+
+def is_scalar_float64(variable) -> bool:
+    """A variable the master exchanges: Real (FMI 2) or Float64 (FMI 3), not an array."""
+    return variable.type in SCALAR_FLOAT64 and not getattr(variable, "dimensions", None)
+
+
+def driven_inputs(system: "SystemDescription", component) -> list[str]:
+    """The scalar float64 inputs of `component` that no connection feeds: inputs of the system."""
+    fed = {c.end[1] for c in system.connections if c.end[0] == component.name}
+    return [v.name for v in component.model_description.modelVariables
+            if v.causality == "input" and v.name not in fed and is_scalar_float64(v)]
 
 
 def _unit_of(variable) -> str | None:
@@ -157,10 +179,13 @@ def _system_description(system: SystemDescription):
         else:
             variables.append(_variable(connector, kind, type_, unit))
     for component in system.components:
+        free = set(driven_inputs(system, component))
         for v in component.model_description.modelVariables:
-            causality = "local" if v.causality == "input" else v.causality  # inputs: fed by the connections
+            # An input a connection feeds is the connection's (a local); one nothing feeds, the system's.
+            causality = "local" if v.causality == "input" and v.name not in free else v.causality
             variables.append(_variable(f"{component.name}.{v.name}", causality, v.type, _unit_of(v),
-                                       variability=v.variability, initial=v.initial, start=v.start))
+                                       variability=v.variability, initial=v.initial, start=v.start,
+                                       dimensions=getattr(v, "dimensions", None) or ()))
     for number, variable in enumerate(variables):
         variable.valueReference = number
     return types.SimpleNamespace(modelVariables=variables, fmiVersion="SSP 1.0", modelName=system.name,

@@ -61,6 +61,9 @@ class _Checker:
         elif causality == "start" and not settable_at_start(variable):
             problem = (f"'{name}' ({variable.causality}, initial {variable.initial}) cannot take "
                        f"a start value; map a parameter{self.candidates(name, wants, mapped)}")
+        elif getattr(variable, "dimensions", None):
+            problem = (f"'{name}' is a {variable.type} array of dimensions {_dimensions(variable)}; a role takes "
+                       "a scalar float64 (Real), one variable per value")
         elif variable.type not in _REAL:
             problem = f"'{name}' is {variable.type}, not a float64 (Real)"
         elif causality in ("input", "output") and variable.variability not in ("continuous", "discrete", None):
@@ -83,6 +86,13 @@ class _Checker:
             if bounds is not None and not isinstance(value, bool) and not bounds[0] <= value <= bounds[1]:
                 self.problems.append(f"parameters: '{name}' = {value!r} is outside the FMU's declared range "
                                      f"{bounds[0]:g} .. {bounds[1]:g}")
+
+
+def _dimensions(variable) -> str:
+    """[3, 4]: each dimension's size, or the value reference of the variable that sets it."""
+    sizes = [d.start if getattr(d, "start", None) is not None else f"vr {d.valueReference}"
+             for d in variable.dimensions]
+    return "[" + ", ".join(str(size) for size in sizes) + "]"
 
 
 def _declared_bounds(variable) -> tuple[float, float] | None:
