@@ -455,3 +455,71 @@ def test_libcosim_runs_the_plant_fmu_and_the_controller_fmu_as_our_jacobi_loop(e
         assert execution.step(1)
         states.append(observer.last_real_values(plant, [refs[0][n] for n in STATE_NAMES]))
     assert np.max(np.abs(np.array(states) - ours)) <= 1e-12
+
+
+@pytest.fixture(scope="module")
+def closed_loop_ssp(tmp_path_factory):
+    """`sqs-cosim export system` of the packaged helix's first 10 s (FMI 2)."""
+    path = tmp_path_factory.mktemp("system") / "closed_loop.ssp"
+    assert main(["export", "system", "--duration", str(DURATION_S), "--out", str(path)]) == 0
+    return path
+
+
+def test_the_exported_system_is_component_only_typed_and_carries_the_plants_values(closed_loop_ssp, experiment):
+    from sqs_cosim.fmu.ssd import read_system
+    from sqs_cosim.run_setup import initial_state
+
+    system = read_system(closed_loop_ssp)
+    try:
+        assert [c.name for c in system.components] == ["plant", "controller"] and not system.connectors
+        assert {(c.start[0], c.end[0]) for c in system.connections} == {("plant", "controller"),
+                                                                       ("controller", "plant")}
+        eta0, _ = initial_state(experiment)
+        assert system.by_name["plant"].parameters["x0"] == eta0[0] and system.by_name["plant"].parameters["mass"]
+    finally:
+        system.close()
+    text = zipfile.ZipFile(closed_loop_ssp).read("SystemStructure.ssd").decode()
+    assert '<ssd:Connector name="x" kind="output"><ssc:Real unit="m"/></ssd:Connector>' in text
+
+
+def test_libcosim_runs_the_exported_ssp_as_our_jacobi_loop_and_fmpy_runs_it_too(closed_loop_ssp, experiment, tmp_path,
+                                                                              in_process):
+    """libcosim loads the SSP (its SSV included) and steps it Jacobi: our Jacobi loop of the same
+    two FMUs to 1e-12. fmpy's SSP simulator (FMI 2) runs it too; it starts every connection at 0,
+    so the controller's first step sees the vehicle at the origin: 2.5 mm from libcosim's run."""
+    import types
+
+    from fmpy.ssp.simulation import simulate_ssp
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+
+    from sqs_cosim.fmu.ssd import read_system
+
+    controller_fmu = tmp_path / "sqs_controller.fmu"
+    controller_fmu.write_bytes(zipfile.ZipFile(closed_loop_ssp).read("resources/sqs_controller.fmu"))
+    ours = _closed_loop(experiment, controller_fmu, "jacobi")[:, :3]
+
+    execution = CosimExecution.from_ssp_file(ssp_path=str(closed_loop_ssp), step_size=round(DURATION_S / len(ours)
+                                                                                            * 1e9))
+    index = {(i.name.decode() if isinstance(i.name, bytes) else i.name): i.index for i in execution.slave_infos()}
+    refs = {(v.name.decode() if isinstance(v.name, bytes) else v.name): v.reference
+            for v in execution.slave_variables(index["plant"])}
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    libcosim = [ours[0]]
+    for _ in range(len(ours) - 1):
+        assert execution.step(1)
+        libcosim.append(observer.last_real_values(index["plant"], [refs[n] for n in ("x", "y", "z")]))
+    assert np.max(np.abs(np.array(libcosim) - ours)) <= 1e-12
+
+    system = read_system(closed_loop_ssp)
+    values = system.by_name["plant"].parameters
+    system.close()
+    parameter_set = types.SimpleNamespace(parameters=[types.SimpleNamespace(name=f"plant.{k}", value=v)
+                                                      for k, v in values.items()])
+    result = simulate_ssp(str(closed_loop_ssp), stop_time=DURATION_S - 0.005, step_size=0.01,
+                          parameter_set=parameter_set)
+    fmpy = np.array([result[f"plant.{n}"] for n in ("x", "y", "z")]).T  # after each step
+    after = np.array(libcosim[1:])
+    gap = float(np.max(np.linalg.norm(fmpy[:len(after)] - after, axis=1)))
+    assert 1e-3 < gap < 5e-3, gap

@@ -25,6 +25,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     controller.add_argument("--fmi-version", default="2", metavar="2|3", help="FMI version (default 2)")
     controller.set_defaults(handler=_controller)
 
+    system = export_sub.add_parser(
+        "system", help="our plant FMU and the controller FMU as one closed-loop SSP other masters run")
+    flags.add_experiment_flags(system, design=False)
+    system.add_argument("--out", type=Path, required=True, help="the SSP to write (.ssp)")
+    system.add_argument("--fmi-version", default="2", metavar="2|3", help="FMI version of both FMUs (default 2)")
+    system.set_defaults(handler=_system)
+
 
 def fmi_version_of(text: str) -> int:
     if text not in ("2", "3"):
@@ -32,19 +39,37 @@ def fmi_version_of(text: str) -> int:
     return int(text)
 
 
-def _controller(args: argparse.Namespace) -> int:
-    from ..controller_fmu.build import export_controller_fmu
+def _exported(args: argparse.Namespace, suffix: str):
+    """The checked --fmi-version and --out, the experiment and its controller."""
     from ..output_paths import check_output_file
     from ..run_setup import make_controller, make_design
 
     version = fmi_version_of(args.fmi_version)
-    if args.out.suffix.lower() != ".fmu":
-        raise ConfigError(f"--out {args.out} must end in .fmu")
+    if args.out.suffix.lower() != suffix:
+        raise ConfigError(f"--out {args.out} must end in {suffix}")
     check_output_file(args.out, "--out")
     experiment = flags.experiment_from(args)
     if experiment.anchor_pending:
         raise ConfigError(ANCHOR_REFUSED)
-    controller = make_controller(experiment, make_design(experiment))
+    return version, experiment, make_controller(experiment, make_design(experiment))
+
+
+def _system(args: argparse.Namespace) -> int:
+    from ..controller_fmu.system import export_system
+    from ..plant.build import ensure_plant_fmu
+    from ..run_setup import initial_state, plant_start_values
+
+    version, experiment, controller = _exported(args, ".ssp")
+    values = plant_start_values(experiment.vehicle(), experiment.controller.layout, *initial_state(experiment))
+    path = export_system(controller, args.out, ensure_plant_fmu(version), values, experiment.duration_s, version)
+    print(f"closed-loop SSP of {experiment.name} (FMI {version}.0 plant and controller): {path}")
+    return 0
+
+
+def _controller(args: argparse.Namespace) -> int:
+    from ..controller_fmu.build import export_controller_fmu
+
+    version, experiment, controller = _exported(args, ".fmu")
     path = export_controller_fmu(controller, args.out, version, experiment.duration_s)
     print(f"FMI {version}.0 controller FMU of {experiment.name}: {path} (period {experiment.controller.dt_s:g} s)")
     return 0
