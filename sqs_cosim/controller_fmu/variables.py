@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from ..controller.adaptive_controller import SqsAdaptiveController
 from ..controller.regressor import N_THETA
+from ..plant.generate import variability_of
 from ..plant.variables import DOF_FORCE_ROWS, PlantVariable
 from ..vehicle.kinematics import STATE_NAMES
 from ..vehicle.params import ADDED_MASS_KEYS, LINEAR_DAMPING_KEYS, N_THRUSTER_SLOTS, QUADRATIC_DAMPING_KEYS
@@ -76,11 +77,9 @@ def controller_variables(controller: SqsAdaptiveController) -> tuple[PlantVariab
 
 def variables_markdown(variables: tuple[PlantVariable, ...]) -> str:
     """The table of docs/controller-fmu.md (a test holds the page to it, for the packaged helix)."""
-    from ..plant.generate import _variability
-
     lines = ["| name | causality | variability | type | unit | start | description |", "|---|---|---|---|---|---|---|"]
     for v in variables:
         start = "" if v.start is None else (str(v.start).lower() if isinstance(v.start, bool) else repr(v.start))
-        lines.append(f"| `{v.name}` | {v.causality} | {_variability(v)} | {v.var_type} | {v.unit} | {start} | "
+        lines.append(f"| `{v.name}` | {v.causality} | {variability_of(v)} | {v.var_type} | {v.unit} | {start} | "
                      f"{v.description.replace('|', '/')} |")
     return "\n".join(lines) + "\n"

@@ -279,7 +279,7 @@ def _real_attributes(var: PlantVariable) -> str:
     return attrs
 
 
-def _variability(var: PlantVariable) -> str:
+def variability_of(var: PlantVariable) -> str:
     if var.variability is not None:
         return var.variability
     if var.causality == "parameter":
@@ -314,7 +314,7 @@ def _fmi2_xml(variables: tuple[PlantVariable, ...], guid: str, generated_at: str
     for position, v in enumerate(variables, start=2):  # 1 is time
         index[v.name] = position
         attrs = (f"name={quoteattr(v.name)} valueReference=\"{v.value_reference}\""
-                 f" causality=\"{v.causality}\" variability=\"{_variability(v)}\"")
+                 f" causality=\"{v.causality}\" variability=\"{variability_of(v)}\"")
         if v.causality == "output":
             attrs += ' initial="calculated"'
         attrs += f" description={quoteattr(v.description)}"
@@ -355,7 +355,7 @@ def _fmi3_xml(variables: tuple[PlantVariable, ...], guid: str, generated_at: str
                ' variability="continuous" description="simulation time" unit="s"/>')
     for v in variables:
         attrs = (f"name={quoteattr(v.name)} valueReference=\"{v.value_reference}\""
-                 f" causality=\"{v.causality}\" variability=\"{_variability(v)}\"")
+                 f" causality=\"{v.causality}\" variability=\"{variability_of(v)}\"")
         if v.causality == "output":
             attrs += ' initial="calculated"'
         attrs += f" description={quoteattr(v.description)}"
