@@ -523,3 +523,24 @@ def test_libcosim_runs_the_exported_ssp_as_our_jacobi_loop_and_fmpy_runs_it_too(
     after = np.array(libcosim[1:])
     gap = float(np.max(np.linalg.norm(fmpy[:len(after)] - after, axis=1)))
     assert 1e-3 < gap < 5e-3, gap
+
+
+@pytest.mark.processes  # fmutool (fmu-manipulation-toolbox), a third-party program
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmutool_check_finds_no_error(version, fmus):
+    import subprocess
+    import sys
+
+    fmutool = Path(sys.executable).parent / "fmutool"
+    result = subprocess.run([str(fmutool), "-input", str(fmus[version]), "-check"], capture_output=True, text=True,
+                            timeout=120)
+    output = result.stdout + result.stderr
+    assert result.returncode == 0 and "ERROR" not in output, output
+    assert f"No semantic error against the FMI-{version} standard" in output, output
+
+
+def test_an_export_with_source_date_epoch_is_byte_for_byte_reproducible(experiment, design, tmp_path, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225600")
+    paths = [export_controller_fmu(make_controller(experiment, design), tmp_path / f"{k}.fmu", 3, DURATION_S)
+             for k in range(2)]
+    assert paths[0].read_bytes() == paths[1].read_bytes()
