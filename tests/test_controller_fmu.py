@@ -544,3 +544,40 @@ def test_an_export_with_source_date_epoch_is_byte_for_byte_reproducible(experime
     paths = [export_controller_fmu(make_controller(experiment, design), tmp_path / f"{k}.fmu", 3, DURATION_S)
              for k in range(2)]
     assert paths[0].read_bytes() == paths[1].read_bytes()
+
+
+def _ecos():
+    """ecospy, its libtbb.so.12 (from PyPI's tbb wheel, in the environment's lib/) loaded first."""
+    import sys
+
+    tbb = Path(sys.prefix) / "lib" / "libtbb.so.12"
+    if tbb.is_file():
+        ctypes.CDLL(str(tbb), mode=ctypes.RTLD_GLOBAL)
+    from ecospy import EcosSimulation
+
+    return EcosSimulation
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_ecos_runs_the_exported_ssp_as_our_jacobi_loop(version, closed_loop_ssp, experiment, tmp_path):
+    """Ecos (ecospy, in process) loads the exported SSP, FMI 2 or 3, and with its parameter set
+    ("plant", the SSV's name) steps it as our Jacobi loop of the FMI 2 FMUs, to 1e-12."""
+    EcosSimulation = _ecos()
+    path = closed_loop_ssp
+    if version == 3:
+        path = tmp_path / "closed_loop3.ssp"
+        assert main(["export", "system", "--duration", str(DURATION_S), "--fmi-version", "3", "--out", str(path)]) == 0
+    controller_fmu = tmp_path / "sqs_controller.fmu"
+    controller_fmu.write_bytes(zipfile.ZipFile(closed_loop_ssp).read("resources/sqs_controller.fmu"))
+    ours = _closed_loop(experiment, controller_fmu, "jacobi")[:, :3]
+    simulation = EcosSimulation(step_size=experiment.plant_step_s, ssp_path=str(path))
+    try:
+        simulation.init(parameter_set="plant")
+        states = [ours[0]]
+        for _ in range(len(ours) - 1):
+            simulation.step()
+            states.append([simulation.get_real(f"plant::{n}") for n in ("x", "y", "z")])
+    finally:
+        simulation.terminate()
+        simulation.free()
+    assert np.max(np.abs(np.array(states) - ours)) <= 1e-12
