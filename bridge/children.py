@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..cosim.summary import write_summary
 from .launch_plan import document_line
 
 START_TIMEOUT_S = 60.0
@@ -124,8 +125,8 @@ class Supervision:
 
     def watch(self, plant: Child, controller: Child) -> None:
         """Until the plant exits, or either side dies."""
-        (self.out / "processes.json").write_text(json.dumps(
-            {name: child.pid for name, child in self.children.items()}) + "\n", encoding="utf-8")
+        # Atomically: a reader (a test, a user's script) that finds the file finds it whole.
+        write_summary(self.out / "processes.json", {name: child.pid for name, child in self.children.items()})
         while True:
             code = plant.poll()
             if code is not None:
