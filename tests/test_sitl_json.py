@@ -43,13 +43,15 @@ MOVES = [[1500 + 60 * ((k + n) % 7 - 3) for n in range(8)] for k in range(20)]
 
 def _options(tmp_path: Path, **changes) -> SitlOptions:
     return SitlOptions(**{"port": 0, "port_file": str(tmp_path / "sitl.port"), "connect_timeout_s": 20.0,
-                          "idle_s": 5.0} | changes)
+                          "idle_s": 5.0, "after_run_s": 0.0} | changes)
 
 
 @contextlib.contextmanager
 def sitl_server(tmp_path: Path, frames: int, plant: PlantSource | None = None, manipulators=(), limits=None,
-                plant_step_s=None, **options):
-    """The SITL mode of the run skeleton in a thread, for `frames` frames; yields (client, result)."""
+                plant_step_s=None, boot=True, **options):
+    """The SITL mode of the run skeleton in a thread, for `frames` frames after SITL's first (its
+    boot outputs, answered with the initial state at timestamp 0: result["first"]; boot False:
+    the test sends the first frame); yields (client, result)."""
     opts = _options(tmp_path, **options)
     experiment = load_run_experiment(None, frames * opts.frame_period_us / 1e6)
     if plant_step_s is not None:
@@ -71,6 +73,8 @@ def sitl_server(tmp_path: Path, frames: int, plant: PlantSource | None = None, m
     port = int(wait_for_file(tmp_path / "sitl.port", 60).rsplit(":", 1)[1])
     client = SitlJsonClient(port, frame_rate_hz=int(opts.frame_rate_hz))
     try:
+        if boot:
+            result["first"] = client.step([1500] * 16)
         yield client, result
     finally:
         client.close()
@@ -198,6 +202,9 @@ def test_fields_units_and_lockstep_timestamps(tmp_path):
         replies = [client.step(pwm) for pwm in MOVES]
     summary = result["summary"]
     assert summary["complete"] and summary["mode"] == "sitl-json"
+    first = result["first"]  # SITL's first frame: the initial state, at timestamp 0, its outputs driving nothing
+    assert first["timestamp"] == 0.0 and first["position"] == list(expected[0][0][:3])
+    assert first["quaternion"] == list(expected[0][1])
     for k, reply in enumerate(replies, start=1):
         assert reply["timestamp"] == k * PERIOD_US / 1e6  # exactly one frame per frame
         eta, quaternion, (accel, _) = expected[k]
@@ -214,7 +221,7 @@ def test_fields_units_and_lockstep_timestamps(tmp_path):
     np.testing.assert_allclose(np.diff(positions, axis=0), (velocities[1:] + velocities[:-1]) / 2 * 2.5e-3,
                                rtol=0, atol=1e-6)
     sitl = summary["sitl"]
-    assert sitl["frames"] == len(MOVES) and sitl["resends"] == sitl["missed_frames"] == 0
+    assert sitl["frames"] == len(MOVES) + 1 and sitl["resends"] == sitl["missed_frames"] == 0
     assert sitl["acceleration"] == "plant" and sitl["acceleration_lag_s"] == 0.0
     assert summary["plant_step_s"] == summary["controller_period_s"] == 0.0025
     written = json.loads((tmp_path / "out" / "summary.json").read_text())
@@ -268,7 +275,7 @@ def test_a_resend_is_answered_with_the_same_bytes_without_a_step(tmp_path):
         client.step(MOVES[3])
     assert again["_raw"] == second["_raw"]
     assert third["timestamp"] - second["timestamp"] == pytest.approx(first["timestamp"])
-    assert result["summary"]["sitl"]["resends"] == 1 and result["summary"]["sitl"]["frames"] == 4
+    assert result["summary"]["sitl"]["resends"] == 1 and result["summary"]["sitl"]["frames"] == 5
 
 
 def test_a_restart_resets_the_plant_and_the_results_say_so(tmp_path):
@@ -277,13 +284,15 @@ def test_a_restart_resets_the_plant_and_the_results_say_so(tmp_path):
         for pwm in MOVES[3:8]:
             client.step(pwm)
         client.restart()  # a new SITL: frame_count 0 again
+        first = client.step([1500] * 16)  # answered at once: the initial state, at timestamp 0
         again = [client.step(pwm) for pwm in MOVES[:3]]
         client.step(MOVES[3])
     for a, b in zip(fresh, again):
         assert a["timestamp"] == b["timestamp"] and a["position"] == b["position"]
         assert a["quaternion"] == b["quaternion"] and a["velocity"] == b["velocity"]
+    assert first == dict(result["first"], _raw=first["_raw"]) and first["_raw"] == result["first"]["_raw"]
     restarts = result["summary"]["sitl"]["restarts"]
-    assert restarts == [{"t_s": 8 * PERIOD_US / 1e6, "frame_count_before": 7, "frame_count_after": 0}]
+    assert restarts == [{"t_s": 8 * PERIOD_US / 1e6, "frame_count_before": 8, "frame_count_after": 0}]
 
 
 def test_a_72_byte_packet_is_accepted(tmp_path):
@@ -305,7 +314,7 @@ def test_malformed_packets_are_ignored_and_counted(tmp_path):
         client.step(MOVES[2])
     sitl = result["summary"]["sitl"]
     assert sitl["malformed"] == {"short": 3, "long": 1, "wrong_magic": 1}
-    assert sitl["frames"] == 3 and sitl["missed_frames"] == 1
+    assert sitl["frames"] == 4 and sitl["missed_frames"] == 1
 
 
 def test_a_sitl_that_goes_away_mid_frame_does_not_stop_the_server(tmp_path):
@@ -316,7 +325,7 @@ def test_a_sitl_that_goes_away_mid_frame_does_not_stop_the_server(tmp_path):
         client.sock.close()  # gone before the answer, which meets a closed port
         time.sleep(0.3)
         other = SitlJsonClient(client.address[1])  # a SITL from another port goes on counting
-        other.frame_counter = 3
+        other.frame_counter = 4
         reply = other.step(MOVES[3])
         other.close()
     assert reply["timestamp"] == 4 * PERIOD_US / 1e6  # answered at the end of the run, to the new sender
@@ -385,7 +394,7 @@ def test_our_replies_give_the_depth_sitl_would_compute_with_home_at_zero(tmp_pat
           "SIM_RATE_HZ 400 in SITL"),
 ])
 def test_a_frame_rate_sitl_does_not_share_is_refused_in_one_line(tmp_path, rate_hz, reason):
-    with sitl_server(tmp_path, 2) as (client, result):
+    with sitl_server(tmp_path, 2, boot=False) as (client, result):
         client.frame_rate_hz = rate_hz
         client.send_raw(client.packet([1500] * 8))
     assert result["summary"]["reason"] == reason
@@ -393,7 +402,7 @@ def test_a_frame_rate_sitl_does_not_share_is_refused_in_one_line(tmp_path, rate_
 
 
 def test_no_sitl_ends_the_wait_with_what_to_start(tmp_path):
-    with sitl_server(tmp_path, 2, connect_timeout_s=0.3) as (client, result):
+    with sitl_server(tmp_path, 2, boot=False, connect_timeout_s=0.3) as (client, result):
         pass
     port = int((tmp_path / "sitl.port").read_text().rsplit(":", 1)[1])
     assert result["summary"]["reason"] == (
@@ -448,13 +457,14 @@ def test_the_command_serves_sitl_and_writes_its_results(tmp_path, procs):
     port = int(wait_for_file(port_file, 60, plant).rsplit(":", 1)[1])
     client = SitlJsonClient(port)
     try:
+        assert client.step([1500] * 16)["timestamp"] == 0.0  # SITL's first frame: the initial state
         replies = [client.step(pwm) for pwm in MOVES[:10]]
     finally:
         client.close()
     assert plant.wait(60) == 0, (tmp_path / "plant.log").read_text()
     assert replies[-1]["timestamp"] == 10 * PERIOD_US / 1e6
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["complete"] and summary["sitl"]["frames"] == 10
+    assert summary["complete"] and summary["sitl"]["frames"] == 11
     assert problems(summary, SECTIONS, {"finished"}) == []
 
 

@@ -11,13 +11,14 @@ the plant's communication step and the period are both the frame, whole microsec
 the master's integer timebase holds the time exactly and SITL's clock, which follows our
 timestamps, with it). Period k:
 
-  1. the state at t_k answers the frame of period k - 1 (to that frame's sender), stamped
-     t_k since the last (re)start;
+  1. the state at t_k answers the last frame (to that frame's sender), stamped t_k since the
+     last (re)start: SITL's first frame gets the initial state at timestamp 0, so SITL starts
+     from the experiment's start state and time, and its boot outputs drive nothing;
   2. the next new frame is awaited: a resend (the same frame_count) gets the same reply
      again without a step; a frame_count that goes back is a SITL restart, and the plant
-     returns to its initial state; skipped counts are counted; datagrams that are not servo
-     packets are counted and ignored;
-  3. its PWM becomes the thruster commands (`ardusub.esc`, through the vehicle file's
+     returns to its initial state, answered at once at timestamp 0; skipped counts are
+     counted; datagrams that are not servo packets are counted and ignored;
+  3. its PWM (made by SITL from the state at t_k) becomes the thruster commands (`ardusub.esc`, through the vehicle file's
      [ardusub] table; MOT_n_DIRECTION stays ArduSub's own, applied in its mixer).
 
 The accelerometer reads the plant's specific force where the plant gives one (our FMU, from
@@ -55,6 +56,9 @@ SITL_KINDS = ("ardupilot",)     # --sitl: whose SITL (ArduPilot's JSON link, SIM
 DEFAULT_FRAME_RATE_HZ = wire.DEFAULT_FRAME_RATE_HZ
 HOME_ALTITUDE_M = wire.HOME_ALTITUDE_M
 POLL_S = 0.1                    # a wait for a frame wakes this often (a signal is then seen)
+AFTER_RUN_S = 5.0               # after the duration: SITL's ground station has its closing to do
+AFTER_RUN_NEUTRAL_S = 2.0       # ... cut short once SITL's outputs have been neutral this long
+AFTER_RUN_WAIT_S = 2.0          # ... or once no frame has come for this long (wall)
 RECV_BYTES = 2048               # more than any servo packet: a longer datagram is counted, not cut
 
 
@@ -66,6 +70,7 @@ class SitlOptions:
     frame_rate_hz: float = DEFAULT_FRAME_RATE_HZ
     connect_timeout_s: float = 60.0     # for SITL's first frame
     idle_s: float = 10.0                # no frame for this long ends the run (SITL resends every ~1 s)
+    after_run_s: float = AFTER_RUN_S    # SITL's time the plant, held, answers after the duration (0: none)
     port_file: str | None = None
 
     def __post_init__(self) -> None:
@@ -75,6 +80,8 @@ class SitlOptions:
             raise ConfigError(f"--port must be 0..65535, got {self.port}")
         if wire.frame_period_us(self.frame_rate_hz) is None:
             raise ConfigError(wire.rate_not_whole_us(self.frame_rate_hz, "--sitl-rate"))
+        if not self.after_run_s >= 0:
+            raise ConfigError(f"after_run_s must be >= 0, got {self.after_run_s}")
         for name in ("connect_timeout_s", "idle_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
@@ -122,7 +129,8 @@ class SitlJsonMode:
         self._previous_velocity: np.ndarray | None = None
         self._plant = None
         self._acceleration = None
-        self.counters = {"frames": 0, "frames_32": 0, "resends": 0, "missed_frames": 0, "rate_mismatches": 0}
+        self.counters = {"frames": 0, "frames_32": 0, "resends": 0, "missed_frames": 0, "rate_mismatches": 0,
+                         "after_run_frames": 0}
         self.malformed = dict.fromkeys(wire.MALFORMED_KINDS, 0)
         self.restarts: list[dict[str, Any]] = []
         self._rates: list[int] = []
@@ -175,10 +183,11 @@ class SitlJsonMode:
             accelerations = getattr(plant, "accelerations", None)  # our FMU's, or a mapping's roles
             self._acceleration = "plant" if accelerations is not None and accelerations() is not None \
                 else "finite_difference"
-        else:
-            self._answer(time_us, plant)
-            frame = self._next_frame(time_us, plant)
-            self._accept(frame)
+        # The state at t_k answers the last frame (SITL's first: the initial state at timestamp 0,
+        # so that SITL's first state and clock are the experiment's start); the next frame's PWM,
+        # made from that state, drives the plant over this period.
+        self._answer(time_us, plant)
+        self._accept(self._next_frame(time_us, plant))
         self._previous_velocity = _ned_velocity(plant)
         return np.array(thruster_commands(self._frame.pwm_us, self._motors.motor_thruster, N_THRUSTER_SLOTS))
 
@@ -205,6 +214,8 @@ class SitlJsonMode:
                 self._answer(outcome.controller_steps * self._period_us, self._plant)
             except SqsCosimError as exc:  # the summary is still written; SITL's wait ends on its side
                 self.log(f"sqs-cosim plant: the last frame got no answer: {exc}")
+        if outcome.complete and self._plant is not None and self._sock is not None:
+            self._serve_after_run(outcome.controller_steps * self._period_us)
         # The controller is SITL's ArduSub (and whatever drives it), not in this process.
         return (MODE_SECTION.values(mode=self.name) | CONTROLLER_SECTION.part(theta_hat_final=None)
                 | SITL_SECTION.values(sitl=self.report()))
@@ -224,6 +235,33 @@ class SitlJsonMode:
             sitl_frame_rate_hz=[min(self._rates), max(self._rates)] if self._rates else None,
             **self.counters, restarts=self.restarts, malformed=dict(self.malformed), senders=len(self._senders),
             acceleration=self._acceleration or "plant", acceleration_lag_s=lag, home_altitude_m=HOME_ALTITUDE_M)
+
+    def _serve_after_run(self, end_us: int) -> None:
+        """After the experiment's duration SITL's ArduSub is still flying, and its ground station
+        has its closing to do (neutral, disarm, and a heartbeat that confirms it), which needs
+        SITL's clock to run: the plant, held at its end state (not stepped, not recorded),
+        answers each new frame with the time advancing, for up to after_run_s of SITL's time,
+        less once SITL's outputs have been neutral for AFTER_RUN_NEUTRAL_S or no frame has come
+        for AFTER_RUN_WAIT_S (as the in-process emulation serves its station after the run)."""
+        time_us, neutral_us = end_us, None
+        try:
+            while time_us - end_us < self.options.after_run_s * US_PER_S:
+                frame = self._receive(time.monotonic() + AFTER_RUN_WAIT_S)
+                if frame.frame_count == self._last_count:
+                    self.counters["resends"] += 1
+                    self._send(self._last_reply)
+                    continue
+                self._last_count = frame.frame_count
+                self.counters["after_run_frames"] += 1
+                time_us += self._period_us
+                self._previous_velocity = _ned_velocity(self._plant)
+                self._answer(time_us, self._plant)
+                neutral = not any(thruster_commands(frame.pwm_us, self._motors.motor_thruster, N_THRUSTER_SLOTS))
+                neutral_us = (neutral_us if neutral_us is not None else time_us) if neutral else None
+                if neutral_us is not None and time_us - neutral_us >= AFTER_RUN_NEUTRAL_S * US_PER_S:
+                    return
+        except (SqsCosimError, KeyboardInterrupt):  # SITL gone, or a stop: the run is over all the same
+            return
 
     def _accept(self, frame: wire.ServoFrame) -> None:
         self._frame = frame
@@ -245,8 +283,11 @@ class SitlJsonMode:
                 self.counters["resends"] += 1
                 self._send(self._last_reply)
                 continue
-            if kind == wire.RESTART:
+            if kind == wire.RESTART:  # answered at once with the initial state, at timestamp 0 again
                 self._restart(frame, time_us, plant)
+                self._accept(frame)
+                self._answer(time_us, plant)
+                continue
             self.counters["missed_frames"] += missed
             return frame
 

@@ -25,6 +25,8 @@ SITL_FIELDS = (
     _count("frames_32", "of them, 32-channel packets (magic 29569)"),
     _count("resends", "frames SITL sent again (the same frame_count), answered with the same reply, no step"),
     _count("missed_frames", "frame counts skipped (a frame SITL counted that never came)"),
+    _count("after_run_frames", "frames answered after the duration, the plant held at its end state (SITL's "
+           "ground station disarms the vehicle then)"),
     _count("rate_mismatches", "frames whose frame_rate was more than 1 Hz from ours (stepped at ours all the same)"),
     Key("restarts", "array", "", "SITL restarts (its frame_count went back): t_s of the run, frame_count before "
         "and after; the plant went back to its initial state at each", modes=_S),
