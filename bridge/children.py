@@ -42,13 +42,13 @@ def _how_it_ended(code: int, log: Path) -> str:
 
 
 class Child:
-    def __init__(self, name: str, argv: list[str], log: Path, stdin_lines: bytes):
+    def __init__(self, name: str, argv: list[str], log: Path, stdin_lines: bytes, env=None, cwd=None):
         """stdin_lines: handed to the child on its standard input (its plan, the run's key), then closed."""
         self.name = name
         self.log = log
         self._log_file = open(log, "wb")
         self.process = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=self._log_file, stderr=subprocess.STDOUT,
-                                        preexec_fn=_die_with_parent)
+                                        preexec_fn=_die_with_parent, env=env, cwd=cwd)
         try:
             self.process.stdin.write(stdin_lines)
             self.process.stdin.close()
@@ -107,23 +107,28 @@ class Supervision:
         self.children[side] = Child(side, argv, self.out / f"{side}.log", document_line(document) + self.key_line)
         return self.children[side]
 
-    def plant_address(self, plant: Child, port_file: Path) -> str | None:
-        """HOST:PORT the plant bound, once it has written it (None: it died or never did)."""
+    def start_program(self, side: str, argv: list[str], env=None, cwd=None) -> Child:
+        """A child that is not sqs-cosim's (ArduSub SITL): its own argv, nothing on its stdin."""
+        self.children[side] = Child(side, argv, self.out / f"{side}.log", b"", env=env, cwd=cwd)
+        return self.children[side]
+
+    def plant_address(self, plant: Child, port_file: Path, side: str = "plant") -> str | None:
+        """HOST:PORT the side bound, once it has written it (None: it died or never did)."""
         deadline = time.monotonic() + START_TIMEOUT_S
         while not port_file.exists():
             if plant.poll() is not None:
-                self.died = ("plant", _how_it_ended(plant.poll(), plant.log))
+                self.died = (side, _how_it_ended(plant.poll(), plant.log))
                 return None
             if time.monotonic() > deadline:
-                self.died = ("plant", f"did not open its link within {START_TIMEOUT_S:g} s")
+                self.died = (side, f"did not open its link within {START_TIMEOUT_S:g} s")
                 return None
             time.sleep(0.02)
         address = port_file.read_text().split()[0]
         port_file.unlink()
         return address
 
-    def watch(self, plant: Child, controller: Child) -> None:
-        """Until the plant exits, or either side dies."""
+    def watch(self, plant: Child, controller: Child, middle: Child | None = None) -> None:
+        """Until the plant exits, or any side dies (`middle`: ArduSub SITL, between the two)."""
         (self.out / "processes.json").write_text(json.dumps(
             {name: child.pid for name, child in self.children.items()}) + "\n", encoding="utf-8")
         while True:
@@ -131,6 +136,9 @@ class Supervision:
             if code is not None:
                 if code != 0 and code != 1:
                     self.died = ("plant", _how_it_ended(code, plant.log))
+                return
+            if middle is not None and middle.poll() is not None:
+                self.died = (middle.name, _how_it_ended(middle.poll(), middle.log))
                 return
             code = controller.poll()
             if code is not None:
@@ -160,3 +168,5 @@ class Supervision:
             if "plant" in codes and codes["plant"] in (0, 1):
                 _finishes(self.children["controller"], GRACE_S)
             codes["controller"] = self.children["controller"].stop()
+        if "ardusub" in self.children:  # ArduSub SITL runs until stopped, as SITL does
+            codes["ardusub"] = self.children["ardusub"].stop()

@@ -55,6 +55,7 @@ class LaunchPlan:
     signing_key_file: Path | None = None   # None: a fresh random key for this run, unless not signing
     signing: bool = True                   # False: an unsigned link (--no-signing)
     cpu: int | str | None = AUTO           # the plant's and the controller's CPU: AUTO, a number, None: unpinned
+    ardusub_sitl: Path | None = None       # ArduSub SITL's binary (None: the emulation, `ardusub.sitl_emulator`)
 
     def __post_init__(self) -> None:
         check_output_folder(self.out_dir)
@@ -75,17 +76,19 @@ class LaunchPlan:
             parse_endpoint(self.vehicle.gcs)
         if self.vehicle.autopilot == "ardusub":
             self._check_ardusub()
+        elif self.ardusub_sitl is not None:
+            raise ConfigError("--ardusub-sitl needs --autopilot ardusub")
         check_plant_source(self.experiment, self.plant)
 
     def _check_ardusub(self) -> None:
         if self.vehicle.gcs is not None:
             raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground stations on "
                               "its own link (route it with MAVProxy: docs/ardusub.md)")
-        motors = require_ardusub_table(self.experiment.vehicle())
+        require_ardusub_table(self.experiment.vehicle())
         if self.vehicle.ardusub_params is not None:
-            from .ardusub.params import load_parameters
-
-            load_parameters(motors, self.vehicle.ardusub_params)
+            sitl_parm_lines(self.vehicle.ardusub_params)
+        if self.ardusub_sitl is not None:
+            object.__setattr__(self, "ardusub_sitl", check_sitl_binary(self.ardusub_sitl))
 
     def _link(self, side: str, url: str, tlog: Path | None) -> LinkOptions:
         own, peer = side_ids(side, self.vehicle.autopilot)
@@ -121,6 +124,57 @@ class LaunchPlan:
         return self._common(CONTROLLER, design_file, cpu) | {
             "link": self._link(CONTROLLER, f"udpout:{plant_address}", None).to_json(),
             "station": None if self.station is None else self.station.to_json(), "report": str(report)}
+
+
+    def sitl_plant_document(self, design_file: Path, port_file: Path) -> dict[str, Any]:
+        """The plant's document in the ArduSub profile: `plant --sitl ardupilot` on a port the
+        kernel picks (written to port_file), behind which ArduSub SITL (or its emulation) flies."""
+        return self._common(PLANT, design_file, None, plots=False, progress=True) | {
+            "out_dir": str(self.out_dir), "plant": self.plant.to_json(),
+            "sitl": {"port": 0, "port_file": str(port_file)}}
+
+    def listening_controller_document(self, design_file: Path, port_file: Path, report: Path,
+                                      cpu: int | None) -> dict[str, Any]:
+        """The station's document in the ArduSub profile: it listens on a port the kernel picks
+        (written to port_file), where SITL's SERIAL0 sends (--serial0 udpclient:...)."""
+        link = dataclasses.replace(self._link(CONTROLLER, PLANT_URL, None), signing_key_file=None)
+        return self._common(CONTROLLER, design_file, cpu) | {
+            "link": link.to_json(), "station": None if self.station is None else self.station.to_json(),
+            "report": str(report), "port_file": str(port_file)}
+
+
+def check_sitl_binary(path: Path) -> Path:
+    """--ardusub-sitl's file, resolved: a ConfigError in one line unless it is an executable file."""
+    import os
+
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"--ardusub-sitl {path}: no such file; give ArduSub SITL's binary "
+                          "(ardupilot/build/sitl/bin/ardusub, from ./waf sub)")
+    if not path.is_file() or not os.access(path, os.X_OK):
+        raise ConfigError(f"--ardusub-sitl {path}: not an executable file; give ArduSub SITL's binary "
+                          f"(ardupilot/build/sitl/bin/ardusub), or chmod +x {path}")
+    return path.resolve()
+
+
+def sitl_parm_lines(path: str | Path) -> list[str]:
+    """--ardusub-params' [params] as .parm lines for SITL's --defaults (after ours, so they win);
+    its [emulation] table is the in-process emulation's, refused here."""
+    import math
+
+    from ..tomlfile import read_toml
+
+    data = read_toml(path, "ArduSub parameter file")
+    extra = sorted(set(data) - {"params"})
+    if extra:
+        raise ConfigError(f"ArduSub parameter file {path}: [{extra[0]}] is not for ArduSub SITL (run --autopilot "
+                          "ardusub runs SITL's emulation: sitl = true, position_estimate = true); give [params] only")
+    lines = []
+    for name, value in (data.get("params") or {}).items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"ArduSub parameter file {path}: [params] {name} must be a finite number, got {value!r}")
+        lines.append(f"{name} {value:g}")
+    return lines
 
 
 def document_line(document: dict[str, Any]) -> bytes:
@@ -184,4 +238,4 @@ class ControllerSide:
         station = document.get("station")
         return cls(_experiment(document), run, LinkOptions.from_json(document["link"]),
                    None if station is None else StationOptions.from_json(station, run.realtime_factor),
-                   report=document.get("report"), cpu=document.get("cpu"))
+                   report=document.get("report"), port_file=document.get("port_file"), cpu=document.get("cpu"))

@@ -14,7 +14,7 @@ from typing import Any
 from ..cosim.observers import SATURATED_STEPS
 from ..cosim.run_summary import CONTROLLER_SECTION, MODE_SECTION, RUN_SECTION
 from ..cosim.summary import ENDED_EARLY, RUNNING, write_summary
-from ..cosim.summary_schema import MAVLINK, Key, Section
+from ..cosim.summary_schema import ARDUSUB, MAVLINK, Key, Section
 from .ardusub.summary import STATION_FIELDS
 from .link_summary import CONTROLLER_FIELDS
 
@@ -30,7 +30,14 @@ def _process(side: str, meaning: str) -> Key:
 
 PROCESSES_KEY = Key("processes", "object", "", "how each of the two processes exited", modes=_M, when=_LAUNCHED,
                     fields=(_process("plant", "the plant process"),
-                            _process("controller", "the controller process (once started)")))
+                            _process("controller", "the controller process (once started)"),
+                            Key("ardusub", "object", "", "ArduSub SITL or its emulation, between the two (the "
+                                "ArduSub profile; once started)", modes=frozenset({ARDUSUB}), fields=(
+                                Key("exit", "integer", "", "its exit status (negative: killed by that signal)",
+                                    modes=frozenset({ARDUSUB})),
+                                Key("died", "string", "", "how it died", modes=frozenset({ARDUSUB}),
+                                    when=frozenset({"ardusub died"})),
+                            ))))
 CPU_AFFINITY_KEY = Key("cpu_affinity", "object", "", "where the processes were allowed to run", modes=_M,
                        when=_LAUNCHED, fields=(
     Key("plant_and_controller", "integer|null", "", "the CPU the plant and the controller shared; null: not pinned",
@@ -88,12 +95,30 @@ def _controller_limit(summary: dict[str, Any], report: dict[str, Any]) -> None:
         summary.update(RUN_SECTION.part(complete=False, reason=report["reason"], limit=report["limit"]))
 
 
+def _merge_ardusub(summary: dict[str, Any], path: Path | None, mode: str) -> None:
+    """The ArduSub profile: the plant ran behind SITL's JSON link (its summary's mode sitl-json);
+    the run's mode is the profile's, and the emulation's report (ardusub.json: `mode`, `ardusub`
+    and its link's counters) is merged in, once (the file is removed). Real SITL writes none."""
+    summary["mode"] = mode
+    if path is None or not path.exists():
+        return
+    try:
+        report = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError:
+        report = {}
+    path.unlink()
+    summary.update({k: v for k, v in report.items() if k != "mode" or report.get("ardusub", {}).get("input")})
+
+
 def merge_results(summary_path: Path, report_path: Path, mode: str, codes: dict[str, int],
-                  died: tuple[str, str] | None, interrupted: str, placement: dict[str, Any]) -> dict[str, Any]:
+                  died: tuple[str, str] | None, interrupted: str, placement: dict[str, Any],
+                  ardusub_report: Path | None = None) -> dict[str, Any]:
     """summary.json with the controller's report and each process's exit merged in, written
     back; `mode`: the summary's mode if the plant wrote none; `died`: (side, why) of a process
     that died; `interrupted`: the launcher's own reason, if a signal stopped it."""
     summary = _plant_summary(summary_path, mode)
+    if ardusub_report is not None:
+        _merge_ardusub(summary, ardusub_report, mode)
     report = _controller_report(report_path)
     if report is not None:
         _merge_report(summary, report)

@@ -28,37 +28,48 @@ from ..output_paths import make_output_folder
 from ..results_lock import results_folder_lock
 from ..run_setup import check_design, make_design
 from .children import CONTROLLER_REPORT_NAME, Supervision, interrupt
-from .launch_plan import LaunchPlan
+from .launch_plan import LaunchPlan, sitl_parm_lines
 from .launch_summary import merge_results
 from .signing import new_key
 
 PORT_FILE_NAME = "plant.port"  # the plant writes the port it bound here, in the run's private folder
 PRIVATE_PREFIX = ".sqs-cosim-run-"
-ARDUSUB_PARAMS_NAME = "ardusub_params.toml"  # the emulated vehicle's setup for the run, in its folder
+ARDUSUB_PARM_NAME = "ardusub.parm"  # ArduSub SITL's parameter file (--defaults) for the run, in its folder
+ARDUSUB_REPORT_NAME = "ardusub.json"  # the emulation's summary (`sitl_emulator.REPORT_VARIABLE`), merged in
+SITL_DIR_NAME = "sitl"  # ArduSub SITL's working folder (its eeprom.bin and logs), in the results folder
+STATION_PORT_FILE_NAME = "station.port"
 
 
-def _ardusub_params(plan: LaunchPlan) -> Path | None:
-    """The emulated ArduSub's parameter file for the run: the user's, and for rc_passthrough
-    SERVO1..8_FUNCTION = RCIN9..16 unless the user's file sets them (the setup a user makes
-    on a real vehicle before passthrough)."""
-    from ..tomlfile import read_toml
-    from .ardusub.constants import servo_rcin
+def _sitl_parm(plan: LaunchPlan) -> Path:
+    """ArduSub SITL's parameter file for the run, in its folder: what `sqs-cosim ardusub-params`
+    writes for the vehicle and the station's input, then --ardusub-params' [params] (which win)."""
+    from .ardusub.sitl_params import parm_text
 
-    user = plan.vehicle.ardusub_params
-    if plan.vehicle.autopilot != "ardusub":
-        return None
-    if plan.station is None or plan.station.input != "rc_passthrough":
-        return Path(user).resolve() if user else None
-    data = read_toml(user, "ArduSub parameter file") if user else {}
-    params = {f"SERVO{n}_FUNCTION": servo_rcin(8 + n) for n in range(1, 9)} | dict(data.get("params") or {})
-    lines = ["# written by sqs-cosim run --ardusub-input rc_passthrough: outputs 1..8 follow RCIN9..RCIN16",
-             "[params]"] + [f"{name} = {value!r}" for name, value in params.items()]
-    emulation = data.get("emulation") or {}
-    if emulation:
-        lines += ["", "[emulation]"] + [f"{key} = {'true' if value else 'false'}" for key, value in emulation.items()]
-    path = plan.out_dir / ARDUSUB_PARAMS_NAME
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    vehicle = plan.experiment.vehicle()
+    text = parm_text(vehicle, f"the experiment's vehicle ({vehicle.name})", plan.station.input)
+    if plan.vehicle.ardusub_params is not None:
+        text += f"# from --ardusub-params {plan.vehicle.ardusub_params}\n"
+        text += "".join(line + "\n" for line in sitl_parm_lines(plan.vehicle.ardusub_params))
+    path = plan.out_dir / ARDUSUB_PARM_NAME
+    path.write_text(text, encoding="utf-8")
     return path
+
+
+def sitl_argv(executable: list[str], plant_address: str, station_address: str, parm: Path, plan: LaunchPlan,
+              instance: int = 0) -> list[str]:
+    """ArduSub SITL's command line, the real binary's and its emulation's alike
+    (libraries/AP_HAL_SITL/SITL_cmdline.cpp): the JSON model sending to the plant, our parameter
+    file, instance 0, SERIAL0 sending MAVLink to the station, home at altitude 0 (its water
+    barometer), and the run's pace as its speedup."""
+    from .messages import DEFAULT_ORIGIN
+
+    host, port = plant_address.rsplit(":", 1)
+    origin = plan.vehicle.origin or DEFAULT_ORIGIN
+    speedup = plan.run.realtime_factor or 1.0
+    return executable + ["--model", f"JSON:{host}", "--sim-port-out", port, "--defaults", str(parm),
+                         "-I", str(instance), "--serial0", f"udpclient:{station_address}",
+                         "--home", f"{origin.latitude_deg!r},{origin.longitude_deg!r},{origin.altitude_m!r},0",
+                         "--speedup", f"{speedup:g}"]
 
 
 def _loop_cpu(plan: LaunchPlan, allowed: frozenset[int] | None) -> int | None:
@@ -95,7 +106,7 @@ def _design(plan: LaunchPlan) -> Design:
 
 def _prepare_folder(plan: LaunchPlan, design: Design) -> Path:
     """The results folder (locked) without a previous run's files, and the design in it; its path."""
-    for stale in ("summary.json", "result.csv", CONTROLLER_REPORT_NAME):
+    for stale in ("summary.json", "result.csv", CONTROLLER_REPORT_NAME, ARDUSUB_REPORT_NAME):
         (plan.out_dir / stale).unlink(missing_ok=True)
     for folder in plan.out_dir.glob(PRIVATE_PREFIX + "*"):  # a killed run's: the lock says it is over
         shutil.rmtree(folder, ignore_errors=True)
@@ -115,13 +126,15 @@ def _run_children(plan: LaunchPlan, design_file: Path, loop_cpu: int | None) -> 
     supervision = Supervision(plan.out_dir, key_line)
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
-        plant = supervision.start("plant", plan.plant_document(design_file, port_file, _ardusub_params(plan),
-                                                               loop_cpu))
-        address = supervision.plant_address(plant, port_file)
-        if address is not None:
-            controller = supervision.start("controller", plan.controller_document(
-                design_file, address, plan.out_dir / CONTROLLER_REPORT_NAME, loop_cpu))
-            supervision.watch(plant, controller)
+        if plan.vehicle.autopilot == "ardusub":
+            _run_sitl_children(plan, supervision, design_file, private, loop_cpu)
+        else:
+            plant = supervision.start("plant", plan.plant_document(design_file, port_file, None, loop_cpu))
+            address = supervision.plant_address(plant, port_file)
+            if address is not None:
+                controller = supervision.start("controller", plan.controller_document(
+                    design_file, address, plan.out_dir / CONTROLLER_REPORT_NAME, loop_cpu))
+                supervision.watch(plant, controller)
     except KeyboardInterrupt:
         supervision.interrupted = "interrupted (launcher stopped by a signal)"
     finally:
@@ -129,6 +142,37 @@ def _run_children(plan: LaunchPlan, design_file: Path, loop_cpu: int | None) -> 
         supervision.stop()
         shutil.rmtree(private, ignore_errors=True)
     return supervision
+
+
+def _run_sitl_children(plan: LaunchPlan, supervision: Supervision, design_file: Path, private: Path,
+                       loop_cpu: int | None) -> None:
+    """The ArduSub profile's three processes: the plant behind SITL's JSON link, the station
+    listening for SITL's MAVLink, then ArduSub SITL between them (the binary of --ardusub-sitl,
+    else the emulation), on the real binary's command line."""
+    import os
+    import sys
+
+    from .ardusub.sitl_emulator import REPORT_VARIABLE
+
+    plant_port, station_port = private / PORT_FILE_NAME, private / STATION_PORT_FILE_NAME
+    plant = supervision.start("plant", plan.sitl_plant_document(design_file, plant_port))
+    plant_address = supervision.plant_address(plant, plant_port)
+    if plant_address is None:
+        return
+    controller = supervision.start("controller", plan.listening_controller_document(
+        design_file, station_port, plan.out_dir / CONTROLLER_REPORT_NAME, loop_cpu))
+    station_address = supervision.plant_address(controller, station_port, side="controller")
+    if station_address is None:
+        return
+    executable = ([str(plan.ardusub_sitl)] if plan.ardusub_sitl is not None
+                  else [sys.executable, "-m", "sqs_cosim.bridge.ardusub.sitl_emulator"])
+    folder = plan.out_dir / SITL_DIR_NAME
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir()
+    env = os.environ | {REPORT_VARIABLE: str(plan.out_dir / ARDUSUB_REPORT_NAME)}
+    ardusub = supervision.start_program("ardusub", sitl_argv(executable, plant_address, station_address,
+                                                             _sitl_parm(plan), plan), env=env, cwd=folder)
+    supervision.watch(plant, controller, ardusub)
 
 
 def launch(plan: LaunchPlan) -> dict[str, Any]:
@@ -141,6 +185,9 @@ def launch(plan: LaunchPlan) -> dict[str, Any]:
     with results_folder_lock(out):  # the children write under it (`results_lock`: their parent holds it)
         design_file = _prepare_folder(plan, design)
         done = _run_children(plan, design_file, loop_cpu)
+        sitl_folder = out / SITL_DIR_NAME
+        if sitl_folder.is_dir() and not any(sitl_folder.iterdir()):  # the emulation writes nothing there
+            sitl_folder.rmdir()
         summary = _merge_results(plan, out, done.codes, done.died, done.interrupted, _placement(loop_cpu, allowed))
         if plan.run.plots and summary.get("steps") and (out / "result.csv").exists():
             from ..plots import plot_run
@@ -153,7 +200,8 @@ def _merge_results(options: LaunchPlan, out: Path, codes: dict, died, interrupte
                    placement: dict[str, Any]) -> dict[str, Any]:
     """summary.json with the controller's report and each process's exit merged in (`launch_summary`)."""
     return merge_results(out / "summary.json", out / CONTROLLER_REPORT_NAME, _mode_name(options), codes, died,
-                         interrupted, placement)
+                         interrupted, placement, ardusub_report=out / ARDUSUB_REPORT_NAME
+                         if options.vehicle.autopilot == "ardusub" else None)
 
 
 def _mode_name(options: LaunchPlan) -> str:

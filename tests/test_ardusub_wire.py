@@ -9,6 +9,7 @@ import json
 import select
 import signal
 import socket
+import sys
 import time
 from pathlib import Path
 
@@ -156,31 +157,55 @@ def generic_15s(tmp_path_factory):
                         InProcessMode(), options=RunOptions(plots=False, progress=False))
 
 
+# Today's figures of the in-process emulation (docs/ardusub.md, 15 s at x4, measured 2026-12-20):
+# the run through SITL's JSON link must stay within 1.5x of them.
+IN_PROCESS_FINAL_THIRD_M = {"manual_control": 1.16e-3, "rc_passthrough": 1.45e-3}
+
+
+def stand_in_binary(folder: Path) -> Path:
+    """The emulation as the `ardusub` binary --ardusub-sitl starts: a tiny executable script."""
+    script = folder / "ardusub"
+    script.write_text(f"#!/bin/sh\nexec {sys.executable} -m sqs_cosim.bridge.ardusub.sitl_emulator \"$@\"\n")
+    script.chmod(0o755)
+    return script
+
+
 @pytest.mark.parametrize("ardusub_input, aim", [("manual_control", 3.0), ("rc_passthrough", 1.5)])
-def test_sqs_tracks_the_helix_through_emulated_ardusub(tmp_path, generic_15s, ardusub_input, aim):
+def test_sqs_tracks_the_helix_through_emulated_ardusub_sitl(tmp_path, generic_15s, ardusub_input, aim):
+    """Three processes: station, MAVLink, the emulation started as the SITL binary, JSON, plant."""
     out = tmp_path / ardusub_input
     with launched_run(out, "--autopilot", "ardusub", "--ardusub-input", ardusub_input, "--duration", "15",
-                      "--realtime", str(FACTOR)) as (launcher, pids):
+                      "--realtime", str(FACTOR), "--ardusub-sitl", str(stand_in_binary(tmp_path))) as (launcher, pids):
         stdout, stderr = launcher.communicate(timeout=120)
-    assert launcher.returncode == 0, stderr + (out / "plant.log").read_text() + (out / "controller.log").read_text()
+    logs = "".join((out / f"{side}.log").read_text() for side in ("plant", "ardusub", "controller"))
+    assert launcher.returncode == 0, stderr + logs
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["mode"] == f"ardusub-{ardusub_input}" and summary["complete"] and summary["steps"] == 1500
-    assert summary["link"]["signing"] and summary["link"]["dropped"] == 0  # signed by default, as ArduSub can be
+    assert summary["mode"] == f"ardusub-{ardusub_input}" and summary["complete"]
+    assert summary["steps"] == 6000 and summary["controller_period_s"] == 0.0025  # one step per SITL frame
+    assert summary["processes"] == {"plant": {"exit": 0}, "controller": {"exit": 0}, "ardusub": {"exit": 0}}
+    sitl = summary["sitl"]  # the plant behind the JSON link, in lockstep with the emulation's frames
+    assert sitl["frames"] == 6001 and sitl["missed_frames"] == 0 and sitl["restarts"] == [] and sitl["resends"] >= 0
+    assert sitl["after_run_frames"] > 0  # the station disarmed the vehicle after the duration
+    assert not summary["link"]["signing"]  # SITL's command line takes no key
     a = summary["ardusub"]
-    assert a["input"] == ardusub_input and a["armed_time_s"] == pytest.approx(15.0, abs=0.02)
-    assert a["failsafe_events"] == [] and a["mode_changes"] == []  # "Lost manual control" before arming is none
+    # armed from the run's start to the station's disarm, a little after the duration (SITL's time goes on)
+    assert a["input"] == ardusub_input and a["sitl"] and 15.0 <= a["armed_time_s"] <= 15.5
+    assert a["failsafe_events"] == [] and a["mode_changes"] == []
     controller = summary["link"]["controller"]
     assert controller["t0_ms"] is not None and controller["reason"] == "the experiment's duration is over"
+    assert controller["fingerprint"] == "not answered"  # as from a real ArduSub
     assert a["quantization"]["controller"]["quantization_max_us"] <= 0.5 + 1e-9
-    ratio = _final_third(summary) / _final_third(generic_15s)
-    print(f"{ardusub_input}: final-third RMS {_final_third(summary):.3e} m, generic {_final_third(generic_15s):.3e} m, "
-          f"ratio {ratio:.2f}")
-    assert ratio <= aim
+    final_third = _final_third(summary)
+    ratio = final_third / _final_third(generic_15s)
+    print(f"{ardusub_input}: final-third RMS {final_third:.3e} m, generic {_final_third(generic_15s):.3e} m, "
+          f"ratio {ratio:.2f}, in-process emulation {IN_PROCESS_FINAL_THIRD_M[ardusub_input]:.3e} m")
+    assert ratio <= aim and final_third <= 1.5 * IN_PROCESS_FINAL_THIRD_M[ardusub_input]
     # The run ends disarmed, and the station saw it: the ACK, then a heartbeat without SAFETY_ARMED.
     assert controller["watchdog"] == {"neutral": 5, "release": 5 if ardusub_input == "rc_passthrough" else 0,
                                       "disarm": "MAV_RESULT_ACCEPTED", "disarm_acknowledged": True, "armed": False}
     assert a["vehicle"]["armed"] is False and [e["event"] for e in a["arming"]] == ["armed", "disarmed"]
     assert a["arming"][-1]["why"] == "command" and a["arming"][-1]["t_s"] >= 15.0
+    assert (out / "ardusub.parm").exists() and not (out / "ardusub.json").exists()
 
 
 def _rows_until(csv: Path, rows: int, timeout_s: float = 60.0) -> None:

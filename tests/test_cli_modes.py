@@ -19,7 +19,7 @@ VALUE = {"--config": "c.toml", "--design": "d.npz", "--duration": "1", "--out": 
          "--gcs-rate-hz": "10", "--origin": "1,2", "--tlog": "x.tlog", "--tlog-time": "sim", "--signing-key-file": "k.key",
          "--no-signing": None, "--cpu": "auto", "--autopilot": "generic", "--ardusub-params": "a.toml",
          "--ardusub-input": "manual_control", "--ardusub-gain": "0.5", "--ardusub-stale-ms": "300",
-         "--in-process": None}
+         "--ardusub-sitl": "build/sitl/bin/ardusub", "--in-process": None}
 
 
 def _run_parser():

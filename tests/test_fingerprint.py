@@ -291,7 +291,7 @@ def test_a_profile_mismatch_is_named_at_once_whichever_side_listens(tmp_path, pr
 
 
 @pytest.mark.processes
-def test_the_launcher_passes_the_check_and_an_ardusub_station_agrees_with_the_emulated_vehicle(tmp_path):
+def test_the_launcher_passes_the_check_and_an_ardusub_station_drives_the_sitl_emulation_unanswered(tmp_path):
     for name, extra in (("generic", ()), ("ardusub", ("--autopilot", "ardusub"))):
         out = tmp_path / name
         result = subprocess.run(PYTHON + ["run", "--duration", "1", "--no-plots", "--out", str(out), *extra],
@@ -302,9 +302,9 @@ def test_the_launcher_passes_the_check_and_an_ardusub_station_agrees_with_the_em
         if name == "generic":
             assert summary["link"]["fingerprints"] >= 1 and summary["link"]["controller"]["fingerprints"] >= 1
             assert summary["link"]["controller"]["early_states"] == 0
-        else:
-            assert summary["link"]["controller"]["fingerprint"] == "agreed"
-            assert summary["ardusub"]["vehicle"]["fingerprints"] >= 1
+        else:  # the run's ArduSub is the SITL emulation, which knows no experiment: a real ArduSub's answer
+            assert summary["link"]["controller"]["fingerprint"] == "not answered"
+            assert summary["ardusub"]["vehicle"]["fingerprints"] == 0
 
 
 

@@ -55,6 +55,27 @@ AFTER_RUN_S = 5.0   # wall s (more below x 1) the vehicle waits after the run fo
 GCS_GONE_S = 1.5    # wall s without a GCS heartbeat (the station sends one every 1/factor s): it is gone
 
 
+def emulation_summary(autopilot: EmulatedArduSub, armed_us: int, offset_ms: int) -> dict[str, Any]:
+    """`mode` and the `ardusub` section of an emulated ArduSub's run, in process (`ArduSubMode`)
+    or as SITL behind the JSON link (`sitl_emulator`): offset_ms is the vehicle time of the
+    run's t = 0."""
+    events = [dict(event, t_s=round((event.pop("ms") - offset_ms) / 1000.0, 3)) for event in autopilot.events]
+    counters = autopilot.report()
+    driven_by = ("rc_passthrough" if counters["passthrough_overrides"] else
+                 "manual_control" if counters["manual_control"] else None)
+    return (MODE_SECTION.values(mode=f"{PROFILE}-{driven_by}" if driven_by else PROFILE)
+            | ardusub_summary(
+                input=driven_by,
+                armed_time_s=armed_us / 1e6,
+                failsafe_events=[e for e in events if e["event"] == "failsafe"],
+                mode_changes=[e for e in events if e["event"] == "mode"],
+                arming=[e for e in events if e["event"] in ("armed", "disarmed")],
+                quantization={k: counters[k] for k in ("inputs_sampled", "inputs_superseded", "mixer_normalized",
+                                                       "motors_clipped")},
+                vehicle=counters,
+                sitl=autopilot.settings.sitl))
+
+
 class VehicleClock:
     """millis() of the emulated autopilot."""
 
@@ -182,22 +203,7 @@ class ArduSubMode:
             return {}
         self._serve_until_disarmed(outcome)
         send_end_of_run(self._link, autopilot.heartbeat)  # the emulation's own word that the run is over
-        offset = self._clock.offset_ms
-        events = [dict(event, t_s=round((event.pop("ms") - offset) / 1000.0, 3)) for event in autopilot.events]
-        counters = autopilot.report()
-        driven_by = ("rc_passthrough" if counters["passthrough_overrides"] else
-                     "manual_control" if counters["manual_control"] else None)
-        return (MODE_SECTION.values(mode=f"{PROFILE}-{driven_by}" if driven_by else PROFILE)
-                | ardusub_summary(
-                    input=driven_by,
-                    armed_time_s=self._armed_us / 1e6,
-                    failsafe_events=[e for e in events if e["event"] == "failsafe"],
-                    mode_changes=[e for e in events if e["event"] == "mode"],
-                    arming=[e for e in events if e["event"] in ("armed", "disarmed")],
-                    quantization={k: counters[k] for k in ("inputs_sampled", "inputs_superseded", "mixer_normalized",
-                                                           "motors_clipped")},
-                    vehicle=counters,
-                    sitl=autopilot.settings.sitl)
+        return (emulation_summary(autopilot, self._armed_us, self._clock.offset_ms)
                 | link_summary(self.link_options.url, self.link_options.signing_key_file, self._link.counters_dict())
                 | remote_controller_summary(None))  # the controller's own, from its report (the launcher)
 

@@ -214,7 +214,7 @@ class SitlJsonMode:
                 self._answer(outcome.controller_steps * self._period_us, self._plant)
             except SqsCosimError as exc:  # the summary is still written; SITL's wait ends on its side
                 self.log(f"sqs-cosim plant: the last frame got no answer: {exc}")
-        if outcome.complete and self._plant is not None and self._sock is not None:
+        if (outcome.complete or outcome.limit) and self._plant is not None and self._sock is not None:
             self._serve_after_run(outcome.controller_steps * self._period_us)
         # The controller is SITL's ArduSub (and whatever drives it), not in this process.
         return (MODE_SECTION.values(mode=self.name) | CONTROLLER_SECTION.part(theta_hat_final=None)
@@ -237,8 +237,8 @@ class SitlJsonMode:
             acceleration=self._acceleration or "plant", acceleration_lag_s=lag, home_altitude_m=HOME_ALTITUDE_M)
 
     def _serve_after_run(self, end_us: int) -> None:
-        """After the experiment's duration SITL's ArduSub is still flying, and its ground station
-        has its closing to do (neutral, disarm, and a heartbeat that confirms it), which needs
+        """After the experiment's duration (or a limit's end) SITL's ArduSub is still flying, and its
+        ground station has its closing to do (neutral, disarm, and a heartbeat that confirms it), which needs
         SITL's clock to run: the plant, held at its end state (not stepped, not recorded),
         answers each new frame with the time advancing, for up to after_run_s of SITL's time,
         less once SITL's outputs have been neutral for AFTER_RUN_NEUTRAL_S or no frame has come

@@ -3,10 +3,10 @@ SITL's JSON physics link served and refused (`SitlJsonMode.finish`)."""
 
 from __future__ import annotations
 
-from ...cosim.summary_schema import SITL_JSON, Key, Section
+from ...cosim.summary_schema import ARDUSUB, SITL_JSON, Key, Section
 from .wire import MALFORMED_KINDS
 
-_S = frozenset({SITL_JSON})
+_S = frozenset({SITL_JSON, ARDUSUB})  # ArduSub's `run`: the plant behind SITL's link (the emulation's or the binary)
 
 
 def _count(name: str, meaning: str) -> Key:
@@ -44,5 +44,5 @@ SITL_FIELDS = (
 
 SITL_SECTION = Section("sitl", "SitlJsonMode.finish (bridge/sitl/server.py)", (
     Key("sitl", "object", "", "ArduPilot SITL's JSON physics link: frames served, resends, restarts, refusals",
-        modes=_S, when=frozenset({"finished"}), fields=SITL_FIELDS),
+        modes=_S, when=frozenset({"finished", "sitl"}), fields=SITL_FIELDS),
 ))

@@ -170,6 +170,25 @@ SITL_FLAGS = ("sitl", "port", "bind", "sitl_rate", "config", "design", "duration
               "no_plots", "connect_timeout_s", "port_file", "cpu")
 
 
+def _sitl_plant_of_plan(document: dict) -> int:
+    """`plant --plan -` with a SITL document (`LaunchPlan.sitl_plant_document`): the ArduSub
+    profile's plant of `sqs-cosim run`, behind SITL's JSON link."""
+    from ..bridge.launch_plan import _experiment
+    from ..bridge.sitl.server import SitlJsonMode, SitlOptions, sitl_experiment
+    from ..run_plan import PlantSource, RunOptions
+    from ..tracking_run import run_tracking
+
+    options = SitlOptions(**document["sitl"])
+    experiment = sitl_experiment(_experiment(document), options)
+    out = Path(document["out_dir"])
+    # Not paced: SITL paces its frames (its --speedup, the run's factor), and the plant steps on each.
+    run = dataclasses.replace(RunOptions.from_json(document["run"]), realtime_factor=None,
+                              when_stuck=flags.end_when_stuck(out))
+    summary = run_tracking(experiment, out, SitlJsonMode(options, experiment.vehicle()),
+                           PlantSource.from_json(document["plant"]), run)
+    return flags.report_run(summary, out)
+
+
 def _sitl_plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """`plant --sitl ardupilot`: the run skeleton with ArduPilot SITL as its controller slave."""
     from ..bridge.sitl.server import SitlJsonMode, SitlOptions, sitl_experiment
@@ -202,6 +221,8 @@ def _plant(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         if getattr(args, flag) is not None:
             raise ConfigError(f"--{flag.replace('_', '-')} needs --sitl ardupilot")
     document = _from_plan_or_flags(parser, args, "plant")
+    if document is not None and "sitl" in document:
+        return _sitl_plant_of_plan(document)
     side = PlantSide.from_json(document) if document is not None else _plant_side(args)
     # Pinned, the plant hands the CPUs it leaves to its result writer.
     writer_cpus = pin_this_process(side.cpu) if side.cpu is not None else None

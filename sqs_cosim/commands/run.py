@@ -32,6 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     flags.add_autopilot_flag(run)
     flags.add_ardusub_vehicle_flags(run)
     flags.add_ardusub_station_flags(run)
+    run.add_argument("--ardusub-sitl", type=Path, metavar="PATH",
+                     help="ardusub: start this ArduSub SITL binary between the station and the plant (default: "
+                          "sqs-cosim's emulation of it, on the same command line; docs/ardusub.md)")
     run.add_argument("--cpu", metavar="auto|none|N", default=None,
                      help="MAVLink: the CPU the plant and the controller share (default auto: in lockstep the "
                           "quietest CPU, the result writer on the others; none: the scheduler's choice)")
@@ -86,5 +89,5 @@ def _launch(args: argparse.Namespace, experiment, plant):
     cpu = {"cpu": parse_cpu_choice(args.cpu)} if args.cpu is not None else {}
     plan = LaunchPlan(experiment, args.out, plant, run, vehicle, station, experiment_file=args.config,
                       duration_s=args.duration, tlog=args.tlog, tlog_time=args.tlog_time or "wall", signing_key_file=args.signing_key_file,
-                      signing=not args.no_signing, **cpu)
+                      signing=not args.no_signing, ardusub_sitl=args.ardusub_sitl, **cpu)
     return launch(plan)

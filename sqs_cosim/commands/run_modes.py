@@ -32,10 +32,13 @@ APPLIES: dict[str, tuple[str, ...]] = {
     "retry_ms": (LOCKSTEP,), "max_retries": (LOCKSTEP,),
     "gcs": GENERIC_LINK, "gcs_rate_hz": GENERIC_LINK,
     "origin": MAVLINK,  # the ground-station stream's home, or the emulated ArduSub's
-    "tlog": MAVLINK, "tlog_time": MAVLINK, "signing_key_file": MAVLINK, "no_signing": MAVLINK, "cpu": MAVLINK,
+    # ArduSub's link is the station's with SITL (the emulation's or the binary's): unsigned, as
+    # SITL's command line takes no key, and the plant behind it has no MAVLink to record.
+    "tlog": GENERIC_LINK, "tlog_time": GENERIC_LINK, "signing_key_file": GENERIC_LINK, "no_signing": GENERIC_LINK,
+    "cpu": MAVLINK,
     "autopilot": MAVLINK,
     "ardusub_params": (ARDUSUB,), "ardusub_input": (ARDUSUB,), "ardusub_gain": (ARDUSUB,),
-    "ardusub_stale_ms": (ARDUSUB,),
+    "ardusub_stale_ms": (ARDUSUB,), "ardusub_sitl": (ARDUSUB,),
 }
 
 

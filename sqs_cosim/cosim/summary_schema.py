@@ -33,13 +33,15 @@ MAVLINK = GENERIC | {ARDUSUB}                # every mode with a link
 # What else decides whether a key is there.
 CONDITIONS = {
     "finished": "the run's process lived to write its outcome (not killed, not crashed in native code)",
-    "paced": "the run was paced to the wall clock (--realtime, and every ArduSub run)",
+    "paced": "the run was paced to the wall clock (--realtime, and the in-process emulated ArduSub's runs)",
+    "sitl": "the plant ran behind SITL's JSON link (plant --sitl ardupilot, run --autopilot ardusub)",
     "launched": "started by `sqs-cosim run`, whose launcher merges in the two processes' exits and placement",
     "reported": "the controller's own report is in: always in process; in a MAVLink mode, when the launcher "
                 "found the controller's report (controller.json)",
     "gcs": "with --gcs",
     "plant died": "the plant process died, and so ended the run",
     "controller died": "the controller process died, and so ended the run",
+    "ardusub died": "ArduSub SITL (or its emulation) died, and so ended the run",
     "link failed": "the controller's link failed as the run ended",
     "disarm unconfirmed": "the ArduSub station's disarm got no COMMAND_ACK, or no disarmed heartbeat after it",
 }
