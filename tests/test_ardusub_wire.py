@@ -206,6 +206,9 @@ def test_sqs_tracks_the_helix_through_emulated_ardusub_sitl(tmp_path, generic_15
     assert a["vehicle"]["armed"] is False and [e["event"] for e in a["arming"]] == ["armed", "disarmed"]
     assert a["arming"][-1]["why"] == "command" and a["arming"][-1]["t_s"] >= 15.0
     assert (out / "ardusub.parm").exists() and not (out / "ardusub.json").exists()
+    # what SITL prints once it has parsed our first reply (SIM_JSON.cpp), here from its emulation
+    assert "JSON received:\n\ttimestamp\n\timu: gyro\n\timu: accel_body\n\tposition\n\tquaternion\n\tvelocity\n" \
+        in (out / "ardusub.log").read_text()
 
 
 def _rows_until(csv: Path, rows: int, timeout_s: float = 60.0) -> None:

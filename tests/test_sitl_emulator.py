@@ -131,3 +131,10 @@ def test_the_ardusub_link_is_unsigned_and_unrecorded(tmp_path, capsys):
     for flag in (["--no-signing"], ["--tlog", str(tmp_path / "x.tlog")]):
         assert main(["run", "--autopilot", "ardusub", *flag, "--out", str(tmp_path / "out")]) == 2
         assert capsys.readouterr().err == f"sqs-cosim: error: {flag[0]} has no effect with --autopilot ardusub\n"
+
+
+def test_it_prints_the_keys_it_received_as_sitl_does():
+    reply = {"timestamp": 0.0, "imu": {"gyro": [0, 0, 0], "accel_body": [0, 0, -9.8]}, "position": [0, 0, 0],
+             "quaternion": [1, 0, 0, 0], "velocity": [0, 0, 0]}
+    assert emulator.received_keys_text(reply) == ("\nJSON received:\n\ttimestamp\n\timu: gyro\n\timu: accel_body\n"
+                                                  "\tposition\n\tquaternion\n\tvelocity\n")

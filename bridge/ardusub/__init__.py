@@ -13,7 +13,10 @@ each module names the files), and none of ArduPilot's code is used. One job per 
     failsafe    the pilot-input and GCS failsafes
     streams     telemetry on request: stream groups (SRn_*) and message intervals
     autopilot   the emulated ArduSub itself: arming, modes, commands, inputs, outputs
-    vehicle     `ArduSubMode`: the emulation as the run skeleton's controller slave
+    vehicle     `ArduSubMode`: the emulation as the run skeleton's controller slave, in the
+                plant process (`plant --autopilot ardusub`); `emulation_summary`
+    sitl_emulator  the emulation as ArduSub SITL: its own process on the real binary's
+                command line, its physics across SITL's JSON link (`run --autopilot ardusub`)
     state       controller side: the 12-state from ATTITUDE and LOCAL_POSITION_NED
     inputs      controller side: the law's output as MANUAL_CONTROL or passthrough PWM
     station     controller side: the surface station (setup, driving, the watchdog), and

@@ -155,6 +155,21 @@ def state_of_reply(reply: dict[str, Any]) -> VehicleState:
                         tuple(float(v) for v in reply["velocity"]), tuple(float(v) for v in reply["imu"]["gyro"]))
 
 
+# SIM_JSON.cpp's keytable, in its order (the fields it prints when the set it received changes).
+KEYTABLE = (("", "timestamp"), ("imu", "gyro"), ("imu", "accel_body"), ("", "position"), ("", "attitude"),
+            ("", "quaternion"), ("", "velocity"))
+
+
+def received_keys_text(reply: dict[str, Any]) -> str:
+    """What SITL prints when the keys it parsed change: "JSON received:" and one line a key."""
+    lines = ["", "JSON received:"]
+    for section, key in KEYTABLE:
+        held = reply.get(section, {}) if section else reply
+        if isinstance(held, dict) and key in held:
+            lines.append(f"\t{section}: {key}" if section else f"\t{key}")
+    return "\n".join(lines) + "\n"
+
+
 def parse_reply(data: bytes) -> dict[str, Any] | None:
     """The JSON object of one reply datagram (the text between its newlines), or None."""
     for line in data.decode("ascii", errors="replace").split("\n"):
@@ -203,6 +218,7 @@ class EmulatedSitl:
         self.offset_ms = 0
         self.replies = 0
         self.last_timestamp: float | None = None
+        self.last_keys = ""
 
     def open(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -235,6 +251,10 @@ class EmulatedSitl:
                 reply = parse_reply(data)
                 # A resent frame's reply is the last one again (the same timestamp): not this frame's.
                 if reply is not None and reply["timestamp"] != self.last_timestamp:
+                    keys = received_keys_text(reply)
+                    if keys != self.last_keys:
+                        self.last_keys = keys
+                        self.log(keys)
                     self.replies += 1
                     self.last_timestamp = reply["timestamp"]
                     return reply

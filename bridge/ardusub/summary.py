@@ -1,5 +1,5 @@
 """summary.json's keys of the ArduSub profile (`cosim.summary_schema`): the emulated
-vehicle's `ardusub` section (`ArduSubMode.finish`), and what the station, the controller's
+vehicle's `ardusub` section (`vehicle.emulation_summary`: in process or as SITL), and what the station, the controller's
 end, reports under `link.controller` (`ArduSubStation.report`, merged in by the launcher)."""
 
 from __future__ import annotations
@@ -77,7 +77,8 @@ ARDUSUB_FIELDS = (
 
 ARDUSUB_KEY = Key("ardusub", "object", "", "the emulated ArduSub: armed time, events, the input's counters, the "
                   "vehicle's", modes=_A, when=frozenset({"finished"}), fields=ARDUSUB_FIELDS)
-ARDUSUB_SECTION = Section("autopilot", "ArduSubMode.finish (bridge/ardusub/vehicle.py)", (ARDUSUB_KEY,))
+ARDUSUB_SECTION = Section("autopilot", "emulation_summary (bridge/ardusub/vehicle.py: ArduSubMode.finish, or the SITL "
+                          "emulation's report, merged by the launcher)", (ARDUSUB_KEY,))
 
 STATION_FIELDS = (  # under link.controller: the station's report (`ArduSubStation.report`) and its watchdog
     _count("states", "states assembled and handed to the law"),
