@@ -177,6 +177,8 @@ def test_sqs_tracks_the_helix_through_emulated_ardusub_sitl(tmp_path, generic_15
     with launched_run(out, "--autopilot", "ardusub", "--ardusub-input", ardusub_input, "--duration", "15",
                       "--realtime", str(FACTOR), "--ardusub-sitl", str(stand_in_binary(tmp_path))) as (launcher, pids):
         stdout, stderr = launcher.communicate(timeout=120)
+    assert set(pids) == {"plant", "controller", "ardusub"}
+    assert not any(Path(f"/proc/{pid}").exists() for pid in pids.values())  # none outlives the run
     logs = "".join((out / f"{side}.log").read_text() for side in ("plant", "ardusub", "controller"))
     assert launcher.returncode == 0, stderr + logs
     summary = json.loads((out / "summary.json").read_text())

@@ -138,3 +138,24 @@ def test_it_prints_the_keys_it_received_as_sitl_does():
              "quaternion": [1, 0, 0, 0], "velocity": [0, 0, 0]}
     assert emulator.received_keys_text(reply) == ("\nJSON received:\n\ttimestamp\n\timu: gyro\n\timu: accel_body\n"
                                                   "\tposition\n\tquaternion\n\tvelocity\n")
+
+
+@pytest.mark.processes
+def test_a_sitl_binary_that_dies_ends_the_run_saying_so(tmp_path):
+    import json
+    import subprocess
+
+    from mavlink_tools import PYTHON
+
+    binary = tmp_path / "ardusub"
+    binary.write_text("#!/bin/sh\necho \"Vehicle model (JSON) not found\"\nexit 3\n")
+    binary.chmod(0o755)
+    out = tmp_path / "out"
+    run = subprocess.run(PYTHON + ["run", "--autopilot", "ardusub", "--ardusub-sitl", str(binary), "--duration", "2",
+                                   "--no-plots", "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 1, run.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reason"] == "ardusub process died (exit status 3: Vehicle model (JSON) not found)"
+    assert summary["processes"]["ardusub"] == {"exit": 3, "died": "exit status 3: Vehicle model (JSON) not found"}
+    assert not any(Path(f"/proc/{pid}").exists()
+                   for pid in json.loads((out / "processes.json").read_text()).values())
