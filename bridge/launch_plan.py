@@ -85,6 +85,10 @@ class LaunchPlan:
             raise ConfigError("--gcs is the generic profile's stream; the emulated ArduSub serves ground stations on "
                               "its own link (route it with MAVProxy: docs/ardusub.md)")
         require_ardusub_table(self.experiment.vehicle())
+        origin = self.vehicle.origin
+        if origin is not None and origin.altitude_m != 0:
+            raise ConfigError(f"--origin altitude {origin.altitude_m:g} m: ArduSub SITL's home must be at altitude 0 "
+                              "(its water barometer reads depth = home altitude - down); give --origin LAT,LON")
         if self.vehicle.ardusub_params is not None:
             sitl_parm_lines(self.vehicle.ardusub_params)
         if self.ardusub_sitl is not None:

@@ -15,6 +15,7 @@ from sqs_cosim.bridge.ardusub import sitl_emulator as emulator
 from sqs_cosim.bridge.ardusub.sitl_params import parm_text
 from sqs_cosim.bridge.launch_plan import LaunchPlan, check_sitl_binary, sitl_parm_lines
 from sqs_cosim.bridge.launcher import sitl_argv
+from sqs_cosim.bridge.messages import parse_origin
 from sqs_cosim.bridge.options import StationOptions, VehicleOptions
 from sqs_cosim.cli import main
 from sqs_cosim.errors import ConfigError
@@ -125,6 +126,17 @@ def test_ardusub_sitl_must_be_an_executable_file(tmp_path, capsys):
     with pytest.raises(ConfigError, match="^--ardusub-sitl needs --autopilot ardusub$"):
         _plan(tmp_path, vehicle=VehicleOptions(realtime_factor=4.0), station=None, ardusub_sitl=plain)
     assert dataclasses.replace(_plan(tmp_path), ardusub_sitl=plain).ardusub_sitl == plain.resolve()
+
+
+def test_sitls_home_is_at_altitude_zero(tmp_path, capsys):
+    assert main(["run", "--autopilot", "ardusub", "--origin", "47.6,-122.3,12", "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == (
+        "sqs-cosim: error: --origin altitude 12 m: ArduSub SITL's home must be at altitude 0 (its water barometer "
+        "reads depth = home altitude - down); give --origin LAT,LON\n")
+    plan = _plan(tmp_path, vehicle=VehicleOptions(realtime_factor=4.0, autopilot="ardusub",
+                                                  origin=parse_origin("47.6,-122.3")))
+    assert "--home" in (argv := sitl_argv(["ardusub"], "127.0.0.1:1", "127.0.0.1:2", Path("p"), plan))
+    assert argv[argv.index("--home") + 1] == "47.6,-122.3,0.0,0"
 
 
 def test_the_ardusub_link_is_unsigned_and_unrecorded(tmp_path, capsys):
