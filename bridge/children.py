@@ -1,6 +1,7 @@
-"""The two children of a MAVLink run as processes: each started with its lines on stdin (its
-plan, the run's key) and its output in its log, dying with the launcher (PR_SET_PDEATHSIG),
-watched, and stopped (SIGTERM, then SIGKILL after a grace period)."""
+"""The children of a MAVLink run as processes (plant and controller; with ArduSub, SITL between
+them): each started with its lines on stdin (its plan, the run's key; none for SITL) and its
+output in its log, dying with the launcher (PR_SET_PDEATHSIG), watched, and stopped (SIGTERM,
+then SIGKILL after a grace period)."""
 
 from __future__ import annotations
 
@@ -112,15 +113,15 @@ class Supervision:
         self.children[side] = Child(side, argv, self.out / f"{side}.log", b"", env=env, cwd=cwd)
         return self.children[side]
 
-    def plant_address(self, plant: Child, port_file: Path, side: str = "plant") -> str | None:
-        """HOST:PORT the side bound, once it has written it (None: it died or never did)."""
+    def bound_address(self, child: Child, port_file: Path) -> str | None:
+        """HOST:PORT the child bound, once it has written it (None: it died or never did)."""
         deadline = time.monotonic() + START_TIMEOUT_S
         while not port_file.exists():
-            if plant.poll() is not None:
-                self.died = (side, _how_it_ended(plant.poll(), plant.log))
+            if child.poll() is not None:
+                self.died = (child.name, _how_it_ended(child.poll(), child.log))
                 return None
             if time.monotonic() > deadline:
-                self.died = (side, f"did not open its link within {START_TIMEOUT_S:g} s")
+                self.died = (child.name, f"did not open its link within {START_TIMEOUT_S:g} s")
                 return None
             time.sleep(0.02)
         address = port_file.read_text().split()[0]

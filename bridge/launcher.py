@@ -1,4 +1,6 @@
-"""`sqs-cosim run` (MAVLink): the plant and the controller as two processes on loopback.
+"""`sqs-cosim run` (MAVLink): the plant and the controller as two processes on loopback (with
+--autopilot ardusub three: the plant behind SITL's JSON link, the station, and ArduSub SITL or
+its emulation between them, `_run_sitl_children`).
 
 Each child is handed its part of the checked plan (`launch_plan.LaunchPlan`) as one JSON
 document on its stdin (`sqs-cosim plant --plan -`), followed by the run's key. Ports are never
@@ -130,7 +132,7 @@ def _run_children(plan: LaunchPlan, design_file: Path, loop_cpu: int | None) -> 
             _run_sitl_children(plan, supervision, design_file, private, loop_cpu)
         else:
             plant = supervision.start("plant", plan.plant_document(design_file, port_file, None, loop_cpu))
-            address = supervision.plant_address(plant, port_file)
+            address = supervision.bound_address(plant, port_file)
             if address is not None:
                 controller = supervision.start("controller", plan.controller_document(
                     design_file, address, plan.out_dir / CONTROLLER_REPORT_NAME, loop_cpu))
@@ -156,12 +158,12 @@ def _run_sitl_children(plan: LaunchPlan, supervision: Supervision, design_file: 
 
     plant_port, station_port = private / PORT_FILE_NAME, private / STATION_PORT_FILE_NAME
     plant = supervision.start("plant", plan.sitl_plant_document(design_file, plant_port))
-    plant_address = supervision.plant_address(plant, plant_port)
+    plant_address = supervision.bound_address(plant, plant_port)
     if plant_address is None:
         return
     controller = supervision.start("controller", plan.listening_controller_document(
         design_file, station_port, plan.out_dir / CONTROLLER_REPORT_NAME, loop_cpu))
-    station_address = supervision.plant_address(controller, station_port, side="controller")
+    station_address = supervision.bound_address(controller, station_port)
     if station_address is None:
         return
     executable = ([str(plan.ardusub_sitl)] if plan.ardusub_sitl is not None
