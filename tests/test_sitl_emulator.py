@@ -171,3 +171,37 @@ def test_a_sitl_binary_that_dies_ends_the_run_saying_so(tmp_path):
     assert summary["processes"]["ardusub"] == {"exit": 3, "died": "exit status 3: Vehicle model (JSON) not found"}
     assert not any(Path(f"/proc/{pid}").exists()
                    for pid in json.loads((out / "processes.json").read_text()).values())
+
+
+@pytest.mark.processes
+def test_the_walk_through_by_hand_with_the_emulation_as_the_binary(tmp_path, procs):
+    """docs/ardusub.md's steps 2-6 by hand: the parameter file, the plant, SITL (the emulation, on
+    the binary's command line, SERIAL0 sending to the station), the station listening."""
+    import json
+
+    from mavlink_tools import PYTHON, wait_for_file
+
+    parm = tmp_path / "bluerov2.parm"
+    assert main(["ardusub-params", "--out", str(parm)]) == 0
+    plant = procs.start(PYTHON + ["plant", "--sitl", "ardupilot", "--port", "0", "--port-file", str(tmp_path / "p"),
+                                  "--duration", "4", "--no-plots", "--out", str(tmp_path / "sitl")],
+                        tmp_path / "plant.log")
+    plant_port = wait_for_file(tmp_path / "p", 60, plant).rsplit(":", 1)[1]
+    station = procs.start(PYTHON + ["controller", "--autopilot", "ardusub", "--link", "udp:127.0.0.1:0",
+                                    "--port-file", str(tmp_path / "s"), "--duration", "3", "--realtime", "4",
+                                    "--report", str(tmp_path / "controller.json")], tmp_path / "controller.log")
+    station_port = wait_for_file(tmp_path / "s", 60, station).rsplit(":", 1)[1]
+    sitl = procs.start(PYTHON[:1] + ["-m", "sqs_cosim.bridge.ardusub.sitl_emulator", "--model", "JSON:127.0.0.1",
+                                     "--sim-port-out", plant_port, "--defaults", str(parm), "-I", "0",
+                                     "--home", "-35.363261,149.165230,0,0",
+                                     "--serial0", f"udpclient:127.0.0.1:{station_port}", "--speedup", "4"],
+                       tmp_path / "ardusub.log")
+    assert station.wait(60) == 0, (tmp_path / "controller.log").read_text()
+    assert plant.wait(60) == 0, (tmp_path / "plant.log").read_text()
+    sitl.terminate()
+    assert sitl.wait(10) == 0
+    report = json.loads((tmp_path / "controller.json").read_text())
+    assert report["reason"] == "the experiment's duration is over" and report["watchdog"]["disarm_acknowledged"]
+    summary = json.loads((tmp_path / "sitl" / "summary.json").read_text())
+    assert summary["complete"] and summary["mode"] == "sitl-json" and summary["sitl"]["frames"] == 1601
+    assert "JSON received:\n\ttimestamp\n" in (tmp_path / "ardusub.log").read_text()
