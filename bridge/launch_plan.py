@@ -130,10 +130,10 @@ class LaunchPlan:
             "station": None if self.station is None else self.station.to_json(), "report": str(report)}
 
 
-    def sitl_plant_document(self, design_file: Path, port_file: Path) -> dict[str, Any]:
+    def sitl_plant_document(self, design_file: Path, port_file: Path, cpu: int | None = None) -> dict[str, Any]:
         """The plant's document in the ArduSub profile: `plant --sitl ardupilot` on a port the
         kernel picks (written to port_file), behind which ArduSub SITL (or its emulation) flies."""
-        return self._common(PLANT, design_file, None, plots=False, progress=True) | {
+        return self._common(PLANT, design_file, cpu, plots=False, progress=True) | {
             "out_dir": str(self.out_dir), "plant": self.plant.to_json(),
             "sitl": {"port": 0, "port_file": str(port_file)}}
 

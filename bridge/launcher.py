@@ -157,7 +157,7 @@ def _run_sitl_children(plan: LaunchPlan, supervision: Supervision, design_file: 
     from .ardusub.sitl_emulator import REPORT_VARIABLE
 
     plant_port, station_port = private / PORT_FILE_NAME, private / STATION_PORT_FILE_NAME
-    plant = supervision.start("plant", plan.sitl_plant_document(design_file, plant_port))
+    plant = supervision.start("plant", plan.sitl_plant_document(design_file, plant_port, loop_cpu))
     plant_address = supervision.bound_address(plant, plant_port)
     if plant_address is None:
         return

@@ -182,7 +182,9 @@ def _sitl_plant_of_plan(document: dict) -> int:
     experiment = sitl_experiment(_experiment(document), options)
     out = Path(document["out_dir"])
     # Not paced: SITL paces its frames (its --speedup, the run's factor), and the plant steps on each.
-    run = dataclasses.replace(RunOptions.from_json(document["run"]), realtime_factor=None,
+    cpu = document.get("cpu")
+    writer_cpus = pin_this_process(cpu) if cpu is not None else None
+    run = dataclasses.replace(RunOptions.from_json(document["run"]), realtime_factor=None, writer_cpus=writer_cpus,
                               when_stuck=flags.end_when_stuck(out))
     summary = run_tracking(experiment, out, SitlJsonMode(options, experiment.vehicle()),
                            PlantSource.from_json(document["plant"]), run)
