@@ -3,10 +3,10 @@ SITL's JSON physics link served and refused (`SitlJsonMode.finish`)."""
 
 from __future__ import annotations
 
-from ...cosim.summary_schema import SITL_JSON, Key, Section
+from ...cosim.summary_schema import ARDUSUB, SITL_JSON, Key, Section
 from .wire import MALFORMED_KINDS
 
-_S = frozenset({SITL_JSON})
+_S = frozenset({SITL_JSON, ARDUSUB})  # ArduSub's `run`: the plant behind SITL's link (the emulation's or the binary)
 
 
 def _count(name: str, meaning: str) -> Key:
@@ -25,6 +25,8 @@ SITL_FIELDS = (
     _count("frames_32", "of them, 32-channel packets (magic 29569)"),
     _count("resends", "frames SITL sent again (the same frame_count), answered with the same reply, no step"),
     _count("missed_frames", "frame counts skipped (a frame SITL counted that never came)"),
+    _count("after_run_frames", "frames answered after the duration, the plant held at its end state (SITL's "
+           "ground station disarms the vehicle then)"),
     _count("rate_mismatches", "frames whose frame_rate was more than 1 Hz from ours (stepped at ours all the same)"),
     Key("restarts", "array", "", "SITL restarts (its frame_count went back): t_s of the run, frame_count before "
         "and after; the plant went back to its initial state at each", modes=_S),
@@ -42,5 +44,5 @@ SITL_FIELDS = (
 
 SITL_SECTION = Section("sitl", "SitlJsonMode.finish (bridge/sitl/server.py)", (
     Key("sitl", "object", "", "ArduPilot SITL's JSON physics link: frames served, resends, restarts, refusals",
-        modes=_S, when=frozenset({"finished"}), fields=SITL_FIELDS),
+        modes=_S, when=frozenset({"finished", "sitl"}), fields=SITL_FIELDS),
 ))
