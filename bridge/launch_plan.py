@@ -50,7 +50,7 @@ class LaunchPlan:
     station: StationOptions | None = None  # the controller's, with vehicle.autopilot "ardusub"
     experiment_file: Path | None = None    # None: the packaged default
     duration_s: float | None = None        # overrides the experiment's duration_s
-    tlog: Path | None = None               # the plant's tlog
+    tlog: Path | None = None               # the MAVLink link's tlog (the plant's; with ArduSub, the station's)
     tlog_time: str = "wall"                # its stamps: wall clock, or sim (--tlog-time)
     signing_key_file: Path | None = None   # None: a fresh random key for this run, unless not signing
     signing: bool = True                   # False: an unsigned link (--no-signing)
@@ -140,8 +140,10 @@ class LaunchPlan:
     def listening_controller_document(self, design_file: Path, port_file: Path, report: Path,
                                       cpu: int | None) -> dict[str, Any]:
         """The station's document in the ArduSub profile: it listens on a port the kernel picks
-        (written to port_file), where SITL's SERIAL0 sends (--serial0 udpclient:...)."""
-        link = dataclasses.replace(self._link(CONTROLLER, PLANT_URL, None), signing_key_file=None)
+        (written to port_file), where SITL's SERIAL0 sends (--serial0 udpclient:...). The run's
+        tlog is the station's: the one MAVLink link of the run, unsigned (SITL's command line
+        takes no key)."""
+        link = dataclasses.replace(self._link(CONTROLLER, PLANT_URL, self.tlog), signing_key_file=None)
         return self._common(CONTROLLER, design_file, cpu) | {
             "link": link.to_json(), "station": None if self.station is None else self.station.to_json(),
             "report": str(report), "port_file": str(port_file)}

@@ -170,12 +170,30 @@ def stand_in_binary(folder: Path) -> Path:
     return script
 
 
+def _tlog_kinds(path: Path) -> dict[str, int]:
+    """How many packets of each kind a tlog holds, as pymavlink reads it back."""
+    from collections import Counter
+
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    kinds: Counter = Counter()
+    try:
+        while (message := log.recv_match()) is not None:
+            kinds[message.get_type()] += 1
+    finally:
+        log.close()
+    return kinds
+
+
 @pytest.mark.parametrize("ardusub_input, aim", [("manual_control", 3.0), ("rc_passthrough", 1.5)])
 def test_sqs_tracks_the_helix_through_emulated_ardusub_sitl(tmp_path, generic_15s, ardusub_input, aim):
     """Three processes: station, MAVLink, the emulation started as the SITL binary, JSON, plant."""
     out = tmp_path / ardusub_input
+    tlog = tmp_path / f"{ardusub_input}.tlog"
     with launched_run(out, "--autopilot", "ardusub", "--ardusub-input", ardusub_input, "--duration", "15",
-                      "--realtime", str(FACTOR), "--ardusub-sitl", str(stand_in_binary(tmp_path))) as (launcher, pids):
+                      "--realtime", str(FACTOR), "--ardusub-sitl", str(stand_in_binary(tmp_path)),
+                      "--tlog", str(tlog)) as (launcher, pids):
         stdout, stderr = launcher.communicate(timeout=120)
     assert set(pids) == {"plant", "controller", "ardusub"}
     assert not any(Path(f"/proc/{pid}").exists() for pid in pids.values())  # none outlives the run
@@ -208,6 +226,11 @@ def test_sqs_tracks_the_helix_through_emulated_ardusub_sitl(tmp_path, generic_15
     assert a["vehicle"]["armed"] is False and [e["event"] for e in a["arming"]] == ["armed", "disarmed"]
     assert a["arming"][-1]["why"] == "command" and a["arming"][-1]["t_s"] >= 15.0
     assert (out / "ardusub.parm").exists() and not (out / "ardusub.json").exists()
+    # The tlog is the station's end of the one MAVLink link: what it sent ArduSub and heard back.
+    kinds = _tlog_kinds(tlog)
+    sent = "MANUAL_CONTROL" if ardusub_input == "manual_control" else "RC_CHANNELS_OVERRIDE"
+    assert kinds[sent] >= 15 * 50 and kinds["HEARTBEAT"] >= 30 and kinds["COMMAND_ACK"] >= 2  # arm, disarm
+    assert kinds["ATTITUDE"] > 0 and kinds["LOCAL_POSITION_NED"] > 0  # the state it drives from
     # what SITL prints once it has parsed our first reply (SIM_JSON.cpp), here from its emulation
     assert "JSON received:\n\ttimestamp\n\timu: gyro\n\timu: accel_body\n\tposition\n\tquaternion\n\tvelocity\n" \
         in (out / "ardusub.log").read_text()

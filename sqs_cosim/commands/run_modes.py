@@ -33,8 +33,8 @@ APPLIES: dict[str, tuple[str, ...]] = {
     "gcs": GENERIC_LINK, "gcs_rate_hz": GENERIC_LINK,
     "origin": MAVLINK,  # the ground-station stream's home, or the emulated ArduSub's
     # ArduSub's link is the station's with SITL (the emulation's or the binary's): unsigned, as
-    # SITL's command line takes no key, and the plant behind it has no MAVLink to record.
-    "tlog": GENERIC_LINK, "tlog_time": GENERIC_LINK, "signing_key_file": GENERIC_LINK, "no_signing": GENERIC_LINK,
+    # SITL's command line takes no key; its tlog is the station's.
+    "tlog": MAVLINK, "tlog_time": MAVLINK, "signing_key_file": GENERIC_LINK, "no_signing": GENERIC_LINK,
     "cpu": MAVLINK,
     "autopilot": MAVLINK,
     "ardusub_params": (ARDUSUB,), "ardusub_input": (ARDUSUB,), "ardusub_gain": (ARDUSUB,),
