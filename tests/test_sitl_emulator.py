@@ -139,8 +139,9 @@ def test_sitls_home_is_at_altitude_zero(tmp_path, capsys):
     assert argv[argv.index("--home") + 1] == "47.6,-122.3,0.0,0"
 
 
-def test_the_ardusub_link_is_unsigned_and_unrecorded(tmp_path, capsys):
-    for flag in (["--no-signing"], ["--tlog", str(tmp_path / "x.tlog")]):
+def test_the_ardusub_link_is_unsigned(tmp_path, capsys):
+    """SITL's command line takes no key; its tlog is the station's (test_ardusub_wire reads one)."""
+    for flag in (["--no-signing"], ["--signing-key-file", str(tmp_path / "k.key")]):
         assert main(["run", "--autopilot", "ardusub", *flag, "--out", str(tmp_path / "out")]) == 2
         assert capsys.readouterr().err == f"sqs-cosim: error: {flag[0]} has no effect with --autopilot ardusub\n"
 
