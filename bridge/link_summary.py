@@ -98,9 +98,12 @@ CONTROLLER_FIELDS = (COUNTERS,) + (  # the generic controller's end (`Controller
         "commands from then on; the ArduSub station also disarms); null: none"),
 )
 
-LINK_SECTION = Section("link", "VehicleLinkMode.finish (bridge/plant_process.py)", (
-    Key("link", "object", "", "the plant's end of the link: endpoint, signing, what it sent, received and refused",
-        modes=frozenset(MAVLINK), when=frozenset({"finished"}), fields=VEHICLE_FIELDS),
+_VEHICLE_END = "the vehicle's end of the link: endpoint, signing, what it sent, received and refused"
+# ArduSub's end is written by our emulation only: a real ArduSub binary reports nothing.
+LINK_SECTION = Section("link", "VehicleLinkMode.finish (bridge/plant_process.py), the ArduSub emulation's report", (
+    Key("link", "object", "", _VEHICLE_END, modes=_G, when=frozenset({"finished"}), fields=VEHICLE_FIELDS),
+    Key("link", "object", "", _VEHICLE_END, modes=frozenset(MAVLINK - GENERIC), when=frozenset({"finished", "emulated"}),
+        fields=VEHICLE_FIELDS),
 ))
 
 

@@ -76,7 +76,13 @@ def test_a_realtime_run_writes_the_schema(tmp_path):
 def test_an_ardusub_run_writes_the_schema(tmp_path):
     summary = _launched(tmp_path / "out", "--autopilot", "ardusub", "--duration", "2", "--realtime", "4")
     assert summary["mode"] == "ardusub-manual_control"
-    assert problems(summary, SECTIONS, FINISHED | {"launched", "sitl"}) == []  # SITL paces it, not the plant
+    # SITL paces it, not the plant; our emulation writes the ardusub section and its end of the link
+    assert problems(summary, SECTIONS, FINISHED | {"launched", "sitl", "emulated"}) == []
+    # A real ArduSub binary reports neither: such a summary still meets the schema.
+    real = {k: v for k, v in summary.items() if k != "ardusub"} | {
+        "link": {k: v for k, v in summary["link"].items() if k == "controller"}}
+    assert problems(real, SECTIONS, FINISHED | {"launched", "sitl"}) == []
+    assert problems(real, SECTIONS, FINISHED | {"launched", "sitl", "emulated"}) != []
     assert summary["ardusub"]["quantization"]["controller"] == summary["link"]["controller"]["quantization"]
     # One saturation count, the law's: the station's, at the top (the plant's side saw no output: null)
     assert isinstance(summary["saturated_steps"], int) and "saturated_steps" not in summary["link"]["controller"]

@@ -76,7 +76,7 @@ ARDUSUB_FIELDS = (
 )
 
 ARDUSUB_KEY = Key("ardusub", "object", "", "the emulated ArduSub: armed time, events, the input's counters, the "
-                  "vehicle's", modes=_A, when=frozenset({"finished"}), fields=ARDUSUB_FIELDS)
+                  "vehicle's", modes=_A, when=frozenset({"finished", "emulated"}), fields=ARDUSUB_FIELDS)
 ARDUSUB_SECTION = Section("autopilot", "emulation_summary (bridge/ardusub/vehicle.py: ArduSubMode.finish, or the SITL "
                           "emulation's report, merged by the launcher)", (ARDUSUB_KEY,))
 

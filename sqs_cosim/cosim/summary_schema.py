@@ -44,6 +44,7 @@ CONDITIONS = {
     "ardusub died": "ArduSub SITL (or its emulation) died, and so ended the run",
     "link failed": "the controller's link failed as the run ended",
     "disarm unconfirmed": "the ArduSub station's disarm got no COMMAND_ACK, or no disarmed heartbeat after it",
+    "emulated": "ArduSub was our emulation, which reports its side (not the real binary of --ardusub-sitl)",
 }
 
 JSON_TYPES = ("integer", "number", "string", "boolean", "array", "object", "null")
