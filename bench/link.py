@@ -75,15 +75,17 @@ class RawPingPong:
 
 # -- the floor: raw UDP datagrams of the lockstep sizes ------------------------------
 
-def lockstep_datagram_sizes() -> tuple[int, int]:
-    """(state datagram, answer datagram) in bytes, as the bridge sends them unsigned: one
-    ODOMETRY frame; DEBUG_FLOAT_ARRAY + HIL_ACTUATOR_CONTROLS in one datagram."""
+def lockstep_datagram_sizes(signed: bool = False) -> tuple[int, int]:
+    """(state datagram, answer datagram) in bytes, as the bridge sends them (signed: 13 bytes
+    more a frame): one ODOMETRY frame; DEBUG_FLOAT_ARRAY + HIL_ACTUATOR_CONTROLS in one datagram."""
     from sqs_cosim.bridge import messages
     from sqs_cosim.bridge.fastpath import Packer
+    from sqs_cosim.bridge.signing import Signer, new_key
     from sqs_cosim.cosim.state_codec import encode_state
 
     state = encode_state(10_000, [1.0, 2.0, 3.0], [0.9, 0.1, 0.2, 0.3], [0.1] * 6)
-    vehicle, controller = Packer(1, 1), Packer(1, 191)
+    signer = (lambda link_id: Signer(new_key(), link_id)) if signed else (lambda link_id: None)
+    vehicle, controller = Packer(1, 1, signer(0)), Packer(1, 191, signer(1))
     answer = controller.pack(messages.diagnostics(10_000, 0, [0.1] * 18)) + controller.pack(
         messages.actuator_controls(10_000, [0.1] * 8, True))
     return len(vehicle.pack(messages.odometry(state))), len(answer)
@@ -105,11 +107,12 @@ def _udp_echo(port: int, answer_bytes: int, cpu: int | None) -> None:
 
 class RawUdpPingPong:
     """The wire alone: a datagram of the state's size out, one of the answer's size back.
-    cpu: both ends on that one CPU (as `sqs-cosim run` places a lockstep run's two sides)."""
+    cpu: both ends on that one CPU (as `sqs-cosim run` places a lockstep run's two sides);
+    signed: the sizes of a signed run's datagrams. `bench hil` times its floor with this too."""
 
-    def __init__(self, cpu: int | None = None):
+    def __init__(self, cpu: int | None = None, signed: bool = False):
         self.cpu = cpu
-        state_bytes, answer_bytes = lockstep_datagram_sizes()
+        state_bytes, answer_bytes = lockstep_datagram_sizes(signed)
         self.state = bytes(state_bytes)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
