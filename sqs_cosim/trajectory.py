@@ -86,6 +86,11 @@ class _Derivatives:
     def eta_ddot(self, t_s: float) -> np.ndarray:
         return self.evaluate(t_s)[2]
 
+    def reference(self, t_s: float):
+        """eta_r, eta_dot_r, eta_ddot_r at t_s end to end (18 values): what the controller's
+        C step reads each period, in one assignment to its buffer."""
+        return np.concatenate(self.evaluate(t_s))
+
 
 def _finite(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -200,22 +205,32 @@ class Helix(_Placed):
         self.psi0_rad = math.copysign(math.pi / 2.0, self.omega_rad_s)
         self._place(origin_ned_m, heading_rad, anchor)
 
-    def _shape(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _values(self, t_s: float) -> list[float]:
+        """The unplaced eta_r, eta_dot_r, eta_ddot_r at t_s as 18 Python floats: the helix's one
+        formula, which `_shape` and `reference` share (so both give the same bits)."""
         r, a, b = self.radius_m, self.omega_rad_s, self.climb_m_s
         c, s = math.cos(a * t_s), math.sin(a * t_s)
-        eta_dot = np.array([-r * a * s, r * a * c, b, 0.0, 0.0, a])
-        eta_ddot = np.array([-r * a * a * c, -r * a * a * s, 0.0, 0.0, 0.0, 0.0])
-        return self._pose(t_s, c, s), eta_dot, eta_ddot
+        return [*self._pose(t_s, c, s), -r * a * s, r * a * c, b, 0.0, 0.0, a,
+                -r * a * a * c, -r * a * a * s, 0.0, 0.0, 0.0, 0.0]
+
+    def _shape(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        v = self._values(t_s)
+        return np.array(v[0:6]), np.array(v[6:12]), np.array(v[12:18])
+
+    def reference(self, t_s: float):
+        # Unplaced, the 18 floats go to the controller's buffer as they are: no three arrays
+        # made and copied each period (about 2 us of a 45 us in-process step).
+        return self._values(t_s) if self._identity else super().reference(t_s)
 
     def eta(self, t_s: float) -> np.ndarray:
         """eta_r alone (what the recorder needs each step), without the derivatives."""
         a = self.omega_rad_s
-        return self._placed_pose(self._pose(t_s, math.cos(a * t_s), math.sin(a * t_s)))
+        return self._placed_pose(np.array(self._pose(t_s, math.cos(a * t_s), math.sin(a * t_s))))
 
-    def _pose(self, t_s: float, c: float, s: float) -> np.ndarray:
+    def _pose(self, t_s: float, c: float, s: float) -> list[float]:
         """The unplaced eta_r at t_s, given c, s = cos, sin(omega t_s)."""
         r, a, b = self.radius_m, self.omega_rad_s, self.climb_m_s
-        return np.array([r * c, r * s, b * t_s, 0.0, 0.0, self.psi0_rad + a * t_s])
+        return [r * c, r * s, b * t_s, 0.0, 0.0, self.psi0_rad + a * t_s]
 
     def spec(self) -> dict[str, Any]:
         return {

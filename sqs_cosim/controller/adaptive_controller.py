@@ -101,6 +101,39 @@ class ControllerOutput:
         return self.n_saturated > 0
 
 
+def _view(first: int, end: int) -> property:
+    return property(lambda self: self._out[first:end], doc=f"out[{first}:{end}], a view made when read")
+
+
+class _VectorOutput(ControllerOutput):
+    """`step`'s output over the C step's output vector (one fresh copy a step, offsets OUT_*):
+    the array fields are views of it made when read, since a step reads two or three of its
+    fifteen (making all of them cost about 2 us of a 45 us in-process step). Same fields and
+    values as `ControllerOutput`; the scalars are set as there."""
+
+    __slots__ = ("_out",)
+
+    def __init__(self, t_s: float, out: np.ndarray, n_at_bound: int):
+        self._out = out
+        self.t_s, self.interval, self.v1 = t_s, int(out[OUT_INTERVAL]), float(out[OUT_V1])
+        self.n_saturated, self.n_at_bound = int(out[OUT_N_SATURATED]), n_at_bound
+        self.restoring_hat = float(out[OUT_RESTORING_USED])
+
+    commands = _view(OUT_COMMANDS, OUT_THRUST)
+    thrust_n = _view(OUT_THRUST, OUT_THETA_USED)
+    tau_body = _view(OUT_TAU_BODY, OUT_COMMANDS)
+    tau_r = _view(OUT_TAU_R, OUT_TAU_FF)
+    tau_ff = _view(OUT_TAU_FF, OUT_TAU_FB)
+    tau_fb = _view(OUT_TAU_FB, OUT_TAU_THETA)
+    tau_theta = _view(OUT_TAU_THETA, OUT_TAU_BREVE)
+    tau_breve = _view(OUT_TAU_BREVE, OUT_TAU_BODY)
+    theta_hat = _view(OUT_THETA_USED, OUT_V1)
+    eta_err = _view(OUT_ETA_ERR, OUT_ETA_DOT_ERR)
+    eta_dot_err = _view(OUT_ETA_DOT_ERR, OUT_TAU_R)
+    tau_disturbance = _view(OUT_TAU_DIST, OUT_DIST_USED)
+    disturbance_hat = _view(OUT_DIST_USED, OUT_RESTORING_USED)
+
+
 class SqsAdaptiveController:
     """The SQS-adaptive tracking controller (Kumar, Dasgupta & Kumar 2008).
 
@@ -318,17 +351,7 @@ class SqsAdaptiveController:
         out = self._fast.step(t_s, eta, nu, self.trajectory)
         n_at_bound = int(out[OUT_N_AT_BOUND])
         self._record(n_at_bound)
-        # Views of one fresh vector: each output owns its numbers, at one allocation a step.
-        return ControllerOutput(
-            float(t_s), int(out[OUT_INTERVAL]), out[OUT_COMMANDS:OUT_THRUST],
-            out[OUT_THRUST:OUT_THETA_USED], out[OUT_TAU_BODY:OUT_COMMANDS],
-            out[OUT_TAU_R:OUT_TAU_FF], out[OUT_TAU_FF:OUT_TAU_FB], out[OUT_TAU_FB:OUT_TAU_THETA],
-            out[OUT_TAU_THETA:OUT_TAU_BREVE], out[OUT_TAU_BREVE:OUT_TAU_BODY],
-            out[OUT_THETA_USED:OUT_V1], out[OUT_ETA_ERR:OUT_ETA_DOT_ERR],
-            out[OUT_ETA_DOT_ERR:OUT_TAU_R], float(out[OUT_V1]), int(out[OUT_N_SATURATED]),
-            out[OUT_TAU_DIST:OUT_DIST_USED], out[OUT_DIST_USED:OUT_RESTORING_USED], n_at_bound,
-            float(out[OUT_RESTORING_USED]),
-        )
+        return _VectorOutput(float(t_s), out, n_at_bound)  # one fresh vector: each output owns its numbers
 
     def step_reference(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> ControllerOutput:
         """`step` by the pure functions `law.law_step` and `law.actuate` (slow, readable)."""

@@ -329,11 +329,9 @@ class FastLaw:
         inputs = self._inputs
         inputs[0:6] = eta
         inputs[6:12] = nu
-        eta_r, eta_dot_r, eta_ddot_r = trajectory.evaluate(t_s)
-        ref = self._ref
-        ref[REF_ETA:REF_ETA + 6] = eta_r
-        ref[REF_ETA_DOT:REF_ETA_DOT + 6] = eta_dot_r
-        ref[REF_ETA_DDOT:REF_ETA_DDOT + 6] = eta_ddot_r
+        reference = getattr(trajectory, "reference", None)  # our trajectories' (any with `evaluate` will do)
+        # REF_ETA, REF_ETA_DOT, REF_ETA_DDOT follow each other: one assignment fills the buffer
+        self._ref[:] = reference(t_s) if reference is not None else np.concatenate(trajectory.evaluate(t_s))
         status = self._step(self._law_address, self._state_address, t_s, self._eta_address,
                             self._nu_address, self._ref_address, self._out_address)
         if status == _SINGULAR_PITCH:
