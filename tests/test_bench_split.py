@@ -109,3 +109,12 @@ def test_a_case_that_fails_to_start_closes_the_cases_started_before_it():
         with started_cases([("first", lambda: first), ("second", fails)]):
             pytest.fail("the block must not run")
     assert child.wait(timeout=10) is not None  # the first case's controller process has ended
+
+
+def test_the_hil_floor_sends_a_signed_steps_datagram_sizes():
+    """`bench hil`'s floor: the round trip of the datagrams a signed lockstep step sends (one
+    frame out, two back, each 13 signature bytes longer than unsigned)."""
+    from bench.link import lockstep_datagram_sizes
+
+    (state, answer), (signed_state, signed_answer) = lockstep_datagram_sizes(), lockstep_datagram_sizes(True)
+    assert (signed_state, signed_answer) == (state + 13, answer + 26)

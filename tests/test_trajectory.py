@@ -290,3 +290,15 @@ def test_anchor_vehicle_places_the_start_at_the_vehicle_pose():
     # The same path, moved: speed and body velocity as the unanchored one's.
     np.testing.assert_allclose(jacobian_inverse(anchored.eta(40.0)) @ anchored.eta_dot(40.0),
                                jacobian_inverse(pending.eta(40.0)) @ pending.eta_dot(40.0), atol=1e-12)
+
+
+@pytest.mark.parametrize("trajectory", [
+    Helix(5.0, 0.05, 0.05), Helix(5.0, -0.05, 0.05, origin_ned_m=(1.0, -2.0, 3.0), heading_rad=0.4),
+    lawnmower(),
+], ids=["helix", "placed helix", "lawnmower"])
+def test_reference_is_evaluate_end_to_end_bit_for_bit(trajectory):
+    """`reference` fills the controller's C buffer in place of `evaluate`: the same 18 values."""
+    for t in (0.0, 0.03, 12.3, 150.0):
+        assert np.array_equal(np.asarray(trajectory.reference(t), dtype=float),
+                              np.concatenate(trajectory.evaluate(t)))
+        assert np.array_equal(trajectory.eta(t), trajectory.evaluate(t)[0])

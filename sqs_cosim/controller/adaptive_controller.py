@@ -108,7 +108,7 @@ def _view(first: int, end: int) -> property:
 class _VectorOutput(ControllerOutput):
     """`step`'s output over the C step's output vector (one fresh copy a step, offsets OUT_*):
     the array fields are views of it made when read, since a step reads two or three of its
-    fifteen (making all of them cost about 2 us of a 45 us in-process step). Same fields and
+    thirteen (making all of them cost about 2 us of a 45 us in-process step). Same fields and
     values as `ControllerOutput`; the scalars are set as there."""
 
     __slots__ = ("_out",)
