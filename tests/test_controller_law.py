@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -189,6 +191,9 @@ def test_controller_is_deterministic_and_checks_its_inputs(vehicle, helix, nomin
             va, vb = getattr(oa, field.name), getattr(ob, field.name)
             assert np.array_equal(va, vb), field.name
     assert oa.commands.shape == (8,) and oa.thrust_n.shape == (8,) and oa.theta_hat.shape == (18,)
+    for copied in (copy.copy(oa), copy.deepcopy(oa), pickle.loads(pickle.dumps(oa))):  # views made when read
+        for field in dataclasses.fields(oa):
+            assert np.array_equal(getattr(copied, field.name), getattr(oa, field.name)), field.name
     assert not np.array_equal(a.theta_hat, np.zeros(18))
     a.reset()
     np.testing.assert_array_equal(a.theta_hat, np.zeros(18))

@@ -119,6 +119,11 @@ class _VectorOutput(ControllerOutput):
         self.n_saturated, self.n_at_bound = int(out[OUT_N_SATURATED]), n_at_bound
         self.restoring_hat = float(out[OUT_RESTORING_USED])
 
+    def __reduce__(self):
+        # pickle and copy rebuild it from its vector (the dataclass's own state setter would
+        # assign the array fields, which are read-only views here)
+        return type(self), (self.t_s, self._out, self.n_at_bound)
+
     commands = _view(OUT_COMMANDS, OUT_THRUST)
     thrust_n = _view(OUT_THRUST, OUT_THETA_USED)
     tau_body = _view(OUT_TAU_BODY, OUT_COMMANDS)
