@@ -108,8 +108,13 @@ def test_an_oversized_description_is_refused_before_it_is_read(plant_fmus, tmp_p
 
 
 def test_too_many_members_are_refused(plant_fmus, tmp_path, monkeypatch):
+    import zipfile
+
+    with zipfile.ZipFile(plant_fmus[2]) as archive:
+        members = len(archive.infolist())  # the FMU's own count, whatever files it carries
     monkeypatch.setenv("SQS_COSIM_MAX_MEMBERS", "3")
-    with pytest.raises(ArchiveError, match=r"^sqs_plant_fmi2.fmu has 12 members, more than 3 \(set SQS_COSIM_MAX_MEMBERS above 3 to allow more\)$"):
+    with pytest.raises(ArchiveError, match=rf"^sqs_plant_fmi2.fmu has {members} members, more than 3 "
+                                           r"\(set SQS_COSIM_MAX_MEMBERS above 3 to allow more\)$"):
         FmuSlave(plant_fmus[2])
 
 
