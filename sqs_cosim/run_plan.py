@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 from .errors import ConfigError
 from .experiment import Experiment, load_experiment
-from .mapping.plant_mapping import PlantMapping, load_mapping
+from .mapping.plant_mapping import PlantMapping, carried_mapping, load_mapping
 
 OURS = "ours"  # our plant FMU, built from our C sources for the experiment's FMI version
 FMU = "fmu"    # a given FMU file, through its mapping (None: the built-in mapping of our FMU)
@@ -83,9 +83,11 @@ class PlantSource:
                 raise ConfigError(f"a plant of kind {self.kind!r} needs the path of its file")
             if self.fmi_version is not None:
                 raise ConfigError("a given plant's FMI version is its own: fmi_version is for ours only")
-            if self.kind == SSP and mapping is None:
-                raise ConfigError(SSP_NEEDS_MAPPING)
             object.__setattr__(self, "path", Path(self.path).resolve())
+            if self.kind == SSP and mapping is None:  # the mapping it carries (`sqs-cosim export system`'s)
+                mapping = carried_mapping(self.path)
+                if mapping is None:
+                    raise ConfigError(SSP_NEEDS_MAPPING)
         if mapping is not None and not isinstance(mapping, PlantMapping):
             mapping = load_mapping(Path(mapping).resolve())
         if mapping is not None:
@@ -110,13 +112,24 @@ class PlantSource:
         return self.kind != OURS
 
     @property
+    def holds_controller(self) -> bool:
+        """The plant holds its own controller (its mapping reads its commands): it runs with none of ours."""
+        return self.mapping is not None and self.mapping.holds_controller
+
+    @property
+    def mapping_carried(self) -> bool:
+        """The mapping is the one the .ssp carries (no --mapping was given)."""
+        return self.kind == SSP and self.mapping is not None and self.mapping.origin.startswith(f"{self.path.name} (")
+
+    @property
     def ssp_scheme(self) -> str | None:
         """An SSP system's co-simulation scheme (its mapping's `[plant] ssp_scheme`)."""
         return self.mapping.ssp_scheme if self.kind == SSP else None
 
     def to_json(self) -> dict[str, Any]:
         return {"kind": self.kind, "path": None if self.path is None else str(self.path),
-                "mapping": None if self.mapping is None else self.mapping.origin, "fmi_version": self.fmi_version}
+                "mapping": None if self.mapping is None or self.mapping_carried else self.mapping.origin,
+                "fmi_version": self.fmi_version}
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> "PlantSource":
@@ -133,7 +146,7 @@ def choose_plant(fmi_version: int, fmu: Path | None = None, ssp: Path | None = N
         raise ConfigError(names.fmu_and_ssp())
     if fmu is None and ssp is None and mapping is not None and not (isinstance(mapping, PlantMapping) and mapping.builtin):
         raise ConfigError(names.mapping_needs_plant())  # before the mapping file is read
-    if ssp is not None and mapping is None:
+    if ssp is not None and mapping is None and carried_mapping(ssp) is None:
         raise ConfigError(names.ssp_needs_mapping())
     if ssp is not None:
         return PlantSource.ssp(ssp, mapping)

@@ -54,7 +54,8 @@ from .timebase import US_PER_S, Timebase
 @dataclasses.dataclass(slots=True)  # not frozen: made every period, and frozen costs 7x to make
 class StepRecord:
     """One controller period. eta, nu: the plant's state at time_s (before the period);
-    commands: held over the period; thrust_n: what the plant applied over it."""
+    commands: held over the period (a plant that holds its controller: its own, `own_commands`);
+    thrust_n: what the plant applied over it."""
 
     index: int
     time_s: float
@@ -182,6 +183,9 @@ def run_execution(
     eta = nu = final_state = None
     crossed = None  # the limit crossed, from its period on
     on_limit = getattr(controller, "on_limit", neutral_on_limit)
+    own_commands = getattr(plant, "own_commands", None)  # a plant that holds its controller records its commands
+    if own_commands is not None and own_commands() is None:
+        own_commands = None
     try:
         with stop_at_period_end(on_stuck) as stop:
             for k in range(0, plant_steps, decimation):
@@ -226,7 +230,8 @@ def run_execution(
                 if pacer is not None:
                     pacer.wait_until((k + decimation) * step_us / US_PER_S)
                 if observers:
-                    record = StepRecord(done_periods, t_k, eta, nu, commands, plant.thrust_n.copy(),
+                    record = StepRecord(done_periods, t_k, eta, nu, commands if own_commands is None else own_commands(),
+                                        plant.thrust_n.copy(),
                                         controller.last_output if crossed is None else None, estimate)
                     for observer in observers:
                         observer.on_step(record)

@@ -76,6 +76,20 @@ class SspSystem:
         """summary.json's "ssp": the file, the components, the scheme and its order."""
         return self.system.summary(self.scheme)
 
+    def fed_after_step(self, names) -> bool:
+        """Whether the components whose outputs `names` are (component.variable) are stepped,
+        in a communication step, before every component they feed, so that what those read after
+        the step is what the others got during it (Gauss-Seidel, those components first); else
+        (Jacobi, or after the others) the others got the values of before the step."""
+        if self.scheme != "gauss-seidel":
+            return False
+        splits = [None if name in self.system.connectors else self.system.split(name) for name in names]
+        if not splits or None in splits:  # a system output: copied after the step
+            return False
+        sources = {split[0] for split in splits}
+        fed = {c.end[0] for c in self.system.connections if c.start[0] in sources and c.end[0] is not None} - sources
+        return bool(fed) and max(map(self._order.index, sources)) < min(map(self._order.index, fed))
+
     # -- variables ------------------------------------------------------------------------
 
     def variable(self, name: str):

@@ -41,9 +41,10 @@ from pathlib import Path
 from ..errors import ConfigError, FmuError
 from .archive import preflight
 from .slave import REAL_TYPES
-from .unpack import MIB, check_archive_file
+from .unpack import MIB, ArchiveLimits, check_archive_file, open_archive, read_member
 
 SSD_NAME = "SystemStructure.ssd"
+CARRIED_MAPPING = "resources/sqs-cosim-mapping.toml"  # the mapping an .ssp of `sqs-cosim export system` carries
 _FMU_TYPES = (None, "application/x-fmu-sharedlibrary")
 _SYSTEM_KINDS = ("input", "output", "parameter")
 _RELAY = "\0"  # marks a nested system's connector while flattening: no SSD name holds a NUL
@@ -191,6 +192,18 @@ def _system_description(system: SystemDescription):
     return types.SimpleNamespace(modelVariables=variables, fmiVersion="SSP 1.0", modelName=system.name,
                                  coSimulation=types.SimpleNamespace(modelIdentifier=system.name),
                                  modelExchange=None)
+
+
+def carried_mapping_text(path: str | Path) -> str | None:
+    """The mapping file an .ssp carries (`CARRIED_MAPPING`, which `sqs-cosim export system`
+    writes), as bytes decoded; None when it carries none, or is no zip (`read_system` says why)."""
+    path = Path(path)
+    if path.suffix.lower() != ".ssp" or not path.is_file() or not zipfile.is_zipfile(path):
+        return None
+    with open_archive(path, path.name, ArchiveLimits.from_environment()) as archive:
+        if CARRIED_MAPPING not in archive.namelist():
+            return None
+        return read_member(archive, CARRIED_MAPPING, path.name).decode("utf-8", errors="replace")
 
 
 # -- reading ---------------------------------------------------------------------------------

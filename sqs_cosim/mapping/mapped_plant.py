@@ -171,8 +171,10 @@ class MappedPlant:
 
     def _bind(self) -> None:
         m = self.mapping
-        inputs = list(m.thrusters.variables) + list(m.current or ())
-        self._n_thrusters = len(m.thrusters.variables)
+        thrusters = m.thrusters.variables if m.thrusters is not None else ()
+        inputs = list(thrusters) + list(m.current or ())
+        self._n_thrusters = len(thrusters)
+        self._slots = m.thrusters.slots if m.thrusters is not None else tuple(range(1, N_THRUSTER_SLOTS + 1))
         self._inputs = self.slave.real_block(inputs)
         self._thruster_units = tuple(np.array(a) for a in self.units.gains("inputs.thrusters", self._n_thrusters))
         current = self.units.gains("inputs.current", 3)
@@ -188,6 +190,11 @@ class MappedPlant:
             gains += gain
             biases += bias
         self._outputs = self.slave.real_block(outputs)
+        # Its own controller's commands: those of the last read, and whether a step's read gives the
+        # commands the plant got over that step (its controller stepped first) or the next step's.
+        self._own_commands = np.zeros(N_THRUSTER_SLOTS) if m.holds_controller else None
+        fresh = getattr(self.slave, "fed_after_step", None)
+        self._fresh_commands = bool(m.holds_controller and fresh is not None and fresh(m.outputs["commands"]))
         # The outputs in the roles' units: (FMU value - bias) / gain; skipped when every
         # variable is in its role's unit already, which keeps the FMU's bits as they are.
         self._output_units = None if is_identity(gains, biases) else (np.array(gains), np.array(biases))
@@ -220,11 +227,17 @@ class MappedPlant:
             self.nu[3:] = world_velocity_to_body(self.eta, world_vector_to_ned(angular, world))
         else:
             self.nu[3:] = euler_rates_to_body_rates(self.eta, euler_rates_to_ned_frd(angular, world, body))
+        if self._own_commands is not None:  # what the plant got over the step just made
+            if self._fresh_commands:
+                self._commands[:] = v[s["commands"]]
+            else:
+                self._commands[:] = self._own_commands
+            self._own_commands[:] = v[s["commands"]]
         if "thrust" in s:
             self.thrust_n[:] = 0.0
-            self.thrust_n[np.asarray(m.thrusters.slots) - 1] = v[s["thrust"]]
+            self.thrust_n[np.asarray(self._slots) - 1] = v[s["thrust"]]
         else:
-            self.thrust_n[:] = applied_thrust(self.vehicle, self._commands, m.thrusters.slots)
+            self.thrust_n[:] = applied_thrust(self.vehicle, self._commands, self._slots)
 
     def _convert_checked(self) -> None:
         """`_convert_outputs`, with a pitch singularity said to be, perhaps, a unit's."""
@@ -237,6 +250,8 @@ class MappedPlant:
                 "in degrees, state it in the mapping: euler = { variables = [...], unit = \"deg\" }") from None
 
     def set_commands(self, commands: np.ndarray) -> None:
+        if self._own_commands is not None:  # its own controller's commands drive it: ours go nowhere
+            return
         self._commands[:] = commands
         self._inputs.values[:self._n_thrusters] = thruster_input_values(self.mapping.thrusters, self.vehicle, commands,
                                                                         self._thruster_units)
@@ -280,6 +295,11 @@ class MappedPlant:
             force = body_vector_to_frd(v[s["specific_force"]], body)
             return (accel if accel is not None else force + gravity_body(self.eta[3], self.eta[4])), force
         return None if accel is None else (accel, specific_force_body(self.eta, accel))
+
+    def own_commands(self) -> np.ndarray | None:
+        """A plant that holds its controller ([outputs] commands): the commands its controller gave
+        it over the last step (result.csv's, `run_execution`); None for a plant we command."""
+        return None if self._own_commands is None else self._commands.copy()
 
     # summary.json's clamped_steps: an output of our FMU that a mapping has no role for.
     clamped_steps: int | None = None

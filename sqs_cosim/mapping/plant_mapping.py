@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from ..cosim.ssp_system import SCHEMES as SSP_SCHEMES
 from ..errors import ConfigError
 from ..fmu.me_slave import DEFAULT_STEP_S as ME_DEFAULT_STEP_S
 from ..fmu.me_slave import MIN_STEP_S as ME_MIN_STEP_S
+from ..fmu.ssd import CARRIED_MAPPING, carried_mapping_text
 from ..tomlfile import read_toml
 from ..vehicle.kinematics import STATE_NAMES
 from ..vehicle.params import N_THRUSTER_SLOTS
@@ -37,6 +39,10 @@ STATE_ROLES = (("position", 3, "m"), ("euler", 3, "rad"), ("quaternion", 4, "1")
 # optional, in the FMU's body frame: the body origin's acceleration and the specific force
 # (acceleration minus gravity). Unmapped, that link differences the velocity instead.
 ACCELERATION_ROLES = (("acceleration", 3, "m/s2"), ("specific_force", 3, "m/s2"))
+# [outputs] commands: a plant whose controller is inside it (the closed loop of `sqs-cosim export
+# system`) names that controller's eight thruster commands, in [-1, 1], and maps no [inputs.thrusters]:
+# the run has no controller of ours, and records these (`tracking_run.InSystemMode`).
+COMMANDS_ROLE = ("commands", N_THRUSTER_SLOTS, "1")
 # [start] has one more: the heading alone (yaw in the FMU's world frame), one variable.
 HEADING_ROLE = ("heading", 1, "rad")
 CURRENT_UNIT = "m/s"  # inputs.current, in world_frame axes
@@ -49,7 +55,7 @@ _PLANT_KEYS = ("name", "world_frame", "body_frame", "model_exchange_step_s", "ss
 _SCALING_KEYS = ("unit", "scale", "offset")
 _THRUSTER_KEYS = ("variables", "slots", "quantity") + _SCALING_KEYS
 _ROLE_KEYS = ("variables",) + _SCALING_KEYS  # a role written as a table: [outputs.euler] variables, unit, ...
-_OUTPUT_KEYS = (tuple(r[0] for r in STATE_ROLES + ACCELERATION_ROLES)
+_OUTPUT_KEYS = (tuple(r[0] for r in STATE_ROLES + ACCELERATION_ROLES + (COMMANDS_ROLE,))
                 + ("linear_velocity_frame", "angular_velocity_frame", "thrust"))
 _START_OPTION_KEYS = ("accept_plant_initial_state", "tolerance", "late_outputs")
 _START_KEYS = tuple(r[0] for r in START_ROLES) + _START_OPTION_KEYS
@@ -134,7 +140,7 @@ class PlantMapping:
         """Required roles the file does not map (each a problem for `fmu check`). Every
         [start] role is optional: what is not mapped starts where the FMU starts."""
         missing = []
-        if self.thrusters is None:
+        if self.thrusters is None and not self.holds_controller:
             missing.append("inputs.thrusters")
         for role in ("position", "linear_velocity", "angular_velocity"):
             if role not in self.outputs:
@@ -142,6 +148,11 @@ class PlantMapping:
         if "euler" not in self.outputs and "quaternion" not in self.outputs:
             missing.append("outputs.euler or outputs.quaternion")
         return missing
+
+    @property
+    def holds_controller(self) -> bool:
+        """The plant holds its own controller: the mapping reads its commands ([outputs] commands)."""
+        return COMMANDS_ROLE[0] in self.outputs
 
     def unmapped_start_roles(self) -> list[str]:
         """The [start] roles the file leaves to the FMU (position, attitude, velocities)."""
@@ -278,7 +289,7 @@ def _state_roles(table: Any, allowed: tuple[str, ...], prefix: str, origin: str,
     if not isinstance(table, dict):
         raise ConfigError(f"{origin}: '[{prefix.rstrip('.')}]' must be a table")
     _unknown(table, allowed, prefix, origin)
-    lengths = {key: length for key, length, _ in STATE_ROLES + ACCELERATION_ROLES}  # `allowed` has refused the rest
+    lengths = {key: length for key, length, _ in STATE_ROLES + ACCELERATION_ROLES + (COMMANDS_ROLE,)}  # `allowed` has refused the rest
     return {key: _role(table[key], prefix + key, origin, lengths[key], scaling) for key in lengths if key in table}
 
 
@@ -331,9 +342,12 @@ def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
 
     outputs_table = data.get("outputs", {})
     outputs = _state_roles(outputs_table, _OUTPUT_KEYS, "outputs.", origin, scaling)
+    if COMMANDS_ROLE[0] in outputs and thrusters is not None:
+        raise ConfigError(f"{origin}: 'outputs.commands' reads the commands of the plant's own controller, and "
+                          "'inputs.thrusters' would drive its thrusters with ours; map one of them")
     thrust = None
     if "thrust" in outputs_table:
-        count = len(thrusters.variables) if thrusters else None
+        count = len(thrusters.variables) if thrusters else COMMANDS_ROLE[1] if COMMANDS_ROLE[0] in outputs else None
         thrust = _role(outputs_table["thrust"], "outputs.thrust", origin, count, scaling)
     start, policy = _start(data.get("start", {}), origin, scaling)
     parameters = data.get("parameters", {})
@@ -362,6 +376,20 @@ def mapping_from_dict(data: dict, origin: str) -> PlantMapping:
         model_exchange_step_s=me_step,
         ssp_scheme=_choice(plant.get("ssp_scheme", SSP_SCHEMES[0]), SSP_SCHEMES, "plant.ssp_scheme", origin),
     )
+
+
+def carried_mapping(ssp_path: str | Path) -> PlantMapping | None:
+    """The mapping an .ssp carries (`sqs-cosim export system` writes one: `fmu.ssd.CARRIED_MAPPING`),
+    used when no --mapping is given; None when it carries none."""
+    text = carried_mapping_text(ssp_path)
+    if text is None:
+        return None
+    origin = f"{Path(ssp_path).name} ({CARRIED_MAPPING})"
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{origin} is not valid TOML: {exc}") from None
+    return mapping_from_dict(data, origin=origin)
 
 
 def load_mapping(path: str | Path) -> PlantMapping:

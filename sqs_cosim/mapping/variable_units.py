@@ -17,6 +17,7 @@ from typing import Iterator
 from . import units as u
 from .plant_mapping import (
     ACCELERATION_ROLES,
+    COMMANDS_ROLE,
     CURRENT_UNIT,
     START_ROLES,
     THRUST_UNIT,
@@ -25,7 +26,7 @@ from .plant_mapping import (
     Scaling,
 )
 
-_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES + ACCELERATION_ROLES}
+_ROLE_UNITS = {key: unit for key, _, unit in START_ROLES + ACCELERATION_ROLES + (COMMANDS_ROLE,)}
 # A scale within this of the unit's own factor repeats the conversion the unit makes (a
 # mapping written before units converted: rpm with scale = 9.5493 and unit = "rpm").
 _REPEATED_RELATIVE = 1e-3
