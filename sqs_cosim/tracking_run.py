@@ -4,8 +4,9 @@
 third-party FMU with its mapping), the design, the manipulators, pacing, the recorder, the
 progress line and summary.json. A mode supplies only its controller slave (`ControllerMode`):
 the law in this process (`InProcessMode`), or the link to a controller process
-(`sqs_cosim.bridge.plant_process.VehicleLinkMode`). So manipulators, pacing and every summary
-key act and read the same in every mode.
+(`sqs_cosim.bridge.plant_process.VehicleLinkMode`); or none, for a plant that holds its own
+controller (`InSystemMode`). So manipulators, pacing and every summary key act and read the
+same in every mode.
 
 What the results folder holds: result.csv (one row per controller period, written as the run
 goes), summary.json (written "running" at the start, rewritten with the outcome at the end,
@@ -19,16 +20,19 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
+import numpy as np
+
 from .controller.offline_design import Design
 from .cosim.execution import ControllerSlave, InProcessController, Outcome, run_execution
 from .cosim.link_impairment import LINK_IMPAIRMENT_SECTION, LinkImpairment, no_link_summary
 from .cosim.manipulators import make_manipulators
-from .cosim.navigation import NAVIGATION_SECTION, make_perception, no_perception_summary
+from .cosim.navigation import NAVIGATION_SECTION, TRUTH, make_perception, no_perception_summary
 from .cosim.observers import ProgressObserver, TrackingRecorder
 from .cosim.pacing import RealTimePacer
 from .cosim.run_summary import (
     CONTROLLER_SECTION,
     EXPERIMENT_SECTION,
+    IN_SYSTEM_SECTION,
     MODE_SECTION,
     PACING_SECTION,
     PLANT_SECTION,
@@ -36,8 +40,9 @@ from .cosim.run_summary import (
 )
 from .cosim.stop_signals import STUCK_GRACE_S, RunStopped, stop_on_sigterm
 from .cosim.summary import RUNNING, disk_reserve, write_final_summary, write_summary
+from .cosim.summary_schema import IN_SYSTEM
 from .cosim.timebase import Timebase
-from .errors import SqsCosimError, describe_error
+from .errors import ConfigError, SqsCosimError, describe_error
 from .experiment import Experiment
 from .limits import LimitWatch
 from .mapping.plant_mapping import PlantMapping
@@ -45,6 +50,7 @@ from .output_paths import check_output_folder, make_output_folder
 from .results_lock import results_folder_lock
 from .run_plan import PlantSource, RunOptions
 from .run_setup import anchor_at_start, check_design, design_along, make_controller, make_plant, plant_fmu_path
+from .vehicle.params import N_THRUSTER_SLOTS
 
 IN_PROCESS = "in-process"
 
@@ -88,6 +94,74 @@ class InProcessMode:
         if self._controller is None:
             return CONTROLLER_SECTION.values(theta_hat_final=None, adaptation=None)
         return CONTROLLER_SECTION.values(**self._controller.adaptation_summary())
+
+    def close(self) -> None:
+        pass
+
+
+HOLDS_CONTROLLER = ("the plant holds its own controller (its mapping maps outputs.commands): it runs with no "
+                    "controller of ours, in process (sqs-cosim run --in-process)")
+ON_LIMIT_IN_SYSTEM = ("the run ends after the period whose state crossed the limit; that period is still the plant's "
+                      "own controller's (no neutral command can be sent into a plant that holds its controller)")
+
+
+def in_system_problem(experiment: Experiment) -> str | None:
+    """What of the experiment acts between our controller and the plant, which a plant that
+    holds its own controller does not have (a [[manipulator]] on the commands or the sensed
+    state, [[sensor]] / [navigation], [link]); None when nothing does."""
+    fix = "remove it: the plant's own controller reads the plant directly"
+    for table in experiment.manipulators:
+        if table["kind"] != "current":
+            return (f"{experiment.origin}: [[manipulator]] kind '{table['kind']}' acts between our controller and the "
+                    f"plant, and a plant that holds its own controller runs with none of ours; {fix}")
+    if experiment.sensors or experiment.navigation["mode"] != TRUTH:
+        return (f"{experiment.origin}: [[sensor]] and [navigation] feed our controller, and a plant that holds its "
+                f"own controller runs with none of ours; {fix}")
+    if experiment.link is not None:
+        return (f"{experiment.origin}: [link] impairs the link to our controller, and a plant that holds its own "
+                f"controller runs with none of ours; {fix}")
+    return None
+
+
+class _OwnController:
+    """The controller slave of a plant that holds its controller: it sends nothing (the plant
+    ignores our commands, `MappedPlant.set_commands`), and a limit ends the run after its period."""
+
+    last_output = None
+
+    def commands(self, step: int, time_us: int, plant) -> np.ndarray:
+        return _NO_COMMANDS
+
+    def on_limit(self, step: int, time_us: int, plant) -> tuple[np.ndarray, bool]:
+        return _NO_COMMANDS, True
+
+
+_NO_COMMANDS = np.zeros(N_THRUSTER_SLOTS)
+
+
+class InSystemMode:
+    """No controller of ours: the plant holds its own (the closed loop of `sqs-cosim export
+    system`), whose commands its mapping reads ([outputs] commands) and result.csv records."""
+
+    name = IN_SYSTEM
+
+    def __init__(self, plant: PlantSource) -> None:
+        self._plant = plant  # run_tracking holds it to the mode
+
+    def open(self) -> None:
+        pass
+
+    def connect(self, experiment: Experiment, design: Design, timebase: Timebase) -> _OwnController:
+        problem = in_system_problem(experiment)
+        if problem is not None:
+            raise ConfigError(problem)
+        return _OwnController()
+
+    def finish(self, outcome: Outcome) -> dict[str, Any]:
+        own = IN_SYSTEM_SECTION.keys[0].build(commands=list(self._plant.mapping.outputs["commands"]),
+                                              scheme=self._plant.ssp_scheme, on_limit=ON_LIMIT_IN_SYSTEM)
+        return CONTROLLER_SECTION.values(theta_hat_final=None, adaptation=None) | IN_SYSTEM_SECTION.values(
+            own_controller=own)
 
     def close(self) -> None:
         pass
@@ -198,6 +272,10 @@ def run_tracking(experiment: Experiment, out_dir: Path, mode: ControllerMode, pl
     summary, to report it and end the process."""
     check_output_folder(out_dir)
     plant = plant if plant is not None else PlantSource.ours(experiment.fmi_version)
+    if plant.holds_controller != (mode.name == IN_SYSTEM):
+        raise ConfigError(HOLDS_CONTROLLER if plant.holds_controller else
+                          "the in-system mode runs a plant that holds its controller: its mapping must map "
+                          "[outputs] commands")
     design = None
     if options.design_file is not None:
         design = Design.load(options.design_file)

@@ -8,7 +8,10 @@ import pytest
 from sqs_cosim.cli import build_parser, main
 from sqs_cosim.commands import run_modes
 from sqs_cosim.commands.flags import given_options
-from sqs_cosim.commands.run_modes import APPLIES, ARDUSUB, IN_PROCESS, LOCKSTEP, MODES, REALTIME
+from sqs_cosim.commands.run_modes import APPLIES, ARDUSUB, IN_PROCESS, IN_SYSTEM, LOCKSTEP, MODES, REALTIME
+
+# The modes the flags choose; the plant chooses IN_SYSTEM (tests/test_system_run.py refuses its options).
+FLAG_MODES = tuple(mode for mode in MODES if mode != IN_SYSTEM)
 
 # The flags that choose each mode, and a valid value for every option of the table.
 CHOOSE = {IN_PROCESS: ["--in-process"], LOCKSTEP: [], REALTIME: ["--realtime", "2"],
@@ -55,7 +58,7 @@ def test_every_option_of_run_is_in_the_table_and_those_of_some_modes_default_to_
 
 
 # Every (option, mode) the table refuses, but an option with the mode it would choose instead.
-INAPPLICABLE = [(dest, mode) for dest, modes in APPLIES.items() for mode in MODES
+INAPPLICABLE = [(dest, mode) for dest, modes in APPLIES.items() for mode in FLAG_MODES
                 if mode not in modes and dest != "in_process" and not (dest == "realtime" and mode == LOCKSTEP)]
 
 
@@ -94,7 +97,7 @@ def test_the_mode_is_chosen_by_its_flags():
     assert run_modes.mode_of(parser.parse_args(["run", "--autopilot", "generic"])) == LOCKSTEP
 
 
-@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("mode", FLAG_MODES)
 def test_every_applicable_option_passes_the_table(mode):
     """Each option the table gives a mode gets past the check with that mode (the checks of
     its value come after, and are tested with each option)."""

@@ -471,7 +471,7 @@ def test_the_exported_system_is_component_only_typed_and_carries_the_plants_valu
 
     system = read_system(closed_loop_ssp)
     try:
-        assert [c.name for c in system.components] == ["plant", "controller"] and not system.connectors
+        assert [c.name for c in system.components] == ["controller", "plant"] and not system.connectors
         assert {(c.start[0], c.end[0]) for c in system.connections} == {("plant", "controller"),
                                                                        ("controller", "plant")}
         eta0, _ = initial_state(experiment)

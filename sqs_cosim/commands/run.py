@@ -6,6 +6,7 @@ import argparse
 import functools
 from pathlib import Path
 
+from ..errors import ConfigError
 from . import flags, run_modes
 
 DEFAULT_RESULTS_DIR = Path("results")
@@ -60,11 +61,22 @@ def _design(args: argparse.Namespace) -> int:
 
 def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     mode = run_modes.mode_of(args)
+    if args.ssp is not None or args.mapping is not None:  # a plant that holds its controller chooses the mode
+        plant = flags.plant_from(args, flags.experiment_from(args))
+        mode = run_modes.mode_of(args, plant.holds_controller)
     run_modes.check_options_apply(flags.given_options(parser, args), mode)
     flags.check_outputs(args)  # every check before any file or process
     experiment = flags.experiment_from(args)
     plant = flags.plant_from(args, experiment)
-    if mode == run_modes.IN_PROCESS:
+    if mode == run_modes.IN_SYSTEM:
+        from ..tracking_run import InSystemMode, in_system_problem, run_tracking
+
+        problem = in_system_problem(experiment)
+        if problem is not None:
+            raise ConfigError(problem)
+        options = flags.run_options_from(args, when_stuck=flags.end_when_stuck(args.out))
+        summary = run_tracking(experiment, args.out, InSystemMode(plant), plant, options)
+    elif mode == run_modes.IN_PROCESS:
         from ..tracking_run import InProcessMode, run_tracking
 
         options = flags.run_options_from(args, when_stuck=flags.end_when_stuck(args.out))

@@ -18,16 +18,21 @@ IN_PROCESS = "--in-process"
 LOCKSTEP = "MAVLink lockstep"
 REALTIME = "--realtime"           # over MAVLink; --realtime with --in-process is the in-process mode
 ARDUSUB = "--autopilot ardusub"
-MODES = (IN_PROCESS, LOCKSTEP, REALTIME, ARDUSUB)
+# A plant that holds its own controller (the mapping reads its commands: the closed loop of `sqs-cosim
+# export system`) runs in process with no controller of ours; chosen by the plant (`mode_of`).
+IN_SYSTEM = "a plant that holds its controller"
+MODES = (IN_PROCESS, LOCKSTEP, REALTIME, ARDUSUB, IN_SYSTEM)
+NEEDS_IN_PROCESS = ("the plant holds its own controller (its mapping maps outputs.commands), so there is no "
+                    "controller of ours to put on a MAVLink link: add --in-process")
 MAVLINK = (LOCKSTEP, REALTIME, ARDUSUB)
 GENERIC_LINK = (LOCKSTEP, REALTIME)  # the sqs-cosim profile's own link and ground-station stream
 
 # option (its argparse dest) -> the modes it acts in
 APPLIES: dict[str, tuple[str, ...]] = {
-    "in_process": (IN_PROCESS,),
-    "config": MODES, "design": MODES, "duration": MODES, "out": MODES, "no_plots": MODES,
+    "in_process": (IN_PROCESS, IN_SYSTEM),
+    "config": MODES, "design": MODES[:4], "duration": MODES, "out": MODES, "no_plots": MODES,
     "fmu": MODES, "ssp": MODES, "mapping": MODES,
-    "realtime": (IN_PROCESS, REALTIME, ARDUSUB),  # ArduSub is paced at x 1 without it
+    "realtime": (IN_PROCESS, REALTIME, ARDUSUB, IN_SYSTEM),  # ArduSub is paced at x 1 without it
     "timeout_ms": (REALTIME,), "loss_s": (REALTIME,),
     "retry_ms": (LOCKSTEP,), "max_retries": (LOCKSTEP,),
     "gcs": GENERIC_LINK, "gcs_rate_hz": GENERIC_LINK,
@@ -39,7 +44,13 @@ APPLIES: dict[str, tuple[str, ...]] = {
 }
 
 
-def mode_of(args: argparse.Namespace) -> str:
+def mode_of(args: argparse.Namespace, holds_controller: bool = False) -> str:
+    """The mode of the flags; `holds_controller`: the plant's mapping reads its own controller's
+    commands, which runs in process only (any other choice: NEEDS_IN_PROCESS)."""
+    if holds_controller:
+        if not args.in_process:
+            raise ConfigError(NEEDS_IN_PROCESS)
+        return IN_SYSTEM
     if args.in_process:
         return IN_PROCESS
     if args.autopilot == "ardusub":

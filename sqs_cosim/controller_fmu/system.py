@@ -1,7 +1,9 @@
 """`export_system`: our plant FMU and the controller FMU as one closed-loop SSP, in the form the
 other masters accept (issue #26): connections between components only (no system connectors),
 every connector typed (`<ssc:Real unit=.../>`), and the plant's parameter values (the vehicle,
-the layout's thrusters, the experiment's initial state) in an SSV bound on its component.
+the layout's thrusters, the experiment's initial state) in an SSV bound on its component; and the
+mapping `sqs-cosim run --ssp` reads it through (`carried_mapping`), so that it runs with no
+controller of ours and no mapping file.
 
 The controller is the FMU of `build.export_controller_fmu`; the plant FMU is ours as built.
 Inputs are named as the other side's outputs, so each connection joins two equal names.
@@ -19,6 +21,7 @@ from fmpy import read_model_description
 
 from ..controller.adaptive_controller import SqsAdaptiveController
 from ..errors import FmuBuildError
+from ..fmu.ssd import CARRIED_MAPPING
 from ..plant import build as plant_build
 from ..vehicle.kinematics import STATE_NAMES
 from ..vehicle.params import N_THRUSTER_SLOTS
@@ -42,23 +45,25 @@ def system_ssd(plant_md, controller_md, parameters: dict, stop_time_s: float) ->
     """SystemStructure.ssd of the closed loop (see the module docstring)."""
     plant = {v.name: v for v in plant_md.modelVariables}
     controller = {v.name: v for v in controller_md.modelVariables}
+    # The controller first: a Gauss-Seidel master that breaks the loop in the SSD's order (ours) steps it
+    # first, so the plant gets the commands of its state at t_k, as in our in-process run.
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              f'<ssd:SystemStructureDescription version="1.0" name="closed_loop" {_NS}>',
              '  <ssd:System name="closed_loop" description="our plant FMU driven by the SQS controller FMU">',
              "    <ssd:Elements>",
-             f'      <ssd:Component name="{PLANT}" source="{PLANT_SOURCE}" type="application/x-fmu-sharedlibrary">',
-             "        <ssd:Connectors>"]
+             f'      <ssd:Component name="{CONTROLLER}" source="{CONTROLLER_SOURCE}"'
+             ' type="application/x-fmu-sharedlibrary">', "        <ssd:Connectors>"]
+    lines += [_connector(n, "input", controller[n]) for n in STATE_NAMES]
+    lines += [_connector(n, "output", controller[n]) for n in COMMANDS]
+    lines += ["        </ssd:Connectors>", "      </ssd:Component>",
+              f'      <ssd:Component name="{PLANT}" source="{PLANT_SOURCE}" type="application/x-fmu-sharedlibrary">',
+              "        <ssd:Connectors>"]
     lines += [_connector(n, "input", plant[n]) for n in COMMANDS]
     lines += [_connector(n, "output", plant[n]) for n in STATE_NAMES]
     lines += [_connector(n, "parameter", plant[n]) for n in parameters]
     lines += ["        </ssd:Connectors>", "        <ssd:ParameterBindings>",
               f'          <ssd:ParameterBinding source="{SSV_SOURCE}"/>', "        </ssd:ParameterBindings>",
-              "      </ssd:Component>",
-              f'      <ssd:Component name="{CONTROLLER}" source="{CONTROLLER_SOURCE}"'
-              ' type="application/x-fmu-sharedlibrary">', "        <ssd:Connectors>"]
-    lines += [_connector(n, "input", controller[n]) for n in STATE_NAMES]
-    lines += [_connector(n, "output", controller[n]) for n in COMMANDS]
-    lines += ["        </ssd:Connectors>", "      </ssd:Component>", "    </ssd:Elements>", "    <ssd:Connections>"]
+              "      </ssd:Component>", "    </ssd:Elements>", "    <ssd:Connections>"]
     lines += [f'      <ssd:Connection startElement="{PLANT}" startConnector="{n}" endElement="{CONTROLLER}"'
               f' endConnector="{n}"/>' for n in STATE_NAMES]
     lines += [f'      <ssd:Connection startElement="{CONTROLLER}" startConnector="{n}" endElement="{PLANT}"'
@@ -67,6 +72,40 @@ def system_ssd(plant_md, controller_md, parameters: dict, stop_time_s: float) ->
               f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop_time_s!r}"/>',
               "</ssd:SystemStructureDescription>", ""]
     return "\n".join(lines)
+
+
+def _names(component: str, names) -> str:
+    return "[" + ", ".join(f'"{component}.{n}"' for n in names) + "]"
+
+
+def carried_mapping(scheme: str = "jacobi") -> str:
+    """The mapping the SSP carries (`fmu.ssd.CARRIED_MAPPING`), which `sqs-cosim run --ssp` takes
+    when given no --mapping: the plant's state, its thrust and current, its start parameters, and
+    the controller's commands ([outputs] commands: the system holds its controller)."""
+    return "\n".join([
+        "# The mapping of sqs-cosim export system's closed loop: `sqs-cosim run --in-process --ssp closed_loop.ssp`",
+        "# runs it with no controller of ours (docs/controller-fmu.md#running-it-in-sqs-cosim).",
+        "[plant]",
+        'name = "closed loop: our plant FMU and the SQS controller FMU"',
+        f'ssp_scheme = "{scheme}"    # as Ecos, libcosim and fmpy step it; "gauss-seidel": the controller first',
+        "",
+        "[inputs.current]",
+        f"variables = {_names(PLANT, ('current_n', 'current_e', 'current_d'))}",
+        "",
+        "[outputs]",
+        f"position = {_names(PLANT, STATE_NAMES[0:3])}",
+        f"euler = {_names(PLANT, STATE_NAMES[3:6])}",
+        f"linear_velocity = {_names(PLANT, STATE_NAMES[6:9])}",
+        f"angular_velocity = {_names(PLANT, STATE_NAMES[9:12])}",
+        f"thrust = {_names(PLANT, (f'thrust_{k}' for k in range(1, N_THRUSTER_SLOTS + 1)))}",
+        f"commands = {_names(CONTROLLER, COMMANDS)}    # the system's own controller",
+        "",
+        "[start]",
+        f"position = {_names(PLANT, (f'{n}0' for n in STATE_NAMES[0:3]))}",
+        f"euler = {_names(PLANT, (f'{n}0' for n in STATE_NAMES[3:6]))}",
+        f"linear_velocity = {_names(PLANT, (f'{n}0' for n in STATE_NAMES[6:9]))}",
+        f"angular_velocity = {_names(PLANT, (f'{n}0' for n in STATE_NAMES[9:12]))}",
+        ""])
 
 
 def plant_ssv(parameters: dict) -> str:
@@ -96,6 +135,7 @@ def export_system(controller: SqsAdaptiveController, out: str | Path, plant_fmu:
         try:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as package:
                 for name, data in (("SystemStructure.ssd", ssd.encode()), (SSV_SOURCE, plant_ssv(plant_parameters).encode()),
+                                   (CARRIED_MAPPING, carried_mapping().encode()),
                                    (PLANT_SOURCE, Path(plant_fmu).read_bytes()),
                                    (CONTROLLER_SOURCE, controller_fmu.read_bytes())):
                     plant_build._member(package, name, data, date_time)

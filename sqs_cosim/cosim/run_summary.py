@@ -6,14 +6,15 @@ the bridge's own sections, is `sqs_cosim.bridge.summary_schema`."""
 
 from __future__ import annotations
 
-from .summary_schema import Key, Section
+from .summary_schema import IN_SYSTEM, Key, Section
 
 _FINISHED = frozenset({"finished"})
 
 MODE_SECTION = Section("mode", "the mode's `name`; ArduSubMode.finish names the input", (
     Key("mode", "string", "", "in-process, mavlink-lockstep, mavlink-realtime, or ardusub-INPUT (the input that "
         "drove the emulated ArduSub: manual_control, rc_passthrough; plain ardusub when none did), or sitl-json (the "
-        "plant behind ArduPilot SITL's JSON physics link)"),
+        "plant behind ArduPilot SITL's JSON physics link), or in-system (a plant that holds its own controller, "
+        "run with no controller of ours: `own_controller`)"),
 ))
 
 RUN_SECTION = Section("run", "tracking_run.outcome_summary", (
@@ -109,4 +110,19 @@ CONTROLLER_SECTION = Section("controller", "InProcessMode.finish, the controller
         "controller step or, ArduSub, without the controller's report)", when=_FINISHED),
     Key("adaptation", "object|null", "", "the health of the adaptation (null when the controller never started)",
         when=frozenset({"reported"}), fields=ADAPTATION_FIELDS),
+))
+
+_IN_SYSTEM = frozenset({IN_SYSTEM})
+OWN_CONTROLLER_FIELDS = (
+    Key("commands", "array", "", "the plant's variables its controller's eight thruster commands were read from "
+        "(the mapping's outputs.commands); result.csv's thruster_cmd_1..8 are those the plant got over each period",
+        modes=_IN_SYSTEM),
+    Key("scheme", "string|null", "", "the SSP system's co-simulation scheme (null for one FMU)", modes=_IN_SYSTEM),
+    Key("on_limit", "string", "", "what a [limits] crossing does: the run ends after that period, which the "
+        "plant's controller still drives (no neutral command can be sent into the plant)", modes=_IN_SYSTEM),
+)
+
+IN_SYSTEM_SECTION = Section("in-system", "tracking_run.InSystemMode.finish", (
+    Key("own_controller", "object", "", "the plant's own controller, which ran in place of ours",
+        modes=_IN_SYSTEM, fields=OWN_CONTROLLER_FIELDS),
 ))

@@ -26,7 +26,8 @@ LOCKSTEP = "mavlink-lockstep"
 REALTIME = "mavlink-realtime"
 ARDUSUB = "ardusub"
 SITL_JSON = "sitl-json"  # the plant behind ArduPilot SITL's JSON physics link (bridge/sitl)
-ALL_MODES = frozenset({IN_PROCESS, LOCKSTEP, REALTIME, ARDUSUB, SITL_JSON})
+IN_SYSTEM = "in-system"  # a plant that holds its own controller, no controller of ours (`tracking_run.InSystemMode`)
+ALL_MODES = frozenset({IN_PROCESS, LOCKSTEP, REALTIME, ARDUSUB, SITL_JSON, IN_SYSTEM})
 GENERIC = frozenset({LOCKSTEP, REALTIME})   # the generic MAVLink profile
 MAVLINK = GENERIC | {ARDUSUB}                # every mode with a link
 

@@ -1,0 +1,219 @@
+"""`sqs-cosim run --in-process --ssp closed_loop.ssp`: the closed loop of `sqs-cosim export system`
+run with no controller of ours (docs/controller-fmu.md#running-it-in-sqs-cosim). Its own
+controller's commands, read through the mapping the SSP carries ([outputs] commands), are
+result.csv's; the run equals the test's loops of the two FMUs to 1e-12, Jacobi (the carried
+mapping's scheme, as Ecos and libcosim step it) or Gauss-Seidel with the controller first."""
+
+from __future__ import annotations
+
+import csv
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_cli_modes import VALUE
+from test_controller_fmu import ControllerFmu, _closed_loop
+
+from sqs_cosim.bridge.summary_schema import SECTIONS
+from sqs_cosim.cli import main
+from sqs_cosim.commands import run_modes
+from sqs_cosim.cosim.summary_schema import problems
+from sqs_cosim.experiment import default_experiment_path, load_experiment
+from sqs_cosim.fmu.ssd import CARRIED_MAPPING
+from sqs_cosim.tracking_run import ON_LIMIT_IN_SYSTEM
+from sqs_cosim.vehicle.kinematics import STATE_NAMES
+
+DURATION_S = 10.0
+COMMANDS = [f"thruster_cmd_{k}" for k in range(1, 9)]
+
+
+@pytest.fixture(scope="module")
+def experiment():
+    return load_experiment().with_changes(duration_s=DURATION_S)
+
+
+@pytest.fixture(scope="module")
+def systems(tmp_path_factory):
+    """`sqs-cosim export system` of the packaged helix's first 10 s, FMI 2 and 3."""
+    folder = tmp_path_factory.mktemp("systems")
+    paths = {}
+    for version in (2, 3):
+        paths[version] = folder / f"closed_loop{version}.ssp"
+        assert main(["export", "system", "--duration", str(DURATION_S), "--fmi-version", str(version),
+                     "--out", str(paths[version])]) == 0
+    return paths
+
+
+@pytest.fixture(scope="module")
+def controller_fmu(systems, tmp_path_factory):
+    path = tmp_path_factory.mktemp("controller") / "sqs_controller.fmu"
+    path.write_bytes(zipfile.ZipFile(systems[2]).read("resources/sqs_controller.fmu"))
+    return path
+
+
+def _run(out: Path, *args: str, code: int = 0) -> dict:
+    assert main(["run", "--in-process", "--duration", str(DURATION_S), "--no-plots", "--out", str(out), *args]) == code
+    return json.loads((out / "summary.json").read_text())
+
+
+def _rows(out: Path) -> dict[str, np.ndarray]:
+    with open(out / "result.csv", newline="") as handle:
+        rows = list(csv.reader(handle))
+    values = np.array(rows[1:], dtype=float)
+    return {name: values[:, i] for i, name in enumerate(rows[0])}
+
+
+def _states(rows, count: int) -> np.ndarray:
+    return np.array([rows[n] for n in STATE_NAMES]).T[:count]
+
+
+def _commands(rows) -> np.ndarray:
+    return np.array([rows[n] for n in COMMANDS]).T
+
+
+def _gauss_seidel_mapping(system: Path, folder: Path) -> Path:
+    """The mapping the SSP carries, with ssp_scheme = "gauss-seidel"."""
+    text = zipfile.ZipFile(system).read(CARRIED_MAPPING).decode()
+    mapping = folder / "gauss_seidel.toml"
+    mapping.write_text(text.replace('ssp_scheme = "jacobi"', 'ssp_scheme = "gauss-seidel"'))
+    return mapping
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_exported_system_runs_as_the_jacobi_loop_of_its_fmus(version, systems, controller_fmu, experiment,
+                                                                 tmp_path):
+    """With the mapping it carries (Jacobi): the test's Jacobi loop of the two FMUs to 1e-12 (so
+    Ecos's and libcosim's run of the same SSP), result.csv's commands those the plant got over each
+    period (the controller's of the period before: one period late; zero over the first), the
+    tracking error against the experiment's reference, and summary.json of the mode in-system."""
+    out = tmp_path / "run"
+    summary = _run(out, "--ssp", str(systems[version]))
+    ours = _closed_loop(experiment, controller_fmu, "jacobi")
+    rows = _rows(out)
+    assert len(rows["time"]) == len(ours) + 1  # and the row at the stop time
+    assert np.max(np.abs(_states(rows, len(ours)) - ours)) <= 1e-12
+    commands = _commands(rows)[:len(ours)]
+    fmu = ControllerFmu(controller_fmu)
+    try:
+        expected = np.array([np.zeros(8)] + [fmu.step(state[:6], state[6:]) for state in _states(rows, len(ours) - 1)])
+    finally:
+        fmu.slave.close()
+    assert np.max(np.abs(commands - expected)) <= 1e-12 and np.any(commands[1:] != 0.0)
+    trajectory = experiment.trajectory()
+    assert rows["e_x"][500] == pytest.approx(trajectory.eta(rows["time"][500])[0] - rows["x"][500], abs=1e-12)
+    assert summary["mode"] == "in-system" and summary["complete"] and summary["steps"] == len(ours)
+    assert summary["own_controller"] == {"commands": [f"controller.{n}" for n in COMMANDS], "scheme": "jacobi",
+                                         "on_limit": ON_LIMIT_IN_SYSTEM}
+    assert summary["mapping"] == f"closed_loop{version}.ssp ({CARRIED_MAPPING})"
+    assert summary["theta_hat_final"] is None and summary["adaptation"] is None
+    assert problems(summary, SECTIONS, {"finished"}) == []
+
+
+def test_gauss_seidel_steps_the_controller_first_as_our_run_in_float64(systems, controller_fmu, experiment,
+                                                                       tmp_path):
+    """With ssp_scheme = "gauss-seidel" our master steps the controller first (the SSD lists it
+    first): the plant gets the commands of its state at t_k, as in our in-process run; the test's
+    float64 loop to 1e-12, and our in-process run (the link's float32 codec) within 1e-6 m
+    (1.6e-8 m measured, docs/controller-fmu.md#coupling)."""
+    out = tmp_path / "gs"
+    summary = _run(out, "--ssp", str(systems[2]), "--mapping", str(_gauss_seidel_mapping(systems[2], tmp_path)))
+    assert summary["ssp"]["order"] == ["controller", "plant"] and summary["own_controller"]["scheme"] == "gauss-seidel"
+    ours = _closed_loop(experiment, controller_fmu, "float64")
+    rows = _rows(out)
+    states = _states(rows, len(ours))
+    assert np.max(np.abs(states - ours)) <= 1e-12
+    fmu = ControllerFmu(controller_fmu)
+    try:
+        expected = np.array([fmu.step(state[:6], state[6:]) for state in states])
+    finally:
+        fmu.slave.close()
+    assert np.max(np.abs(_commands(rows)[:len(ours)] - expected)) <= 1e-12  # the commands of the period's state
+    in_process = _closed_loop(experiment, controller_fmu, "link")
+    assert 0 < np.max(np.linalg.norm(states[:, :3] - in_process[:, :3], axis=1)) < 1e-6
+
+
+def test_a_run_of_the_system_is_deterministic(systems, tmp_path):
+    for name in ("a", "b"):
+        _run(tmp_path / name, "--ssp", str(systems[2]), "--duration", "2")
+    assert (tmp_path / "a" / "result.csv").read_bytes() == (tmp_path / "b" / "result.csv").read_bytes()
+
+
+def test_a_limit_ends_the_run_after_the_period_its_controller_still_drove(systems, tmp_path):
+    config = tmp_path / "limited.toml"
+    config.write_text(default_experiment_path().read_text() + "\n[limits]\nmax_position_error_m = 0.001\n")
+    summary = _run(tmp_path / "out", "--ssp", str(systems[2]), "--config", str(config), code=1)
+    assert summary["complete"] is False and summary["limit"].startswith("position error")
+    assert summary["reason"] == "limit crossed: " + summary["limit"]
+    assert summary["own_controller"]["on_limit"] == ON_LIMIT_IN_SYSTEM
+    rows = _rows(tmp_path / "out")
+    assert len(rows["time"]) == summary["steps"] and np.any(_commands(rows)[-1] != 0.0)  # no neutral command
+
+
+def _refused(argv, message, tmp_path, capsys):
+    assert main(["run", *argv, "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == f"sqs-cosim: error: {message}\n"
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv", [[], ["--realtime", "2"], ["--autopilot", "ardusub"]],
+                         ids=["lockstep", "realtime", "ardusub"])
+def test_the_mavlink_modes_are_refused(argv, systems, tmp_path, capsys):
+    _refused(["--ssp", str(systems[2]), *argv], run_modes.NEEDS_IN_PROCESS, tmp_path, capsys)
+    assert run_modes.NEEDS_IN_PROCESS == ("the plant holds its own controller (its mapping maps outputs.commands), so "
+                                          "there is no controller of ours to put on a MAVLink link: add --in-process")
+
+
+REFUSED = [dest for dest, modes in run_modes.APPLIES.items() if run_modes.IN_SYSTEM not in modes]
+
+
+@pytest.mark.parametrize("dest", REFUSED)
+def test_every_option_of_our_controller_or_the_link_is_refused(dest, systems, tmp_path, capsys):
+    flag = "--" + dest.replace("_", "-")
+    argv = [flag] if VALUE[flag] is None else [flag, VALUE[flag]]
+    _refused(["--in-process", "--ssp", str(systems[2]), *argv], run_modes.refusal(flag, run_modes.IN_SYSTEM),
+             tmp_path, capsys)
+
+
+def test_the_design_and_the_autopilot_are_refused_in_these_words(systems, tmp_path, capsys):
+    assert {"design", "autopilot", "gcs", "tlog"} <= set(REFUSED)
+    _refused(["--in-process", "--ssp", str(systems[2]), "--design", "d.npz"],
+             "--design has no effect with a plant that holds its controller", tmp_path, capsys)
+
+
+@pytest.mark.parametrize("table, message", [
+    ('[[manipulator]]\nkind = "thruster_failure"\nthruster = 1\nfrom_s = 1.0\nvalue = 0.0\n',
+     "[[manipulator]] kind 'thruster_failure' acts between our controller and the plant, and a plant that holds its "
+     "own controller runs with none of ours; remove it: the plant's own controller reads the plant directly"),
+    ('[link]\nstate_latency_ms = 20\n',
+     "[link] impairs the link to our controller, and a plant that holds its own controller runs with none of ours; "
+     "remove it: the plant's own controller reads the plant directly"),
+])
+def test_what_acts_between_our_controller_and_the_plant_is_refused(table, message, systems, tmp_path, capsys):
+    config = tmp_path / "x.toml"
+    config.write_text(default_experiment_path().read_text() + "\n" + table)
+    _refused(["--in-process", "--ssp", str(systems[2]), "--config", str(config)], f"{config}: {message}",
+             tmp_path, capsys)
+
+
+def test_a_mapping_may_not_drive_the_thrusters_of_a_plant_whose_commands_it_reads(systems, tmp_path, capsys):
+    mapping = _gauss_seidel_mapping(systems[2], tmp_path)
+    mapping.write_text(mapping.read_text() + '\n[inputs.thrusters]\nvariables = ["plant.thruster_cmd_1"]\n')
+    _refused(["--in-process", "--ssp", str(systems[2]), "--mapping", str(mapping)],
+             f"{mapping}: 'outputs.commands' reads the commands of the plant's own controller, and 'inputs.thrusters' "
+             "would drive its thrusters with ours; map one of them", tmp_path, capsys)
+
+
+def test_our_controller_is_refused_on_a_plant_that_holds_its_own(systems, experiment, tmp_path):
+    """A sweep's case or a MAVLink plant process builds the run through `run_tracking` too."""
+    from sqs_cosim.errors import ConfigError
+    from sqs_cosim.run_plan import PlantSource
+    from sqs_cosim.tracking_run import HOLDS_CONTROLLER, InProcessMode, run_tracking
+
+    with pytest.raises(ConfigError) as caught:
+        run_tracking(experiment, tmp_path / "out", InProcessMode(), PlantSource.ssp(systems[2], None))
+    assert str(caught.value) == HOLDS_CONTROLLER == (
+        "the plant holds its own controller (its mapping maps outputs.commands): it runs with no controller of ours, "
+        "in process (sqs-cosim run --in-process)")
+    assert not (tmp_path / "out").exists()
