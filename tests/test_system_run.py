@@ -217,3 +217,122 @@ def test_our_controller_is_refused_on_a_plant_that_holds_its_own(systems, experi
         "the plant holds its own controller (its mapping maps outputs.commands): it runs with no controller of ours, "
         "in process (sqs-cosim run --in-process)")
     assert not (tmp_path / "out").exists()
+
+
+# -- the same SSP in other masters: Ecos through its proxyfmu, fmucontainer ------------------------
+
+def _proxied(system: Path, folder: Path) -> Path:
+    """The SSP with each component's source behind Ecos's proxyfmu (each FMU in a process of its
+    own): `proxyfmu://localhost?file=resources/...fmu`, as Ecos reads it."""
+    import re
+
+    path = folder / "proxied.ssp"
+    with zipfile.ZipFile(system) as source, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as target:
+        for info in source.infolist():
+            data = source.read(info.filename)
+            if info.filename == "SystemStructure.ssd":
+                data = re.sub(r'source="(resources/[^"]+\.fmu)"', r'source="proxyfmu://localhost?file=\1"',
+                              data.decode()).encode()
+            target.writestr(info.filename, data)
+    return path
+
+
+@pytest.mark.processes  # proxyfmu: one process per FMU instance
+@pytest.mark.parametrize("version", [2, 3])
+def test_ecos_through_proxyfmu_runs_the_ssp_as_our_run_of_it(version, systems, tmp_path, monkeypatch):
+    """Ecos with each FMU behind proxyfmu equals our `run --ssp` of the same SSP (both Jacobi) to
+    1e-12. ecospy ships proxyfmu without its exec bit and finds it on PATH: the test puts an
+    executable copy there."""
+    import os
+    import shutil
+    import stat
+    import sys
+
+    from test_controller_fmu import _ecos
+
+    EcosSimulation = _ecos()
+    shipped = Path(sys.modules["ecospy"].__file__).parent / "binaries" / "proxyfmu"
+    folder = tmp_path / "bin"
+    folder.mkdir()
+    shutil.copy(shipped, folder / "proxyfmu")
+    (folder / "proxyfmu").chmod(stat.S_IRWXU)
+    monkeypatch.setenv("PATH", f"{folder}{os.pathsep}{os.environ['PATH']}")
+    _run(tmp_path / "ours", "--ssp", str(systems[version]))
+    rows = _rows(tmp_path / "ours")
+    ours = _states(rows, int(DURATION_S / 0.01))[:, :3]
+    simulation = EcosSimulation(step_size=0.01, ssp_path=str(_proxied(systems[version], tmp_path)))
+    try:
+        simulation.init(parameter_set="plant")
+        states = [ours[0]]
+        for _ in range(len(ours) - 1):
+            simulation.step()
+            states.append([simulation.get_real(f"plant::{n}") for n in ("x", "y", "z")])
+    finally:
+        simulation.terminate()
+        simulation.free()
+    assert np.max(np.abs(np.array(states) - ours)) <= 1e-12
+
+
+def _jacobi_from_the_plants_defaults(plant_fmu: Path, controller_fmu: Path, periods: int) -> np.ndarray:
+    """Our plant FMU at its own start values (no SSV: at the origin, at rest) and the controller
+    FMU, stepped Jacobi by this loop; the plant's position after each step."""
+    from sqs_cosim.fmu.slave import FmuSlave
+
+    plant = FmuSlave(plant_fmu, "plant")
+    controller = ControllerFmu(controller_fmu)
+    try:
+        plant.initialize(0.0)
+        state, commands = plant.real_block(STATE_NAMES), plant.real_block(COMMANDS)
+        positions = []
+        for _ in range(periods):
+            eta_nu = plant.read(state).copy()
+            plant.write(commands)
+            plant.do_step(controller.k * controller.dt, controller.dt)
+            commands.values[:] = controller.step(eta_nu[:6], eta_nu[6:])
+            positions.append(plant.read(state)[:3].copy())
+    finally:
+        plant.close()
+        controller.slave.close()
+    return np.array(positions)
+
+
+@pytest.mark.processes  # fmucontainer (fmu-manipulation-toolbox), a third-party program
+def test_fmucontainer_builds_one_fmu_of_the_ssp_without_its_parameter_values(systems, controller_fmu, tmp_path):
+    """`fmucontainer -container closed_loop.ssp:0.01` builds one FMU of the two (FMI 2), which steps
+    them in parallel (Jacobi), but applies no SSV, and with -auto-parameter it still exposes none of
+    their parameters: the plant starts at its FMU's own start values (at the origin), not at the
+    experiment's initial state (5 m north). It equals the Jacobi loop of the two FMUs from there to
+    1e-12, and ends 0.7 mm (at t = 10 s) from our run, which starts where the experiment says."""
+    import subprocess
+    import sys
+
+    from fmpy import read_model_description
+
+    folder = tmp_path / "container"
+    folder.mkdir()
+    (folder / "closed_loop.ssp").write_bytes(systems[2].read_bytes())
+    fmucontainer = Path(sys.executable).parent / "fmucontainer"
+    result = subprocess.run([str(fmucontainer), "-container", "closed_loop.ssp:0.01", "-auto-parameter"],
+                            cwd=folder, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    container = folder / "closed_loop.fmu"
+    variables = read_model_description(str(container)).modelVariables
+    assert not [v.name for v in variables if v.causality == "parameter"]  # -auto-parameter exposed none
+    # fmpy runs it in a process of its own: in the test's process (after the module's exports) the
+    # container's simulation died of SIGSEGV, which a fresh process, or one that exported first, does not
+    # reproduce (cause not found).
+    script = ("import sys, numpy as np; from fmpy import simulate_fmu; names = [f'sqs_plant.{n}' for n in 'xyz']; "
+              f"out = simulate_fmu(sys.argv[1], stop_time={DURATION_S!r}, step_size=0.01, output_interval=0.01, "
+              "output=names); np.save(sys.argv[2], np.array([out[n] for n in names]).T[1:])")
+    run = subprocess.run([sys.executable, "-c", script, str(container), str(folder / "theirs.npy")],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    theirs = np.load(folder / "theirs.npy")  # after each step
+    plant_fmu = tmp_path / "sqs_plant.fmu"
+    plant_fmu.write_bytes(zipfile.ZipFile(systems[2]).read("resources/sqs_plant.fmu"))
+    loop = _jacobi_from_the_plants_defaults(plant_fmu, controller_fmu, len(theirs))
+    assert np.array_equal(theirs[0], [0.0, 0.0, loop[0][2]]) and np.max(np.abs(theirs - loop)) <= 1e-12
+    _run(tmp_path / "ours", "--ssp", str(systems[2]))
+    ours = _rows(tmp_path / "ours")
+    gap = float(np.linalg.norm(theirs[-1] - _states(ours, len(theirs) + 1)[-1][:3]))
+    assert 5e-4 < gap < 1e-3, gap  # 0.68 mm measured
