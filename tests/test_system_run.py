@@ -336,3 +336,9 @@ def test_fmucontainer_builds_one_fmu_of_the_ssp_without_its_parameter_values(sys
     ours = _rows(tmp_path / "ours")
     gap = float(np.linalg.norm(theirs[-1] - _states(ours, len(theirs) + 1)[-1][:3]))
     assert 5e-4 < gap < 1e-3, gap  # 0.68 mm measured
+
+
+def test_fmu_check_takes_the_mapping_the_ssp_carries(systems, capsys):
+    assert main(["fmu", "check", str(systems[3])]) == 0
+    assert capsys.readouterr().out.endswith(
+        f"mapping closed_loop3.ssp ({CARRIED_MAPPING}): 0 errors, 0 warnings\n")

@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     check = fmu_sub.add_parser("check", help="check an FMU and its mapping file as a run would, before running it")
     check.add_argument("fmu", type=Path, help="path to an .fmu file, or an SSP system (.ssp, .ssd)")
     check.add_argument("--mapping", type=Path, help="mapping file (default: the built-in mapping of our FMU; "
-                                                      "a system needs one)")
+                                                      "a system needs one, unless its .ssp carries one)")
     check.add_argument("--config", type=Path,
                        help="experiment whose initial state the check initializes the plant with "
                             "(default: the packaged helix)")
@@ -61,10 +61,10 @@ def _check(args: argparse.Namespace) -> int:
     `run` refuses (exit 1), warnings what it runs with (exit 0). One finding a line."""
     from ..fmu.archive import binary_problems, interface_of, read_description, validation_findings
     from ..mapping.check import check_mapping, foreign_to_builtin, mapping_warnings
-    from ..mapping.plant_mapping import builtin_mapping, load_mapping
+    from ..mapping.plant_mapping import builtin_mapping, carried_mapping, load_mapping
     from ..run_setup import layout_problem
 
-    mapping = load_mapping(args.mapping) if args.mapping is not None else builtin_mapping()
+    mapping = load_mapping(args.mapping) if args.mapping is not None else carried_mapping(args.fmu) or builtin_mapping()
     experiment = flags.experiment_from(args)
     if args.fmu.suffix.lower() in (".ssp", ".ssd"):
         return _check_system(args.fmu, mapping, experiment)
