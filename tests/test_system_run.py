@@ -342,3 +342,15 @@ def test_fmu_check_takes_the_mapping_the_ssp_carries(systems, capsys):
     assert main(["fmu", "check", str(systems[3])]) == 0
     assert capsys.readouterr().out.endswith(
         f"mapping closed_loop3.ssp ({CARRIED_MAPPING}): 0 errors, 0 warnings\n")
+
+
+def test_an_ocean_current_reaches_the_plant_through_the_carried_mapping(systems, tmp_path):
+    """A `current` manipulator acts on the plant (its current inputs, which nothing in the system
+    connects, are the system's inputs: the carried mapping's inputs.current)."""
+    config = tmp_path / "current.toml"
+    config.write_text(default_experiment_path().read_text()
+                      + '\n[[manipulator]]\nkind = "current"\nvelocity_ned_m_s = [0.3, 0.0, 0.0]\n')
+    _run(tmp_path / "calm", "--ssp", str(systems[2]), "--duration", "2")
+    _run(tmp_path / "current", "--ssp", str(systems[2]), "--duration", "2", "--config", str(config))
+    calm, current = _rows(tmp_path / "calm"), _rows(tmp_path / "current")
+    assert calm["x"][0] == current["x"][0] and current["x"][-1] - calm["x"][-1] > 1e-3

@@ -62,8 +62,11 @@ def _design(args: argparse.Namespace) -> int:
 def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     mode = run_modes.mode_of(args)
     if args.ssp is not None or args.mapping is not None:  # a plant that holds its controller chooses the mode
-        plant = flags.plant_from(args, flags.experiment_from(args))
-        mode = run_modes.mode_of(args, plant.holds_controller)
+        try:
+            holds_controller = flags.plant_from(args, flags.experiment_from(args)).holds_controller
+        except ConfigError:  # said below, after the table's refusals, as for any plant
+            holds_controller = False
+        mode = run_modes.mode_of(args, holds_controller)
     run_modes.check_options_apply(flags.given_options(parser, args), mode)
     flags.check_outputs(args)  # every check before any file or process
     experiment = flags.experiment_from(args)
