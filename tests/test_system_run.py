@@ -257,6 +257,7 @@ def test_ecos_through_proxyfmu_runs_the_ssp_as_our_run_of_it(version, systems, t
     shutil.copy(shipped, folder / "proxyfmu")
     (folder / "proxyfmu").chmod(stat.S_IRWXU)
     monkeypatch.setenv("PATH", f"{folder}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.chdir(tmp_path)  # proxyfmu writes logs/<instance>.txt in the working folder
     _run(tmp_path / "ours", "--ssp", str(systems[version]))
     rows = _rows(tmp_path / "ours")
     ours = _states(rows, int(DURATION_S / 0.01))[:, :3]
