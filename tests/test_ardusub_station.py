@@ -5,7 +5,6 @@ a stale state."""
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
@@ -17,6 +16,7 @@ from sqs_cosim.bridge.ardusub.autopilot import EmulatedArduSub, VehicleState
 from sqs_cosim.bridge.ardusub.params import EmulationSettings, Parameters, vehicle_setup
 from sqs_cosim.bridge.ardusub.station import ArduSubStation
 from sqs_cosim.bridge.options import StationOptions
+from sqs_cosim.controller.adaptive_controller import replaced
 from sqs_cosim.errors import AutopilotError
 from sqs_cosim.experiment import load_experiment
 from sqs_cosim.run_setup import initial_state, make_controller, make_design
@@ -189,7 +189,7 @@ def test_the_station_counts_the_laws_saturated_steps_for_the_summary():
             output = law.step(t, eta, nu)
             n = 2 if len(saturated) % 3 == 0 else 0
             saturated.append(n > 0)
-            return dataclasses.replace(output, n_saturated=n)
+            return replaced(output, n_saturated=n)
 
     station.controller = Saturating()
     station.setup()

@@ -101,6 +101,13 @@ class ControllerOutput:
         return self.n_saturated > 0
 
 
+def replaced(output: ControllerOutput, **changes) -> ControllerOutput:
+    """A plain `ControllerOutput` with `changes` (dataclasses.replace cannot rebuild a
+    `_VectorOutput`, whose constructor takes the C step's vector)."""
+    values = {f.name: getattr(output, f.name) for f in dataclasses.fields(ControllerOutput)}
+    return ControllerOutput(**(values | changes))
+
+
 def _view(first: int, end: int) -> property:
     return property(lambda self: self._out[first:end], doc=f"out[{first}:{end}], a view made when read")
 
@@ -109,7 +116,7 @@ class _VectorOutput(ControllerOutput):
     """`step`'s output over the C step's output vector (one fresh copy a step, offsets OUT_*):
     the array fields are views of it made when read, since a step reads two or three of its
     thirteen (making all of them cost about 2 us of a 45 us in-process step). Same fields and
-    values as `ControllerOutput`; the scalars are set as there."""
+    values as `ControllerOutput`; the scalars are set as there. A changed copy: `replaced`."""
 
     __slots__ = ("_out",)
 
