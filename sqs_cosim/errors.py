@@ -64,9 +64,12 @@ class ClusterError(SqsCosimError, RuntimeError):
     """The Dask cluster cannot be reached or cannot run the cases (no worker, other versions)."""
 
 
-class RunStopped(Exception):
+class RunStopped(BaseException):
     """The run was asked to stop (SIGTERM, or a sweep case's timeout): not an error of the
-    user's, so not an SqsCosimError; the master ends the run incomplete with its reason."""
+    user's, so not an SqsCosimError; the master ends the run incomplete with its reason. A
+    BaseException, as KeyboardInterrupt is: raised by a signal handler wherever the main thread
+    is, it must pass every `except Exception` (a sweep's client took a SIGTERM that landed in
+    its wait for a case's result as that case's failure, and ran on to the end)."""
 
 
 class LinkError(SqsCosimError, ConnectionError):
