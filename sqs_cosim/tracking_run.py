@@ -44,11 +44,12 @@ from .cosim.summary_schema import IN_SYSTEM
 from .cosim.timebase import Timebase
 from .errors import ConfigError, SqsCosimError, describe_error
 from .experiment import Experiment
+from .fmu.ssd import default_stop_time_s
 from .limits import LimitWatch
 from .mapping.plant_mapping import PlantMapping
 from .output_paths import check_output_folder, make_output_folder
 from .results_lock import results_folder_lock
-from .run_plan import PlantSource, RunOptions
+from .run_plan import SSP, PlantSource, RunOptions
 from .run_setup import anchor_at_start, check_design, design_along, make_controller, make_plant, plant_fmu_path
 from .vehicle.params import N_THRUSTER_SLOTS
 
@@ -105,10 +106,11 @@ ON_LIMIT_IN_SYSTEM = ("the run ends after the period whose state crossed the lim
                       "own controller's (no neutral command can be sent into a plant that holds its controller)")
 
 
-def in_system_problem(experiment: Experiment) -> str | None:
+def in_system_problem(experiment: Experiment, plant: PlantSource) -> str | None:
     """What of the experiment acts between our controller and the plant, which a plant that
     holds its own controller does not have (a [[manipulator]] on the commands or the sensed
-    state, [[sensor]] / [navigation], [link]); None when nothing does."""
+    state, [[sensor]] / [navigation], [link]), or a run longer than the system was exported
+    for (its controller's design ends there); None when nothing does."""
     fix = "remove it: the plant's own controller reads the plant directly"
     for table in experiment.manipulators:
         if table["kind"] != "current":
@@ -120,6 +122,11 @@ def in_system_problem(experiment: Experiment) -> str | None:
     if experiment.link is not None:
         return (f"{experiment.origin}: [link] impairs the link to our controller, and a plant that holds its own "
                 f"controller runs with none of ours; {fix}")
+    stop_s = default_stop_time_s(plant.path) if plant.kind == SSP else None
+    if stop_s is not None and experiment.duration_s > stop_s * (1 + 1e-12):
+        return (f"{plant.path.name} was exported for {stop_s:g} s (its DefaultExperiment), and its controller's "
+                f"design ends there; this run asks {experiment.duration_s:g} s: give --duration {stop_s:g}, or "
+                f"export it again with --duration {experiment.duration_s:g}")
     return None
 
 
@@ -152,7 +159,7 @@ class InSystemMode:
         pass
 
     def connect(self, experiment: Experiment, design: Design, timebase: Timebase) -> _OwnController:
-        problem = in_system_problem(experiment)
+        problem = in_system_problem(experiment, self._plant)
         if problem is not None:
             raise ConfigError(problem)
         return _OwnController()

@@ -197,6 +197,15 @@ def test_what_acts_between_our_controller_and_the_plant_is_refused(table, messag
              tmp_path, capsys)
 
 
+def test_a_run_longer_than_the_system_was_exported_for_is_refused(systems, tmp_path, capsys):
+    """The exported controller's design ends at the export's duration (the SSD's
+    DefaultExperiment): the packaged 150 s on a 10 s export ran past it without a word."""
+    _refused(["--in-process", "--ssp", str(systems[2]), "--duration", "10.5"],
+             f"{systems[2].name} was exported for 10 s (its DefaultExperiment), and its controller's design ends "
+             "there; this run asks 10.5 s: give --duration 10, or export it again with --duration 10.5", tmp_path,
+             capsys)
+
+
 def test_a_mapping_may_not_drive_the_thrusters_of_a_plant_whose_commands_it_reads(systems, tmp_path, capsys):
     mapping = _gauss_seidel_mapping(systems[2], tmp_path)
     mapping.write_text(mapping.read_text() + '\n[inputs.thrusters]\nvariables = ["plant.thruster_cmd_1"]\n')

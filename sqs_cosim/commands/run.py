@@ -77,7 +77,7 @@ def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if mode == run_modes.IN_SYSTEM:
         from ..tracking_run import InSystemMode, in_system_problem, run_tracking
 
-        problem = in_system_problem(experiment)
+        problem = in_system_problem(experiment, plant)
         if problem is not None:
             raise ConfigError(problem)
         options = flags.run_options_from(args, when_stuck=flags.end_when_stuck(args.out))

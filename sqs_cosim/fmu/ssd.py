@@ -254,6 +254,19 @@ _SSD_NS = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
 _SSC_NS = "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
 
 
+def default_stop_time_s(path: Path) -> float | None:
+    """The stopTime of the system's DefaultExperiment (`sqs-cosim export system` writes the
+    experiment's duration there), None if it gives none."""
+    root = _ssd_root(path, _ssd_package(path))
+    for element in root.iter():
+        if element.tag.rsplit("}", 1)[-1] == "DefaultExperiment" and element.get("stopTime") is not None:
+            try:
+                return float(element.get("stopTime"))
+            except ValueError:
+                return None
+    return None
+
+
 def _ssd_root(path: Path, package):
     """The SSD's XML root (for what fmpy does not read: connector units, transformations, the
     nesting); a ConfigError for a package without an SSD or an SSD that is not XML."""
