@@ -9,6 +9,7 @@ from __future__ import annotations
 import datetime
 import tomllib
 from pathlib import Path
+from typing import Any, Mapping, Sequence
 
 from .errors import ConfigError
 
@@ -54,3 +55,19 @@ def _refuse_dates(parsed: dict, where: str) -> None:
                                   "numbers, strings, booleans, arrays and tables")
             if isinstance(item, (dict, list)):
                 pending.append((name, item))
+
+
+def kind_of_table(table: Any, where: str, keys_of_kind: Mapping[str, Sequence[str]]) -> str:
+    """The `kind` of one table of an array of tables whose kinds each take their own keys
+    ([[manipulator]], [[sensor]]); a ConfigError naming `where` for a value that is no table, a
+    kind not in `keys_of_kind`, or a key (besides `kind`) that its kind does not take."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where} must be a table")
+    kind = table.get("kind")
+    if kind not in keys_of_kind:
+        raise ConfigError(f"{where}: 'kind' must be one of {', '.join(keys_of_kind)}, got {kind!r}")
+    keys = keys_of_kind[kind]
+    for key in table:
+        if key != "kind" and key not in keys:
+            raise ConfigError(f"{where}: unknown key '{key}' for kind '{kind}'; expected one of {', '.join(keys)}")
+    return kind

@@ -24,6 +24,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import ConfigError
+from ..tomlfile import kind_of_table
 from ..vehicle.kinematics import euler_to_quaternion
 
 KINDS = ("current", "thruster_failure", "sensor_noise")
@@ -47,15 +48,7 @@ def _vector3(value: Any, key: str) -> list[float]:
 
 def validate_manipulator(table: Any, where: str) -> dict[str, Any]:
     """The checked settings of one [[manipulator]] table; `where` names it in messages."""
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where} must be a table")
-    kind = table.get("kind")
-    if kind not in KINDS:
-        raise ConfigError(f"{where}: 'kind' must be one of {', '.join(KINDS)}, got {kind!r}")
-    for key in table:
-        if key not in _KEYS[kind]:
-            raise ConfigError(f"{where}: unknown key '{key}' for kind '{kind}'; expected one of "
-                              f"{', '.join(_KEYS[kind][1:])}")
+    kind = kind_of_table(table, where, {k: _KEYS[k][1:] for k in KINDS})
     try:
         return _VALIDATORS[kind](table)
     except ConfigError as exc:

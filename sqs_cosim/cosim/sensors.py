@@ -36,6 +36,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import ConfigError
+from ..tomlfile import kind_of_table
 from ..vehicle.kinematics import rotation_body_to_ned
 
 US_PER_S = 1_000_000
@@ -156,16 +157,8 @@ def _fail(key: str, what: str, value: Any):
 
 def validate_sensor(table: Any, where: str) -> dict[str, Any]:
     """The checked settings of one [[sensor]] table, every key filled in; `where` names it."""
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where} must be a table")
-    kind = table.get("kind")
-    if kind not in _SPECS:
-        raise ConfigError(f"{where}: 'kind' must be one of {', '.join(SENSOR_KINDS)}, got {kind!r}")
+    kind = kind_of_table(table, where, {k: [key for key, _, _ in spec] for k, spec in _SPECS.items()})
     spec = _SPECS[kind]
-    names = [key for key, _, _ in spec]
-    for key in table:
-        if key != "kind" and key not in names:
-            raise ConfigError(f"{where}: unknown key '{key}' for kind '{kind}'; expected one of {', '.join(names)}")
     result: dict[str, Any] = {"kind": kind}
     try:
         for key, default, check in spec:
