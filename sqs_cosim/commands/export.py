@@ -17,20 +17,17 @@ ANCHOR_REFUSED = ("the experiment's trajectory has anchor = \"vehicle\", which p
 def register(sub: argparse._SubParsersAction) -> None:
     export = sub.add_parser("export", help="export the controller as an FMU other masters run")
     export_sub = export.add_subparsers(dest="export_command", required=True, metavar="WHAT")
-    controller = export_sub.add_parser(
-        "controller", help="the SQS controller of an experiment (design, settings, reference) as a co-simulation FMU")
-    flags.add_experiment_flags(controller, design=False)
-    controller.add_argument("--out", type=Path, required=True, help="the FMU to write (.fmu)")
-    # A string, checked by the exporter: a wrong value is its one-line error, not argparse's.
-    controller.add_argument("--fmi-version", default="2", metavar="2|3", help="FMI version (default 2)")
-    controller.set_defaults(handler=_controller)
-
-    system = export_sub.add_parser(
-        "system", help="our plant FMU and the controller FMU as one closed-loop SSP other masters run")
-    flags.add_experiment_flags(system, design=False)
-    system.add_argument("--out", type=Path, required=True, help="the SSP to write (.ssp)")
-    system.add_argument("--fmi-version", default="2", metavar="2|3", help="FMI version of both FMUs (default 2)")
-    system.set_defaults(handler=_system)
+    for name, what, out_help, version_help, handler in (
+            ("controller", "the SQS controller of an experiment (design, settings, reference) as a co-simulation FMU",
+             "the FMU to write (.fmu)", "FMI version (default 2)", _controller),
+            ("system", "our plant FMU and the controller FMU as one closed-loop SSP other masters run",
+             "the SSP to write (.ssp)", "FMI version of both FMUs (default 2)", _system)):
+        command = export_sub.add_parser(name, help=what)
+        flags.add_experiment_flags(command, design=False)
+        command.add_argument("--out", type=Path, required=True, help=out_help)
+        # A string, checked by the exporter: a wrong value is its one-line error, not argparse's.
+        command.add_argument("--fmi-version", default="2", metavar="2|3", help=version_help)
+        command.set_defaults(handler=handler)
 
 
 def fmi_version_of(text: str) -> int:
